@@ -1,0 +1,579 @@
+//! One simulated episode: MuJoCo state, the OSC_POSE controller and the gripper, stepped the way
+//! robosuite steps LIBERO (20 Hz control, 25 substeps of 2 ms).
+
+use std::sync::Arc;
+
+use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_resetData, mj_step};
+use mujoco_rs::prelude::*;
+use nalgebra::{DMatrix, Matrix3, Vector3};
+use rand::Rng;
+
+use crate::control::{ArmState, Gripper, OscPose};
+use crate::init_states::InitStates;
+use crate::scene::{Scene, SceneError};
+
+pub const SUBSTEPS: usize = 25;
+/// robosuite samples observations on substep 24 of 25 (its observable timer).
+pub const OBSERVATION_SUBSTEP: usize = SUBSTEPS - 2;
+pub const DUMMY_ACTION: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error("{file}: init states have {found} values per row, but this scene needs {expected} (time + {nq} qpos + {nv} qvel); the file does not belong to this task")]
+    InitLayout { file: String, found: usize, expected: usize, nq: usize, nv: usize },
+    #[error("action has {0} values; LIBERO's OSC_POSE actions have 7 (dx dy dz rx ry rz gripper)")]
+    ActionDim(usize),
+    #[error("action {0:?} contains NaN or infinity")]
+    ActionNotFinite(Vec<f64>),
+    #[error("unknown object '{0}' (this scene has: {1})")]
+    UnknownObject(String, String),
+    #[error("'{0}' has no free joint, so its pose cannot be set")]
+    NotMovable(String),
+}
+
+/// Model-side indices resolved once per compiled scene.
+#[derive(Debug)]
+pub struct SceneIndex {
+    pub arm_qpos: Vec<usize>,
+    pub arm_dof: Vec<usize>,
+    arm_act: Vec<usize>,
+    torque_low: Vec<f64>,
+    torque_high: Vec<f64>,
+    pub gripper_qpos: Vec<usize>,
+    pub gripper_dof: Vec<usize>,
+    gripper_act: Vec<usize>,
+    gripper_ranges: Vec<(f64, f64)>,
+    pub grip_site: usize,
+    pub hand_body: usize,
+    pub objects: Vec<ObjectIndex>,
+    pub regions: Vec<RegionIndex>,
+    /// For each geom, the object whose contact geoms include it.
+    pub geom_owner: Vec<Option<usize>>,
+    /// qpos/qvel of LIBERO's flattened state: (our address, LIBERO address, width).
+    qpos_map: Vec<(usize, usize, usize)>,
+    qvel_map: Vec<(usize, usize, usize)>,
+    libero_nq: usize,
+    libero_nv: usize,
+}
+
+#[derive(Debug)]
+pub struct ObjectIndex {
+    pub body: usize,
+    /// qpos address of each hinge or slide joint of the object's tree (doors, drawers, knobs).
+    pub joint_qpos: Vec<usize>,
+    /// qpos/qvel addresses of the free joint of a movable object.
+    pub free: Option<(usize, usize)>,
+    /// Sites whose visibility follows the object's TurnOn state (stove burners).
+    pub visual_sites: Vec<usize>,
+}
+
+#[derive(Debug)]
+pub struct RegionIndex {
+    pub site: usize,
+    pub parent: Option<usize>,
+    pub joint_qpos: Vec<usize>,
+}
+
+fn id_of(model: &MjModel, kind: MjtObj, name: &str) -> Option<usize> {
+    let id = model.name_to_id(kind, name);
+    (id >= 0).then_some(id as usize)
+}
+
+/// numpy's `uniform(low, high)`, which also accepts `low > high`.
+fn uniform(rng: &mut impl Rng, low: f64, high: f64) -> f64 {
+    low + (high - low) * rng.r#gen::<f64>()
+}
+
+fn qpos_width(t: MjtJoint) -> (usize, usize) {
+    match t {
+        MjtJoint::mjJNT_FREE => (7, 6),
+        MjtJoint::mjJNT_BALL => (4, 3),
+        _ => (1, 1),
+    }
+}
+
+impl SceneIndex {
+    fn new(scene: &Scene, model: &MjModel) -> Result<Self, SceneError> {
+        let missing = |what: &str, name: &str| SceneError::Problem {
+            bddl: scene.bddl.clone(),
+            message: format!("compiled model has no {what} '{name}'"),
+        };
+        let joint = |name: &str| id_of(model, MjtObj::mjOBJ_JOINT, name).ok_or_else(|| missing("joint", name));
+        let actuator = |name: &str| id_of(model, MjtObj::mjOBJ_ACTUATOR, name).ok_or_else(|| missing("actuator", name));
+        let qposadr = model.jnt_qposadr();
+        let dofadr = model.jnt_dofadr();
+        let ranges = model.actuator_ctrlrange();
+
+        let arm_joints = scene.robot.arm_joints.iter().map(|n| joint(n)).collect::<Result<Vec<_>, _>>()?;
+        let arm_act = scene.robot.arm_actuators.iter().map(|n| actuator(n)).collect::<Result<Vec<_>, _>>()?;
+        let gripper_joints = scene.robot.gripper_joints.iter().map(|n| joint(n)).collect::<Result<Vec<_>, _>>()?;
+        let gripper_act = scene.robot.gripper_actuators.iter().map(|n| actuator(n)).collect::<Result<Vec<_>, _>>()?;
+
+        let body_parent = model.body_parentid();
+        let in_subtree = |mut b: usize, root: usize| loop {
+            if b == root {
+                return true;
+            }
+            if b == 0 {
+                return false;
+            }
+            b = body_parent[b] as usize;
+        };
+        let mut geom_owner = vec![None; model.ffi().ngeom as usize];
+        let mut objects = Vec::new();
+        for (k, obj) in scene.objects.iter().enumerate() {
+            let body = id_of(model, MjtObj::mjOBJ_BODY, &obj.root_body).ok_or_else(|| missing("body", &obj.root_body))?;
+            for (g, owner) in geom_owner.iter_mut().enumerate() {
+                if model.geom_group()[g] == 0 && in_subtree(model.geom_bodyid()[g] as usize, body) {
+                    *owner = Some(k);
+                }
+            }
+            let joints = obj.joints.iter().map(|n| joint(n)).collect::<Result<Vec<_>, _>>()?;
+            let free = joints
+                .iter()
+                .find(|&&j| model.jnt_type()[j] == MjtJoint::mjJNT_FREE)
+                .map(|&j| (qposadr[j] as usize, dofadr[j] as usize));
+            let visual_sites =
+                obj.info.visual_change_sites.iter().filter_map(|s| id_of(model, MjtObj::mjOBJ_SITE, &format!("{}_{s}", obj.name))).collect();
+            let hinged = joints.iter().filter(|&&j| model.jnt_type()[j] != MjtJoint::mjJNT_FREE);
+            objects.push(ObjectIndex { body, joint_qpos: hinged.map(|&j| qposadr[j] as usize).collect(), free, visual_sites });
+        }
+        let mut regions = Vec::new();
+        for r in &scene.regions {
+            let site = id_of(model, MjtObj::mjOBJ_SITE, &r.name).ok_or_else(|| missing("site", &r.name))?;
+            let parent = r.parent.as_ref().and_then(|p| scene.objects.iter().position(|o| &o.name == p));
+            let joint_qpos = r.joints.iter().map(|n| joint(n).map(|j| qposadr[j] as usize)).collect::<Result<_, _>>()?;
+            regions.push(RegionIndex { site, parent, joint_qpos });
+        }
+
+        // LIBERO's qpos order: arm, gripper, then each object's joints (movable objects first).
+        let mut libero_joints: Vec<usize> = arm_joints.iter().chain(&gripper_joints).copied().collect();
+        for obj in &scene.objects {
+            libero_joints.extend(obj.joints.iter().map(|n| joint(n)).collect::<Result<Vec<_>, _>>()?);
+        }
+        let (mut qpos_map, mut qvel_map, mut lq, mut lv) = (Vec::new(), Vec::new(), 0, 0);
+        for j in libero_joints {
+            let (wq, wv) = qpos_width(model.jnt_type()[j]);
+            qpos_map.push((qposadr[j] as usize, lq, wq));
+            qvel_map.push((dofadr[j] as usize, lv, wv));
+            lq += wq;
+            lv += wv;
+        }
+
+        Ok(SceneIndex {
+            arm_qpos: arm_joints.iter().map(|&j| qposadr[j] as usize).collect(),
+            arm_dof: arm_joints.iter().map(|&j| dofadr[j] as usize).collect(),
+            torque_low: arm_act.iter().map(|&a| ranges[a][0]).collect(),
+            torque_high: arm_act.iter().map(|&a| ranges[a][1]).collect(),
+            arm_act,
+            gripper_qpos: gripper_joints.iter().map(|&j| qposadr[j] as usize).collect(),
+            gripper_dof: gripper_joints.iter().map(|&j| dofadr[j] as usize).collect(),
+            gripper_ranges: gripper_act.iter().map(|&a| (ranges[a][0], ranges[a][1])).collect(),
+            gripper_act,
+            grip_site: id_of(model, MjtObj::mjOBJ_SITE, &scene.robot.grip_site).ok_or_else(|| missing("site", &scene.robot.grip_site))?,
+            hand_body: id_of(model, MjtObj::mjOBJ_BODY, &scene.robot.hand_body).ok_or_else(|| missing("body", &scene.robot.hand_body))?,
+            objects,
+            regions,
+            geom_owner,
+            qpos_map,
+            qvel_map,
+            libero_nq: lq,
+            libero_nv: lv,
+        })
+    }
+}
+
+/// A scene compiled once and shared by every episode and worker.
+pub struct CompiledScene {
+    pub scene: Scene,
+    pub model: MjModel,
+    pub index: SceneIndex,
+}
+
+impl CompiledScene {
+    /// `offscreen` is the largest image size renderers of this scene may use.
+    pub fn new(scene: Scene, offscreen: usize) -> Result<Self, SceneError> {
+        let model = scene.compile(offscreen)?;
+        let index = SceneIndex::new(&scene, &model)?;
+        Ok(CompiledScene { scene, model, index })
+    }
+}
+
+/// Robot state as LIBERO's observables report it, sampled at substep 24 of each control step.
+#[derive(Debug, Clone, Default)]
+pub struct Proprio {
+    pub joint_pos: Vec<f64>,
+    pub joint_vel: Vec<f64>,
+    pub gripper_qpos: Vec<f64>,
+    pub gripper_qvel: Vec<f64>,
+    /// Grip site position (`robot0_eef_pos`).
+    pub eef_pos: [f64; 3],
+    /// Hand body orientation (`robot0_eef_quat`), `[w, x, y, z]`.
+    pub eef_quat: [f64; 4],
+}
+
+/// Preallocated buffers for the controller, so the substep loop does not allocate per call.
+struct Work {
+    jacp: Vec<f64>,
+    jacr: Vec<f64>,
+    full_m: Vec<f64>,
+    jac_pos: DMatrix<f64>,
+    jac_ori: DMatrix<f64>,
+    mass: DMatrix<f64>,
+    joint_pos: Vec<f64>,
+    joint_vel: Vec<f64>,
+    bias: Vec<f64>,
+}
+
+pub struct Env {
+    pub compiled: Arc<CompiledScene>,
+    data: MjData<Arc<MjModel>>,
+    osc: OscPose,
+    gripper: Gripper,
+    work: Work,
+    proprio: Proprio,
+}
+
+impl Env {
+    pub fn new(compiled: Arc<CompiledScene>) -> Self {
+        // Each environment owns a copy of the model: fixture placement writes body poses into it.
+        let model = Arc::new(compiled.model.clone().expect("mj_copyModel succeeds"));
+        let data = MjData::new(model);
+        let ix = &compiled.index;
+        let n = ix.arm_dof.len();
+        let nv = compiled.model.ffi().nv as usize;
+        let spec = &compiled.scene.embodiment;
+        let work = Work {
+            jacp: vec![0.0; 3 * nv],
+            jacr: vec![0.0; 3 * nv],
+            full_m: vec![0.0; nv * nv],
+            jac_pos: DMatrix::zeros(3, n),
+            jac_ori: DMatrix::zeros(3, n),
+            mass: DMatrix::zeros(n, n),
+            joint_pos: vec![0.0; n],
+            joint_vel: vec![0.0; n],
+            bias: vec![0.0; n],
+        };
+        Env {
+            osc: OscPose::new(spec.arm.home_qpos.clone(), ix.torque_low.clone(), ix.torque_high.clone()),
+            gripper: Gripper::new(spec.gripper.direction.clone(), spec.gripper.speed),
+            compiled,
+            data,
+            work,
+            proprio: Proprio::default(),
+        }
+    }
+
+    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+        &self.data
+    }
+
+    pub fn data_mut(&mut self) -> &mut MjData<Arc<MjModel>> {
+        &mut self.data
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.compiled.scene
+    }
+
+    pub fn proprio(&self) -> &Proprio {
+        &self.proprio
+    }
+
+    fn model_ptr(&self) -> *mut mjModel {
+        self.data.model().ffi() as *const mjModel as *mut mjModel
+    }
+
+    /// Starts an episode from LIBERO's stored state `row` of `states`, as `env.reset()` followed
+    /// by `env.set_init_state(state)` does: the robot is put at its home pose (where the
+    /// controller takes its posture and initial goal), fixtures are placed from `rng`, then
+    /// time, qpos and qvel are overwritten from the state.
+    pub fn reset_to_state(&mut self, states: &InitStates, row: usize, rng: &mut impl Rng) -> Result<(), EnvError> {
+        let ix = &self.compiled.index;
+        let expected = 1 + ix.libero_nq + ix.libero_nv;
+        if states.cols != expected {
+            return Err(EnvError::InitLayout {
+                file: states.file.display().to_string(),
+                found: states.cols,
+                expected,
+                nq: ix.libero_nq,
+                nv: ix.libero_nv,
+            });
+        }
+        let state = states.row(row).map_err(|e| EnvError::InitLayout {
+            file: e.to_string(),
+            found: states.cols,
+            expected,
+            nq: ix.libero_nq,
+            nv: ix.libero_nv,
+        })?;
+        self.reset_home(rng);
+        let ix = &self.compiled.index;
+        let (qpos_l, qvel_l) = (&state[1..1 + ix.libero_nq], &state[1 + ix.libero_nq..]);
+        self.data.set_time(state[0]);
+        let qpos = self.data.qpos_mut();
+        for &(ours, theirs, w) in &ix.qpos_map {
+            qpos[ours..ours + w].copy_from_slice(&qpos_l[theirs..theirs + w]);
+        }
+        let qvel = self.data.qvel_mut();
+        for &(ours, theirs, w) in &ix.qvel_map {
+            qvel[ours..ours + w].copy_from_slice(&qvel_l[theirs..theirs + w]);
+        }
+        self.forward();
+        self.update_visual_state();
+        self.sample_proprio();
+        Ok(())
+    }
+
+    /// robosuite's `reset()`: zeroed state, robot at its home configuration, controller goal and
+    /// posture at that pose, gripper command at zero, fixtures placed.
+    pub fn reset_home(&mut self, rng: &mut impl Rng) {
+        let model = self.model_ptr();
+        // SAFETY: plain MuJoCo calls on this Env's own model and data.
+        unsafe { mj_resetData(model, self.data.ffi_mut()) };
+        let compiled = self.compiled.clone();
+        let (spec, ix) = (&compiled.scene.embodiment, &compiled.index);
+        let qpos = self.data.qpos_mut();
+        for (a, q) in ix.arm_qpos.iter().zip(&spec.arm.home_qpos) {
+            qpos[*a] = *q;
+        }
+        for (a, q) in ix.gripper_qpos.iter().zip(&spec.gripper.home_qpos) {
+            qpos[*a] = *q;
+        }
+        self.place_fixtures(rng);
+        self.forward();
+        self.gripper.reset();
+        self.osc.set_posture(&spec.arm.home_qpos);
+        self.load_arm_state();
+        let state = arm_state(&self.compiled.index, &self.work, &self.data);
+        self.osc.hold(&state);
+        self.sample_proprio();
+    }
+
+    /// LIBERO's fixture sampler (`MultiRegionRandomSampler`): uniform in the init region on the
+    /// workspace, yaw uniform in the region's range, resting at the problem class's z offset.
+    fn place_fixtures(&mut self, rng: &mut impl Rng) {
+        let scene = &self.compiled.scene;
+        let class = scene.class;
+        let mut placements = Vec::new();
+        for atom in &scene.problem.init {
+            let [obj, region] = &atom.args[..] else { continue };
+            if atom.predicate != "on" {
+                continue;
+            }
+            let Some(k) = scene.objects.iter().position(|o| &o.name == obj && o.is_fixture) else { continue };
+            let Some(r) = scene.problem.region(region) else { continue };
+            if r.target != class.workspace || r.ranges.is_empty() {
+                continue;
+            }
+            let rect = r.ranges[rng.gen_range(0..r.ranges.len())];
+            let o = class.workspace_offset;
+            let x = uniform(rng, rect[0], rect[2]) + o[0];
+            let y = uniform(rng, rect[1], rect[3]) + o[1];
+            let z = class.fixture_z_offset + o[2] - scene.objects[k].bottom_offset[2];
+            let yaw = uniform(rng, r.yaw_rotation[0].min(r.yaw_rotation[1]), r.yaw_rotation[0].max(r.yaw_rotation[1]));
+            placements.push((k, [x, y, z], [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()]));
+        }
+        for (k, pos, quat) in placements {
+            self.set_fixture_pose(k, pos, quat);
+        }
+    }
+
+    /// Puts fixture `k` (an index into the scene's objects) at a pose, as LIBERO writes
+    /// `model.body_pos/body_quat` at reset.
+    pub fn set_fixture_pose(&mut self, k: usize, pos: [f64; 3], quat: [f64; 4]) {
+        let body = self.compiled.index.objects[k].body;
+        // SAFETY: the model is this Env's own copy (see `new`) and no Rust slice into its
+        // arrays is alive while we write.
+        unsafe {
+            let m = &*self.model_ptr();
+            for i in 0..3 {
+                *m.body_pos.add(3 * body + i) = pos[i];
+            }
+            for i in 0..4 {
+                *m.body_quat.add(4 * body + i) = quat[i];
+            }
+        }
+    }
+
+    /// Overwrites a movable object's free-joint pose and zeroes its velocity (`rollout --set`).
+    pub fn set_object_pose(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
+        let scene = &self.compiled.scene;
+        let k = scene.objects.iter().position(|o| o.name == name).ok_or_else(|| {
+            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+        })?;
+        let (qa, da) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
+        let qpos = self.data.qpos_mut();
+        qpos[qa..qa + 3].copy_from_slice(&pos);
+        qpos[qa + 3..qa + 7].copy_from_slice(&quat);
+        self.data.qvel_mut()[da..da + 6].fill(0.0);
+        self.forward();
+        self.update_visual_state();
+        self.sample_proprio();
+        Ok(())
+    }
+
+    /// Sets the arm joints (LIBERO-Plus robot-init variants) with zero velocity and makes them
+    /// the controller's posture target.
+    pub fn set_arm_joints(&mut self, q: &[f64]) {
+        let ix = &self.compiled.index;
+        for (a, v) in ix.arm_qpos.iter().zip(q) {
+            self.data.qpos_mut()[*a] = *v;
+        }
+        for d in &ix.arm_dof {
+            self.data.qvel_mut()[*d] = 0.0;
+        }
+        self.forward();
+        self.osc.set_posture(q);
+        self.load_arm_state();
+        let state = arm_state(&self.compiled.index, &self.work, &self.data);
+        self.osc.hold(&state);
+        self.sample_proprio();
+    }
+
+    pub fn forward(&mut self) {
+        let model = self.model_ptr();
+        // SAFETY: this Env's own model and data.
+        unsafe { mj_forward(model, self.data.ffi_mut()) };
+    }
+
+    /// One control step: the action is checked, then 25 substeps each recompute the OSC torques
+    /// from freshly forwarded kinematics and integrate. `observe` runs at substep 24 (after
+    /// its integration), where LIBERO samples observations and renders cameras.
+    pub fn step(&mut self, action: &[f64], mut observe: impl FnMut(&mut Self)) -> Result<(), EnvError> {
+        if action.len() != 7 {
+            return Err(EnvError::ActionDim(action.len()));
+        }
+        if action.iter().any(|v| !v.is_finite()) {
+            return Err(EnvError::ActionNotFinite(action.to_vec()));
+        }
+        let delta: [f64; 6] = std::array::from_fn(|i| action[i]);
+        let model = self.model_ptr();
+        for sub in 0..SUBSTEPS {
+            self.forward();
+            self.load_arm_state();
+            let state = arm_state(&self.compiled.index, &self.work, &self.data);
+            if sub == 0 {
+                self.osc.set_goal(&delta, &state);
+            }
+            let tau = self.osc.torques(&state);
+            let ix = &self.compiled.index;
+            let ranges = ix.gripper_ranges.clone();
+            let grip: Vec<f64> = self.gripper.step(action[6], &ranges).collect();
+            let ctrl = self.data.ctrl_mut();
+            for (a, t) in ix.arm_act.iter().zip(&tau) {
+                ctrl[*a] = *t;
+            }
+            for (a, g) in ix.gripper_act.iter().zip(&grip) {
+                ctrl[*a] = *g;
+            }
+            // SAFETY: this Env's own model and data.
+            unsafe { mj_step(model, self.data.ffi_mut()) };
+            if sub == OBSERVATION_SUBSTEP {
+                self.sample_proprio();
+                observe(self);
+            }
+        }
+        self.update_visual_state();
+        Ok(())
+    }
+
+    fn load_arm_state(&mut self) {
+        let ix = &self.compiled.index;
+        let model = self.data.model().ffi() as *const mjModel;
+        let nv = self.data.model().ffi().nv as usize;
+        let w = &mut self.work;
+        // SAFETY: buffers are 3 × nv and nv × nv as MuJoCo requires.
+        unsafe {
+            mj_jacSite(model, self.data.ffi(), w.jacp.as_mut_ptr(), w.jacr.as_mut_ptr(), ix.grip_site as i32);
+            mj_fullM(model, w.full_m.as_mut_ptr(), self.data.ffi().qM);
+        }
+        let qpos = self.data.qpos();
+        let qvel = self.data.qvel();
+        let bias = self.data.qfrc_bias();
+        for (c, &d) in ix.arm_dof.iter().enumerate() {
+            for r in 0..3 {
+                w.jac_pos[(r, c)] = w.jacp[r * nv + d];
+                w.jac_ori[(r, c)] = w.jacr[r * nv + d];
+            }
+            for (c2, &d2) in ix.arm_dof.iter().enumerate() {
+                w.mass[(c, c2)] = w.full_m[d * nv + d2];
+            }
+            w.joint_vel[c] = qvel[d];
+            w.bias[c] = bias[d];
+        }
+        for (c, &a) in ix.arm_qpos.iter().enumerate() {
+            w.joint_pos[c] = qpos[a];
+        }
+    }
+
+}
+
+/// The controller's view of the arm, from the buffers `load_arm_state` filled.
+fn arm_state<'a>(ix: &SceneIndex, w: &'a Work, data: &MjData<Arc<MjModel>>) -> ArmState<'a> {
+    {
+        let nv = w.jacp.len() / 3;
+        let qvel = data.qvel();
+        let (mut lin, mut ang) = (Vector3::zeros(), Vector3::zeros());
+        for r in 0..3 {
+            lin[r] = (0..nv).map(|d| w.jacp[r * nv + d] * qvel[d]).sum();
+            ang[r] = (0..nv).map(|d| w.jacr[r * nv + d] * qvel[d]).sum();
+        }
+        let p = data.site_xpos()[ix.grip_site];
+        let m = data.site_xmat()[ix.grip_site];
+        ArmState {
+            ee_pos: Vector3::new(p[0], p[1], p[2]),
+            ee_ori: Matrix3::from_row_slice(&m),
+            ee_lin_vel: lin,
+            ee_ang_vel: ang,
+            jac_pos: &w.jac_pos,
+            jac_ori: &w.jac_ori,
+            mass: &w.mass,
+            joint_pos: &w.joint_pos,
+            joint_vel: &w.joint_vel,
+            bias: &w.bias,
+        }
+    }
+}
+
+impl Env {
+    fn sample_proprio(&mut self) {
+        let ix = &self.compiled.index;
+        let qpos = self.data.qpos();
+        let qvel = self.data.qvel();
+        let p = &mut self.proprio;
+        p.joint_pos = ix.arm_qpos.iter().map(|&a| qpos[a]).collect();
+        p.joint_vel = ix.arm_dof.iter().map(|&a| qvel[a]).collect();
+        p.gripper_qpos = ix.gripper_qpos.iter().map(|&a| qpos[a]).collect();
+        p.gripper_qvel = ix.gripper_dof.iter().map(|&a| qvel[a]).collect();
+        p.eef_pos = self.data.site_xpos()[ix.grip_site];
+        p.eef_quat = self.data.xquat()[ix.hand_body];
+    }
+
+    /// LIBERO's `_post_process`: a stove's burner site shows while the stove is on.
+    fn update_visual_state(&mut self) {
+        let scene = &self.compiled.scene;
+        let qpos = self.data.qpos();
+        let mut updates = Vec::new();
+        for (obj, ix) in scene.objects.iter().zip(&self.compiled.index.objects) {
+            if ix.visual_sites.is_empty() {
+                continue;
+            }
+            let Some(on) = &obj.info.turnon else { continue };
+            let lit = ix.joint_qpos.iter().any(|&a| on.holds(qpos[a]));
+            updates.extend(ix.visual_sites.iter().map(|&s| (s, lit)));
+        }
+        // SAFETY: this Env's own model copy; no Rust slice into site_rgba is alive.
+        unsafe {
+            let m = &*self.model_ptr();
+            for (site, lit) in updates {
+                let alpha = m.site_rgba.add(4 * site + 3);
+                if (*alpha > 0.0) != lit {
+                    *alpha = 1.0 - *alpha;
+                }
+            }
+        }
+    }
+}

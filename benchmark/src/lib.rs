@@ -1,0 +1,11 @@
+pub mod assets;
+pub mod bddl;
+pub mod control;
+pub mod embodiment;
+pub mod env;
+pub mod init_states;
+pub mod mjcf;
+pub mod objects;
+pub mod predicates;
+pub mod scene;
+pub mod suite;

@@ -1,0 +1,721 @@
+//! Scene assembly: a parsed BDDL problem plus an embodiment become one MJCF model, composed the
+//! way LIBERO composes it through robosuite (arena, robot with mount and gripper, objects, then
+//! fixtures), so that names, body order and qpos layout match LIBERO's.
+
+use std::path::{Path, PathBuf};
+
+use crate::assets::{AssetError, DataRoot};
+use crate::bddl::Problem;
+use crate::embodiment::{EmbodimentError, EmbodimentSpec};
+use crate::mjcf::{self, Element, MjcfError, MujocoXml, add_prefix, fmt_vec, parse_vec, recolor_collision_geoms};
+use crate::objects::{Category, Registry};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error(transparent)]
+    Asset(#[from] AssetError),
+    #[error(transparent)]
+    Mjcf(#[from] MjcfError),
+    #[error(transparent)]
+    Embodiment(#[from] EmbodimentError),
+    #[error("{bddl}: unsupported problem class '{class}' (supported: {supported})")]
+    ProblemClass { bddl: PathBuf, class: String, supported: String },
+    #[error("{bddl}: unknown object category '{category}' for '{name}' (not in assets/objects.toml)")]
+    Category { bddl: PathBuf, name: String, category: String },
+    #[error("{bddl}: {message}")]
+    Problem { bddl: PathBuf, message: String },
+    #[error("MuJoCo could not compile the scene for {bddl}: {message}")]
+    Compile { bddl: PathBuf, message: String },
+}
+
+/// The arena kinds of `bddl_base_domain._load_model`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Arena {
+    Table,
+    Kitchen,
+    Study,
+    LivingRoom,
+    Floor,
+}
+
+impl Arena {
+    /// The key of the robot's base placement table in an embodiment spec.
+    pub fn key(self) -> &'static str {
+        match self {
+            Arena::Table => "table",
+            Arena::Kitchen => "kitchen",
+            Arena::Study => "study",
+            Arena::LivingRoom => "living_room",
+            Arena::Floor => "floor",
+        }
+    }
+}
+
+/// How a problem class turns `(:regions ...)` on its workspace into `TargetZone` sites.
+#[derive(Debug, Clone, Copy)]
+pub enum ZoneFrame {
+    /// Centroid relative to the workspace origin, site 0.02 above the zone body's origin.
+    Local,
+    /// Centroid offset by the workspace, zone height at the workspace z, then shifted by `site_dz`.
+    Workspace { site_dz: f64 },
+}
+
+/// A LIBERO problem class (`libero/envs/problems/*.py`): its arena and constants.
+#[derive(Debug)]
+pub struct ProblemClass {
+    pub name: &'static str,
+    /// Target name of regions on the arena's own surface (`kitchen_table`, `main_table`, ...).
+    pub workspace: &'static str,
+    /// Fixture category that is the arena itself, so LIBERO loads no object for it.
+    pub arena_category: &'static str,
+    pub arena: Arena,
+    pub table_full_size: [f64; 3],
+    pub workspace_offset: [f64; 3],
+    /// `z_offset` of the fixture placement sampler.
+    pub fixture_z_offset: f64,
+    pub scene_xml: &'static str,
+    pub floor_style: &'static str,
+    pub wall_style: &'static str,
+    /// Embodiment family: `mounted` or `on_the_ground`.
+    pub family: &'static str,
+    /// Body that receives the workspace's TargetZone sites.
+    pub zone_body: &'static str,
+    pub zone_frame: ZoneFrame,
+    /// `(name, pos, quat wxyz)` set by `_setup_camera`.
+    pub cameras: &'static [(&'static str, [f64; 3], [f64; 4])],
+}
+
+const KITCHEN_AGENTVIEW_QUAT: [f64; 4] = [0.6380177736282349, 0.3048497438430786, 0.30484986305236816, 0.6380177736282349];
+const LIVING_AGENTVIEW_QUAT: [f64; 4] = [0.6182166934013367, 0.3432307541370392, 0.3432314395904541, 0.6182177066802979];
+const GALLERY: (&str, [f64; 3], [f64; 4]) = (
+    "galleryview",
+    [2.844547668904445, 2.1279684793440667, 3.128616846013882],
+    [0.42261379957199097, 0.23374411463737488, 0.41646939516067505, 0.7702690958976746],
+);
+
+pub static PROBLEM_CLASSES: &[ProblemClass] = &[
+    ProblemClass {
+        name: "libero_tabletop_manipulation",
+        workspace: "main_table",
+        arena_category: "table",
+        arena: Arena::Table,
+        table_full_size: [1.0, 1.2, 0.05],
+        workspace_offset: [0.0, 0.0, 0.90],
+        fixture_z_offset: 0.01 - 0.05,
+        scene_xml: "scenes/libero_tabletop_base_style.xml",
+        floor_style: "light-gray",
+        wall_style: "light-gray-plaster",
+        family: "mounted",
+        zone_body: "table",
+        zone_frame: ZoneFrame::Local,
+        cameras: &[
+            ("agentview", [0.6586131746834771, 0.0, 1.6103500240372423], KITCHEN_AGENTVIEW_QUAT),
+            ("frontview", [1.0, 0.0, 1.48], [0.56, 0.43, 0.43, 0.56]),
+            GALLERY,
+        ],
+    },
+    ProblemClass {
+        name: "libero_kitchen_tabletop_manipulation",
+        workspace: "kitchen_table",
+        arena_category: "kitchen_table",
+        arena: Arena::Kitchen,
+        table_full_size: [1.0, 1.2, 0.05],
+        workspace_offset: [0.0, 0.0, 0.90],
+        fixture_z_offset: 0.01 - 0.05,
+        scene_xml: "scenes/libero_kitchen_tabletop_base_style.xml",
+        floor_style: "gray-ceramic",
+        wall_style: "yellow-linen",
+        family: "mounted",
+        zone_body: "table",
+        zone_frame: ZoneFrame::Workspace { site_dz: -0.90 },
+        cameras: &[
+            ("agentview", [0.6586131746834771, 0.0, 1.6103500240372423], KITCHEN_AGENTVIEW_QUAT),
+            ("frontview", [1.0, 0.0, 1.48], [0.56, 0.43, 0.43, 0.56]),
+            GALLERY,
+            ("paperview", [2.1, 0.535, 2.075], [0.513, 0.353, 0.443, 0.645]),
+        ],
+    },
+    ProblemClass {
+        name: "libero_study_tabletop_manipulation",
+        workspace: "study_table",
+        arena_category: "study_table",
+        arena: Arena::Study,
+        table_full_size: [1.0, 1.2, 0.05],
+        workspace_offset: [-0.2, 0.0, 0.867],
+        fixture_z_offset: 0.01 - 0.05,
+        scene_xml: "scenes/libero_study_base_style.xml",
+        floor_style: "light-gray",
+        wall_style: "light-gray-plaster",
+        family: "mounted",
+        zone_body: "study_table",
+        zone_frame: ZoneFrame::Workspace { site_dz: 0.0 },
+        cameras: &[
+            ("agentview", [0.4586131746834771, 0.0, 1.6103500240372423], KITCHEN_AGENTVIEW_QUAT),
+            ("frontview", [1.0, 0.0, 1.48], [0.56, 0.43, 0.43, 0.56]),
+            GALLERY,
+            ("paperview", [2.1, 0.535, 2.075], [0.513, 0.353, 0.443, 0.645]),
+        ],
+    },
+    ProblemClass {
+        name: "libero_living_room_tabletop_manipulation",
+        workspace: "living_room_table",
+        arena_category: "living_room_table",
+        arena: Arena::LivingRoom,
+        table_full_size: [0.70, 1.6, 0.024],
+        workspace_offset: [0.0, 0.0, 0.41],
+        fixture_z_offset: 0.01 - 0.024,
+        scene_xml: "scenes/libero_living_room_tabletop_base_style.xml",
+        floor_style: "wood-plank",
+        wall_style: "light-gray-plaster",
+        family: "on_the_ground",
+        zone_body: "living_room_table",
+        zone_frame: ZoneFrame::Workspace { site_dz: 0.0 },
+        cameras: &[
+            ("agentview", [0.6065773716836134, 0.0, 0.96], LIVING_AGENTVIEW_QUAT),
+            ("frontview", [1.5, 0.0, 0.9], [0.56, 0.43, 0.43, 0.56]),
+            GALLERY,
+            ("paperview", [2.1, 0.735, 1.875], [0.513, 0.353, 0.443, 0.645]),
+        ],
+    },
+    ProblemClass {
+        name: "libero_floor_manipulation",
+        workspace: "floor",
+        arena_category: "floor",
+        arena: Arena::Floor,
+        table_full_size: [0.0, 0.0, 0.0],
+        workspace_offset: [0.0, 0.0, -0.035],
+        fixture_z_offset: -0.025,
+        scene_xml: "scenes/libero_floor_base_style.xml",
+        floor_style: "light-gray",
+        wall_style: "light-gray-plaster",
+        family: "on_the_ground",
+        zone_body: "floor",
+        zone_frame: ZoneFrame::Local,
+        cameras: &[
+            ("agentview", [0.8965773716836134, 5.216182733499864e-07, 0.65], LIVING_AGENTVIEW_QUAT),
+            ("frontview", [1.0, 0.0, 0.65], [0.56, 0.43, 0.43, 0.56]),
+            GALLERY,
+        ],
+    },
+];
+
+pub fn problem_class(name: &str) -> Option<&'static ProblemClass> {
+    PROBLEM_CLASSES.iter().find(|c| c.name == name)
+}
+
+const FLOOR_STYLE: &[(&str, &str)] = &[
+    ("dark", "dark_floor_texture.png"),
+    ("rustic", "rustic_floor.png"),
+    ("light-gray", "light-gray-floor-tile.png"),
+    ("white-marble", "white_marble_floor.png"),
+    ("wood-plank", "seamless_wood_planks_floor.png"),
+    ("brown-ceramic", "brown_ceramic_tile.png"),
+    ("gray-ceramic", "gray_ceramic_tile.png"),
+    ("tile_grigia_caldera", "tile_grigia_caldera_porcelain_floor.png"),
+];
+const WALL_STYLE: &[(&str, &str)] = &[
+    ("light-blue", "light_blue_wall.png"),
+    ("dark-blue", "dark_blue_wall.png"),
+    ("dark-gray-plaster", "dark_gray_plaster.png"),
+    ("gray-plaster", "gray_plaster.png"),
+    ("dark-green", "dark_green_plaster_wall.png"),
+    ("light-gray-plaster", "light-gray-plaster.png"),
+    ("ceramic", "ceramic.png"),
+    ("white", "white_wall.png"),
+    ("yellow-linen", "yellow_linen_wall_texture.png"),
+];
+
+const ROBOT_COLLISION_RGBA: &str = "0 0.5 0 1";
+const MOUNT_COLLISION_RGBA: &str = "0.5 0.5 0 1";
+const GRIPPER_COLLISION_RGBA: &str = "0 0 0.5 1";
+const ENVIRONMENT_COLLISION_RGBA: &str = "0.5 0.5 0 1";
+
+/// A movable object or fixture of the scene, with LIBERO's names.
+#[derive(Debug, Clone)]
+pub struct SceneObject {
+    pub name: String,
+    pub category: String,
+    pub is_fixture: bool,
+    /// `{name}_main`, the body whose position LIBERO's predicates use.
+    pub root_body: String,
+    /// Every joint of the object's tree, in document order (the free joint last).
+    pub joints: Vec<String>,
+    pub bottom_offset: [f64; 3],
+    pub top_offset: [f64; 3],
+    pub horizontal_radius: f64,
+    /// The category's facts from `assets/objects.toml` (articulation thresholds, ...).
+    pub info: Category,
+}
+
+/// A region site predicates can refer to (`flat_stove_1_cook_region`, `main_table_plate_region`).
+#[derive(Debug, Clone)]
+pub struct SceneRegion {
+    pub name: String,
+    /// The object or fixture the site belongs to; `None` for workspace TargetZones.
+    pub parent: Option<String>,
+    /// Half sizes used by LIBERO's `in_box`/`under` tests.
+    pub size: [f64; 3],
+    /// Joints of the body that holds the site (drawers), for Open/Close on a region.
+    pub joints: Vec<String>,
+}
+
+/// LIBERO-prefixed names of the robot's parts.
+#[derive(Debug, Clone)]
+pub struct RobotNames {
+    pub arm_joints: Vec<String>,
+    pub arm_actuators: Vec<String>,
+    pub gripper_joints: Vec<String>,
+    pub gripper_actuators: Vec<String>,
+    pub grip_site: String,
+    pub hand_body: String,
+    pub wrist_camera: String,
+}
+
+/// A fully assembled scene, ready to compile.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub bddl: PathBuf,
+    pub problem: Problem,
+    pub class: &'static ProblemClass,
+    pub embodiment: EmbodimentSpec,
+    pub mjcf: String,
+    /// Movable objects then fixtures, in LIBERO's order (which is also the qpos order).
+    pub objects: Vec<SceneObject>,
+    pub regions: Vec<SceneRegion>,
+    pub robot: RobotNames,
+}
+
+impl Scene {
+    pub fn object(&self, name: &str) -> Option<&SceneObject> {
+        self.objects.iter().find(|o| o.name == name)
+    }
+
+    pub fn region(&self, name: &str) -> Option<&SceneRegion> {
+        self.regions.iter().find(|r| r.name == name)
+    }
+
+    pub fn compile(&self, offscreen_size: usize) -> Result<mujoco_rs::prelude::MjModel, SceneError> {
+        let xml = self.mjcf.replacen(
+            "<visual>",
+            &format!("<visual>\n    <global offwidth=\"{offscreen_size}\" offheight=\"{offscreen_size}\"/>"),
+            1,
+        );
+        mujoco_rs::prelude::MjModel::from_xml_string(&xml)
+            .map_err(|e| SceneError::Compile { bddl: self.bddl.clone(), message: e.to_string() })
+    }
+}
+
+/// Builds the MJCF for `problem` with `embodiment`, as LIBERO's `BDDLBaseDomain._load_model` does.
+pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &EmbodimentSpec, registry: &Registry) -> Result<Scene, SceneError> {
+    let class = problem_class(&problem.problem_class).ok_or_else(|| SceneError::ProblemClass {
+        bddl: bddl.to_path_buf(),
+        class: problem.problem_class.clone(),
+        supported: PROBLEM_CLASSES.iter().map(|c| c.name).collect::<Vec<_>>().join(", "),
+    })?;
+    let problem_err = |message: String| SceneError::Problem { bddl: bddl.to_path_buf(), message };
+
+    let (robot_xml, robot) = build_robot(data, embodiment, class)?;
+    let mut arena = build_arena(data, class)?;
+
+    let mut objects = Vec::new();
+    let mut object_trees = Vec::new();
+    let placed = problem.objects.iter().map(|i| (i, false));
+    let fixtures = problem.fixtures.iter().filter(|f| f.category != class.arena_category).map(|i| (i, true));
+    for (inst, is_fixture) in placed.chain(fixtures) {
+        let category = registry.get(&inst.category).ok_or_else(|| SceneError::Category {
+            bddl: bddl.to_path_buf(),
+            name: inst.name.clone(),
+            category: inst.category.clone(),
+        })?;
+        let loaded = load_object(data, &inst.name, &inst.category, category, is_fixture)?;
+        objects.push(loaded.info);
+        object_trees.push((loaded.file, loaded.body));
+    }
+
+    let mut regions = Vec::new();
+    for (key, region) in &problem.regions {
+        if region.target == class.workspace {
+            let zone = target_zone(class, key, region)?;
+            let body = arena
+                .worldbody_mut()
+                .find_named_mut("body", class.zone_body)
+                .ok_or_else(|| problem_err(format!("arena has no body '{}' for region '{key}'", class.zone_body)))?;
+            body.children.push(zone.site);
+            regions.push(zone.region);
+        } else if let Some(idx) = objects.iter().position(|o| o.name == region.target) {
+            if let Some(r) = object_site_region(key, &object_trees[idx].0, &region.target) {
+                regions.push(r);
+            }
+        }
+    }
+
+    let mut model = base_model(data);
+    model.merge(&arena, None)?;
+    model.merge(&robot_xml, None)?;
+    for (file, body) in object_trees {
+        model.merge_assets(file.section("asset"));
+        model.worldbody_mut().children.push(body);
+    }
+
+    Ok(Scene {
+        bddl: bddl.to_path_buf(),
+        problem: problem.clone(),
+        class,
+        embodiment: embodiment.clone(),
+        mjcf: model.root.to_xml(),
+        objects,
+        regions,
+        robot,
+    })
+}
+
+/// robosuite's `models/assets/base.xml` with the simulation timestep robosuite sets.
+fn base_model(data: &DataRoot) -> MujocoXml {
+    let root = Element {
+        tag: "mujoco".into(),
+        attrs: vec![("model".into(), "base".into())],
+        children: vec![
+            Element::new("compiler").with("angle", "radian").with("meshdir", "meshes/").with("inertiagrouprange", "0 0"),
+            Element::new("option")
+                .with("impratio", "20")
+                .with("cone", "elliptic")
+                .with("density", "1.2")
+                .with("viscosity", "0.00002")
+                .with("timestep", "0.002"),
+            Element::new("size").with("nconmax", "5000").with("njmax", "5000"),
+            Element::new("asset"),
+            Element { tag: "visual".into(), attrs: vec![], children: vec![Element::new("map").with("znear", "0.001")] },
+            Element::new("actuator"),
+            Element::new("worldbody"),
+            Element::new("equality"),
+        ],
+    };
+    MujocoXml::from_root(root, &data.robosuite_assets().join("base.xml"))
+}
+
+/// robosuite's `MujocoXMLModel.__init__`: default geom names, prefix, collision colour.
+fn load_model(file: &Path, prefix: &str, rgba: &str) -> Result<MujocoXml, SceneError> {
+    let mut xml = MujocoXml::load(file)?;
+    let mut counters = [0usize; 2];
+    xml.root.walk_mut(&mut |e| {
+        if e.tag == "geom" && e.get("name").is_none() {
+            let (slot, kind) = if e.get("group") == Some("1") { (1, "vis") } else { (0, "col") };
+            e.set("name", format!("g{}_{kind}", counters[slot]));
+            counters[slot] += 1;
+        }
+    });
+    add_prefix(&mut xml.root, prefix);
+    recolor_collision_geoms(xml.worldbody_mut(), rgba, |_| false);
+    Ok(xml)
+}
+
+fn root_body_name(xml: &MujocoXml) -> Result<String, SceneError> {
+    xml.worldbody()
+        .child("body")
+        .and_then(|b| b.get("name"))
+        .map(str::to_string)
+        .ok_or_else(|| xml.structure_error("no named root body in <worldbody>").into())
+}
+
+fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &ProblemClass) -> Result<(MujocoXml, RobotNames), SceneError> {
+    let family = spec.family(class.family)?;
+    let mut robot = load_model(&data.file(&spec.arm.xml)?, "robot0_", ROBOT_COLLISION_RGBA)?;
+    let root = root_body_name(&robot)?;
+    let base_offset = robot
+        .worldbody()
+        .child("body")
+        .and_then(|b| b.get("pos"))
+        .and_then(parse_vec)
+        .unwrap_or_else(|| vec![0.0; 3]);
+
+    // robosuite's RobotModel defaults, applied where the robot XML sets nothing.
+    let mut index = 0usize;
+    robot.worldbody_mut().walk_mut(&mut |e| {
+        if e.tag == "joint" {
+            if e.get("frictionloss").is_none() {
+                e.set("frictionloss", "0.1");
+            }
+            if e.get("armature").is_none() {
+                e.set("armature", mjcf::py_float(5.0 / (index + 1) as f64));
+            }
+            index += 1;
+        }
+    });
+    if let Some(damping) = &spec.arm.joint_damping {
+        for (joint, d) in spec.arm.joints.iter().zip(damping) {
+            let name = format!("robot0_{joint}");
+            let j = robot.worldbody_mut().find_named_mut("joint", &name).ok_or_else(|| robot_missing("joint", &name, spec))?;
+            j.set("damping", mjcf::py_float(*d));
+        }
+    }
+
+    // robosuite's RobotModel.add_mount and bottom_offset.
+    let mount = &family.mount;
+    let mut m = load_model(&data.file(&mount.xml)?, "mount0_", MOUNT_COLLISION_RGBA)?;
+    let mount_root = m.worldbody_mut().children.iter_mut().find(|c| c.tag == "body").ok_or_else(|| m_err(&mount.xml))?;
+    let mount_base = mount_root.get("pos").and_then(parse_vec).unwrap_or_else(|| vec![0.0; 3]);
+    let offset: Vec<f64> = (0..3).map(|i| base_offset[i] - mount.top_offset[i]).collect();
+    mount_root.set("pos", fmt_vec(&offset));
+    robot.merge(&m, Some(&root))?;
+    let bottom_offset: [f64; 3] = std::array::from_fn(|i| mount_base[i] - mount.top_offset[i] + base_offset[i]);
+
+    let gripper = load_model(&data.file(&spec.gripper.xml)?, "gripper0_", GRIPPER_COLLISION_RGBA)?;
+    let hand = format!("robot0_{}", spec.arm.hand_body);
+    robot.merge(&gripper, Some(&hand))?;
+
+    let xpos = family.base_xpos(class.arena.key(), class.table_full_size[0]).ok_or_else(|| {
+        EmbodimentError::Spec {
+            file: PathBuf::from(format!("assets/embodiments/{}.toml", spec.name)),
+            message: format!("no base placement for arena '{}' in [families.{}.base]", class.arena.key(), class.family),
+        }
+    })?;
+    let pos: Vec<f64> = (0..3).map(|i| xpos[i] - bottom_offset[i]).collect();
+    robot.worldbody_mut().children.iter_mut().find(|c| c.tag == "body").expect("robot has a root body").set("pos", fmt_vec(&pos));
+
+    let names = RobotNames {
+        arm_joints: spec.arm.joints.iter().map(|j| format!("robot0_{j}")).collect(),
+        arm_actuators: spec.arm.actuators.iter().map(|a| format!("robot0_{a}")).collect(),
+        gripper_joints: spec.gripper.joints.iter().map(|j| format!("gripper0_{j}")).collect(),
+        gripper_actuators: spec.gripper.actuators.iter().map(|a| format!("gripper0_{a}")).collect(),
+        grip_site: format!("gripper0_{}", spec.gripper.grip_site),
+        hand_body: hand,
+        wrist_camera: format!("robot0_{}", spec.arm.wrist_camera),
+    };
+    for (kind, name) in names.arm_joints.iter().map(|n| ("joint", n)).chain(names.gripper_joints.iter().map(|n| ("joint", n))).chain([("site", &names.grip_site), ("camera", &names.wrist_camera)]) {
+        if robot.worldbody().find_named(kind, name).is_none() {
+            return Err(robot_missing(kind, name, spec));
+        }
+    }
+    Ok((robot, names))
+}
+
+fn m_err(xml: &Path) -> SceneError {
+    SceneError::Mjcf(MjcfError::Structure { file: xml.to_path_buf(), message: "mount has no root body".into() })
+}
+
+fn robot_missing(kind: &str, name: &str, spec: &EmbodimentSpec) -> SceneError {
+    SceneError::Embodiment(EmbodimentError::Spec {
+        file: PathBuf::from(format!("assets/embodiments/{}.toml", spec.name)),
+        message: format!("the robot model has no {kind} '{name}'"),
+    })
+}
+
+/// The arena classes of `libero/envs/arenas/*.py`.
+fn build_arena(data: &DataRoot, class: &ProblemClass) -> Result<MujocoXml, SceneError> {
+    let mut arena = MujocoXml::load(&data.file(Path::new("assets").join(class.scene_xml))?)?;
+    recolor_collision_geoms(arena.worldbody_mut(), ENVIRONMENT_COLLISION_RGBA, |e| e.get("name") == Some("floor"));
+
+    if matches!(class.arena, Arena::Table | Arena::Kitchen) {
+        configure_table(&mut arena, class)?;
+    }
+    for (texture, styles, style) in [("texplane", FLOOR_STYLE, class.floor_style), ("tex-wall", WALL_STYLE, class.wall_style)] {
+        let file_name = styles.iter().find(|(s, _)| *s == style).map(|(_, f)| *f).expect("styles of built-in problem classes exist");
+        let asset = arena.section_mut("asset");
+        if let Some(tex) = asset.children.iter_mut().find(|t| t.tag == "texture" && t.get("name") == Some(texture)) {
+            let old = PathBuf::from(tex.get("file").unwrap_or_default());
+            tex.set("file", old.with_file_name(file_name).to_string_lossy().into_owned());
+        }
+    }
+    for (name, pos, quat) in class.cameras {
+        let wb = arena.worldbody_mut();
+        match wb.find_named_mut("camera", name) {
+            Some(cam) => {
+                cam.set("pos", fmt_vec(pos));
+                cam.set("quat", fmt_vec(quat));
+            }
+            None => wb.children.push(Element::new("camera").with("name", *name).with("pos", fmt_vec(pos)).with("quat", fmt_vec(quat))),
+        }
+    }
+    Ok(arena)
+}
+
+/// `TableArena.configure_location` (main and kitchen tables).
+fn configure_table(arena: &mut MujocoXml, class: &ProblemClass) -> Result<(), SceneError> {
+    let half: Vec<f64> = class.table_full_size.iter().map(|v| v / 2.0).collect();
+    let offset = class.workspace_offset;
+    let friction = if class.arena == Arena::Table { [0.6, 0.005, 0.0001] } else { [1.0, 0.005, 0.0001] };
+    let center = [offset[0], offset[1], offset[2] - half[2]];
+    let file = arena.file.clone();
+    let wb = arena.worldbody_mut();
+    if let Some(floor) = wb.children.iter_mut().find(|c| c.tag == "geom" && c.get("name") == Some("floor")) {
+        floor.set("pos", "0.0 0.0 0.0");
+    }
+    let table = wb
+        .children
+        .iter_mut()
+        .find(|c| c.tag == "body" && c.get("name") == Some("table"))
+        .ok_or_else(|| MjcfError::Structure { file, message: "no body 'table'".into() })?;
+    table.set("pos", fmt_vec(&center));
+    for g in &mut table.children {
+        match (g.tag.as_str(), g.get("name")) {
+            ("geom", Some("table_collision")) => {
+                g.set("size", fmt_vec(&half));
+                g.set("friction", fmt_vec(&friction));
+            }
+            ("geom", Some("table_visual")) => g.set("size", fmt_vec(&half)),
+            ("site", Some("table_top")) => g.set("pos", fmt_vec(&[0.0, 0.0, half[2]])),
+            ("geom", Some(leg)) if leg.starts_with("table_leg") => {
+                let k: usize = leg["table_leg".len()..leg.len() - "_visual".len()].parse().unwrap_or(1);
+                let (dx, dy) = [(0.1, 0.1), (-0.1, 0.1), (-0.1, -0.1), (0.1, -0.1)][k - 1];
+                let along = |h: f64, d: f64| if h > (d * 2.0_f64).abs() { d.signum() * h - d } else { 0.0 };
+                let z = (offset[2] - half[2]) / 2.0;
+                g.set("pos", fmt_vec(&[along(half[0], dx), along(half[1], dy), -z]));
+                g.set("size", fmt_vec(&[0.025, z]));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+struct Zone {
+    site: Element,
+    region: SceneRegion,
+}
+
+/// LIBERO's `TargetZone` for a region on the workspace.
+fn target_zone(class: &ProblemClass, key: &str, region: &crate::bddl::Region) -> Result<Zone, SceneError> {
+    let r = region.ranges.first().ok_or_else(|| SceneError::Problem {
+        bddl: PathBuf::new(),
+        message: format!("region '{key}' on {} has no (:ranges ...)", class.workspace),
+    })?;
+    let size = [(r[2] - r[0]) / 2.0, (r[3] - r[1]) / 2.0, 0.007];
+    let (cx, cy) = ((r[2] + r[0]) / 2.0, (r[3] + r[1]) / 2.0);
+    let pos = match class.zone_frame {
+        ZoneFrame::Local => [cx, cy, 0.02],
+        ZoneFrame::Workspace { site_dz } => {
+            let o = class.workspace_offset;
+            [cx + o[0], cy + o[1], o[2] + site_dz]
+        }
+    };
+    let site = Element::new("site")
+        .with("name", key)
+        .with("pos", fmt_vec(&pos))
+        .with("quat", "1 0 0 0")
+        .with("rgba", fmt_vec(&region.rgba))
+        .with("size", fmt_vec(&size))
+        .with("type", "box");
+    Ok(Zone { site, region: SceneRegion { name: key.to_string(), parent: None, size, joints: vec![] } })
+}
+
+/// A region that is a site inside an object's own XML (`cook_region`, `heating_region`, drawers).
+fn object_site_region(key: &str, file: &MujocoXml, parent: &str) -> Option<SceneRegion> {
+    let outer = file.worldbody().child("body")?;
+    let mut found: Option<(Vec<f64>, Vec<String>)> = None;
+    // LIBERO walks the object's bodies in document order, stops at the first body with no sites
+    // below it, and keeps the joints of the last body whose subtree holds the site.
+    let mut bodies = Vec::new();
+    outer.walk(&mut |e| {
+        if e.tag == "body" && !std::ptr::eq(e, outer) {
+            bodies.push(e);
+        }
+    });
+    for part in bodies {
+        let mut sites = Vec::new();
+        part.walk(&mut |e| {
+            if e.tag == "site" {
+                sites.push(e);
+            }
+        });
+        if sites.is_empty() {
+            break;
+        }
+        if let Some(site) = sites.iter().find(|s| s.get("name") == Some(key)) {
+            let size = site.get("size").and_then(parse_vec).unwrap_or_default();
+            let joints = part.children.iter().filter(|c| c.tag == "joint").filter_map(|j| j.get("name").map(str::to_string)).collect();
+            found = Some((size, joints));
+        }
+    }
+    let (size, joints) = found?;
+    let size = [size.first().copied().unwrap_or(0.0), size.get(1).copied().unwrap_or(0.0), size.get(2).copied().unwrap_or(0.0)];
+    Some(SceneRegion { name: key.to_string(), parent: Some(parent.to_string()), size, joints })
+}
+
+struct LoadedObject {
+    file: MujocoXml,
+    body: Element,
+    info: SceneObject,
+}
+
+/// robosuite's `MujocoXMLObject` as LIBERO instantiates it (`obj_type="all"`, no duplicated
+/// collision geoms; movable objects get a damped free joint, fixtures none).
+fn load_object(data: &DataRoot, name: &str, category_name: &str, category: &Category, is_fixture: bool) -> Result<LoadedObject, SceneError> {
+    let path = data.file(Path::new("assets").join(&category.xml))?;
+    let mut file = MujocoXml::load(&path)?;
+    let mut body = file
+        .worldbody()
+        .child("body")
+        .and_then(|outer| outer.children.iter().find(|c| c.tag == "body" && c.get("name") == Some("object")))
+        .cloned()
+        .ok_or_else(|| file.structure_error("expected <worldbody><body><body name=\"object\">"))?;
+    body.set("name", "main");
+    let mut index = 0usize;
+    filter_geoms(&mut body, &mut index);
+    if !is_fixture {
+        let damping = category.free_joint_damping.unwrap_or(0.0005);
+        body.children.push(Element::new("joint").with("type", "free").with("damping", mjcf::py_float(damping)).with("name", "joint0"));
+    }
+    body.children.push(
+        Element::new("site")
+            .with("pos", "0 0 0")
+            .with("size", "0.002 0.002 0.002")
+            .with("rgba", "1 0 0 0")
+            .with("type", "sphere")
+            .with("group", "0")
+            .with("name", "default_site"),
+    );
+    let prefix = format!("{name}_");
+    add_prefix(&mut body, &prefix);
+    add_prefix(&mut file.root, &prefix);
+
+    let mut joints = Vec::new();
+    body.walk(&mut |e| {
+        if e.tag == "joint" {
+            if let Some(n) = e.get("name") {
+                joints.push(n.to_string());
+            }
+        }
+    });
+    let site_pos = |site: &str| -> [f64; 3] {
+        let v = file
+            .worldbody()
+            .child("body")
+            .and_then(|b| b.children.iter().find(|c| c.tag == "site" && c.get("name") == Some(&format!("{prefix}{site}"))))
+            .and_then(|s| s.get("pos"))
+            .and_then(parse_vec)
+            .unwrap_or_else(|| vec![0.0; 3]);
+        [v[0], v[1], v[2]]
+    };
+    let info = SceneObject {
+        name: name.to_string(),
+        category: category_name.to_string(),
+        is_fixture,
+        root_body: format!("{prefix}main"),
+        joints,
+        bottom_offset: site_pos("bottom_site"),
+        top_offset: site_pos("top_site"),
+        horizontal_radius: site_pos("horizontal_radius_site")[0],
+        info: category.clone(),
+    };
+    Ok(LoadedObject { file, body, info })
+}
+
+/// Keeps geoms of groups 0 and 1 and names unnamed ones `g{i}` by their index among all geoms.
+fn filter_geoms(e: &mut Element, index: &mut usize) {
+    let mut kept = Vec::with_capacity(e.children.len());
+    for mut c in std::mem::take(&mut e.children) {
+        if c.tag == "geom" {
+            let i = *index;
+            *index += 1;
+            if !matches!(c.get("group"), Some("0") | Some("1")) {
+                continue;
+            }
+            if c.get("name").is_none() {
+                c.set("name", format!("g{i}"));
+            }
+        }
+        filter_geoms(&mut c, index);
+        kept.push(c);
+    }
+    e.children = kept;
+}
