@@ -52,15 +52,18 @@ def fixture_poses(inner):
 
 
 def run(env, state, actions, names):
-    """Returns the fixture poses this reset sampled and the trajectory."""
+    """Returns the fixture poses and arm pose this reset sampled, and the trajectory."""
     env.reset()
     fixtures = fixture_poses(env.env)
+    # The controller's posture target and first goal come from this noisy reset pose.
+    robot = env.env.robots[0]
+    reset_qpos = env.env.sim.data.qpos[robot._ref_joint_pos_indexes].tolist()
     env.set_init_state(state)
     out = [snapshot(env.env, names)]
     for a in actions:
         env.step(np.array(a, dtype=np.float64))
         out.append(snapshot(env.env, names))
-    return {"fixtures": fixtures, "steps": out}
+    return {"fixtures": fixtures, "reset_qpos": reset_qpos, "steps": out}
 
 
 def main():

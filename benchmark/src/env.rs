@@ -1,6 +1,7 @@
 //! One simulated episode: MuJoCo state, the OSC_POSE controller and the gripper, stepped the way
 //! robosuite steps LIBERO (20 Hz control, 25 substeps of 2 ms).
 
+use std::path::Path;
 use std::sync::Arc;
 
 use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_resetData, mj_step};
@@ -8,7 +9,11 @@ use mujoco_rs::prelude::*;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use rand::Rng;
 
+use libero_interface::Proprio;
+
+use crate::assets::DataRoot;
 use crate::control::{ArmState, Gripper, OscPose};
+use crate::embodiment::EmbodimentSpec;
 use crate::init_states::InitStates;
 use crate::scene::{Scene, SceneError};
 
@@ -21,6 +26,10 @@ pub const DUMMY_ACTION: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
 pub enum EnvError {
     #[error(transparent)]
     Scene(#[from] SceneError),
+    #[error(transparent)]
+    Bddl(#[from] crate::bddl::BddlError),
+    #[error(transparent)]
+    Predicate(#[from] crate::predicates::PredicateError),
     #[error("{file}: init states have {found} values per row, but this scene needs {expected} (time + {nq} qpos + {nv} qvel); the file does not belong to this task")]
     InitLayout { file: String, found: usize, expected: usize, nq: usize, nv: usize },
     #[error("action has {0} values; LIBERO's OSC_POSE actions have 7 (dx dy dz rx ry rz gripper)")]
@@ -193,25 +202,32 @@ pub struct CompiledScene {
 }
 
 impl CompiledScene {
+    /// Parses, assembles and compiles a task's scene; `bddl` is relative to the data root.
+    pub fn for_task(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize) -> Result<Self, EnvError> {
+        let file = data.file(bddl).map_err(SceneError::from)?;
+        let problem = crate::bddl::parse_file(&file)?;
+        let spec = EmbodimentSpec::builtin(embodiment).map_err(SceneError::from)?;
+        let scene = crate::scene::assemble(data, &file, &problem, &spec, &crate::objects::Registry::builtin())?;
+        let compiled = CompiledScene::new(scene, offscreen)?;
+        crate::predicates::validate(&compiled, &compiled.scene.problem.goal)?;
+        Ok(compiled)
+    }
+
     /// `offscreen` is the largest image size renderers of this scene may use.
     pub fn new(scene: Scene, offscreen: usize) -> Result<Self, SceneError> {
-        let model = scene.compile(offscreen)?;
+        let mut model = scene.compile(offscreen)?;
+        // robosuite hides visualization sites by negating their alpha.
+        for name in &scene.hidden_sites {
+            if let Some(id) = id_of(&model, MjtObj::mjOBJ_SITE, name) {
+                let rgba = &mut model.site_rgba_mut()[id];
+                if rgba[3] > 0.0 {
+                    rgba[3] = -rgba[3];
+                }
+            }
+        }
         let index = SceneIndex::new(&scene, &model)?;
         Ok(CompiledScene { scene, model, index })
     }
-}
-
-/// Robot state as LIBERO's observables report it, sampled at substep 24 of each control step.
-#[derive(Debug, Clone, Default)]
-pub struct Proprio {
-    pub joint_pos: Vec<f64>,
-    pub joint_vel: Vec<f64>,
-    pub gripper_qpos: Vec<f64>,
-    pub gripper_qvel: Vec<f64>,
-    /// Grip site position (`robot0_eef_pos`).
-    pub eef_pos: [f64; 3],
-    /// Hand body orientation (`robot0_eef_quat`), `[w, x, y, z]`.
-    pub eef_quat: [f64; 4],
 }
 
 /// Preallocated buffers for the controller, so the substep loop does not allocate per call.
@@ -225,14 +241,24 @@ struct Work {
     joint_pos: Vec<f64>,
     joint_vel: Vec<f64>,
     bias: Vec<f64>,
+    ee_pos: Vector3<f64>,
+    ee_ori: Matrix3<f64>,
+    ee_lin_vel: Vector3<f64>,
+    ee_ang_vel: Vector3<f64>,
 }
 
 pub struct Env {
     pub compiled: Arc<CompiledScene>,
+    model: Arc<MjModel>,
     data: MjData<Arc<MjModel>>,
+    home_qpos: Vec<f64>,
     osc: OscPose,
     gripper: Gripper,
     work: Work,
+    /// robosuite's controller computes its state once when it is created at reset and is only
+    /// refreshed after it has run, so the first substep after `set_init_state` still sees the
+    /// reset pose: that substep's goal and torques come from it. Reproduced on purpose.
+    controller_stale: bool,
     proprio: Proprio,
 }
 
@@ -240,7 +266,7 @@ impl Env {
     pub fn new(compiled: Arc<CompiledScene>) -> Self {
         // Each environment owns a copy of the model: fixture placement writes body poses into it.
         let model = Arc::new(compiled.model.clone().expect("mj_copyModel succeeds"));
-        let data = MjData::new(model);
+        let data = MjData::new(model.clone());
         let ix = &compiled.index;
         let n = ix.arm_dof.len();
         let nv = compiled.model.ffi().nv as usize;
@@ -255,15 +281,33 @@ impl Env {
             joint_pos: vec![0.0; n],
             joint_vel: vec![0.0; n],
             bias: vec![0.0; n],
+            ee_pos: Vector3::zeros(),
+            ee_ori: Matrix3::identity(),
+            ee_lin_vel: Vector3::zeros(),
+            ee_ang_vel: Vector3::zeros(),
         };
         Env {
             osc: OscPose::new(spec.arm.home_qpos.clone(), ix.torque_low.clone(), ix.torque_high.clone()),
+            home_qpos: spec.arm.home_qpos.clone(),
+            model,
             gripper: Gripper::new(spec.gripper.direction.clone(), spec.gripper.speed),
             compiled,
             data,
             work,
+            controller_stale: false,
             proprio: Proprio::default(),
         }
+    }
+
+    pub fn model(&self) -> &Arc<MjModel> {
+        &self.model
+    }
+
+    /// The arm pose later resets start from (and the controller's posture target). LIBERO adds
+    /// N(0, 0.02²) noise to the robot's home pose at every reset; we use the noise-free pose,
+    /// and the parity tests set the noisy pose Python LIBERO drew.
+    pub fn set_home(&mut self, q: &[f64]) {
+        self.home_qpos.copy_from_slice(q);
     }
 
     pub fn data(&self) -> &MjData<Arc<MjModel>> {
@@ -336,7 +380,7 @@ impl Env {
         let compiled = self.compiled.clone();
         let (spec, ix) = (&compiled.scene.embodiment, &compiled.index);
         let qpos = self.data.qpos_mut();
-        for (a, q) in ix.arm_qpos.iter().zip(&spec.arm.home_qpos) {
+        for (a, q) in ix.arm_qpos.iter().zip(&self.home_qpos) {
             qpos[*a] = *q;
         }
         for (a, q) in ix.gripper_qpos.iter().zip(&spec.gripper.home_qpos) {
@@ -345,10 +389,11 @@ impl Env {
         self.place_fixtures(rng);
         self.forward();
         self.gripper.reset();
-        self.osc.set_posture(&spec.arm.home_qpos);
+        let home = self.home_qpos.clone();
+        self.osc.set_posture(&home);
         self.load_arm_state();
-        let state = arm_state(&self.compiled.index, &self.work, &self.data);
-        self.osc.hold(&state);
+        self.osc.hold(&arm_state(&self.work));
+        self.controller_stale = true;
         self.sample_proprio();
     }
 
@@ -381,9 +426,21 @@ impl Env {
         }
     }
 
+    /// Moves a fixture (parity tests replay the poses Python LIBERO sampled).
+    pub fn place_fixture(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
+        let scene = &self.compiled.scene;
+        let k = scene.objects.iter().position(|o| o.name == name && o.is_fixture).ok_or_else(|| {
+            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+        })?;
+        self.set_fixture_pose(k, pos, quat);
+        self.forward();
+        self.sample_proprio();
+        Ok(())
+    }
+
     /// Puts fixture `k` (an index into the scene's objects) at a pose, as LIBERO writes
     /// `model.body_pos/body_quat` at reset.
-    pub fn set_fixture_pose(&mut self, k: usize, pos: [f64; 3], quat: [f64; 4]) {
+    fn set_fixture_pose(&mut self, k: usize, pos: [f64; 3], quat: [f64; 4]) {
         let body = self.compiled.index.objects[k].body;
         // SAFETY: the model is this Env's own copy (see `new`) and no Rust slice into its
         // arrays is alive while we write.
@@ -428,8 +485,8 @@ impl Env {
         self.forward();
         self.osc.set_posture(q);
         self.load_arm_state();
-        let state = arm_state(&self.compiled.index, &self.work, &self.data);
-        self.osc.hold(&state);
+        self.osc.hold(&arm_state(&self.work));
+        self.controller_stale = true;
         self.sample_proprio();
     }
 
@@ -453,8 +510,11 @@ impl Env {
         let model = self.model_ptr();
         for sub in 0..SUBSTEPS {
             self.forward();
-            self.load_arm_state();
-            let state = arm_state(&self.compiled.index, &self.work, &self.data);
+            if !self.controller_stale {
+                self.load_arm_state();
+            }
+            self.controller_stale = false;
+            let state = arm_state(&self.work);
             if sub == 0 {
                 self.osc.set_goal(&delta, &state);
             }
@@ -507,34 +567,29 @@ impl Env {
         for (c, &a) in ix.arm_qpos.iter().enumerate() {
             w.joint_pos[c] = qpos[a];
         }
+        for r in 0..3 {
+            w.ee_lin_vel[r] = (0..nv).map(|d| w.jacp[r * nv + d] * qvel[d]).sum();
+            w.ee_ang_vel[r] = (0..nv).map(|d| w.jacr[r * nv + d] * qvel[d]).sum();
+        }
+        w.ee_pos = Vector3::from(self.data.site_xpos()[ix.grip_site]);
+        w.ee_ori = Matrix3::from_row_slice(&self.data.site_xmat()[ix.grip_site]);
     }
 
 }
 
 /// The controller's view of the arm, from the buffers `load_arm_state` filled.
-fn arm_state<'a>(ix: &SceneIndex, w: &'a Work, data: &MjData<Arc<MjModel>>) -> ArmState<'a> {
-    {
-        let nv = w.jacp.len() / 3;
-        let qvel = data.qvel();
-        let (mut lin, mut ang) = (Vector3::zeros(), Vector3::zeros());
-        for r in 0..3 {
-            lin[r] = (0..nv).map(|d| w.jacp[r * nv + d] * qvel[d]).sum();
-            ang[r] = (0..nv).map(|d| w.jacr[r * nv + d] * qvel[d]).sum();
-        }
-        let p = data.site_xpos()[ix.grip_site];
-        let m = data.site_xmat()[ix.grip_site];
-        ArmState {
-            ee_pos: Vector3::new(p[0], p[1], p[2]),
-            ee_ori: Matrix3::from_row_slice(&m),
-            ee_lin_vel: lin,
-            ee_ang_vel: ang,
-            jac_pos: &w.jac_pos,
-            jac_ori: &w.jac_ori,
-            mass: &w.mass,
-            joint_pos: &w.joint_pos,
-            joint_vel: &w.joint_vel,
-            bias: &w.bias,
-        }
+fn arm_state(w: &Work) -> ArmState<'_> {
+    ArmState {
+        ee_pos: w.ee_pos,
+        ee_ori: w.ee_ori,
+        ee_lin_vel: w.ee_lin_vel,
+        ee_ang_vel: w.ee_ang_vel,
+        jac_pos: &w.jac_pos,
+        jac_ori: &w.jac_ori,
+        mass: &w.mass,
+        joint_pos: &w.joint_pos,
+        joint_vel: &w.joint_vel,
+        bias: &w.bias,
     }
 }
 

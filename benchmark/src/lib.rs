@@ -1,5 +1,6 @@
 pub mod assets;
 pub mod bddl;
+pub mod camera;
 pub mod control;
 pub mod embodiment;
 pub mod env;

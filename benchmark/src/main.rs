@@ -1,16 +1,386 @@
-use libero_integral::*;
-fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let data = assets::DataRoot::locate().unwrap();
-    let reg = suite::Registry::builtin();
-    let task = reg.task(&args[1]).unwrap();
-    let bddl = data.file(&task.bddl).unwrap();
-    let p = bddl::parse_file(&bddl).unwrap();
-    let emb = embodiment::EmbodimentSpec::builtin("panda").unwrap();
-    let scene = scene::assemble(&data, &bddl, &p, &emb, &objects::Registry::builtin()).unwrap();
-    std::fs::write(&args[2], &scene.mjcf).unwrap();
-    let t = std::time::Instant::now();
-    let m = scene.compile(256).unwrap();
-    let f = m.ffi();
-    eprintln!("compiled in {:?}: nq {} nv {} nbody {} ngeom {} nu {}", t.elapsed(), f.nq, f.nv, f.nbody, f.ngeom, f.nu);
+//! `libero-integral`: list tasks, render scenes, run rollouts and measure simulation speed.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use libero_integral::assets::DataRoot;
+use libero_integral::camera::{self, Renderer};
+use libero_integral::env::{CompiledScene, Env};
+use libero_integral::init_states::InitStates;
+use libero_integral::predicates;
+use libero_integral::suite::{self, Task};
+use libero_interface::{Observation, Policy as _, TaskInfo};
+use rand::SeedableRng;
+use serde_json::{Value, json};
+
+type Error = Box<dyn std::error::Error>;
+
+#[derive(Parser)]
+#[command(name = "libero-integral", version, about = "LIBERO and LIBERO-INTEGRAL on MuJoCo, in Rust")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List tasks of a suite.
+    Tasks {
+        /// integral, libero_10, libero_goal, libero_object, libero_spatial, libero_90, libero, pro, all
+        #[arg(long, default_value = "integral")]
+        suite: String,
+        #[arg(long, default_value = "panda")]
+        embodiment: String,
+        /// Print a JSON array instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render a task's init state from the agent-view and wrist cameras.
+    Render {
+        #[arg(long)]
+        task: String,
+        /// Init state index.
+        #[arg(long, default_value_t = 0)]
+        init: usize,
+        #[arg(long, default_value = "panda")]
+        embodiment: String,
+        /// Image width and height in pixels.
+        #[arg(long, default_value_t = 256)]
+        size: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run one episode (or N steps) and write a JSONL trace, one line per control step.
+    Rollout {
+        #[arg(long)]
+        task: String,
+        #[arg(long, default_value_t = 0)]
+        init: usize,
+        #[arg(long, default_value = "panda")]
+        embodiment: String,
+        /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}} applied after the init state.
+        #[arg(long)]
+        set: Option<PathBuf>,
+        /// zero, random[:SEED], replay:FILE
+        #[arg(long)]
+        policy: String,
+        /// Control steps to run (default: the task's step cap).
+        #[arg(long)]
+        steps: Option<u32>,
+        /// Dummy actions before the policy starts (LIBERO evaluations wait 10).
+        #[arg(long, default_value_t = 0)]
+        wait: u32,
+        #[arg(long)]
+        trace: PathBuf,
+        /// Add ground-truth visual tracks to every line.
+        #[arg(long)]
+        tracks: bool,
+        #[arg(long, default_value_t = 256)]
+        size: usize,
+        /// Episode seed (fixture placement, policy noise).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Measure simulation throughput in control steps per second.
+    Bench {
+        #[arg(long, default_value = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket")]
+        task: String,
+        #[arg(long, default_value_t = 200)]
+        steps: u32,
+        #[arg(long, default_value_t = 256)]
+        size: usize,
+        /// Comma-separated camera names, or `none` for physics only.
+        #[arg(long, default_value = "agentview,wrist")]
+        cameras: String,
+        /// Parallel environments, one thread each.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Tasks { suite, embodiment, json } => tasks(&suite, &embodiment, json),
+        Command::Render { task, init, embodiment, size, out } => render(&task, init, &embodiment, size, &out),
+        Command::Rollout { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed } => {
+            rollout(&RolloutArgs { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed })
+        }
+        Command::Bench { task, steps, size, cameras, jobs, json } => bench(&task, steps, size, &cameras, jobs, json),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Looks a task up and checks the embodiment exists, before any download.
+fn find_task(id: &str, embodiment: &str) -> Result<Task, Error> {
+    let task = suite::Registry::builtin().task(id)?;
+    libero_integral::embodiment::EmbodimentSpec::builtin(embodiment)?;
+    Ok(Task { embodiment: embodiment.to_string(), ..task })
+}
+
+fn selected_tasks(selector: &str) -> Result<Vec<Task>, Error> {
+    if selector == "integral" {
+        return Err("the LIBERO-INTEGRAL suite file (assets/integral.toml) is not built yet; use --suite libero, pro or all".into());
+    }
+    Ok(suite::Registry::builtin().tasks(selector)?)
+}
+
+fn tasks(selector: &str, embodiment: &str, as_json: bool) -> Result<(), Error> {
+    libero_integral::embodiment::EmbodimentSpec::builtin(embodiment)?;
+    let mut tasks = selected_tasks(selector)?;
+    let data = DataRoot::locate()?;
+    for t in &mut tasks {
+        t.language = libero_integral::bddl::parse_file(&data.file(&t.bddl)?)?.language;
+        t.embodiment = embodiment.to_string();
+    }
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&tasks)?);
+    } else {
+        let out = std::io::stdout();
+        let mut out = out.lock();
+        writeln!(out, "{:<4} {:<10} {:<100} language", "#", "max_steps", "id")?;
+        for (i, t) in tasks.iter().enumerate() {
+            writeln!(out, "{:<4} {:<10} {:<100} {}", i, t.max_steps, t.id, t.language)?;
+        }
+    }
+    Ok(())
+}
+
+/// A task ready to simulate.
+struct Loaded {
+    task: Task,
+    scene: Arc<CompiledScene>,
+    states: InitStates,
+}
+
+fn load(task: Task, offscreen: usize) -> Result<Loaded, Error> {
+    let data = DataRoot::locate()?;
+    let scene = CompiledScene::for_task(&data, &task.bddl, &task.embodiment, offscreen)?;
+    let states = InitStates::load(&data.file(&task.init_states)?)?;
+    Ok(Loaded { task, scene: Arc::new(scene), states })
+}
+
+fn render(id: &str, init: usize, embodiment: &str, size: usize, out: &Path) -> Result<(), Error> {
+    let loaded = load(find_task(id, embodiment)?, size)?;
+    let mut env = Env::new(loaded.scene.clone());
+    env.reset_to_state(&loaded.states, init, &mut episode_rng(0))?;
+    let mut renderer = Renderer::new(&env, size)?;
+    fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    for name in camera::CAMERAS {
+        let image = renderer.render(&mut env, name)?;
+        let path = out.join(format!("{name}.png"));
+        camera::write_png(&image, &path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn episode_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
+    rand_chacha::ChaCha8Rng::seed_from_u64(seed)
+}
+
+struct RolloutArgs {
+    task: String,
+    init: usize,
+    embodiment: String,
+    set: Option<PathBuf>,
+    policy: String,
+    steps: Option<u32>,
+    wait: u32,
+    trace: PathBuf,
+    tracks: bool,
+    size: usize,
+    seed: u64,
+}
+
+fn read_set_file(path: &Path) -> Result<Vec<(String, [f64; 3], [f64; 4])>, Error> {
+    let text = fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    #[derive(serde::Deserialize)]
+    struct Pose {
+        pos: [f64; 3],
+        quat: [f64; 4],
+    }
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct SetFile {
+        objects: BTreeMap<String, Pose>,
+    }
+    let parsed: SetFile = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(parsed.objects.into_iter().map(|(n, p)| (n, p.pos, p.quat)).collect())
+}
+
+fn rollout(args: &RolloutArgs) -> Result<(), Error> {
+    if args.tracks {
+        return Err("--tracks: ground-truth visual tracks are not built yet".into());
+    }
+    let mut policy = libero_policies::from_spec(&args.policy)?;
+    let task = find_task(&args.task, &args.embodiment)?;
+    let sets = args.set.as_deref().map(read_set_file).transpose()?;
+    let needs = policy.needs();
+    let size = if needs.cameras.is_empty() { args.size } else { needs.image_size.max(args.size) };
+    let loaded = load(task, size)?;
+    let scene = &loaded.scene;
+    let mut env = Env::new(scene.clone());
+    env.reset_to_state(&loaded.states, args.init, &mut episode_rng(args.seed))?;
+    for (name, pos, quat) in sets.unwrap_or_default() {
+        env.set_object_pose(&name, pos, quat).map_err(|e| format!("{}: {e}", args.set.as_ref().unwrap().display()))?;
+    }
+    let info = TaskInfo {
+        id: loaded.task.id.clone(),
+        instruction: scene.scene.problem.language.clone(),
+        embodiment: loaded.task.embodiment.clone(),
+        max_steps: loaded.task.max_steps,
+    };
+    policy.reset(&info, args.seed)?;
+    let mut renderer = if needs.cameras.is_empty() { None } else { Some(Renderer::new(&env, needs.image_size)?) };
+
+    let file = fs::File::create(&args.trace).map_err(|e| format!("cannot write {}: {e}", args.trace.display()))?;
+    let mut out = BufWriter::new(file);
+    let mut line0 = trace_line(&env, 0, None);
+    let cams: BTreeMap<&str, camera::CameraInfo> =
+        camera::CAMERAS.iter().map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i))).collect::<Result<_, _>>()?;
+    line0["cameras"] = serde_json::to_value(cams)?;
+    writeln!(out, "{line0}")?;
+
+    for _ in 0..args.wait {
+        env.step(&libero_policies::DUMMY, |_| {})?;
+    }
+    let limit = args.steps.unwrap_or(loaded.task.max_steps);
+    let mut images = BTreeMap::new();
+    if let Some(r) = renderer.as_mut() {
+        for c in &needs.cameras {
+            images.insert(c.clone(), r.render(&mut env, c)?);
+        }
+    }
+    let mut step = 0u32;
+    'episode: while step < limit {
+        let obs = Observation { step, images: std::mem::take(&mut images), state: env.proprio().clone(), instruction: info.instruction.clone() };
+        let chunk = policy.act(&obs)?;
+        if chunk.actions.is_empty() {
+            break;
+        }
+        for action in &chunk.actions {
+            let mut render_err = None;
+            env.step(action, |e| {
+                if let Some(r) = renderer.as_mut() {
+                    for c in &needs.cameras {
+                        match r.render(e, c) {
+                            Ok(img) => {
+                                images.insert(c.clone(), img);
+                            }
+                            Err(err) => render_err = Some(err),
+                        }
+                    }
+                }
+            })?;
+            if let Some(err) = render_err {
+                return Err(err.into());
+            }
+            step += 1;
+            let line = trace_line(&env, step, Some(action));
+            let success = line["success"].as_bool().unwrap_or(false);
+            writeln!(out, "{line}")?;
+            if success || step >= limit {
+                break 'episode;
+            }
+        }
+    }
+    out.flush()?;
+    Ok(())
+}
+
+fn trace_line(env: &Env, step: u32, action: Option<&[f64; 7]>) -> Value {
+    let cs = &env.compiled;
+    let p = env.proprio();
+    let data = env.data();
+    let objects: serde_json::Map<String, Value> = cs
+        .scene
+        .objects
+        .iter()
+        .zip(&cs.index.objects)
+        .filter(|(o, _)| !o.is_fixture)
+        .map(|(o, ix)| (o.name.clone(), json!({"pos": data.xpos()[ix.body], "quat": data.xquat()[ix.body]})))
+        .collect();
+    let success = predicates::State { cs, data }.all(&cs.scene.problem.goal);
+    json!({
+        "step": step,
+        "action": action,
+        "eef_pos": p.eef_pos,
+        "eef_quat": p.eef_quat,
+        "joint_pos": p.joint_pos,
+        "gripper_qpos": p.gripper_qpos,
+        "objects": objects,
+        "success": success,
+    })
+}
+
+fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json: bool) -> Result<(), Error> {
+    let cams: Vec<String> = if cameras == "none" { vec![] } else { cameras.split(',').map(str::to_string).collect() };
+    for c in &cams {
+        if !camera::CAMERAS.contains(&c.as_str()) {
+            return Err(format!("--cameras: unknown camera '{c}' (cameras: agentview, wrist, or none)").into());
+        }
+    }
+    if jobs == 0 {
+        return Err("--jobs must be at least 1".into());
+    }
+    let t0 = Instant::now();
+    let loaded = load(find_task(id, "panda")?, size)?;
+    let setup = t0.elapsed().as_secs_f64();
+    let states = Arc::new(loaded.states);
+    let start = Arc::new(std::sync::Barrier::new(jobs + 1));
+    let workers: Vec<_> = (0..jobs)
+        .map(|j| {
+            let (scene, states, cams, start) = (loaded.scene.clone(), states.clone(), cams.clone(), start.clone());
+            std::thread::spawn(move || -> Result<(), String> {
+                let mut env = Env::new(scene);
+                env.reset_to_state(&states, j % states.rows, &mut episode_rng(j as u64)).map_err(|e| e.to_string())?;
+                let mut renderer = if cams.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(|e| e.to_string())?) };
+                let mut policy = libero_policies::Random::new(j as u64);
+                let obs = Observation { step: 0, images: BTreeMap::new(), state: Default::default(), instruction: String::new() };
+                start.wait();
+                for _ in 0..steps {
+                    let action = policy.act(&obs).map_err(|e| e.to_string())?.actions[0];
+                    env.step(&action, |e| {
+                        if let Some(r) = renderer.as_mut() {
+                            for c in &cams {
+                                let _ = r.render(e, c);
+                            }
+                        }
+                    })
+                    .map_err(|e| e.to_string())?;
+                }
+                Ok(())
+            })
+        })
+        .collect();
+    start.wait();
+    let t1 = Instant::now();
+    for w in workers {
+        w.join().map_err(|_| "a benchmark worker panicked")??;
+    }
+    let wall = t1.elapsed().as_secs_f64();
+    let rate = (steps as usize * jobs) as f64 / wall;
+    if as_json {
+        println!(
+            "{}",
+            json!({"task": id, "steps": steps, "cameras": cams, "size": size, "jobs": jobs, "steps_per_second": rate, "seconds": wall, "setup_seconds": setup})
+        );
+    } else {
+        println!("{id}: {rate:.1} control steps/s ({jobs} job(s) × {steps} steps, cameras: {}, {size}²; setup {setup:.1} s)", if cams.is_empty() { "none".to_string() } else { cams.join(",") });
+    }
+    Ok(())
 }

@@ -283,6 +283,9 @@ pub struct Scene {
     pub objects: Vec<SceneObject>,
     pub regions: Vec<SceneRegion>,
     pub robot: RobotNames,
+    /// Sites robosuite hides at reset (`visualize` with everything off): the robot's, the
+    /// gripper's and every object's.
+    pub hidden_sites: Vec<String>,
 }
 
 impl Scene {
@@ -314,7 +317,7 @@ pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &Em
     })?;
     let problem_err = |message: String| SceneError::Problem { bddl: bddl.to_path_buf(), message };
 
-    let (robot_xml, robot) = build_robot(data, embodiment, class)?;
+    let (robot_xml, robot, mut hidden_sites) = build_robot(data, embodiment, class)?;
     let mut arena = build_arena(data, class)?;
 
     let mut objects = Vec::new();
@@ -328,6 +331,7 @@ pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &Em
             category: inst.category.clone(),
         })?;
         let loaded = load_object(data, &inst.name, &inst.category, category, is_fixture)?;
+        hidden_sites.extend(site_names(&loaded.body));
         objects.push(loaded.info);
         object_trees.push((loaded.file, loaded.body));
     }
@@ -366,7 +370,18 @@ pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &Em
         objects,
         regions,
         robot,
+        hidden_sites,
     })
+}
+
+fn site_names(root: &Element) -> Vec<String> {
+    let mut names = Vec::new();
+    root.walk(&mut |e| {
+        if e.tag == "site" {
+            names.extend(e.get("name").map(str::to_string));
+        }
+    });
+    names
 }
 
 /// robosuite's `models/assets/base.xml` with the simulation timestep robosuite sets.
@@ -417,9 +432,10 @@ fn root_body_name(xml: &MujocoXml) -> Result<String, SceneError> {
         .ok_or_else(|| xml.structure_error("no named root body in <worldbody>").into())
 }
 
-fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &ProblemClass) -> Result<(MujocoXml, RobotNames), SceneError> {
+fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &ProblemClass) -> Result<(MujocoXml, RobotNames, Vec<String>), SceneError> {
     let family = spec.family(class.family)?;
     let mut robot = load_model(&data.file(&spec.arm.xml)?, "robot0_", ROBOT_COLLISION_RGBA)?;
+    let mut hidden = site_names(robot.worldbody());
     let root = root_body_name(&robot)?;
     let base_offset = robot
         .worldbody()
@@ -460,6 +476,7 @@ fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &ProblemClass) -> 
     let bottom_offset: [f64; 3] = std::array::from_fn(|i| mount_base[i] - mount.top_offset[i] + base_offset[i]);
 
     let gripper = load_model(&data.file(&spec.gripper.xml)?, "gripper0_", GRIPPER_COLLISION_RGBA)?;
+    hidden.extend(site_names(gripper.worldbody()));
     let hand = format!("robot0_{}", spec.arm.hand_body);
     robot.merge(&gripper, Some(&hand))?;
 
@@ -486,7 +503,7 @@ fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &ProblemClass) -> 
             return Err(robot_missing(kind, name, spec));
         }
     }
-    Ok((robot, names))
+    Ok((robot, names, hidden))
 }
 
 fn m_err(xml: &Path) -> SceneError {

@@ -1,1 +1,108 @@
+//! The types a policy sees and returns, shared by the benchmark and every policy crate, so the
+//! core never depends on a concrete policy.
 
+use std::collections::BTreeMap;
+
+/// What the benchmark tells a policy when an episode starts.
+#[derive(Debug, Clone)]
+pub struct TaskInfo {
+    pub id: String,
+    /// The BDDL `(:language ...)` text.
+    pub instruction: String,
+    pub embodiment: String,
+    pub max_steps: u32,
+}
+
+/// What a policy needs rendered each step. Physics-only policies ask for no cameras, and then
+/// nothing is rendered.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Needs {
+    /// Camera names: `agentview`, `wrist`.
+    pub cameras: Vec<String>,
+    pub image_size: usize,
+}
+
+/// An upright (row 0 at the top) 8-bit RGB image.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RgbImage {
+    pub width: usize,
+    pub height: usize,
+    /// `height × width × 3`, row-major.
+    pub data: Vec<u8>,
+}
+
+/// Robot state as LIBERO's observables report it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Proprio {
+    pub joint_pos: Vec<f64>,
+    pub joint_vel: Vec<f64>,
+    pub gripper_qpos: Vec<f64>,
+    pub gripper_qvel: Vec<f64>,
+    /// `robot0_eef_pos`: the grip site, world frame, metres.
+    pub eef_pos: [f64; 3],
+    /// `robot0_eef_quat` as `[w, x, y, z]`.
+    pub eef_quat: [f64; 4],
+}
+
+impl Proprio {
+    /// openpi's 8-D LIBERO state: eef position, eef axis-angle, two gripper joints.
+    pub fn openpi_state(&self) -> [f64; 8] {
+        let aa = quat_to_axis_angle(self.eef_quat);
+        let g = |i: usize| self.gripper_qpos.get(i).copied().unwrap_or(0.0);
+        [self.eef_pos[0], self.eef_pos[1], self.eef_pos[2], aa[0], aa[1], aa[2], g(0), g(1)]
+    }
+}
+
+/// robosuite's `quat2axisangle` for a `[w, x, y, z]` quaternion.
+pub fn quat_to_axis_angle(q: [f64; 4]) -> [f64; 3] {
+    let w = q[0].clamp(-1.0, 1.0);
+    let den = (1.0 - w * w).sqrt();
+    if den.abs() < 1e-12 {
+        return [0.0; 3];
+    }
+    let angle = 2.0 * w.acos();
+    [q[1] * angle / den, q[2] * angle / den, q[3] * angle / den]
+}
+
+#[derive(Debug, Clone)]
+pub struct Observation {
+    /// Control step index within the episode (after the wait steps).
+    pub step: u32,
+    pub images: BTreeMap<String, RgbImage>,
+    pub state: Proprio,
+    pub instruction: String,
+}
+
+/// H actions of LIBERO's OSC_POSE: `[dx, dy, dz, rx, ry, rz, gripper]`, each in [-1, 1]
+/// (gripper -1 opens, +1 closes). An empty chunk ends the episode.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ActionChunk {
+    pub actions: Vec<[f64; 7]>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    #[error("{0}")]
+    Spec(String),
+    #[error("{0}")]
+    Failed(String),
+}
+
+pub trait Policy: Send {
+    fn needs(&self) -> Needs;
+    fn reset(&mut self, task: &TaskInfo, seed: u64) -> Result<(), PolicyError>;
+    fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_angle_of_a_quarter_turn_about_z() {
+        let h = std::f64::consts::FRAC_PI_4;
+        let aa = quat_to_axis_angle([h.cos(), 0.0, 0.0, h.sin()]);
+        assert!((aa[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-12 && aa[0].abs() < 1e-12);
+        assert_eq!(quat_to_axis_angle([1.0, 0.0, 0.0, 0.0]), [0.0; 3]);
+    }
+}

@@ -1,1 +1,155 @@
+//! Built-in policies, selected by name on the command line (`zero`, `random[:SEED]`,
+//! `replay:FILE`).
 
+use std::path::Path;
+
+use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, TaskInfo};
+
+/// LIBERO's dummy action: hold still, gripper open.
+pub const DUMMY: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
+
+pub struct Zero;
+
+impl Policy for Zero {
+    fn needs(&self) -> Needs {
+        Needs::default()
+    }
+    fn reset(&mut self, _: &TaskInfo, _: u64) -> Result<(), PolicyError> {
+        Ok(())
+    }
+    fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
+        Ok(ActionChunk { actions: vec![DUMMY] })
+    }
+}
+
+/// Uniform actions in [-1, 1]⁶ with a random open/close command, from a seeded stream
+/// (`random:SEED` fixes the stream; the episode seed is mixed in).
+pub struct Random {
+    base_seed: u64,
+    state: u64,
+}
+
+impl Random {
+    pub fn new(base_seed: u64) -> Self {
+        Random { base_seed, state: base_seed }
+    }
+
+    /// SplitMix64: small, fast, and the same on every platform.
+    fn next(&mut self) -> f64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+impl Policy for Random {
+    fn needs(&self) -> Needs {
+        Needs::default()
+    }
+    fn reset(&mut self, _: &TaskInfo, seed: u64) -> Result<(), PolicyError> {
+        self.state = self.base_seed ^ seed.wrapping_mul(0xA24B_AED4_963E_E407);
+        Ok(())
+    }
+    fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
+        let mut a = [0.0; 7];
+        for v in a.iter_mut().take(6) {
+            *v = 2.0 * self.next() - 1.0;
+        }
+        a[6] = if self.next() < 0.5 { -1.0 } else { 1.0 };
+        Ok(ActionChunk { actions: vec![a] })
+    }
+}
+
+/// Plays a JSON array of 7-vectors in order, then ends the episode.
+pub struct Replay {
+    actions: Vec<[f64; 7]>,
+    next: usize,
+}
+
+impl Replay {
+    pub fn from_file(path: &Path) -> Result<Self, PolicyError> {
+        let text = std::fs::read_to_string(path).map_err(|e| PolicyError::Spec(format!("replay file {}: {e}", path.display())))?;
+        let raw: Vec<Vec<f64>> = serde_json::from_str(&text)
+            .map_err(|e| PolicyError::Spec(format!("replay file {}: expected a JSON array of 7-vectors: {e}", path.display())))?;
+        let mut actions = Vec::with_capacity(raw.len());
+        for (i, a) in raw.iter().enumerate() {
+            let a: [f64; 7] = a.as_slice().try_into().map_err(|_| {
+                PolicyError::Spec(format!("replay file {}: action {i} has {} values, expected 7", path.display(), a.len()))
+            })?;
+            actions.push(a);
+        }
+        Ok(Replay { actions, next: 0 })
+    }
+}
+
+impl Policy for Replay {
+    fn needs(&self) -> Needs {
+        Needs::default()
+    }
+    fn reset(&mut self, _: &TaskInfo, _: u64) -> Result<(), PolicyError> {
+        self.next = 0;
+        Ok(())
+    }
+    fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
+        let chunk = self.actions.get(self.next).map(|a| vec![*a]).unwrap_or_default();
+        self.next += 1;
+        Ok(ActionChunk { actions: chunk })
+    }
+}
+
+/// Builds a policy from its command-line name.
+pub fn from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
+    let (name, arg) = spec.split_once(':').map_or((spec, None), |(n, a)| (n, Some(a)));
+    match (name, arg) {
+        ("zero", None) => Ok(Box::new(Zero)),
+        ("random", None) => Ok(Box::new(Random::new(0))),
+        ("random", Some(seed)) => {
+            let seed = seed.parse().map_err(|_| PolicyError::Spec(format!("policy '{spec}': the seed must be a non-negative integer")))?;
+            Ok(Box::new(Random::new(seed)))
+        }
+        ("replay", Some(file)) => Ok(Box::new(Replay::from_file(Path::new(file))?)),
+        ("replay", None) => Err(PolicyError::Spec("policy 'replay' needs a file: replay:FILE".into())),
+        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: zero, random[:SEED], replay:FILE)"))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs() -> Observation {
+        Observation { step: 0, images: Default::default(), state: Default::default(), instruction: String::new() }
+    }
+
+    fn task() -> TaskInfo {
+        TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 10 }
+    }
+
+    #[test]
+    fn random_is_reproducible_per_episode_seed() {
+        let mut a = from_spec("random:3").unwrap();
+        let mut b = from_spec("random:3").unwrap();
+        a.reset(&task(), 7).unwrap();
+        b.reset(&task(), 7).unwrap();
+        let (x, y) = (a.act(&obs()).unwrap(), b.act(&obs()).unwrap());
+        assert_eq!(x, y);
+        assert!(x.actions[0].iter().all(|v| (-1.0..=1.0).contains(v)));
+        b.reset(&task(), 8).unwrap();
+        assert_ne!(a.act(&obs()).unwrap(), b.act(&obs()).unwrap());
+    }
+
+    #[test]
+    fn bad_specs_say_what_is_wrong() {
+        let err = |s: &str| from_spec(s).err().unwrap().to_string();
+        assert!(err("nope").contains("unknown policy 'nope'"));
+        assert!(err("random:x").contains("non-negative integer"));
+        assert!(err("replay").contains("replay:FILE"));
+        let dir = std::env::temp_dir().join(format!("replay-test-{}", std::process::id()));
+        std::fs::write(&dir, "[[0,0,0,0,0,0]]").unwrap();
+        assert!(err(&format!("replay:{}", dir.display())).contains("action 0 has 6 values"));
+        std::fs::remove_file(dir).unwrap();
+    }
+}

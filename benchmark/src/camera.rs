@@ -1,0 +1,113 @@
+//! Offscreen cameras: LIBERO's `agentview` and the wrist camera, rendered headless through EGL
+//! (Mesa's llvmpipe on machines without a GPU), returned upright.
+
+use std::sync::Arc;
+
+use libero_interface::RgbImage;
+use mujoco_rs::prelude::*;
+use mujoco_rs::renderer::MjRenderer;
+use serde::Serialize;
+
+use crate::env::Env;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    #[error("cannot start headless OpenGL (EGL): {0}; install libegl1 libegl-mesa0 libgl1-mesa-dri")]
+    Gl(String),
+    #[error("unknown camera '{0}' (cameras: agentview, wrist)")]
+    Unknown(String),
+    #[error("image size {0} is outside 1..={1}")]
+    Size(usize, usize),
+}
+
+/// The benchmark's camera names, and the MuJoCo camera each one is.
+pub const CAMERAS: &[&str] = &["agentview", "wrist"];
+
+pub fn mujoco_camera(env: &Env, name: &str) -> Result<usize, CameraError> {
+    let model_name = match name {
+        "agentview" => "agentview",
+        "wrist" => env.scene().robot.wrist_camera.as_str(),
+        other => return Err(CameraError::Unknown(other.to_string())),
+    };
+    let id = env.model().name_to_id(MjtObj::mjOBJ_CAMERA, model_name);
+    if id < 0 {
+        return Err(CameraError::Unknown(name.to_string()));
+    }
+    Ok(id as usize)
+}
+
+/// Camera pose and intrinsics, as the rollout trace reports them.
+#[derive(Debug, Clone, Serialize)]
+pub struct CameraInfo {
+    pub pos: [f64; 3],
+    /// Row-major; the columns are the camera's x, y, z axes (it looks along -z).
+    pub xmat: [f64; 9],
+    pub fovy: f64,
+    pub width: usize,
+    pub height: usize,
+}
+
+pub fn camera_info(env: &Env, name: &str, size: usize) -> Result<CameraInfo, CameraError> {
+    let id = mujoco_camera(env, name)?;
+    Ok(CameraInfo {
+        pos: env.data().cam_xpos()[id],
+        xmat: env.data().cam_xmat()[id],
+        fovy: env.model().cam_fovy()[id],
+        width: size,
+        height: size,
+    })
+}
+
+/// One GL context and scene for an environment's model; cameras are switched per render.
+pub struct Renderer {
+    inner: MjRenderer<Arc<MjModel>>,
+    size: usize,
+}
+
+impl Renderer {
+    /// `size` must not exceed the offscreen size the scene was compiled with.
+    pub fn new(env: &Env, size: usize) -> Result<Self, CameraError> {
+        let max = env.model().vis().global.offwidth as usize;
+        if size == 0 || size > max {
+            return Err(CameraError::Size(size, max));
+        }
+        let mut inner = MjRenderer::builder()
+            .width(size as u32)
+            .height(size as u32)
+            .rgb(true)
+            .build(env.model().clone())
+            .map_err(|e| CameraError::Gl(e.to_string()))?;
+        // robosuite renders visual geoms only (group 1); collision geoms (group 0) stay hidden.
+        inner.opts_mut().geomgroup[0] = 0;
+        Ok(Renderer { inner, size })
+    }
+
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// Renders `name` from the environment's current kinematics, upright.
+    pub fn render(&mut self, env: &mut Env, name: &str) -> Result<RgbImage, CameraError> {
+        let id = mujoco_camera(env, name)?;
+        self.inner.set_camera(MjvCamera::new_fixed(id as u32));
+        self.inner.sync(env.data_mut());
+        let raw = self.inner.rgb_flat().expect("RGB rendering is enabled");
+        let row = self.size * 3;
+        // OpenGL's first row is the bottom of the image.
+        let mut data = Vec::with_capacity(raw.len());
+        for r in (0..self.size).rev() {
+            data.extend_from_slice(&raw[r * row..(r + 1) * row]);
+        }
+        Ok(RgbImage { width: self.size, height: self.size, data })
+    }
+}
+
+pub fn write_png(image: &RgbImage, path: &std::path::Path) -> std::io::Result<()> {
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut enc = png::Encoder::new(file, image.width as u32, image.height as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut w = enc.write_header().map_err(std::io::Error::other)?;
+    w.write_image_data(&image.data).map_err(std::io::Error::other)?;
+    Ok(())
+}
