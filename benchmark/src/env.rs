@@ -472,6 +472,17 @@ impl Env {
         Ok(())
     }
 
+    /// Sets one hinge or slide joint by name (a door, drawer or knob) and zeroes its velocity.
+    pub fn set_joint(&mut self, name: &str, q: f64) -> Result<(), EnvError> {
+        let id = id_of(&self.model, MjtObj::mjOBJ_JOINT, name).ok_or_else(|| EnvError::UnknownObject(name.to_string(), "joints of the scene".into()))?;
+        let (qa, da) = (self.model.jnt_qposadr()[id] as usize, self.model.jnt_dofadr()[id] as usize);
+        self.data.qpos_mut()[qa] = q;
+        self.data.qvel_mut()[da] = 0.0;
+        self.forward();
+        self.update_visual_state();
+        Ok(())
+    }
+
     /// Sets the arm joints (LIBERO-Plus robot-init variants) with zero velocity and makes them
     /// the controller's posture target.
     pub fn set_arm_joints(&mut self, q: &[f64]) {

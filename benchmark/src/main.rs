@@ -87,6 +87,20 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Build every task of a suite: parse, assemble and compile its scene, load init state 0 and
+    /// take one control step. Prints one line per task and fails if any task fails.
+    Check {
+        #[arg(long, default_value = "libero")]
+        suite: String,
+        /// Only tasks whose id contains this text.
+        #[arg(long)]
+        filter: Option<String>,
+        #[arg(long, default_value = "panda")]
+        embodiment: String,
+        /// Tasks checked in parallel.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+    },
     /// Measure simulation throughput in control steps per second.
     Bench {
         #[arg(long, default_value = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket")]
@@ -114,6 +128,7 @@ fn main() -> ExitCode {
         Command::Rollout { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed } => {
             rollout(&RolloutArgs { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed })
         }
+        Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), &embodiment, jobs),
         Command::Bench { task, steps, size, cameras, jobs, json } => bench(&task, steps, size, &cameras, jobs, json),
     };
     match result {
@@ -325,6 +340,59 @@ fn trace_line(env: &Env, step: u32, action: Option<&[f64; 7]>) -> Value {
         "objects": objects,
         "success": success,
     })
+}
+
+fn check(selector: &str, filter: Option<&str>, embodiment: &str, jobs: usize) -> Result<(), Error> {
+    libero_integral::embodiment::EmbodimentSpec::builtin(embodiment)?;
+    let tasks: Vec<Task> = selected_tasks(selector)?
+        .into_iter()
+        .filter(|t| filter.is_none_or(|f| t.id.contains(f)))
+        .map(|t| Task { embodiment: embodiment.to_string(), ..t })
+        .collect();
+    if tasks.is_empty() {
+        return Err(format!("no task of suite '{selector}' matches the filter").into());
+    }
+    DataRoot::locate()?;
+    let total = tasks.len();
+    let queue = Arc::new(std::sync::Mutex::new(tasks.into_iter().enumerate()));
+    let failures = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let workers: Vec<_> = (0..jobs.max(1))
+        .map(|_| {
+            let (queue, failures) = (queue.clone(), failures.clone());
+            std::thread::spawn(move || {
+                loop {
+                    let Some((i, task)) = queue.lock().unwrap().next() else { break };
+                    let t0 = Instant::now();
+                    let id = task.id.clone();
+                    let outcome = (|| -> Result<(i32, i32), Error> {
+                        let loaded = load(task, 64)?;
+                        let mut env = Env::new(loaded.scene.clone());
+                        env.reset_to_state(&loaded.states, 0, &mut episode_rng(0))?;
+                        env.step(&libero_policies::DUMMY, |_| {})?;
+                        let f = loaded.scene.model.ffi();
+                        Ok((f.nq, f.nbody))
+                    })();
+                    match outcome {
+                        Ok((nq, nbody)) => println!("[{:>3}/{total}] ok    {id} (nq {nq}, {nbody} bodies, {:.1} s)", i + 1, t0.elapsed().as_secs_f64()),
+                        Err(e) => {
+                            println!("[{:>3}/{total}] FAIL  {id}: {e}", i + 1);
+                            failures.lock().unwrap().push(id);
+                        }
+                    }
+                }
+            })
+        })
+        .collect();
+    for w in workers {
+        w.join().map_err(|_| "a check worker panicked")?;
+    }
+    let failures = failures.lock().unwrap();
+    if failures.is_empty() {
+        println!("all {total} tasks build and step");
+        Ok(())
+    } else {
+        Err(format!("{} of {total} tasks failed: {}", failures.len(), failures.join(", ")).into())
+    }
 }
 
 fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json: bool) -> Result<(), Error> {

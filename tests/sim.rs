@@ -1,0 +1,160 @@
+//! The simulator on real LIBERO scenes: BDDL coverage, success predicates, controller response
+//! and bad actions.
+
+use std::sync::Arc;
+
+use libero_integral::assets::DataRoot;
+use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env, EnvError};
+use libero_integral::init_states::InitStates;
+use libero_integral::predicates::State;
+use libero_integral::suite::Registry;
+use rand::SeedableRng;
+
+fn env_for(id: &str) -> Env {
+    let data = DataRoot::locate().unwrap();
+    let task = Registry::builtin().task(id).unwrap();
+    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap());
+    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
+    let mut env = Env::new(scene);
+    env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
+    env
+}
+
+fn settle(env: &mut Env, steps: usize) {
+    for _ in 0..steps {
+        env.step(&DUMMY_ACTION, |_| {}).unwrap();
+    }
+}
+
+/// Evaluates one goal atom of the task by its text, e.g. `"(in cream_cheese_1 basket_1_contain_region)"`.
+fn holds(env: &Env, atom: &str) -> bool {
+    let cs = &env.compiled;
+    let a = cs.scene.problem.goal.iter().chain(&cs.scene.problem.init).find(|a| a.to_string() == atom);
+    let a = a.unwrap_or_else(|| panic!("{atom} is not an atom of {}", cs.scene.bddl.display()));
+    State { cs, data: env.data() }.holds(a)
+}
+
+fn body_pos(env: &Env, name: &str) -> [f64; 3] {
+    let k = env.scene().objects.iter().position(|o| o.name == name).unwrap();
+    env.data().xpos()[env.compiled.index.objects[k].body]
+}
+
+fn site_pos(env: &Env, name: &str) -> [f64; 3] {
+    let k = env.scene().regions.iter().position(|r| r.name == name).unwrap();
+    env.data().site_xpos()[env.compiled.index.regions[k].site]
+}
+
+#[test]
+fn every_libero_and_pro_bddl_parses() {
+    let data = DataRoot::locate().unwrap();
+    let mut count = 0;
+    let mut stack = vec![data.bddl_dir()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|e| e == "bddl") {
+                let p = libero_integral::bddl::parse_file(&path).unwrap_or_else(|e| panic!("{e}"));
+                assert!(!p.goal.is_empty(), "{}: empty goal", path.display());
+                count += 1;
+            }
+        }
+    }
+    assert!(count >= 724, "only {count} BDDL files found");
+}
+
+#[test]
+fn in_basket_true_inside_false_outside() {
+    let id = "libero_10/LIVING_ROOM_SCENE2_put_both_the_cream_cheese_box_and_the_butter_in_the_basket";
+    let mut env = env_for(id);
+    settle(&mut env, 10);
+    let atom = "(in cream_cheese_1 basket_1_contain_region)";
+    assert!(!holds(&env, atom));
+    let c = site_pos(&env, "basket_1_contain_region");
+    env.set_object_pose("cream_cheese_1", [c[0], c[1], c[2] + 0.05], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    settle(&mut env, 15);
+    assert!(holds(&env, atom), "dropped into the basket, the box is not In it: {:?} vs {c:?}", body_pos(&env, "cream_cheese_1"));
+    env.set_object_pose("cream_cheese_1", [c[0] + 0.3, c[1], c[2] + 0.05], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    settle(&mut env, 15);
+    assert!(!holds(&env, atom));
+}
+
+#[test]
+fn on_plate_needs_contact_and_centring_within_3cm() {
+    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate");
+    settle(&mut env, 10);
+    let atom = "(on akita_black_bowl_1 plate_1)";
+    assert!(!holds(&env, atom));
+    let p = body_pos(&env, "plate_1");
+    env.set_object_pose("akita_black_bowl_1", [p[0], p[1], p[2] + 0.05], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    settle(&mut env, 15);
+    assert!(holds(&env, atom));
+    // LIBERO measured: 4 cm off-centre is not On (xy distance above 0.03 m).
+    env.set_object_pose("akita_black_bowl_1", [p[0] + 0.04, p[1], p[2] + 0.05], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    settle(&mut env, 15);
+    assert!(!holds(&env, atom));
+    // Lifted above the plate there is no contact, so not On either.
+    env.set_object_pose("akita_black_bowl_1", [p[0], p[1], p[2] + 0.3], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    assert!(!holds(&env, atom));
+}
+
+#[test]
+fn on_stove_region_and_stove_knob() {
+    let mut env = env_for("libero_10/KITCHEN_SCENE8_put_both_moka_pots_on_the_stove");
+    settle(&mut env, 10);
+    // KITCHEN_SCENE8's stove starts switched on (knob near 1.44 rad), as in LIBERO.
+    assert!(holds(&env, "(turnon flat_stove_1)"));
+    env.set_joint("flat_stove_1_button", 0.0).unwrap();
+    assert!(!holds(&env, "(turnon flat_stove_1)"));
+    env.set_joint("flat_stove_1_button", -0.003).unwrap();
+    let off = libero_integral::bddl::Atom { predicate: "turnoff".into(), args: vec!["flat_stove_1".into()] };
+    assert!(State { cs: &env.compiled, data: env.data() }.holds(&off));
+
+    let atom = "(on moka_pot_1 flat_stove_1_cook_region)";
+    assert!(!holds(&env, atom));
+    let c = site_pos(&env, "flat_stove_1_cook_region");
+    env.set_object_pose("moka_pot_1", [c[0], c[1], c[2] + 0.1], [1.0, 0.0, 0.0, 0.0]).unwrap();
+    settle(&mut env, 20);
+    assert!(holds(&env, atom), "moka pot dropped on the burner is not On it");
+}
+
+#[test]
+fn microwave_open_and_close_follow_the_door_joint() {
+    let mut env = env_for("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it");
+    let close = "(close microwave_1)";
+    // The door starts open (q = -1.579).
+    assert!(!holds(&env, close));
+    let open = libero_integral::bddl::Atom { predicate: "open".into(), args: vec!["microwave_1".into()] };
+    assert!(State { cs: &env.compiled, data: env.data() }.holds(&open));
+    env.set_joint("microwave_1_microjoint", 0.0).unwrap();
+    assert!(holds(&env, close));
+    assert!(!State { cs: &env.compiled, data: env.data() }.holds(&open));
+}
+
+#[test]
+fn osc_pose_moves_the_gripper_along_the_commanded_axis() {
+    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate");
+    settle(&mut env, 10);
+    let start = env.data().site_xpos()[env.compiled.index.grip_site];
+    for _ in 0..10 {
+        env.step(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0], |_| {}).unwrap();
+    }
+    let end = env.data().site_xpos()[env.compiled.index.grip_site];
+    let d = [end[0] - start[0], end[1] - start[1], end[2] - start[2]];
+    // Each step asks for 5 cm; the impedance controller covers part of it per 50 ms step.
+    assert!(d[0] > 0.05 && d[0] < 0.5, "moved {d:?}");
+    // Under gravity the impedance lags a little in z (as in robosuite, see the parity test).
+    assert!(d[1].abs() < 0.2 * d[0] && d[2].abs() < 0.2 * d[0], "moved off-axis {d:?}");
+}
+
+#[test]
+fn bad_actions_are_rejected_before_touching_the_simulation() {
+    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate");
+    let before = env.data().qpos().to_vec();
+    let err = env.step(&[0.0; 6], |_| {}).unwrap_err();
+    assert!(matches!(err, EnvError::ActionDim(6)), "{err}");
+    let err = env.step(&[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 1.0], |_| {}).unwrap_err();
+    assert!(err.to_string().contains("NaN"), "{err}");
+    assert_eq!(env.data().qpos(), &before[..]);
+}
