@@ -145,14 +145,14 @@ impl Gripper {
         self.state.iter_mut().for_each(|s| *s = 0.0);
     }
 
-    /// Advances the internal command by one substep and returns actuator controls, each mapped
-    /// from [-1, 1] onto `(low, high)`.
-    pub fn step(&mut self, command: f64, ranges: &[(f64, f64)]) -> impl Iterator<Item = f64> + '_ {
+    /// Advances the internal command by one substep and writes one control per actuator, each
+    /// mapped from [-1, 1] onto its `(low, high)` range.
+    pub fn step(&mut self, command: f64, ranges: &[(f64, f64)], ctrl: &mut [f64]) {
         let sign = if command > 0.0 { 1.0 } else if command < 0.0 { -1.0 } else { 0.0 };
-        for (s, d) in self.state.iter_mut().zip(&self.direction) {
+        for ((s, d), (c, (lo, hi))) in self.state.iter_mut().zip(&self.direction).zip(ctrl.iter_mut().zip(ranges)) {
             *s = (*s + d * self.speed * sign).clamp(-1.0, 1.0);
+            *c = 0.5 * (hi + lo) + 0.5 * (hi - lo) * *s;
         }
-        self.state.iter().zip(ranges.to_vec()).map(|(s, (lo, hi))| 0.5 * (hi + lo) + 0.5 * (hi - lo) * s)
     }
 }
 
@@ -173,12 +173,13 @@ mod tests {
     fn gripper_takes_100_substeps_to_saturate() {
         let mut g = Gripper::new(vec![-1.0, 1.0], 0.01);
         let ranges = [(0.0, 0.04), (-0.04, 0.0)];
-        let mut last = vec![];
+        let mut last = [0.0; 2];
         for _ in 0..100 {
-            last = g.step(-1.0, &ranges).collect();
+            g.step(-1.0, &ranges, &mut last);
         }
         assert!((last[0] - 0.04).abs() < 1e-12 && (last[1] + 0.04).abs() < 1e-12, "{last:?}");
-        let after: Vec<f64> = g.step(-1.0, &ranges).collect();
+        let mut after = [0.0; 2];
+        g.step(-1.0, &ranges, &mut after);
         assert_eq!(after, last);
     }
 }

@@ -245,6 +245,7 @@ struct Work {
     ee_ori: Matrix3<f64>,
     ee_lin_vel: Vector3<f64>,
     ee_ang_vel: Vector3<f64>,
+    gripper_ctrl: Vec<f64>,
 }
 
 pub struct Env {
@@ -285,6 +286,7 @@ impl Env {
             ee_ori: Matrix3::identity(),
             ee_lin_vel: Vector3::zeros(),
             ee_ang_vel: Vector3::zeros(),
+            gripper_ctrl: vec![0.0; ix.gripper_act.len()],
         };
         Env {
             osc: OscPose::new(spec.arm.home_qpos.clone(), ix.torque_low.clone(), ix.torque_high.clone()),
@@ -531,13 +533,13 @@ impl Env {
             }
             let tau = self.osc.torques(&state);
             let ix = &self.compiled.index;
-            let ranges = ix.gripper_ranges.clone();
-            let grip: Vec<f64> = self.gripper.step(action[6], &ranges).collect();
             let ctrl = self.data.ctrl_mut();
             for (a, t) in ix.arm_act.iter().zip(&tau) {
                 ctrl[*a] = *t;
             }
-            for (a, g) in ix.gripper_act.iter().zip(&grip) {
+            let grip = &mut self.work.gripper_ctrl;
+            self.gripper.step(action[6], &ix.gripper_ranges, grip);
+            for (a, g) in ix.gripper_act.iter().zip(grip.iter()) {
                 ctrl[*a] = *g;
             }
             // SAFETY: this Env's own model and data.
