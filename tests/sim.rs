@@ -158,3 +158,51 @@ fn bad_actions_are_rejected_before_touching_the_simulation() {
     assert!(err.to_string().contains("NaN"), "{err}");
     assert_eq!(env.data().qpos(), &before[..]);
 }
+
+#[test]
+fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
+    let data = DataRoot::locate().unwrap();
+    let task = Registry::builtin().task("libero_goal/put_the_bowl_on_the_plate").unwrap();
+    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap().scene;
+    let draw = |seed| libero_integral::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    let (a, b, c) = (draw(3), draw(3), draw(4));
+    let poses = |l: &libero_integral::placement::Layout| l.objects.iter().chain(&l.fixtures).map(|p| (p.object, p.pos, p.quat)).collect::<Vec<_>>();
+    assert_eq!(poses(&a), poses(&b));
+    assert_ne!(poses(&a), poses(&c));
+    assert_eq!(a.objects.len(), scene.objects.iter().filter(|o| !o.is_fixture).count());
+    let o = scene.class.workspace_offset;
+    for p in &a.objects {
+        let obj = &scene.objects[p.object];
+        let atom = scene.problem.init.iter().find(|at| at.args[0] == obj.name).unwrap();
+        let r = scene.problem.region(&atom.args[1]).unwrap().ranges[0];
+        // The main table's sampler keeps the whole object inside its region (for regions
+        // narrower than the object, numpy's uniform(low > high) samples between the bounds).
+        let within = |v: f64, lo: f64, hi: f64| {
+            let (a, b) = (lo + obj.horizontal_radius, hi - obj.horizontal_radius);
+            v >= a.min(b) - 1e-9 && v <= a.max(b) + 1e-9
+        };
+        let (x, y) = (p.pos[0] - o[0], p.pos[1] - o[1]);
+        assert!(within(x, r[0], r[2]) && within(y, r[1], r[3]), "{} at ({x}, {y}) outside {r:?}", obj.name);
+        for q in a.objects.iter().filter(|q| q.object != p.object) {
+            let other = &scene.objects[q.object];
+            let d = ((p.pos[0] - q.pos[0]).powi(2) + (p.pos[1] - q.pos[1]).powi(2)).sqrt();
+            assert!(d > obj.horizontal_radius + other.horizontal_radius - 1e-9, "{} overlaps {}", obj.name, other.name);
+        }
+    }
+    let mut env = Env::new(Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap()));
+    env.reset_sampled(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3)).unwrap();
+    settle(&mut env, 20);
+    for (obj, ix) in env.scene().objects.iter().zip(&env.compiled.index.objects) {
+        let z = env.data().xpos()[ix.body][2];
+        assert!((0.85..1.3).contains(&z), "{} ended at z {z}", obj.name);
+    }
+}
+
+#[test]
+fn unsupported_init_atoms_are_named() {
+    let data = DataRoot::locate().unwrap();
+    let task = Registry::builtin().task("libero_spatial/pick_up_the_black_bowl_on_the_cookie_box_and_place_it_on_the_plate").unwrap();
+    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap().scene;
+    let err = libero_integral::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
+    assert!(err.to_string().contains("(on akita_black_bowl_1 cookies_1)"), "{err}");
+}

@@ -30,6 +30,8 @@ pub enum EnvError {
     Bddl(#[from] crate::bddl::BddlError),
     #[error(transparent)]
     Predicate(#[from] crate::predicates::PredicateError),
+    #[error(transparent)]
+    Placement(#[from] crate::placement::PlacementError),
     #[error("{file}: init states have {found} values per row, but this scene needs {expected} (time + {nq} qpos + {nv} qvel); the file does not belong to this task")]
     InitLayout { file: String, found: usize, expected: usize, nq: usize, nv: usize },
     #[error("action has {0} values; LIBERO's OSC_POSE actions have 7 (dx dy dz rx ry rz gripper)")]
@@ -88,11 +90,6 @@ pub struct RegionIndex {
 fn id_of(model: &MjModel, kind: MjtObj, name: &str) -> Option<usize> {
     let id = model.name_to_id(kind, name);
     (id >= 0).then_some(id as usize)
-}
-
-/// numpy's `uniform(low, high)`, which also accepts `low > high`.
-fn uniform(rng: &mut impl Rng, low: f64, high: f64) -> f64 {
-    low + (high - low) * rng.r#gen::<f64>()
 }
 
 fn qpos_width(t: MjtJoint) -> (usize, usize) {
@@ -355,7 +352,8 @@ impl Env {
             nq: ix.libero_nq,
             nv: ix.libero_nv,
         })?;
-        self.reset_home(rng);
+        let fixtures = crate::placement::sample_fixtures(&self.compiled.scene, rng);
+        self.reset_home(&fixtures);
         let ix = &self.compiled.index;
         let (qpos_l, qvel_l) = (&state[1..1 + ix.libero_nq], &state[1 + ix.libero_nq..]);
         self.data.set_time(state[0]);
@@ -373,9 +371,33 @@ impl Env {
         Ok(())
     }
 
+    /// Starts an episode from a layout drawn by LIBERO's placement samplers instead of a stored
+    /// init state (for scenes that have none).
+    pub fn reset_sampled(&mut self, rng: &mut impl Rng) -> Result<(), EnvError> {
+        let layout = crate::placement::sample_layout(&self.compiled.scene, rng)?;
+        self.reset_home(&layout.fixtures);
+        for setting in &layout.joints {
+            for j in &setting.joints {
+                let id = id_of(&self.model, MjtObj::mjOBJ_JOINT, j).expect("scene joints exist in the model");
+                let qa = self.model.jnt_qposadr()[id] as usize;
+                self.data.qpos_mut()[qa] = setting.value;
+            }
+        }
+        for p in &layout.objects {
+            let (qa, _) = self.compiled.index.objects[p.object].free.expect("sampled objects are movable");
+            let qpos = self.data.qpos_mut();
+            qpos[qa..qa + 3].copy_from_slice(&p.pos);
+            qpos[qa + 3..qa + 7].copy_from_slice(&p.quat);
+        }
+        self.forward();
+        self.update_visual_state();
+        self.sample_proprio();
+        Ok(())
+    }
+
     /// robosuite's `reset()`: zeroed state, robot at its home configuration, controller goal and
     /// posture at that pose, gripper command at zero, fixtures placed.
-    pub fn reset_home(&mut self, rng: &mut impl Rng) {
+    fn reset_home(&mut self, fixtures: &[crate::placement::Placement]) {
         let model = self.model_ptr();
         // SAFETY: plain MuJoCo calls on this Env's own model and data.
         unsafe { mj_resetData(model, self.data.ffi_mut()) };
@@ -388,7 +410,9 @@ impl Env {
         for (a, q) in ix.gripper_qpos.iter().zip(&spec.gripper.home_qpos) {
             qpos[*a] = *q;
         }
-        self.place_fixtures(rng);
+        for f in fixtures {
+            self.set_fixture_pose(f.object, f.pos, f.quat);
+        }
         self.forward();
         self.gripper.reset();
         let home = self.home_qpos.clone();
@@ -397,35 +421,6 @@ impl Env {
         self.osc.hold(&arm_state(&self.work));
         self.controller_stale = true;
         self.sample_proprio();
-    }
-
-    /// LIBERO's fixture sampler (`MultiRegionRandomSampler`): uniform in the init region on the
-    /// workspace, yaw uniform in the region's range, resting at the problem class's z offset.
-    fn place_fixtures(&mut self, rng: &mut impl Rng) {
-        let scene = &self.compiled.scene;
-        let class = scene.class;
-        let mut placements = Vec::new();
-        for atom in &scene.problem.init {
-            let [obj, region] = &atom.args[..] else { continue };
-            if atom.predicate != "on" {
-                continue;
-            }
-            let Some(k) = scene.objects.iter().position(|o| &o.name == obj && o.is_fixture) else { continue };
-            let Some(r) = scene.problem.region(region) else { continue };
-            if r.target != class.workspace || r.ranges.is_empty() {
-                continue;
-            }
-            let rect = r.ranges[rng.gen_range(0..r.ranges.len())];
-            let o = class.workspace_offset;
-            let x = uniform(rng, rect[0], rect[2]) + o[0];
-            let y = uniform(rng, rect[1], rect[3]) + o[1];
-            let z = class.fixture_z_offset + o[2] - scene.objects[k].bottom_offset[2];
-            let yaw = uniform(rng, r.yaw_rotation[0].min(r.yaw_rotation[1]), r.yaw_rotation[0].max(r.yaw_rotation[1]));
-            placements.push((k, [x, y, z], [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()]));
-        }
-        for (k, pos, quat) in placements {
-            self.set_fixture_pose(k, pos, quat);
-        }
     }
 
     /// Moves a fixture (parity tests replay the poses Python LIBERO sampled).

@@ -7,6 +7,7 @@ pub mod env;
 pub mod init_states;
 pub mod mjcf;
 pub mod objects;
+pub mod placement;
 pub mod predicates;
 pub mod scene;
 pub mod suite;

@@ -53,6 +53,12 @@ enum Command {
         /// Image width and height in pixels.
         #[arg(long, default_value_t = 256)]
         size: usize,
+        /// Place objects with LIBERO's placement samplers (seeded by --seed) instead of loading
+        /// a stored init state.
+        #[arg(long)]
+        sample_layout: bool,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
         #[arg(long)]
         out: PathBuf,
     },
@@ -86,6 +92,9 @@ enum Command {
         /// Episode seed (fixture placement, policy noise).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Place objects with LIBERO's placement samplers instead of loading init state --init.
+        #[arg(long)]
+        sample_layout: bool,
     },
     /// Build every task of a suite: parse, assemble and compile its scene, load init state 0 and
     /// take one control step. Prints one line per task and fails if any task fails.
@@ -124,9 +133,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Tasks { suite, embodiment, json } => tasks(&suite, &embodiment, json),
-        Command::Render { task, init, embodiment, size, out } => render(&task, init, &embodiment, size, &out),
-        Command::Rollout { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed } => {
-            rollout(&RolloutArgs { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed })
+        Command::Render { task, init, embodiment, size, sample_layout, seed, out } => {
+            let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
+            render(&task, start, &embodiment, size, &out)
+        }
+        Command::Rollout { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed, sample_layout } => {
+            let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
+            rollout(&RolloutArgs { task, start, embodiment, set, policy, steps, wait, trace, tracks, size, seed })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), &embodiment, jobs),
         Command::Bench { task, steps, size, cameras, jobs, json } => bench(&task, steps, size, &cameras, jobs, json),
@@ -189,10 +202,27 @@ fn load(task: Task, offscreen: usize) -> Result<Loaded, Error> {
     Ok(Loaded { task, scene: Arc::new(scene), states })
 }
 
-fn render(id: &str, init: usize, embodiment: &str, size: usize, out: &Path) -> Result<(), Error> {
+/// How an episode starts: a stored init state (index, seed for fixtures) or a sampled layout.
+#[derive(Clone, Copy)]
+enum Start {
+    Stored(usize, u64),
+    Sampled(u64),
+}
+
+impl Start {
+    fn apply(self, env: &mut Env, states: &InitStates) -> Result<(), Error> {
+        match self {
+            Start::Stored(k, seed) => env.reset_to_state(states, k, &mut episode_rng(seed))?,
+            Start::Sampled(seed) => env.reset_sampled(&mut episode_rng(seed))?,
+        }
+        Ok(())
+    }
+}
+
+fn render(id: &str, start: Start, embodiment: &str, size: usize, out: &Path) -> Result<(), Error> {
     let loaded = load(find_task(id, embodiment)?, size)?;
     let mut env = Env::new(loaded.scene.clone());
-    env.reset_to_state(&loaded.states, init, &mut episode_rng(0))?;
+    start.apply(&mut env, &loaded.states)?;
     let mut renderer = Renderer::new(&env, size)?;
     fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     for name in camera::CAMERAS {
@@ -209,7 +239,7 @@ fn episode_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 
 struct RolloutArgs {
     task: String,
-    init: usize,
+    start: Start,
     embodiment: String,
     set: Option<PathBuf>,
     policy: String,
@@ -249,7 +279,7 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     let loaded = load(task, size)?;
     let scene = &loaded.scene;
     let mut env = Env::new(scene.clone());
-    env.reset_to_state(&loaded.states, args.init, &mut episode_rng(args.seed))?;
+    args.start.apply(&mut env, &loaded.states)?;
     for (name, pos, quat) in sets.unwrap_or_default() {
         env.set_object_pose(&name, pos, quat).map_err(|e| format!("{}: {e}", args.set.as_ref().unwrap().display()))?;
     }

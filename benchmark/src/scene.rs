@@ -240,6 +240,8 @@ pub struct SceneObject {
     pub root_body: String,
     /// Every joint of the object's tree, in document order (the free joint last).
     pub joints: Vec<String>,
+    /// The free joint LIBERO adds to movable objects.
+    pub free_joint: Option<String>,
     pub bottom_offset: [f64; 3],
     pub top_offset: [f64; 3],
     pub horizontal_radius: f64,
@@ -708,6 +710,7 @@ fn load_object(data: &DataRoot, name: &str, category_name: &str, category: &Cate
         category: category_name.to_string(),
         is_fixture,
         root_body: format!("{prefix}main"),
+        free_joint: (!is_fixture).then(|| format!("{prefix}joint0")),
         joints,
         bottom_offset: site_pos("bottom_site"),
         top_offset: site_pos("top_site"),
