@@ -82,6 +82,9 @@ enum Command {
         /// Dummy actions before the policy starts (LIBERO evaluations wait 10).
         #[arg(long, default_value_t = 0)]
         wait: u32,
+        /// Actions of each chunk executed before asking the policy again.
+        #[arg(long, default_value_t = 5)]
+        replan: usize,
         #[arg(long)]
         trace: PathBuf,
         /// Add ground-truth visual tracks to every line.
@@ -95,6 +98,56 @@ enum Command {
         /// Place objects with LIBERO's placement samplers instead of loading init state --init.
         #[arg(long)]
         sample_layout: bool,
+    },
+    /// Evaluate a policy on a suite: episodes × seeds per task, in parallel, resumable.
+    Eval {
+        #[arg(long, default_value = "integral")]
+        suite: String,
+        /// Only these task ids (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        tasks: Vec<String>,
+        #[arg(long)]
+        policy: String,
+        /// Episodes per task per seed.
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+        seeds: Vec<u64>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Parallel workers (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Continue an interrupted run in --out, skipping finished episodes.
+        #[arg(long)]
+        resume: bool,
+        /// Dummy actions before the policy starts.
+        #[arg(long, default_value_t = 10)]
+        wait: u32,
+        /// Actions of each chunk executed before asking the policy again.
+        #[arg(long, default_value_t = 5)]
+        replan: usize,
+        #[arg(long, default_value = "panda")]
+        embodiment: String,
+    },
+    /// Rebuild summary.json, report.md and categories.svg of a run and print one format.
+    Report {
+        dir: PathBuf,
+        /// md, csv, latex, svg or json
+        #[arg(long, default_value = "md")]
+        format: String,
+    },
+    /// Put several runs side by side (best per column marked), with paired comparisons against
+    /// the first run where the task × seed × episode grids match.
+    Compare {
+        #[arg(required = true, num_args = 2..)]
+        dirs: Vec<PathBuf>,
+        /// md or latex
+        #[arg(long, default_value = "md")]
+        format: String,
+        /// Also write a bar chart of success by category.
+        #[arg(long)]
+        svg: Option<PathBuf>,
     },
     /// Build every task of a suite: parse, assemble and compile its scene, load init state 0 and
     /// take one control step. Prints one line per task and fails if any task fails.
@@ -137,11 +190,16 @@ fn main() -> ExitCode {
             let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
             render(&task, start, &embodiment, size, &out)
         }
-        Command::Rollout { task, init, embodiment, set, policy, steps, wait, trace, tracks, size, seed, sample_layout } => {
+        Command::Rollout { task, init, embodiment, set, policy, steps, wait, replan, trace, tracks, size, seed, sample_layout } => {
             let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
-            rollout(&RolloutArgs { task, start, embodiment, set, policy, steps, wait, trace, tracks, size, seed })
+            rollout(&RolloutArgs { task, start, embodiment, set, policy, steps, wait, replan, trace, tracks, size, seed })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), &embodiment, jobs),
+        Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment } => {
+            eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment })
+        }
+        Command::Report { dir, format } => report(&dir, &format),
+        Command::Compare { dirs, format, svg } => compare(&dirs, &format, svg.as_deref()),
         Command::Bench { task, steps, size, cameras, jobs, json } => bench(&task, steps, size, &cameras, jobs, json),
     };
     match result {
@@ -245,6 +303,7 @@ struct RolloutArgs {
     policy: String,
     steps: Option<u32>,
     wait: u32,
+    replan: usize,
     trace: PathBuf,
     tracks: bool,
     size: usize,
@@ -300,48 +359,19 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     line0["cameras"] = serde_json::to_value(cams)?;
     writeln!(out, "{line0}")?;
 
-    for _ in 0..args.wait {
-        env.step(&libero_policies::DUMMY, |_| {})?;
+    let protocol = libero_integral::episode::Protocol { wait_steps: args.wait, replan: args.replan, max_steps: args.steps.unwrap_or(loaded.task.max_steps) };
+    let mut write_err = None;
+    let outcome = libero_integral::episode::run(&mut env, renderer.as_mut(), policy.as_mut(), &needs, &info, &protocol, |e, step, action| {
+        if let Err(err) = writeln!(out, "{}", trace_line(e, step, Some(action))) {
+            write_err.get_or_insert(err);
+        }
+    });
+    if let Some(err) = write_err {
+        return Err(format!("cannot write {}: {err}", args.trace.display()).into());
     }
-    let limit = args.steps.unwrap_or(loaded.task.max_steps);
-    let mut images = BTreeMap::new();
-    if let Some(r) = renderer.as_mut() {
-        for c in &needs.cameras {
-            images.insert(c.clone(), r.render(&mut env, c)?);
-        }
-    }
-    let mut step = 0u32;
-    'episode: while step < limit {
-        let obs = Observation { step, images: std::mem::take(&mut images), state: env.proprio().clone(), instruction: info.instruction.clone() };
-        let chunk = policy.act(&obs)?;
-        if chunk.actions.is_empty() {
-            break;
-        }
-        for action in &chunk.actions {
-            let mut render_err = None;
-            env.step(action, |e| {
-                if let Some(r) = renderer.as_mut() {
-                    for c in &needs.cameras {
-                        match r.render(e, c) {
-                            Ok(img) => {
-                                images.insert(c.clone(), img);
-                            }
-                            Err(err) => render_err = Some(err),
-                        }
-                    }
-                }
-            })?;
-            if let Some(err) = render_err {
-                return Err(err.into());
-            }
-            step += 1;
-            let line = trace_line(&env, step, Some(action));
-            let success = line["success"].as_bool().unwrap_or(false);
-            writeln!(out, "{line}")?;
-            if success || step >= limit {
-                break 'episode;
-            }
-        }
+    if let Some(err) = outcome.error {
+        out.flush()?;
+        return Err(err.into());
     }
     out.flush()?;
     Ok(())
@@ -370,6 +400,142 @@ fn trace_line(env: &Env, step: u32, action: Option<&[f64; 7]>) -> Value {
         "objects": objects,
         "success": success,
     })
+}
+
+struct EvalArgs {
+    suite: String,
+    tasks: Vec<String>,
+    policy: String,
+    episodes: usize,
+    seeds: Vec<u64>,
+    out: PathBuf,
+    jobs: Option<usize>,
+    resume: bool,
+    wait: u32,
+    replan: usize,
+    embodiment: String,
+}
+
+/// An indicatif bar on stderr; indicatif hides it when stderr is not a terminal.
+struct Bar(indicatif::ProgressBar, Instant);
+
+impl libero_integral::eval::Progress for Bar {
+    fn start(&mut self, total: usize, already_done: usize) {
+        self.0.set_length(total as u64);
+        self.0.set_position(already_done as u64);
+        self.1 = Instant::now();
+    }
+    fn episode(&mut self, r: &libero_integral::episode::EpisodeResult, successes: usize, finished: usize) {
+        let minutes = self.1.elapsed().as_secs_f64() / 60.0;
+        let rate = (finished as f64 - self.0.position() as f64 + 1.0).max(1.0) / minutes.max(1e-9);
+        self.0.inc(1);
+        let task = r.task.rsplit('/').next().unwrap_or(&r.task);
+        self.0.set_message(format!("success {successes}/{finished} | {rate:.1} episodes/min | {}", &task[..task.len().min(48)]));
+    }
+    fn finish(&mut self) {
+        self.0.finish_and_clear();
+    }
+}
+
+fn eval(args: &EvalArgs) -> Result<(), Error> {
+    if args.episodes == 0 || args.seeds.is_empty() {
+        return Err("--episodes must be at least 1 and --seeds must name at least one seed".into());
+    }
+    libero_policies::from_spec(&args.policy)?;
+    libero_integral::embodiment::EmbodimentSpec::builtin(&args.embodiment)?;
+    let mut tasks: Vec<Task> = selected_tasks(&args.suite)?;
+    if !args.tasks.is_empty() {
+        for id in &args.tasks {
+            if !tasks.iter().any(|t| &t.id == id) {
+                return Err(format!("--tasks: '{id}' is not a task of suite '{}'", args.suite).into());
+            }
+        }
+        tasks.retain(|t| args.tasks.contains(&t.id));
+    }
+    for t in &mut tasks {
+        t.embodiment = args.embodiment.clone();
+    }
+    let spec = libero_integral::eval::RunSpec {
+        policy: args.policy.clone(),
+        suite: args.suite.clone(),
+        tasks: tasks
+            .iter()
+            .map(|t| libero_integral::eval::TaskEntry { id: t.id.clone(), category: t.category.clone(), embodiment: t.embodiment.clone(), max_steps: t.max_steps })
+            .collect(),
+        seeds: args.seeds.clone(),
+        episodes_per_task: args.episodes,
+        wait_steps: args.wait,
+        replan: args.replan,
+    };
+    let data = DataRoot::locate()?;
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let bar = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "),
+    );
+    let policy = args.policy.clone();
+    let make = move || libero_policies::from_spec(&policy);
+    libero_integral::eval::run(&data, &tasks, &spec, &args.out, jobs, args.resume, &make, &mut Bar(bar, Instant::now()))?;
+    let summary = libero_integral::report::write(&args.out)?;
+    print!("{}", libero_integral::report::comparison(std::slice::from_ref(&summary), false));
+    eprintln!("wrote {}/episodes.jsonl, summary.json, report.md, categories.svg", args.out.display());
+    Ok(())
+}
+
+fn report(dir: &Path, format: &str) -> Result<(), Error> {
+    use libero_integral::report;
+    if !["md", "csv", "latex", "svg", "json"].contains(&format) {
+        return Err(format!("--format: unknown format '{format}' (md, csv, latex, svg, json)").into());
+    }
+    let s = report::write(dir)?;
+    let text = match format {
+        "md" => report::markdown(&s),
+        "csv" => report::csv(&s),
+        "latex" => report::comparison(std::slice::from_ref(&s), true),
+        "svg" => report::svg_chart(std::slice::from_ref(&s)),
+        _ => serde_json::to_string_pretty(&s)?,
+    };
+    print!("{text}");
+    Ok(())
+}
+
+fn compare(dirs: &[PathBuf], format: &str, svg: Option<&Path>) -> Result<(), Error> {
+    use libero_integral::{eval, report, stats};
+    if !["md", "latex"].contains(&format) {
+        return Err(format!("--format: unknown format '{format}' (md, latex)").into());
+    }
+    let mut runs = Vec::new();
+    let mut grids = Vec::new();
+    for d in dirs {
+        let spec = eval::read_run(d)?;
+        let episodes = eval::read_episodes(d)?;
+        grids.push((spec.tasks.iter().map(|t| t.id.clone()).collect::<Vec<_>>(), spec.seeds.clone(), spec.episodes_per_task, report::cells(&spec, &episodes)));
+        runs.push(report::summarize(&spec, &episodes));
+    }
+    print!("{}", report::comparison(&runs, format == "latex"));
+    let base = &grids[0];
+    for (i, g) in grids.iter().enumerate().skip(1) {
+        let same_shape = g.3.iter().flatten().map(Vec::len).eq(base.3.iter().flatten().map(Vec::len));
+        if g.0 != base.0 || g.1 != base.1 || g.2 != base.2 || !same_shape {
+            println!("
+{} vs {}: different tasks, seeds or episodes; no paired comparison", runs[i].policy, runs[0].policy);
+            continue;
+        }
+        let p = stats::paired(&g.3, &base.3, report::BOOTSTRAP_REPS, 0);
+        println!(
+            "
+{} − {}: {:+.1} points, paired bootstrap 95% [{:+.1}, {:+.1}], probability of improvement {:.2}",
+            runs[i].policy,
+            runs[0].policy,
+            100.0 * p.difference,
+            100.0 * p.ci95[0],
+            100.0 * p.ci95[1],
+            p.probability_of_improvement
+        );
+    }
+    if let Some(path) = svg {
+        fs::write(path, report::svg_chart(&runs)).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
 }
 
 fn check(selector: &str, filter: Option<&str>, embodiment: &str, jobs: usize) -> Result<(), Error> {

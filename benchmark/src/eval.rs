@@ -1,0 +1,272 @@
+//! The evaluation runner: every (task, seed, episode) of a run, in parallel workers that each own
+//! their MuJoCo data and renderer, with each scene compiled once. Finished episodes are appended
+//! to `episodes.jsonl` and flushed before the next is reported, so an interrupted run loses
+//! nothing and `--resume` skips what is done.
+
+use std::collections::{BTreeMap, HashSet};
+use std::fs::{self, File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock, mpsc};
+use std::time::Instant;
+
+use libero_interface::{Policy, PolicyError, TaskInfo};
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::assets::DataRoot;
+use crate::camera::Renderer;
+use crate::env::{CompiledScene, Env};
+use crate::episode::{self, EpisodeResult, Protocol};
+use crate::init_states::InitStates;
+use crate::suite::Task;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("{path}: {detail}")]
+    Io { path: PathBuf, detail: String },
+    #[error("{0} already holds results of another run ({1}); use another --out")]
+    Mismatch(PathBuf, String),
+    #[error("{0} already holds results; pass --resume to continue that run, or use another --out")]
+    Exists(PathBuf),
+    #[error("{path}:{line}: not an episode record: {detail}")]
+    Corrupt { path: PathBuf, line: usize, detail: String },
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EvalError + '_ {
+    move |e| EvalError::Io { path: path.to_path_buf(), detail: e.to_string() }
+}
+
+/// What identifies a run; stored in `run.json` so `--resume` continues the same run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    pub policy: String,
+    pub suite: String,
+    pub tasks: Vec<TaskEntry>,
+    pub seeds: Vec<u64>,
+    pub episodes_per_task: usize,
+    pub wait_steps: u32,
+    pub replan: usize,
+}
+
+/// A task of a run, with what the report needs to know about it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskEntry {
+    pub id: String,
+    pub category: Option<String>,
+    pub embodiment: String,
+    pub max_steps: u32,
+}
+
+pub const EPISODES_FILE: &str = "episodes.jsonl";
+pub const RUN_FILE: &str = "run.json";
+
+pub fn read_run(dir: &Path) -> Result<RunSpec, EvalError> {
+    let path = dir.join(RUN_FILE);
+    let text = fs::read_to_string(&path).map_err(io(&path))?;
+    serde_json::from_str(&text).map_err(|e| EvalError::Io { path, detail: e.to_string() })
+}
+
+/// Every finished episode recorded in `dir`; a torn last line (a crash mid-write) is ignored.
+pub fn read_episodes(dir: &Path) -> Result<Vec<EpisodeResult>, EvalError> {
+    let path = dir.join(EPISODES_FILE);
+    let file = match File::open(&path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        Err(e) => return Err(io(&path)(e)),
+    };
+    let lines: Vec<String> = BufReader::new(file).lines().collect::<Result<_, _>>().map_err(io(&path))?;
+    let mut out = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str(line) {
+            Ok(r) => out.push(r),
+            Err(_) if i + 1 == lines.len() => {}
+            Err(e) => return Err(EvalError::Corrupt { path: path.clone(), line: i + 1, detail: e.to_string() }),
+        }
+    }
+    Ok(out)
+}
+
+/// Progress as the runner reports it.
+pub trait Progress: Send {
+    fn start(&mut self, total: usize, already_done: usize);
+    fn episode(&mut self, result: &EpisodeResult, successes: usize, finished: usize);
+    fn finish(&mut self);
+}
+
+/// A worker's environment for its current task.
+struct Slot {
+    task: String,
+    env: Env,
+    renderer: Option<Renderer>,
+    states: Arc<InitStates>,
+}
+
+type Loaded = Result<(Arc<CompiledScene>, Arc<InitStates>), String>;
+
+/// Runs every missing episode of `spec` into `dir`. `make_policy` builds one policy per worker.
+pub fn run(
+    data: &DataRoot,
+    tasks: &[Task],
+    spec: &RunSpec,
+    dir: &Path,
+    jobs: usize,
+    resume: bool,
+    make_policy: &(dyn Fn() -> Result<Box<dyn Policy>, PolicyError> + Sync),
+    progress: &mut dyn Progress,
+) -> Result<(), EvalError> {
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let done = prepare(dir, spec, resume)?;
+    let needs = make_policy()?.needs();
+
+    let mut work = Vec::new();
+    for task in tasks {
+        for &seed in &spec.seeds {
+            for e in 0..spec.episodes_per_task {
+                if !done.contains(&(task.id.clone(), seed, e)) {
+                    work.push((task.clone(), seed, e));
+                }
+            }
+        }
+    }
+    let total = tasks.len() * spec.seeds.len() * spec.episodes_per_task;
+    progress.start(total, total - work.len());
+    let mut successes = read_episodes(dir)?.iter().filter(|r| r.success).count();
+    let mut finished = total - work.len();
+
+    let queue = Mutex::new(work.into_iter());
+    let scenes: Mutex<BTreeMap<String, Arc<OnceLock<Loaded>>>> = Mutex::new(BTreeMap::new());
+    let size = needs.image_size.max(1);
+    let load = |task: &Task| -> Loaded {
+        let cell = scenes.lock().unwrap().entry(task.id.clone()).or_default().clone();
+        cell.get_or_init(|| {
+            let scene = CompiledScene::for_task(data, &task.bddl, &task.embodiment, size).map_err(|e| e.to_string())?;
+            let states = InitStates::load(&data.file(&task.init_states).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+            Ok((Arc::new(scene), Arc::new(states)))
+        })
+        .clone()
+    };
+
+    let path = dir.join(EPISODES_FILE);
+    let mut file = OpenOptions::new().create(true).append(true).open(&path).map_err(io(&path))?;
+    let (tx, rx) = mpsc::channel::<EpisodeResult>();
+    std::thread::scope(|scope| -> Result<(), EvalError> {
+        for _ in 0..jobs.max(1) {
+            let tx = tx.clone();
+            let (queue, load, needs) = (&queue, &load, &needs);
+            scope.spawn(move || {
+                let mut policy = make_policy();
+                let mut slot: Option<Slot> = None;
+                loop {
+                    let Some((task, seed, e)) = queue.lock().unwrap().next() else { break };
+                    let result = match policy.as_mut() {
+                        Ok(p) => run_one(&task, seed, e, spec, load, &mut slot, p.as_mut(), needs),
+                        Err(err) => failed(&task, seed, e, 0, format!("cannot create the policy: {err}")),
+                    };
+                    if tx.send(result).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for result in rx {
+            let line = serde_json::to_string(&result).expect("episode results serialize");
+            writeln!(file, "{line}").and_then(|_| file.flush()).map_err(io(&path))?;
+            finished += 1;
+            successes += result.success as usize;
+            progress.episode(&result, successes, finished);
+        }
+        Ok(())
+    })?;
+    progress.finish();
+    Ok(())
+}
+
+/// Checks `dir` against the run and returns the episodes already done.
+fn prepare(dir: &Path, spec: &RunSpec, resume: bool) -> Result<HashSet<(String, u64, usize)>, EvalError> {
+    let run_path = dir.join(RUN_FILE);
+    let existing = read_episodes(dir)?;
+    if run_path.exists() {
+        let old = read_run(dir)?;
+        if &old != spec {
+            return Err(EvalError::Mismatch(dir.to_path_buf(), format!("policy {}, suite {}, seeds {:?}, {} episodes", old.policy, old.suite, old.seeds, old.episodes_per_task)));
+        }
+        if !existing.is_empty() && !resume {
+            return Err(EvalError::Exists(dir.to_path_buf()));
+        }
+    } else if !existing.is_empty() {
+        return Err(EvalError::Exists(dir.to_path_buf()));
+    }
+    let text = serde_json::to_string_pretty(spec).expect("run spec serializes");
+    fs::write(&run_path, text).map_err(io(&run_path))?;
+    Ok(existing.into_iter().map(|r| (r.task, r.seed, r.episode)).collect())
+}
+
+fn failed(task: &Task, seed: u64, episode: usize, init_index: usize, error: String) -> EpisodeResult {
+    EpisodeResult { task: task.id.clone(), seed, episode, init_index, success: false, steps: 0, seconds: 0.0, error: Some(error) }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_one(
+    task: &Task,
+    seed: u64,
+    e: usize,
+    spec: &RunSpec,
+    load: &dyn Fn(&Task) -> Loaded,
+    slot: &mut Option<Slot>,
+    policy: &mut dyn Policy,
+    needs: &libero_interface::Needs,
+) -> EpisodeResult {
+    let t0 = Instant::now();
+    if slot.as_ref().is_none_or(|s| s.task != task.id) {
+        *slot = None;
+        let (scene, states) = match load(task) {
+            Ok(l) => l,
+            Err(err) => return failed(task, seed, e, 0, format!("cannot load the task: {err}")),
+        };
+        let env = Env::new(scene);
+        let renderer = if needs.cameras.is_empty() {
+            None
+        } else {
+            match Renderer::new(&env, needs.image_size) {
+                Ok(r) => Some(r),
+                Err(err) => return failed(task, seed, e, 0, err.to_string()),
+            }
+        };
+        *slot = Some(Slot { task: task.id.clone(), env, renderer, states });
+    }
+    let s = slot.as_mut().expect("slot was just filled");
+    let init = episode::init_index(seed, e, spec.episodes_per_task, s.states.rows);
+    let stream = episode::episode_seed(&task.id, seed, e);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(stream);
+    if let Err(err) = s.env.reset_to_state(&s.states, init, &mut rng) {
+        return failed(task, seed, e, init, err.to_string());
+    }
+    let info = TaskInfo {
+        id: task.id.clone(),
+        instruction: s.env.scene().problem.language.clone(),
+        embodiment: task.embodiment.clone(),
+        max_steps: task.max_steps,
+    };
+    if let Err(err) = policy.reset(&info, stream) {
+        return failed(task, seed, e, init, format!("policy failed at reset: {err}"));
+    }
+    let protocol = Protocol { wait_steps: spec.wait_steps, replan: spec.replan, max_steps: task.max_steps };
+    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &info, &protocol, |_, _, _| {});
+    EpisodeResult {
+        task: task.id.clone(),
+        seed,
+        episode: e,
+        init_index: init,
+        success: out.success,
+        steps: out.steps,
+        seconds: t0.elapsed().as_secs_f64(),
+        error: out.error,
+    }
+}

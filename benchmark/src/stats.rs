@@ -1,0 +1,211 @@
+//! Statistics for success rates: Wilson intervals, seed-level t-intervals, stratified bootstrap
+//! (rliable-style) for the suite mean and the interquartile mean, and paired comparisons.
+
+use rand::Rng;
+use rand::SeedableRng;
+
+/// z for a two-sided 95% normal interval.
+pub const Z95: f64 = 1.959963984540054;
+
+/// Wilson score interval for k successes in n trials (95%). `n = 0` gives `[0, 1]`.
+pub fn wilson(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (n, p, z2) = (n as f64, k as f64 / n as f64, Z95 * Z95);
+    let denom = 1.0 + z2 / n;
+    let center = (p + z2 / (2.0 * n)) / denom;
+    let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
+    [(center - half).max(0.0), (center + half).min(1.0)]
+}
+
+/// Two-sided 95% Student t quantile for `df` degrees of freedom.
+pub fn t95(df: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101,
+        2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::INFINITY,
+        1..=30 => TABLE[df - 1],
+        _ => Z95,
+    }
+}
+
+/// Mean, standard error and t-based 95% interval of per-seed values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeedSummary {
+    pub mean: f64,
+    pub se: f64,
+    pub ci95: [f64; 2],
+}
+
+pub fn seed_summary(values: &[f64]) -> SeedSummary {
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n.max(1) as f64;
+    if n < 2 {
+        return SeedSummary { mean, se: f64::NAN, ci95: [f64::NAN, f64::NAN] };
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let se = (var / n as f64).sqrt();
+    let h = t95(n - 1) * se;
+    SeedSummary { mean, se, ci95: [mean - h, mean + h] }
+}
+
+/// 25% trimmed mean (scipy's `trim_mean(x, 0.25)`): drop `floor(n/4)` values at each end.
+pub fn iqm(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let cut = v.len() / 4;
+    let kept = &v[cut..v.len() - cut];
+    kept.iter().sum::<f64>() / kept.len().max(1) as f64
+}
+
+/// Episode outcomes grouped for bootstrapping: `cells[task][seed]` holds that cell's successes.
+pub type Cells = Vec<Vec<Vec<bool>>>;
+
+fn cell_rate(c: &[bool]) -> f64 {
+    c.iter().filter(|s| **s).count() as f64 / c.len().max(1) as f64
+}
+
+/// Suite mean: the mean over tasks of each task's success rate (all seeds pooled).
+pub fn suite_mean(cells: &Cells) -> f64 {
+    let rates: Vec<f64> = cells.iter().map(|t| cell_rate(&t.concat())).collect();
+    rates.iter().sum::<f64>() / rates.len().max(1) as f64
+}
+
+/// IQM over all task × seed scores, as rliable computes it over runs × tasks.
+pub fn suite_iqm(cells: &Cells) -> f64 {
+    iqm(&cells.iter().flat_map(|t| t.iter().map(|c| cell_rate(c))).collect::<Vec<_>>())
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    let pos = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+fn resample(cells: &Cells, rng: &mut impl Rng) -> Cells {
+    cells
+        .iter()
+        .map(|t| t.iter().map(|c| (0..c.len()).map(|_| c[rng.gen_range(0..c.len())]).collect()).collect())
+        .collect()
+}
+
+/// Stratified bootstrap: episodes are resampled with replacement within each task × seed cell.
+/// Returns percentile 95% intervals of the suite mean and the IQM.
+pub fn bootstrap(cells: &Cells, reps: usize, seed: u64) -> ([f64; 2], [f64; 2]) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut means, mut iqms) = (Vec::with_capacity(reps), Vec::with_capacity(reps));
+    for _ in 0..reps {
+        let s = resample(cells, &mut rng);
+        means.push(suite_mean(&s));
+        iqms.push(suite_iqm(&s));
+    }
+    means.sort_by(f64::total_cmp);
+    iqms.sort_by(f64::total_cmp);
+    ([percentile(&means, 0.025), percentile(&means, 0.975)], [percentile(&iqms, 0.025), percentile(&iqms, 0.975)])
+}
+
+/// Paired comparison of run A against run B on the same task × seed × episode grid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paired {
+    /// mean(A) − mean(B).
+    pub difference: f64,
+    pub ci95: [f64; 2],
+    /// rliable's probability that A improves on B: per task, the Mann–Whitney U statistic of A's
+    /// per-seed rates over B's divided by n_A·n_B (ties count ½), averaged over tasks.
+    pub probability_of_improvement: f64,
+}
+
+/// `a` and `b` must have the same shape; episode i of a cell is the same init state in both.
+pub fn paired(a: &Cells, b: &Cells, reps: usize, seed: u64) -> Paired {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut diffs = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let (mut ra, mut rb): (Cells, Cells) = (Vec::new(), Vec::new());
+        for (ta, tb) in a.iter().zip(b) {
+            let (mut sa, mut sb) = (Vec::new(), Vec::new());
+            for (ca, cb) in ta.iter().zip(tb) {
+                let idx: Vec<usize> = (0..ca.len()).map(|_| rng.gen_range(0..ca.len())).collect();
+                sa.push(idx.iter().map(|&i| ca[i]).collect());
+                sb.push(idx.iter().map(|&i| cb[i]).collect());
+            }
+            ra.push(sa);
+            rb.push(sb);
+        }
+        diffs.push(suite_mean(&ra) - suite_mean(&rb));
+    }
+    diffs.sort_by(f64::total_cmp);
+    let poi = a
+        .iter()
+        .zip(b)
+        .map(|(ta, tb)| {
+            let xa: Vec<f64> = ta.iter().map(|c| cell_rate(c)).collect();
+            let xb: Vec<f64> = tb.iter().map(|c| cell_rate(c)).collect();
+            let u: f64 = xa.iter().map(|x| xb.iter().map(|y| if x > y { 1.0 } else if x == y { 0.5 } else { 0.0 }).sum::<f64>()).sum();
+            u / (xa.len() * xb.len()) as f64
+        })
+        .sum::<f64>()
+        / a.len().max(1) as f64;
+    Paired { difference: suite_mean(a) - suite_mean(b), ci95: [percentile(&diffs, 0.025), percentile(&diffs, 0.975)], probability_of_improvement: poi }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn wilson_matches_reference_values() {
+        // shared/research/protocols.md §4.2
+        for (k, n, lo, hi) in [(49, 50, 0.8950, 0.9965), (50, 50, 0.9287, 1.0), (45, 50, 0.7864, 0.9565), (0, 50, 0.0, 0.0713), (9, 10, 0.5958, 0.9821), (462, 500, 0.8974, 0.9441)] {
+            let [l, h] = wilson(k, n);
+            assert!(close(l, lo, 5e-5) && close(h, hi, 5e-5), "{k}/{n}: [{l:.4}, {h:.4}]");
+        }
+    }
+
+    #[test]
+    fn seed_interval_by_hand() {
+        // Three seeds at 0.8, 0.9, 0.7: mean 0.8, sd 0.1, se 0.1/sqrt(3), t(2) = 4.303.
+        let s = seed_summary(&[0.8, 0.9, 0.7]);
+        assert!(close(s.mean, 0.8, 1e-12));
+        assert!(close(s.se, 0.1 / 3f64.sqrt(), 1e-12));
+        assert!(close(s.ci95[0], 0.8 - 4.303 * 0.1 / 3f64.sqrt(), 1e-12));
+        assert!(close(s.ci95[1], 0.8 + 4.303 * 0.1 / 3f64.sqrt(), 1e-12));
+    }
+
+    #[test]
+    fn iqm_trims_a_quarter_each_side() {
+        assert!(close(iqm(&[0.0, 1.0, 0.5, 0.5, 0.6, 0.4, 0.9, 0.1]), (0.4 + 0.5 + 0.5 + 0.6) / 4.0, 1e-12));
+    }
+
+    #[test]
+    fn bootstrap_agrees_with_the_binomial_standard_error() {
+        // One task, one seed, 50 episodes at 0.5: the bootstrap mean interval ≈ 0.5 ± 1.96·0.0707.
+        let cells: Cells = vec![vec![(0..50).map(|i| i % 2 == 0).collect()]];
+        let (mean, iqm) = bootstrap(&cells, 20000, 1);
+        assert!(close(mean[0], 0.5 - Z95 * 0.0707, 0.02) && close(mean[1], 0.5 + Z95 * 0.0707, 0.02), "{mean:?}");
+        assert_eq!(mean, iqm, "with one score the IQM is the mean");
+        // A constant outcome has a degenerate interval that contains it.
+        let all: Cells = vec![vec![vec![true; 10]], vec![vec![false; 10]]];
+        assert_eq!(bootstrap(&all, 100, 1).0, [0.5, 0.5]);
+    }
+
+    #[test]
+    fn paired_difference_and_probability_of_improvement() {
+        let a: Cells = vec![vec![vec![true; 10], vec![true; 10]], vec![vec![true, false].repeat(5), vec![true; 10]]];
+        let b: Cells = vec![vec![vec![false; 10], vec![false; 10]], vec![vec![true, false].repeat(5), vec![false; 10]]];
+        let p = paired(&a, &b, 2000, 3);
+        assert!(close(p.difference, (1.0 + 0.75) / 2.0 - 0.25 / 2.0, 1e-12), "{p:?}");
+        assert!(p.ci95[0] <= p.difference && p.difference <= p.ci95[1]);
+        // Task 0: A beats B in all 4 seed pairs; task 1: rates (0.5, 1.0) vs (0.5, 0.0) → U = 0.5+1+1+1 = 3.5 of 4.
+        assert!(close(p.probability_of_improvement, (1.0 + 3.5 / 4.0) / 2.0, 1e-12));
+        let same = paired(&a, &a, 100, 3);
+        assert_eq!(same.difference, 0.0);
+        assert!(close(same.probability_of_improvement, 0.5, 1e-12));
+    }
+}

@@ -1,0 +1,140 @@
+//! `eval`, `report` and `compare` through the real binary on real LIBERO tasks.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const SPATIAL: &str = "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
+const GOAL: &str = "libero_goal/put_the_bowl_on_the_plate";
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_libero-integral"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("libero-integral-eval-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn eval_args(out: &Path, policy: &str, jobs: &str) -> Vec<String> {
+    ["eval", "--suite", "libero", "--tasks", &format!("{SPATIAL},{GOAL}"), "--policy", policy, "--episodes", "2", "--seeds", "0,1", "--jobs", jobs, "--out"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([out.display().to_string()])
+        .collect()
+}
+
+fn run(args: &[String]) -> Output {
+    let o = bin().args(args).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+/// (task, seed, episode, init_index, success, steps) of every episode, sorted by identity.
+fn outcomes(dir: &Path) -> Vec<(String, u64, u64, u64, bool, u64)> {
+    let mut v: Vec<_> = std::fs::read_to_string(dir.join("episodes.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let r: Value = serde_json::from_str(l).unwrap();
+            (
+                r["task"].as_str().unwrap().to_string(),
+                r["seed"].as_u64().unwrap(),
+                r["episode"].as_u64().unwrap(),
+                r["init_index"].as_u64().unwrap(),
+                r["success"].as_bool().unwrap(),
+                r["steps"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn eval_writes_the_contract_files_and_is_reproducible() {
+    let (a, b) = (tmp("a"), tmp("b"));
+    run(&eval_args(&a, "random:2", "2"));
+    run(&eval_args(&b, "random:2", "1"));
+    let oa = outcomes(&a);
+    assert_eq!(oa.len(), 8);
+    assert_eq!(oa, outcomes(&b), "the same run with 1 or 2 workers must give the same episodes");
+    assert!(oa.iter().all(|o| o.5 > 0));
+    // Seeds take consecutive blocks of init states.
+    assert!(oa.iter().any(|o| o.1 == 1 && o.2 == 1 && o.3 == 3));
+
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    for key in ["policy", "suite", "seeds", "episodes_per_task", "tasks", "categories", "overall"] {
+        assert!(s.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(s["episodes_per_task"], 4);
+    for t in s["tasks"].as_array().unwrap() {
+        for key in ["id", "category", "embodiment", "successes", "episodes", "rate", "wilson95", "per_seed"] {
+            assert!(t.get(key).is_some(), "task summary lacks {key}");
+        }
+        let (r, w) = (t["rate"].as_f64().unwrap(), t["wilson95"].as_array().unwrap());
+        assert!(w[0].as_f64().unwrap() <= r && r <= w[1].as_f64().unwrap());
+        assert_eq!(t["per_seed"].as_array().unwrap().len(), 2);
+    }
+    let o = &s["overall"];
+    let r = o["rate"].as_f64().unwrap();
+    for key in ["ci95", "bootstrap95"] {
+        let ci = o[key].as_array().unwrap();
+        assert!(ci[0].as_f64().unwrap() <= r && r <= ci[1].as_f64().unwrap(), "{key} {ci:?} excludes {r}");
+    }
+    assert!(o.get("se").is_some() && o["per_seed"].as_array().unwrap().len() == 2);
+    let report = std::fs::read_to_string(a.join("report.md")).unwrap();
+    assert!(report.contains("## By category") && report.contains(SPATIAL));
+    assert!(std::fs::read_to_string(a.join("categories.svg")).unwrap().starts_with("<svg"));
+}
+
+#[test]
+fn an_interrupted_run_resumes_to_exactly_the_uninterrupted_episodes() {
+    let (whole, cut) = (tmp("whole"), tmp("cut"));
+    run(&eval_args(&whole, "random:5", "1"));
+
+    let mut child = bin().args(eval_args(&cut, "random:5", "1")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let file = cut.join("episodes.jsonl");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&file).map_or(0, |s| s.lines().count()) < 2 {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no episode finished");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let partial = outcomes(&cut).len();
+    assert!(partial < 8, "the run finished before it could be interrupted");
+
+    let refused = bin().args(eval_args(&cut, "random:5", "1")).output().unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
+    let other = bin().args(eval_args(&cut, "zero", "1")).arg("--resume").output().unwrap();
+    assert!(!other.status.success(), "resuming with another policy must be refused");
+
+    let mut resume = eval_args(&cut, "random:5", "2");
+    resume.push("--resume".into());
+    run(&resume);
+    assert_eq!(outcomes(&cut), outcomes(&whole));
+}
+
+#[test]
+fn report_formats_and_compare() {
+    let (a, b) = (tmp("ra"), tmp("rb"));
+    run(&eval_args(&a, "random:1", "2"));
+    run(&eval_args(&b, "zero", "2"));
+    let csv = run(&["report".into(), a.display().to_string(), "--format".into(), "csv".into()]);
+    let csv = String::from_utf8(csv.stdout).unwrap();
+    assert!(csv.starts_with("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors\n"));
+    assert_eq!(csv.lines().count(), 3);
+    let latex = String::from_utf8(run(&["report".into(), a.display().to_string(), "--format".into(), "latex".into()]).stdout).unwrap();
+    assert!(latex.contains("\\begin{tabular}") && latex.contains("libero\\_goal"));
+    let svg = tmp("cmp.svg");
+    let cmp = run(&["compare".into(), a.display().to_string(), b.display().to_string(), "--svg".into(), svg.display().to_string()]);
+    let text = String::from_utf8(cmp.stdout).unwrap();
+    assert!(text.contains("| random:1 |") && text.contains("| zero |"), "{text}");
+    assert!(text.contains("probability of improvement"), "{text}");
+    assert!(std::fs::read_to_string(svg).unwrap().contains("</svg>"));
+}
