@@ -42,6 +42,10 @@ pub enum EnvError {
     UnknownObject(String, String),
     #[error("'{0}' has no free joint, so its pose cannot be set")]
     NotMovable(String),
+    #[error("a robot-init variation has {0} joint values; this arm has {1}")]
+    ArmDim(usize, usize),
+    #[error("unknown camera '{0}'")]
+    UnknownCamera(String),
 }
 
 /// Model-side indices resolved once per compiled scene.
@@ -450,6 +454,23 @@ impl Env {
                 *m.body_quat.add(4 * body + i) = quat[i];
             }
         }
+    }
+
+    /// Moves a world-fixed camera (`agentview` viewpoint variations).
+    pub fn set_camera_pose(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
+        let id = id_of(&self.model, MjtObj::mjOBJ_CAMERA, name).ok_or_else(|| EnvError::UnknownCamera(name.to_string()))?;
+        // SAFETY: this Env's own model copy (see `new`); no Rust slice into its arrays is alive.
+        unsafe {
+            let m = &*self.model_ptr();
+            for i in 0..3 {
+                *m.cam_pos.add(3 * id + i) = pos[i];
+            }
+            for i in 0..4 {
+                *m.cam_quat.add(4 * id + i) = quat[i];
+            }
+        }
+        self.forward();
+        Ok(())
     }
 
     /// Overwrites a movable object's free-joint pose and zeroes its velocity (`rollout --set`).

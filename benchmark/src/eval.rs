@@ -248,11 +248,21 @@ fn run_one(
     if let Err(err) = s.env.reset_to_state(&s.states, init, &mut rng) {
         return failed(task, seed, e, init, err.to_string());
     }
+    let mut variations = task.variations.clone();
+    if !task.pool.is_empty() {
+        variations.push(task.pool[episode::init_index(seed, e, spec.episodes_per_task, task.pool.len())].clone());
+    }
+    for v in &variations {
+        if let Err(err) = v.apply(&mut s.env) {
+            return failed(task, seed, e, init, err.to_string());
+        }
+    }
     let info = TaskInfo {
         id: task.id.clone(),
-        instruction: s.env.scene().problem.language.clone(),
+        instruction: variations.iter().find_map(|v| v.instruction()).unwrap_or(&s.env.scene().problem.language).to_string(),
         embodiment: task.embodiment.clone(),
         max_steps: task.max_steps,
+        cameras: crate::camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
     };
     if let Err(err) = policy.reset(&info, stream) {
         return failed(task, seed, e, init, format!("policy failed at reset: {err}"));

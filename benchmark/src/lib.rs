@@ -15,3 +15,4 @@ pub mod report;
 pub mod scene;
 pub mod stats;
 pub mod suite;
+pub mod variation;

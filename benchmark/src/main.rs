@@ -28,15 +28,31 @@ struct Cli {
     command: Command,
 }
 
+/// Which variations an episode of `render` or `rollout` gets.
+#[derive(clap::Args, Clone)]
+struct VariantArgs {
+    /// Task suite to look the task up in (a built-in name or a suite file).
+    #[arg(long)]
+    suite: Option<String>,
+    /// Which entry of the task's variant pool to use.
+    #[arg(long, default_value_t = 0)]
+    variant: usize,
+    /// TOML file with `variations = [...]` applied on top of the task's own.
+    #[arg(long)]
+    variation: Option<PathBuf>,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// List tasks of a suite.
     Tasks {
-        /// integral, libero_10, libero_goal, libero_object, libero_spatial, libero_90, libero, pro, all
+        /// integral, libero_10, libero_goal, libero_object, libero_spatial, libero_90, libero, pro,
+        /// all, or a suite file (.toml)
         #[arg(long, default_value = "integral")]
         suite: String,
-        #[arg(long, default_value = "panda")]
-        embodiment: String,
+        /// Put every task on this embodiment instead of the suite's.
+        #[arg(long)]
+        embodiment: Option<String>,
         /// Print a JSON array instead of a table.
         #[arg(long)]
         json: bool,
@@ -48,8 +64,10 @@ enum Command {
         /// Init state index.
         #[arg(long, default_value_t = 0)]
         init: usize,
-        #[arg(long, default_value = "panda")]
-        embodiment: String,
+        #[arg(long)]
+        embodiment: Option<String>,
+        #[command(flatten)]
+        variants: VariantArgs,
         /// Image width and height in pixels.
         #[arg(long, default_value_t = 256)]
         size: usize,
@@ -68,8 +86,10 @@ enum Command {
         task: String,
         #[arg(long, default_value_t = 0)]
         init: usize,
-        #[arg(long, default_value = "panda")]
-        embodiment: String,
+        #[arg(long)]
+        embodiment: Option<String>,
+        #[command(flatten)]
+        variants: VariantArgs,
         /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}} applied after the init state.
         #[arg(long)]
         set: Option<PathBuf>,
@@ -108,9 +128,9 @@ enum Command {
         tasks: Vec<String>,
         #[arg(long)]
         policy: String,
-        /// Episodes per task per seed.
-        #[arg(long, default_value_t = 10)]
-        episodes: usize,
+        /// Episodes per task per seed (default: the suite's, else 10).
+        #[arg(long)]
+        episodes: Option<usize>,
         #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
         seeds: Vec<u64>,
         #[arg(long)]
@@ -127,8 +147,9 @@ enum Command {
         /// Actions of each chunk executed before asking the policy again.
         #[arg(long, default_value_t = 5)]
         replan: usize,
-        #[arg(long, default_value = "panda")]
-        embodiment: String,
+        /// Put every task on this embodiment instead of the suite's.
+        #[arg(long)]
+        embodiment: Option<String>,
     },
     /// Rebuild summary.json, report.md and categories.svg of a run and print one format.
     Report {
@@ -157,8 +178,8 @@ enum Command {
         /// Only tasks whose id contains this text.
         #[arg(long)]
         filter: Option<String>,
-        #[arg(long, default_value = "panda")]
-        embodiment: String,
+        #[arg(long)]
+        embodiment: Option<String>,
         /// Tasks checked in parallel.
         #[arg(long, default_value_t = 1)]
         jobs: usize,
@@ -185,16 +206,16 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Tasks { suite, embodiment, json } => tasks(&suite, &embodiment, json),
-        Command::Render { task, init, embodiment, size, sample_layout, seed, out } => {
+        Command::Tasks { suite, embodiment, json } => tasks(&suite, embodiment.as_deref(), json),
+        Command::Render { task, init, embodiment, variants, size, sample_layout, seed, out } => {
             let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
-            render(&task, start, &embodiment, size, &out)
+            render(&task, start, embodiment.as_deref(), &variants, size, &out)
         }
-        Command::Rollout { task, init, embodiment, set, policy, steps, wait, replan, trace, tracks, size, seed, sample_layout } => {
+        Command::Rollout { task, init, embodiment, variants, set, policy, steps, wait, replan, trace, tracks, size, seed, sample_layout } => {
             let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
-            rollout(&RolloutArgs { task, start, embodiment, set, policy, steps, wait, replan, trace, tracks, size, seed })
+            rollout(&RolloutArgs { task, start, embodiment, variants, set, policy, steps, wait, replan, trace, tracks, size, seed })
         }
-        Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), &embodiment, jobs),
+        Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), embodiment.as_deref(), jobs),
         Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment } => {
             eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment })
         }
@@ -211,27 +232,61 @@ fn main() -> ExitCode {
     }
 }
 
-/// Looks a task up and checks the embodiment exists, before any download.
-fn find_task(id: &str, embodiment: &str) -> Result<Task, Error> {
-    let task = suite::Registry::builtin().task(id)?;
-    libero_integral::embodiment::EmbodimentSpec::builtin(embodiment)?;
-    Ok(Task { embodiment: embodiment.to_string(), ..task })
+/// Looks a task up (in `suite`, or any built-in suite) and puts it on `embodiment` if given.
+fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> Result<Task, Error> {
+    let registry = suite::Registry::builtin();
+    let task = match suite {
+        Some(s) => registry.tasks(s)?.into_iter().find(|t| t.id == id).ok_or_else(|| format!("unknown task '{id}' in suite '{s}'"))?,
+        None => registry.task(id)?,
+    };
+    let task = with_embodiment(task, embodiment);
+    libero_integral::embodiment::EmbodimentSpec::builtin(&task.embodiment)?;
+    Ok(task)
 }
 
-fn selected_tasks(selector: &str) -> Result<Vec<Task>, Error> {
-    if selector == "integral" {
-        return Err("the LIBERO-INTEGRAL suite file (assets/integral.toml) is not built yet; use --suite libero, pro or all".into());
+fn with_embodiment(task: Task, embodiment: Option<&str>) -> Task {
+    match embodiment {
+        Some(e) => Task { embodiment: e.to_string(), ..task },
+        None => task,
     }
-    Ok(suite::Registry::builtin().tasks(selector)?)
 }
 
-fn tasks(selector: &str, embodiment: &str, as_json: bool) -> Result<(), Error> {
-    libero_integral::embodiment::EmbodimentSpec::builtin(embodiment)?;
-    let mut tasks = selected_tasks(selector)?;
+fn selected_tasks(selector: &str, embodiment: Option<&str>) -> Result<Vec<Task>, Error> {
+    if let Some(e) = embodiment {
+        libero_integral::embodiment::EmbodimentSpec::builtin(e)?;
+    }
+    Ok(suite::Registry::builtin().tasks(selector)?.into_iter().map(|t| with_embodiment(t, embodiment)).collect())
+}
+
+/// The variations of one episode: the task's own, its pool entry, then a file's.
+fn episode_variations(task: &Task, args: &VariantArgs) -> Result<Vec<libero_integral::variation::Variation>, Error> {
+    let mut v = task.variations.clone();
+    if !task.pool.is_empty() {
+        let entry = task.pool.get(args.variant).ok_or_else(|| format!("--variant {}: task '{}' has {} variants", args.variant, task.id, task.pool.len()))?;
+        v.push(entry.clone());
+    }
+    if let Some(file) = &args.variation {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct VariationFile {
+            variations: Vec<libero_integral::variation::Variation>,
+        }
+        let text = fs::read_to_string(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?;
+        let parsed: VariationFile = toml::from_str(&text).map_err(|e| format!("{}: {}", file.display(), e.message()))?;
+        v.extend(parsed.variations);
+    }
+    Ok(v)
+}
+
+fn tasks(selector: &str, embodiment: Option<&str>, as_json: bool) -> Result<(), Error> {
+    let mut tasks = selected_tasks(selector, embodiment)?;
     let data = DataRoot::locate()?;
     for t in &mut tasks {
-        t.language = libero_integral::bddl::parse_file(&data.file(&t.bddl)?)?.language;
-        t.embodiment = embodiment.to_string();
+        let paraphrase = t.variations.iter().find_map(|v| v.instruction().map(str::to_string));
+        t.language = match paraphrase {
+            Some(p) => p,
+            None => libero_integral::bddl::parse_file(&data.file(&t.bddl)?)?.language,
+        };
     }
     if as_json {
         println!("{}", serde_json::to_string_pretty(&tasks)?);
@@ -277,10 +332,15 @@ impl Start {
     }
 }
 
-fn render(id: &str, start: Start, embodiment: &str, size: usize, out: &Path) -> Result<(), Error> {
-    let loaded = load(find_task(id, embodiment)?, size)?;
+fn render(id: &str, start: Start, embodiment: Option<&str>, variants: &VariantArgs, size: usize, out: &Path) -> Result<(), Error> {
+    let task = find_task(id, variants.suite.as_deref(), embodiment)?;
+    let variations = episode_variations(&task, variants)?;
+    let loaded = load(task, size)?;
     let mut env = Env::new(loaded.scene.clone());
     start.apply(&mut env, &loaded.states)?;
+    for v in &variations {
+        v.apply(&mut env)?;
+    }
     let mut renderer = Renderer::new(&env, size)?;
     fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     for name in camera::CAMERAS {
@@ -298,7 +358,8 @@ fn episode_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 struct RolloutArgs {
     task: String,
     start: Start,
-    embodiment: String,
+    embodiment: Option<String>,
+    variants: VariantArgs,
     set: Option<PathBuf>,
     policy: String,
     steps: Option<u32>,
@@ -331,7 +392,8 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
         return Err("--tracks: ground-truth visual tracks are not built yet".into());
     }
     let mut policy = libero_policies::from_spec(&args.policy)?;
-    let task = find_task(&args.task, &args.embodiment)?;
+    let task = find_task(&args.task, args.variants.suite.as_deref(), args.embodiment.as_deref())?;
+    let variations = episode_variations(&task, &args.variants)?;
     let sets = args.set.as_deref().map(read_set_file).transpose()?;
     let needs = policy.needs();
     let size = if needs.cameras.is_empty() { args.size } else { needs.image_size.max(args.size) };
@@ -339,14 +401,18 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     let scene = &loaded.scene;
     let mut env = Env::new(scene.clone());
     args.start.apply(&mut env, &loaded.states)?;
+    for v in &variations {
+        v.apply(&mut env)?;
+    }
     for (name, pos, quat) in sets.unwrap_or_default() {
         env.set_object_pose(&name, pos, quat).map_err(|e| format!("{}: {e}", args.set.as_ref().unwrap().display()))?;
     }
     let info = TaskInfo {
         id: loaded.task.id.clone(),
-        instruction: scene.scene.problem.language.clone(),
+        instruction: variations.iter().find_map(|v| v.instruction()).unwrap_or(&scene.scene.problem.language).to_string(),
         embodiment: loaded.task.embodiment.clone(),
         max_steps: loaded.task.max_steps,
+        cameras: camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
     };
     policy.reset(&info, args.seed)?;
     let mut renderer = if needs.cameras.is_empty() { None } else { Some(Renderer::new(&env, needs.image_size)?) };
@@ -406,14 +472,14 @@ struct EvalArgs {
     suite: String,
     tasks: Vec<String>,
     policy: String,
-    episodes: usize,
+    episodes: Option<usize>,
     seeds: Vec<u64>,
     out: PathBuf,
     jobs: Option<usize>,
     resume: bool,
     wait: u32,
     replan: usize,
-    embodiment: String,
+    embodiment: Option<String>,
 }
 
 /// An indicatif bar on stderr; indicatif hides it when stderr is not a terminal.
@@ -438,12 +504,8 @@ impl libero_integral::eval::Progress for Bar {
 }
 
 fn eval(args: &EvalArgs) -> Result<(), Error> {
-    if args.episodes == 0 || args.seeds.is_empty() {
-        return Err("--episodes must be at least 1 and --seeds must name at least one seed".into());
-    }
     libero_policies::from_spec(&args.policy)?;
-    libero_integral::embodiment::EmbodimentSpec::builtin(&args.embodiment)?;
-    let mut tasks: Vec<Task> = selected_tasks(&args.suite)?;
+    let mut tasks: Vec<Task> = selected_tasks(&args.suite, args.embodiment.as_deref())?;
     if !args.tasks.is_empty() {
         for id in &args.tasks {
             if !tasks.iter().any(|t| &t.id == id) {
@@ -452,8 +514,18 @@ fn eval(args: &EvalArgs) -> Result<(), Error> {
         }
         tasks.retain(|t| args.tasks.contains(&t.id));
     }
-    for t in &mut tasks {
-        t.embodiment = args.embodiment.clone();
+    let episodes = args.episodes.or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10);
+    if episodes == 0 || args.seeds.is_empty() {
+        return Err("--episodes must be at least 1 and --seeds must name at least one seed".into());
+    }
+    let mut missing: BTreeMap<&str, usize> = BTreeMap::new();
+    for t in &tasks {
+        if libero_integral::embodiment::EmbodimentSpec::builtin(&t.embodiment).is_err() {
+            *missing.entry(t.embodiment.as_str()).or_default() += 1;
+        }
+    }
+    for (e, n) in &missing {
+        eprintln!("warning: {n} task(s) need embodiment '{e}', which is not available yet; their episodes are recorded as errors");
     }
     let spec = libero_integral::eval::RunSpec {
         policy: args.policy.clone(),
@@ -463,7 +535,7 @@ fn eval(args: &EvalArgs) -> Result<(), Error> {
             .map(|t| libero_integral::eval::TaskEntry { id: t.id.clone(), category: t.category.clone(), embodiment: t.embodiment.clone(), max_steps: t.max_steps })
             .collect(),
         seeds: args.seeds.clone(),
-        episodes_per_task: args.episodes,
+        episodes_per_task: episodes,
         wait_steps: args.wait,
         replan: args.replan,
     };
@@ -538,13 +610,8 @@ fn compare(dirs: &[PathBuf], format: &str, svg: Option<&Path>) -> Result<(), Err
     Ok(())
 }
 
-fn check(selector: &str, filter: Option<&str>, embodiment: &str, jobs: usize) -> Result<(), Error> {
-    libero_integral::embodiment::EmbodimentSpec::builtin(embodiment)?;
-    let tasks: Vec<Task> = selected_tasks(selector)?
-        .into_iter()
-        .filter(|t| filter.is_none_or(|f| t.id.contains(f)))
-        .map(|t| Task { embodiment: embodiment.to_string(), ..t })
-        .collect();
+fn check(selector: &str, filter: Option<&str>, embodiment: Option<&str>, jobs: usize) -> Result<(), Error> {
+    let tasks: Vec<Task> = selected_tasks(selector, embodiment)?.into_iter().filter(|t| filter.is_none_or(|f| t.id.contains(f))).collect();
     if tasks.is_empty() {
         return Err(format!("no task of suite '{selector}' matches the filter").into());
     }
@@ -602,7 +669,7 @@ fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json:
         return Err("--jobs must be at least 1".into());
     }
     let t0 = Instant::now();
-    let loaded = load(find_task(id, "panda")?, size)?;
+    let loaded = load(find_task(id, None, None)?, size)?;
     let setup = t0.elapsed().as_secs_f64();
     let states = Arc::new(loaded.states);
     let start = Arc::new(std::sync::Barrier::new(jobs + 1));

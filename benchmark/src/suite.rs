@@ -1,11 +1,14 @@
 //! Task registry: LIBERO's suites (`assets/suites.toml`) with stable task ids.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::variation::Variation;
+
 const SUITES_TOML: &str = include_str!("../../assets/suites.toml");
+const INTEGRAL_TOML: &str = include_str!("../../assets/suites/integral.toml");
 
 #[derive(Debug, thiserror::Error)]
 pub enum SuiteError {
@@ -13,6 +16,8 @@ pub enum SuiteError {
     UnknownSuite(String, String),
     #[error("unknown task '{0}'; `libero-integral tasks --suite all` lists the task ids")]
     UnknownTask(String),
+    #[error("suite file {file}: {message}")]
+    File { file: PathBuf, message: String },
 }
 
 #[derive(Debug, Deserialize)]
@@ -34,6 +39,42 @@ pub struct Task {
     #[serde(skip)]
     pub init_states: PathBuf,
     pub max_steps: u32,
+    /// Episodes per task and seed the suite asks for.
+    #[serde(skip)]
+    pub episodes: Option<usize>,
+    /// Applied to every episode.
+    #[serde(skip)]
+    pub variations: Vec<Variation>,
+    /// Variants of which each episode draws one (see [`crate::episode::init_index`]).
+    #[serde(skip)]
+    pub pool: Vec<Variation>,
+}
+
+/// A suite file (`assets/suites/integral.toml` is one): tasks built on LIBERO or LIBERO-PRO base
+/// tasks, with variations.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SuiteSpec {
+    name: String,
+    episodes: Option<usize>,
+    task: Vec<TaskSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TaskSpec {
+    id: String,
+    category: Option<String>,
+    base: String,
+    embodiment: Option<String>,
+    episodes: Option<usize>,
+    max_steps: Option<u32>,
+    /// The instruction policies receive, when it differs from the base BDDL's `:language`.
+    instruction: Option<String>,
+    #[serde(default)]
+    variations: Vec<Variation>,
+    #[serde(default)]
+    pool: Vec<Variation>,
 }
 
 /// The episode step cap of a LIBERO suite (the OpenVLA/openpi convention); variant suites
@@ -47,7 +88,7 @@ pub fn max_steps(suite: &str) -> u32 {
     520
 }
 
-pub const SUITE_NAMES: &[&str] = &["libero_10", "libero_goal", "libero_object", "libero_spatial", "libero_90", "libero", "pro", "all"];
+pub const SUITE_NAMES: &[&str] = &["integral", "libero_10", "libero_goal", "libero_object", "libero_spatial", "libero_90", "libero", "pro", "all", "a suite file (.toml)"];
 
 #[derive(Debug)]
 pub struct Registry {
@@ -69,6 +110,14 @@ impl Registry {
 
     /// Task ids and their data for a suite selector (see [`SUITE_NAMES`]).
     pub fn tasks(&self, selector: &str) -> Result<Vec<Task>, SuiteError> {
+        if selector == "integral" {
+            return self.suite_file(INTEGRAL_TOML, Path::new("assets/suites/integral.toml"));
+        }
+        if selector.ends_with(".toml") {
+            let file = Path::new(selector);
+            let text = std::fs::read_to_string(file).map_err(|e| SuiteError::File { file: file.to_path_buf(), message: e.to_string() })?;
+            return self.suite_file(&text, file);
+        }
         let wanted: Vec<&String> = match selector {
             "all" => self.order.iter().collect(),
             "libero" => self.order.iter().filter(|s| self.suites[*s].kind == "libero").collect(),
@@ -77,6 +126,34 @@ impl Registry {
             other => return Err(SuiteError::UnknownSuite(other.to_string(), SUITE_NAMES.join(", "))),
         };
         Ok(wanted.into_iter().flat_map(|s| self.suite_tasks(s)).collect())
+    }
+
+    fn suite_file(&self, text: &str, file: &Path) -> Result<Vec<Task>, SuiteError> {
+        let err = |message: String| SuiteError::File { file: file.to_path_buf(), message };
+        let spec: SuiteSpec = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let mut seen = std::collections::HashSet::new();
+        spec.task
+            .into_iter()
+            .map(|t| {
+                if !seen.insert(t.id.clone()) {
+                    return Err(err(format!("task id '{}' appears twice", t.id)));
+                }
+                let base = self.task(&t.base).map_err(|_| err(format!("task '{}': unknown base task '{}'", t.id, t.base)))?;
+                let mut variations = t.variations;
+                variations.extend(t.instruction.map(|instruction| Variation::Language { instruction }));
+                Ok(Task {
+                    id: t.id,
+                    suite: spec.name.clone(),
+                    category: t.category,
+                    embodiment: t.embodiment.unwrap_or(base.embodiment),
+                    max_steps: t.max_steps.unwrap_or(base.max_steps),
+                    episodes: t.episodes.or(spec.episodes),
+                    variations,
+                    pool: t.pool,
+                    ..base
+                })
+            })
+            .collect()
     }
 
     fn suite_tasks(&self, suite: &str) -> Vec<Task> {
@@ -92,12 +169,18 @@ impl Registry {
                 bddl: PathBuf::from("bddl_files").join(suite).join(format!("{name}.bddl")),
                 init_states: PathBuf::from("init_files").join(suite).join(format!("{name}.pruned_init.npz")),
                 max_steps: max_steps(suite),
+                episodes: None,
+                variations: vec![],
+                pool: vec![],
             })
             .collect()
     }
 
     pub fn task(&self, id: &str) -> Result<Task, SuiteError> {
         let (suite, _) = id.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
+        if suite == "integral" {
+            return self.tasks("integral")?.into_iter().find(|t| t.id == id).ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
+        }
         if !self.suites.contains_key(suite) {
             return Err(SuiteError::UnknownTask(id.to_string()));
         }
@@ -119,6 +202,12 @@ mod tests {
         assert!(t.id.starts_with("libero_10/"));
         assert_eq!(max_steps("libero_goal_swap"), 300);
         assert!(r.tasks("nope").is_err());
+        let integral = r.tasks("integral").unwrap();
+        assert_eq!(integral.len(), 20);
+        assert_eq!(integral.iter().filter(|t| t.embodiment == "ur5e").count(), 10);
+        let cam = integral.iter().find(|t| t.category.as_deref() == Some("Camera")).unwrap();
+        assert!(!cam.pool.is_empty() && cam.max_steps == 520 && cam.episodes == Some(10));
+        assert_eq!(r.task("integral/task-plate-stove").unwrap().bddl, PathBuf::from("bddl_files/libero_goal_task/put_the_bowl_on_the_stove.bddl"));
         assert!(r.task("libero_10/nope").is_err());
     }
 }

@@ -11,6 +11,8 @@ pub struct TaskInfo {
     pub instruction: String,
     pub embodiment: String,
     pub max_steps: u32,
+    /// Cameras a policy may ask for in [`Needs`].
+    pub cameras: Vec<String>,
 }
 
 /// What a policy needs rendered each step. Physics-only policies ask for no cameras, and then

@@ -23,15 +23,22 @@ impl Policy for Zero {
 }
 
 /// Uniform actions in [-1, 1]⁶ with a random open/close command, from a seeded stream
-/// (`random:SEED` fixes the stream; the episode seed is mixed in).
+/// (`random:SEED` fixes the stream; the episode seed is mixed in). `random:SEED:cameras` also
+/// asks for both 256² cameras, which it ignores: a stand-in for an image policy's rendering cost.
 pub struct Random {
     base_seed: u64,
     state: u64,
+    needs: Needs,
 }
 
 impl Random {
     pub fn new(base_seed: u64) -> Self {
-        Random { base_seed, state: base_seed }
+        Random { base_seed, state: base_seed, needs: Needs::default() }
+    }
+
+    pub fn with_cameras(mut self) -> Self {
+        self.needs = Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: 256 };
+        self
     }
 
     /// SplitMix64: small, fast, and the same on every platform.
@@ -47,7 +54,7 @@ impl Random {
 
 impl Policy for Random {
     fn needs(&self) -> Needs {
-        Needs::default()
+        self.needs.clone()
     }
     fn reset(&mut self, _: &TaskInfo, seed: u64) -> Result<(), PolicyError> {
         self.state = self.base_seed ^ seed.wrapping_mul(0xA24B_AED4_963E_E407);
@@ -106,13 +113,19 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
     match (name, arg) {
         ("zero", None) => Ok(Box::new(Zero)),
         ("random", None) => Ok(Box::new(Random::new(0))),
-        ("random", Some(seed)) => {
+        ("random", Some(arg)) => {
+            let (seed, cameras) = match arg.split_once(':') {
+                Some((seed, "cameras")) => (seed, true),
+                Some(_) => return Err(PolicyError::Spec(format!("policy '{spec}': expected random[:SEED][:cameras]"))),
+                None => (arg, false),
+            };
             let seed = seed.parse().map_err(|_| PolicyError::Spec(format!("policy '{spec}': the seed must be a non-negative integer")))?;
-            Ok(Box::new(Random::new(seed)))
+            let policy = Random::new(seed);
+            Ok(Box::new(if cameras { policy.with_cameras() } else { policy }))
         }
         ("replay", Some(file)) => Ok(Box::new(Replay::from_file(Path::new(file))?)),
         ("replay", None) => Err(PolicyError::Spec("policy 'replay' needs a file: replay:FILE".into())),
-        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: zero, random[:SEED], replay:FILE)"))),
+        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: zero, random[:SEED][:cameras], replay:FILE)"))),
     }
 }
 
@@ -125,7 +138,7 @@ mod tests {
     }
 
     fn task() -> TaskInfo {
-        TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 10 }
+        TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 10, cameras: vec![] }
     }
 
     #[test]
@@ -146,6 +159,8 @@ mod tests {
         let err = |s: &str| from_spec(s).err().unwrap().to_string();
         assert!(err("nope").contains("unknown policy 'nope'"));
         assert!(err("random:x").contains("non-negative integer"));
+        assert!(err("random:1:fast").contains("random[:SEED][:cameras]"));
+        assert_eq!(from_spec("random:1:cameras").unwrap().needs().cameras, ["agentview", "wrist"]);
         assert!(err("replay").contains("replay:FILE"));
         let dir = std::env::temp_dir().join(format!("replay-test-{}", std::process::id()));
         std::fs::write(&dir, "[[0,0,0,0,0,0]]").unwrap();

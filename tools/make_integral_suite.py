@@ -1,0 +1,98 @@
+"""Writes assets/suites/integral.toml, the LIBERO-INTEGRAL suite, from LIBERO-Plus's tables.
+
+The Camera and RobotInit tasks draw from LIBERO-Plus's hardest level (difficulty_level 5 in
+task_classification.json) of their base task; the robot-init joint vectors come from
+libero_plus_robot_init_qpos.json. Both files are in the project's shared/data folder:
+
+    python tools/make_integral_suite.py ../shared/data > assets/suites/integral.toml
+"""
+import json
+import sys
+
+data = sys.argv[1]
+classification = json.load(open(f"{data}/task_classification.json"))
+qpos = json.load(open(f"{data}/libero_plus_robot_init_qpos.json"))
+
+LR5 = "LIVING_ROOM_SCENE5_put_the_white_mug_on_the_left_plate_and_put_the_yellow_and_white_mug_on_the_right_plate"
+LR2 = "LIVING_ROOM_SCENE2_put_both_the_cream_cheese_box_and_the_butter_in_the_basket"
+S1 = "STUDY_SCENE1_pick_up_the_book_and_place_it_in_the_back_compartment_of_the_caddy"
+WINE = "put_the_wine_bottle_on_top_of_the_cabinet"
+
+TASKS = [
+    ("swap-alphabet-soup-basket", "Swap", "libero_object_swap/pick_up_the_alphabet_soup_and_place_it_in_the_basket", None),
+    ("swap-cream-cheese-butter-basket", "Swap", f"libero_10_swap/{LR2}", None),
+    ("object-yellow-moka-pots-stove", "Object", "libero_10_object/KITCHEN_SCENE8_put_both_moka_pots_on_the_stove", None),
+    ("object-red-mug-microwave", "Object", "libero_10_object/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it", None),
+    ("task-bowl-next-to-ramekin-plate", "Task", "libero_spatial_task/pick_up_the_black_bowl_next_to_the_plate_and_place_it_on_the_plate", None),
+    ("task-plate-stove", "Task", "libero_goal_task/put_the_bowl_on_the_stove", None),
+    ("camera-two-mugs-plates", "Camera", f"libero_10/{LR5}", ("libero_10", LR5, "Camera Viewpoints")),
+    ("camera-wine-bottle-cabinet", "Camera", f"libero_goal/{WINE}", ("libero_goal", WINE, "Camera Viewpoints")),
+    ("robotinit-cream-cheese-butter-basket", "RobotInit", f"libero_10/{LR2}", ("libero_10", LR2, "Robot Initial States")),
+    ("robotinit-book-caddy", "RobotInit", f"libero_10/{S1}", ("libero_10", S1, "Robot Initial States")),
+    ("ur5-alphabet-soup-cream-cheese-basket", "UR5", "libero_10/LIVING_ROOM_SCENE1_put_both_the_alphabet_soup_and_the_cream_cheese_box_in_the_basket", None),
+    ("ur5-alphabet-soup-tomato-sauce-basket", "UR5", "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket", None),
+    ("ur5-bowl-stove", "UR5", "libero_goal/put_the_bowl_on_the_stove", None),
+    ("ur5-orange-juice-basket", "UR5", "libero_object/pick_up_the_orange_juice_and_place_it_in_the_basket", None),
+    ("ur5-bowl-between-plate-ramekin", "UR5", "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate", None),
+    ("ur5-bowl-next-to-plate", "UR5", "libero_spatial/pick_up_the_black_bowl_next_to_the_plate_and_place_it_on_the_plate", None),
+    ("ur5-ketchup-basket", "UR5", "libero_object/pick_up_the_ketchup_and_place_it_in_the_basket", None),
+    ("ur5-tomato-sauce-basket", "UR5", "libero_object/pick_up_the_tomato_sauce_and_place_it_in_the_basket", None),
+    ("ur5-bowl-on-cookie-box", "UR5", "libero_spatial/pick_up_the_black_bowl_on_the_cookie_box_and_place_it_on_the_plate", None),
+    ("ur5-bowl-plate", "UR5", "libero_goal/put_the_bowl_on_the_plate", None),
+]
+
+
+# The suite's instructions as the LIBERO-INTEGRAL task table writes them. LIBERO-10's BDDLs write
+# these instructions in lower case; the table capitalises the first word, and that is what a
+# policy receives for these tasks.
+INSTRUCTIONS = {
+    "swap-cream-cheese-butter-basket": "Put both the cream cheese box and the butter in the basket",
+    "object-yellow-moka-pots-stove": "Put both moka pots on the stove",
+    "object-red-mug-microwave": "Put the yellow and white mug in the microwave and close it",
+    "camera-two-mugs-plates": "Put the white mug on the left plate and put the yellow and white mug on the right plate",
+    "robotinit-cream-cheese-butter-basket": "Put both the cream cheese box and the butter in the basket",
+    "robotinit-book-caddy": "Pick up the book and place it in the back compartment of the caddy",
+}
+
+
+def decode(suffix):
+    """`view_H_V_S_R_P_initstate_K` → LIBERO-Plus's parameters (angles above 180 are negative)."""
+    parts = suffix.split("_")
+    h, v, s, r, p, k = int(parts[1]), int(parts[2]), int(parts[3]), int(parts[4]), int(parts[5]), int(parts[7])
+    signed = lambda a: a - 360 if a > 180 else a
+    return signed(h), v, s / 100, signed(r), signed(p), k
+
+
+def pool(suite, base, category):
+    names = [e["name"] for e in classification[suite] if e["category"] == category and e["difficulty_level"] == 5 and e["name"].startswith(base + "_view_")]
+    return [n[len(base) + 1 :] for n in names]
+
+
+print("# LIBERO-INTEGRAL: 10 robustness tasks on the Panda and 10 cross-embodiment tasks on the UR5e.")
+print("# Generated by tools/make_integral_suite.py from LIBERO-Plus's task tables (shared/data).")
+print("# Each [[task]] names a LIBERO or LIBERO-PRO base task; `pool` lists variants of which")
+print("# episode e of seed s draws number (s * episodes + e) mod len(pool).")
+print('name = "integral"')
+print("episodes = 10")
+for slug, category, base, source in TASKS:
+    print()
+    print("[[task]]")
+    print(f'id = "integral/{slug}"')
+    print(f'category = "{category}"')
+    print(f'base = "{base}"')
+    print(f'embodiment = "{"ur5e" if category == "UR5" else "panda"}"')
+    if slug in INSTRUCTIONS:
+        print(f'instruction = "{INSTRUCTIONS[slug]}"')
+    if source is None:
+        continue
+    variants = pool(*source)
+    print(f"# LIBERO-Plus {source[0]} {source[2]}, difficulty level 5: {len(variants)} variants")
+    print("pool = [")
+    for suffix in variants:
+        h, v, s, r, p, k = decode(suffix)
+        if category == "Camera":
+            print(f'  {{ camera = {{ horizontal = {h:.1f}, vertical = {v:.1f}, scale = {s}, yaw = {r:.1f}, pitch = {p:.1f} }} }},  # {suffix}')
+        else:
+            joints = ", ".join(f"{x}" for x in qpos[str(k)])
+            print(f"  {{ robot_init = {{ index = {k}, joints = [{joints}] }} }},")
+    print("]")
