@@ -28,6 +28,27 @@ struct Cli {
     command: Command,
 }
 
+/// How `render` and `rollout` start their episode.
+#[derive(clap::Args, Clone)]
+struct StartArgs {
+    #[arg(long)]
+    task: String,
+    /// Init state index.
+    #[arg(long, default_value_t = 0)]
+    init: usize,
+    #[arg(long)]
+    embodiment: Option<String>,
+    #[command(flatten)]
+    variants: VariantArgs,
+    /// Place objects with LIBERO's placement samplers (seeded by --seed) instead of loading a
+    /// stored init state.
+    #[arg(long)]
+    sample_layout: bool,
+    /// Episode seed (fixture placement, sampled layouts, policy noise).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
 /// Which variations an episode of `render` or `rollout` gets.
 #[derive(clap::Args, Clone)]
 struct VariantArgs {
@@ -59,37 +80,18 @@ enum Command {
     },
     /// Render a task's init state from the agent-view and wrist cameras.
     Render {
-        #[arg(long)]
-        task: String,
-        /// Init state index.
-        #[arg(long, default_value_t = 0)]
-        init: usize,
-        #[arg(long)]
-        embodiment: Option<String>,
         #[command(flatten)]
-        variants: VariantArgs,
+        start: StartArgs,
         /// Image width and height in pixels.
         #[arg(long, default_value_t = 256)]
         size: usize,
-        /// Place objects with LIBERO's placement samplers (seeded by --seed) instead of loading
-        /// a stored init state.
-        #[arg(long)]
-        sample_layout: bool,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
         #[arg(long)]
         out: PathBuf,
     },
     /// Run one episode (or N steps) and write a JSONL trace, one line per control step.
     Rollout {
-        #[arg(long)]
-        task: String,
-        #[arg(long, default_value_t = 0)]
-        init: usize,
-        #[arg(long)]
-        embodiment: Option<String>,
         #[command(flatten)]
-        variants: VariantArgs,
+        start: StartArgs,
         /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}} applied after the init state.
         #[arg(long)]
         set: Option<PathBuf>,
@@ -112,12 +114,6 @@ enum Command {
         tracks: bool,
         #[arg(long, default_value_t = 256)]
         size: usize,
-        /// Episode seed (fixture placement, policy noise).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Place objects with LIBERO's placement samplers instead of loading init state --init.
-        #[arg(long)]
-        sample_layout: bool,
     },
     /// Evaluate a policy on a suite: episodes × seeds per task, in parallel, resumable.
     Eval {
@@ -207,13 +203,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Tasks { suite, embodiment, json } => tasks(&suite, embodiment.as_deref(), json),
-        Command::Render { task, init, embodiment, variants, size, sample_layout, seed, out } => {
-            let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
-            render(&task, start, embodiment.as_deref(), &variants, size, &out)
-        }
-        Command::Rollout { task, init, embodiment, variants, set, policy, steps, wait, replan, trace, tracks, size, seed, sample_layout } => {
-            let start = if sample_layout { Start::Sampled(seed) } else { Start::Stored(init, seed) };
-            rollout(&RolloutArgs { task, start, embodiment, variants, set, policy, steps, wait, replan, trace, tracks, size, seed })
+        Command::Render { start, size, out } => render(&start, size, &out),
+        Command::Rollout { start, set, policy, steps, wait, replan, trace, tracks, size } => {
+            rollout(&RolloutArgs { start, set, policy, steps, wait, replan, trace, tracks, size })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), embodiment.as_deref(), jobs),
         Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment } => {
@@ -315,32 +307,25 @@ fn load(task: Task, offscreen: usize) -> Result<Loaded, Error> {
     Ok(Loaded { task, scene: Arc::new(scene), states })
 }
 
-/// How an episode starts: a stored init state (index, seed for fixtures) or a sampled layout.
-#[derive(Clone, Copy)]
-enum Start {
-    Stored(usize, u64),
-    Sampled(u64),
-}
-
-impl Start {
-    fn apply(self, env: &mut Env, states: &InitStates) -> Result<(), Error> {
-        match self {
-            Start::Stored(k, seed) => env.reset_to_state(states, k, &mut episode_rng(seed))?,
-            Start::Sampled(seed) => env.reset_sampled(&mut episode_rng(seed))?,
-        }
-        Ok(())
-    }
-}
-
-fn render(id: &str, start: Start, embodiment: Option<&str>, variants: &VariantArgs, size: usize, out: &Path) -> Result<(), Error> {
-    let task = find_task(id, variants.suite.as_deref(), embodiment)?;
-    let variations = episode_variations(&task, variants)?;
-    let loaded = load(task, size)?;
+/// A task loaded and its environment reset as `start` asks, variations applied.
+fn start_episode(start: &StartArgs, offscreen: usize) -> Result<(Loaded, Env, Vec<libero_integral::variation::Variation>), Error> {
+    let task = find_task(&start.task, start.variants.suite.as_deref(), start.embodiment.as_deref())?;
+    let variations = episode_variations(&task, &start.variants)?;
+    let loaded = load(task, offscreen)?;
     let mut env = Env::new(loaded.scene.clone());
-    start.apply(&mut env, &loaded.states)?;
+    if start.sample_layout {
+        env.reset_sampled(&mut episode_rng(start.seed))?;
+    } else {
+        env.reset_to_state(&loaded.states, start.init, &mut episode_rng(start.seed))?;
+    }
     for v in &variations {
         v.apply(&mut env)?;
     }
+    Ok((loaded, env, variations))
+}
+
+fn render(start: &StartArgs, size: usize, out: &Path) -> Result<(), Error> {
+    let (_, mut env, _) = start_episode(start, size)?;
     let mut renderer = Renderer::new(&env, size)?;
     fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     for name in camera::CAMERAS {
@@ -356,10 +341,7 @@ fn episode_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 }
 
 struct RolloutArgs {
-    task: String,
-    start: Start,
-    embodiment: Option<String>,
-    variants: VariantArgs,
+    start: StartArgs,
     set: Option<PathBuf>,
     policy: String,
     steps: Option<u32>,
@@ -368,7 +350,6 @@ struct RolloutArgs {
     trace: PathBuf,
     tracks: bool,
     size: usize,
-    seed: u64,
 }
 
 fn read_set_file(path: &Path) -> Result<Vec<(String, [f64; 3], [f64; 4])>, Error> {
@@ -392,18 +373,11 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
         return Err("--tracks: ground-truth visual tracks are not built yet".into());
     }
     let mut policy = libero_policies::from_spec(&args.policy)?;
-    let task = find_task(&args.task, args.variants.suite.as_deref(), args.embodiment.as_deref())?;
-    let variations = episode_variations(&task, &args.variants)?;
     let sets = args.set.as_deref().map(read_set_file).transpose()?;
     let needs = policy.needs();
     let size = if needs.cameras.is_empty() { args.size } else { needs.image_size.max(args.size) };
-    let loaded = load(task, size)?;
+    let (loaded, mut env, variations) = start_episode(&args.start, size)?;
     let scene = &loaded.scene;
-    let mut env = Env::new(scene.clone());
-    args.start.apply(&mut env, &loaded.states)?;
-    for v in &variations {
-        v.apply(&mut env)?;
-    }
     for (name, pos, quat) in sets.unwrap_or_default() {
         env.set_object_pose(&name, pos, quat).map_err(|e| format!("{}: {e}", args.set.as_ref().unwrap().display()))?;
     }
@@ -414,7 +388,7 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
         max_steps: loaded.task.max_steps,
         cameras: camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
     };
-    policy.reset(&info, args.seed)?;
+    policy.reset(&info, args.start.seed)?;
     let mut renderer = if needs.cameras.is_empty() { None } else { Some(Renderer::new(&env, needs.image_size)?) };
 
     let file = fs::File::create(&args.trace).map_err(|e| format!("cannot write {}: {e}", args.trace.display()))?;
