@@ -106,7 +106,7 @@ fn scenes_settle_and_move_like_python_libero() {
     let mut failures = Vec::new();
     for (file, r) in references() {
         let task = registry.task(&r.task).unwrap();
-        let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap());
+        let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap());
         let f = scene.model.ffi();
         let size = ModelSize { nq: f.nq, nv: f.nv, nbody: f.nbody, ngeom: f.ngeom };
         if size != r.model {

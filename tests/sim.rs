@@ -13,7 +13,7 @@ use rand::SeedableRng;
 fn env_for(id: &str) -> Env {
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task(id).unwrap();
-    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap());
+    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap());
     let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
     let mut env = Env::new(scene);
     env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
@@ -163,7 +163,7 @@ fn bad_actions_are_rejected_before_touching_the_simulation() {
 fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task("libero_goal/put_the_bowl_on_the_plate").unwrap();
-    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap().scene;
+    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
     let draw = |seed| libero_integral::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed)).unwrap();
     let (a, b, c) = (draw(3), draw(3), draw(4));
     let poses = |l: &libero_integral::placement::Layout| l.objects.iter().chain(&l.fixtures).map(|p| (p.object, p.pos, p.quat)).collect::<Vec<_>>();
@@ -189,7 +189,7 @@ fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
             assert!(d > obj.horizontal_radius + other.horizontal_radius - 1e-9, "{} overlaps {}", obj.name, other.name);
         }
     }
-    let mut env = Env::new(Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap()));
+    let mut env = Env::new(Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap()));
     env.reset_sampled(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3)).unwrap();
     settle(&mut env, 20);
     for (obj, ix) in env.scene().objects.iter().zip(&env.compiled.index.objects) {
@@ -202,7 +202,7 @@ fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
 fn unsupported_init_atoms_are_named() {
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task("libero_spatial/pick_up_the_black_bowl_on_the_cookie_box_and_place_it_on_the_plate").unwrap();
-    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64).unwrap().scene;
+    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
     let err = libero_integral::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
     assert!(err.to_string().contains("(on akita_black_bowl_1 cookies_1)"), "{err}");
 }

@@ -98,7 +98,11 @@ impl Renderer {
         for r in (0..self.size).rev() {
             data.extend_from_slice(&raw[r * row..(r + 1) * row]);
         }
-        Ok(RgbImage { width: self.size, height: self.size, data })
+        let image = RgbImage { width: self.size, height: self.size, data };
+        Ok(match env.agentview_noise() {
+            Some(noise) if name == "agentview" => noise.apply(&image),
+            _ => image,
+        })
     }
 }
 

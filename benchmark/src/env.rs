@@ -14,6 +14,7 @@ use libero_interface::Proprio;
 use crate::assets::DataRoot;
 use crate::control::{ArmState, Gripper, OscPose};
 use crate::embodiment::EmbodimentSpec;
+use crate::variation::Variation;
 use crate::init_states::InitStates;
 use crate::scene::{Scene, SceneError};
 
@@ -32,6 +33,8 @@ pub enum EnvError {
     Predicate(#[from] crate::predicates::PredicateError),
     #[error(transparent)]
     Placement(#[from] crate::placement::PlacementError),
+    #[error(transparent)]
+    Variation(#[from] crate::variation::VariationError),
     #[error("{file}: init states have {found} values per row, but this scene needs {expected} (time + {nq} qpos + {nv} qvel); the file does not belong to this task")]
     InitLayout { file: String, found: usize, expected: usize, nq: usize, nv: usize },
     #[error("action has {0} values; LIBERO's OSC_POSE actions have 7 (dx dy dz rx ry rz gripper)")]
@@ -204,11 +207,19 @@ pub struct CompiledScene {
 
 impl CompiledScene {
     /// Parses, assembles and compiles a task's scene; `bddl` is relative to the data root.
-    pub fn for_task(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize) -> Result<Self, EnvError> {
+    /// Scene variations (object, task, background) among `variations` are applied here.
+    pub fn for_task(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize, variations: &[Variation]) -> Result<Self, EnvError> {
         let file = data.file(bddl).map_err(SceneError::from)?;
-        let problem = crate::bddl::parse_file(&file)?;
+        let mut problem = crate::bddl::parse_file(&file)?;
+        let mut styles = crate::scene::Styles::default();
+        for v in variations {
+            v.edit_problem(&mut problem)?;
+            let (floor, wall) = v.styles();
+            styles.floor = floor.or(styles.floor);
+            styles.wall = wall.or(styles.wall);
+        }
         let spec = EmbodimentSpec::builtin(embodiment).map_err(SceneError::from)?;
-        let scene = crate::scene::assemble(data, &file, &problem, &spec, &crate::objects::Registry::builtin())?;
+        let scene = crate::scene::assemble(data, &file, &problem, &spec, &crate::objects::Registry::builtin(), styles)?;
         let compiled = CompiledScene::new(scene, offscreen)?;
         crate::predicates::validate(&compiled, &compiled.scene.problem.goal)?;
         Ok(compiled)
@@ -262,6 +273,46 @@ pub struct Env {
     /// reset pose: that substep's goal and torques come from it. Reproduced on purpose.
     controller_stale: bool,
     proprio: Proprio,
+    /// Camera and light poses and colours as compiled, restored at every reset because
+    /// variations change them on this copy of the model.
+    pristine: Pristine,
+    agentview_noise: Option<crate::noise::SensorNoise>,
+}
+
+#[derive(Debug, Clone)]
+struct Pristine {
+    cam_pos: Vec<f64>,
+    cam_quat: Vec<f64>,
+    light_pos: Vec<f64>,
+    light_diffuse: Vec<f32>,
+    light_specular: Vec<f32>,
+}
+
+impl Pristine {
+    /// SAFETY (of the reads and writes): MuJoCo's arrays are plain C memory of this Env's own
+    /// model copy, sized by the model's counts; no Rust slice into them is alive meanwhile.
+    fn read(m: &mjModel) -> Self {
+        let (nc, nl) = (m.ncam as usize, m.nlight as usize);
+        unsafe {
+            Pristine {
+                cam_pos: std::slice::from_raw_parts(m.cam_pos, 3 * nc).to_vec(),
+                cam_quat: std::slice::from_raw_parts(m.cam_quat, 4 * nc).to_vec(),
+                light_pos: std::slice::from_raw_parts(m.light_pos, 3 * nl).to_vec(),
+                light_diffuse: std::slice::from_raw_parts(m.light_diffuse, 3 * nl).to_vec(),
+                light_specular: std::slice::from_raw_parts(m.light_specular, 3 * nl).to_vec(),
+            }
+        }
+    }
+
+    fn restore(&self, m: &mjModel) {
+        unsafe {
+            std::ptr::copy_nonoverlapping(self.cam_pos.as_ptr(), m.cam_pos, self.cam_pos.len());
+            std::ptr::copy_nonoverlapping(self.cam_quat.as_ptr(), m.cam_quat, self.cam_quat.len());
+            std::ptr::copy_nonoverlapping(self.light_pos.as_ptr(), m.light_pos, self.light_pos.len());
+            std::ptr::copy_nonoverlapping(self.light_diffuse.as_ptr(), m.light_diffuse, self.light_diffuse.len());
+            std::ptr::copy_nonoverlapping(self.light_specular.as_ptr(), m.light_specular, self.light_specular.len());
+        }
+    }
 }
 
 impl Env {
@@ -269,6 +320,7 @@ impl Env {
         // Each environment owns a copy of the model: fixture placement writes body poses into it.
         let model = Arc::new(compiled.model.clone().expect("mj_copyModel succeeds"));
         let data = MjData::new(model.clone());
+        let pristine = Pristine::read(model.ffi());
         let ix = &compiled.index;
         let n = ix.arm_dof.len();
         let nv = compiled.model.ffi().nv as usize;
@@ -299,6 +351,8 @@ impl Env {
             work,
             controller_stale: false,
             proprio: Proprio::default(),
+            pristine,
+            agentview_noise: None,
         }
     }
 
@@ -405,6 +459,9 @@ impl Env {
         let model = self.model_ptr();
         // SAFETY: plain MuJoCo calls on this Env's own model and data.
         unsafe { mj_resetData(model, self.data.ffi_mut()) };
+        // SAFETY: see `Pristine`.
+        self.pristine.restore(unsafe { &*model });
+        self.agentview_noise = None;
         let compiled = self.compiled.clone();
         let (spec, ix) = (&compiled.scene.embodiment, &compiled.index);
         let qpos = self.data.qpos_mut();
@@ -454,6 +511,44 @@ impl Env {
                 *m.body_quat.add(4 * body + i) = quat[i];
             }
         }
+    }
+
+    /// A movable object's free-joint pose `(pos, quat [w, x, y, z])`.
+    pub fn object_pose(&self, name: &str) -> Result<([f64; 3], [f64; 4]), EnvError> {
+        let scene = &self.compiled.scene;
+        let k = scene.objects.iter().position(|o| o.name == name).ok_or_else(|| {
+            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+        })?;
+        let (qa, _) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
+        let q = &self.data.qpos()[qa..qa + 7];
+        Ok(([q[0], q[1], q[2]], [q[3], q[4], q[5], q[6]]))
+    }
+
+    /// Scales every light's diffuse and specular colour by `intensity × color` and moves it by
+    /// `offset` (light variations).
+    pub fn scale_lights(&mut self, intensity: f64, color: [f64; 3], offset: [f64; 3]) {
+        // SAFETY: see `Pristine`.
+        unsafe {
+            let m = &*self.model_ptr();
+            for l in 0..m.nlight as usize {
+                for c in 0..3 {
+                    let k = (intensity * color[c]) as f32;
+                    *m.light_diffuse.add(3 * l + c) *= k;
+                    *m.light_specular.add(3 * l + c) *= k;
+                    *m.light_pos.add(3 * l + c) += offset[c];
+                }
+            }
+        }
+        self.forward();
+    }
+
+    /// Sensor noise applied to agentview observations until the next reset.
+    pub fn set_agentview_noise(&mut self, noise: Option<crate::noise::SensorNoise>) {
+        self.agentview_noise = noise;
+    }
+
+    pub fn agentview_noise(&self) -> Option<crate::noise::SensorNoise> {
+        self.agentview_noise
     }
 
     /// Moves a world-fixed camera (`agentview` viewpoint variations).

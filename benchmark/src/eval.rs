@@ -145,7 +145,7 @@ pub fn run(
     let load = |task: &Task| -> Loaded {
         let cell = scenes.lock().unwrap().entry(task.id.clone()).or_default().clone();
         cell.get_or_init(|| {
-            let scene = CompiledScene::for_task(data, &task.bddl, &task.embodiment, size).map_err(|e| e.to_string())?;
+            let scene = CompiledScene::for_task(data, &task.bddl, &task.embodiment, size, &task.variations).map_err(|e| e.to_string())?;
             let states = InitStates::load(&data.file(&task.init_states).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
             Ok((Arc::new(scene), Arc::new(states)))
         })
@@ -245,12 +245,17 @@ fn run_one(
     let init = episode::init_index(seed, e, spec.episodes_per_task, s.states.rows);
     let stream = episode::episode_seed(&task.id, seed, e);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(stream);
-    if let Err(err) = s.env.reset_to_state(&s.states, init, &mut rng) {
-        return failed(task, seed, e, init, err.to_string());
-    }
     let mut variations = task.variations.clone();
     if !task.pool.is_empty() {
         variations.push(task.pool[episode::init_index(seed, e, spec.episodes_per_task, task.pool.len())].clone());
+    }
+    let started = if variations.contains(&crate::variation::Variation::Layout) {
+        s.env.reset_sampled(&mut rng)
+    } else {
+        s.env.reset_to_state(&s.states, init, &mut rng)
+    };
+    if let Err(err) = started {
+        return failed(task, seed, e, init, err.to_string());
     }
     for v in &variations {
         if let Err(err) = v.apply(&mut s.env) {

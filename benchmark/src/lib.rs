@@ -8,6 +8,7 @@ pub mod episode;
 pub mod eval;
 pub mod init_states;
 pub mod mjcf;
+pub mod noise;
 pub mod objects;
 pub mod placement;
 pub mod predicates;

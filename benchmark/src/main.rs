@@ -300,9 +300,9 @@ struct Loaded {
     states: InitStates,
 }
 
-fn load(task: Task, offscreen: usize) -> Result<Loaded, Error> {
+fn load(task: Task, offscreen: usize, variations: &[libero_integral::variation::Variation]) -> Result<Loaded, Error> {
     let data = DataRoot::locate()?;
-    let scene = CompiledScene::for_task(&data, &task.bddl, &task.embodiment, offscreen)?;
+    let scene = CompiledScene::for_task(&data, &task.bddl, &task.embodiment, offscreen, variations)?;
     let states = InitStates::load(&data.file(&task.init_states)?)?;
     Ok(Loaded { task, scene: Arc::new(scene), states })
 }
@@ -311,9 +311,10 @@ fn load(task: Task, offscreen: usize) -> Result<Loaded, Error> {
 fn start_episode(start: &StartArgs, offscreen: usize) -> Result<(Loaded, Env, Vec<libero_integral::variation::Variation>), Error> {
     let task = find_task(&start.task, start.variants.suite.as_deref(), start.embodiment.as_deref())?;
     let variations = episode_variations(&task, &start.variants)?;
-    let loaded = load(task, offscreen)?;
+    let loaded = load(task, offscreen, &variations)?;
     let mut env = Env::new(loaded.scene.clone());
-    if start.sample_layout {
+    let layout = variations.contains(&libero_integral::variation::Variation::Layout);
+    if start.sample_layout || layout {
         env.reset_sampled(&mut episode_rng(start.seed))?;
     } else {
         env.reset_to_state(&loaded.states, start.init, &mut episode_rng(start.seed))?;
@@ -602,7 +603,8 @@ fn check(selector: &str, filter: Option<&str>, embodiment: Option<&str>, jobs: u
                     let t0 = Instant::now();
                     let id = task.id.clone();
                     let outcome = (|| -> Result<(i32, i32), Error> {
-                        let loaded = load(task, 64)?;
+                        let variations = task.variations.clone();
+                        let loaded = load(task, 64, &variations)?;
                         let mut env = Env::new(loaded.scene.clone());
                         env.reset_to_state(&loaded.states, 0, &mut episode_rng(0))?;
                         env.step(&libero_policies::DUMMY, |_| {})?;
@@ -643,7 +645,7 @@ fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json:
         return Err("--jobs must be at least 1".into());
     }
     let t0 = Instant::now();
-    let loaded = load(find_task(id, None, None)?, size)?;
+    let loaded = load(find_task(id, None, None)?, size, &[])?;
     let setup = t0.elapsed().as_secs_f64();
     let states = Arc::new(loaded.states);
     let start = Arc::new(std::sync::Barrier::new(jobs + 1));

@@ -311,7 +311,14 @@ impl Scene {
 }
 
 /// Builds the MJCF for `problem` with `embodiment`, as LIBERO's `BDDLBaseDomain._load_model` does.
-pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &EmbodimentSpec, registry: &Registry) -> Result<Scene, SceneError> {
+/// Floor and wall style names that replace the problem class's (Background variations).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Styles<'a> {
+    pub floor: Option<&'a str>,
+    pub wall: Option<&'a str>,
+}
+
+pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &EmbodimentSpec, registry: &Registry, styles: Styles) -> Result<Scene, SceneError> {
     let class = problem_class(&problem.problem_class).ok_or_else(|| SceneError::ProblemClass {
         bddl: bddl.to_path_buf(),
         class: problem.problem_class.clone(),
@@ -320,7 +327,10 @@ pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &Em
     let problem_err = |message: String| SceneError::Problem { bddl: bddl.to_path_buf(), message };
 
     let (robot_xml, robot, mut hidden_sites) = build_robot(data, embodiment, class)?;
-    let mut arena = build_arena(data, class)?;
+    let mut arena = build_arena(data, class, styles).map_err(|e| match e {
+        SceneError::Problem { message, .. } => problem_err(message),
+        other => other,
+    })?;
 
     let mut objects = Vec::new();
     let mut object_trees = Vec::new();
@@ -520,15 +530,20 @@ fn robot_missing(kind: &str, name: &str, spec: &EmbodimentSpec) -> SceneError {
 }
 
 /// The arena classes of `libero/envs/arenas/*.py`.
-fn build_arena(data: &DataRoot, class: &ProblemClass) -> Result<MujocoXml, SceneError> {
+fn build_arena(data: &DataRoot, class: &ProblemClass, styles: Styles) -> Result<MujocoXml, SceneError> {
     let mut arena = MujocoXml::load(&data.file(Path::new("assets").join(class.scene_xml))?)?;
     recolor_collision_geoms(arena.worldbody_mut(), ENVIRONMENT_COLLISION_RGBA, |e| e.get("name") == Some("floor"));
 
     if matches!(class.arena, Arena::Table | Arena::Kitchen) {
         configure_table(&mut arena, class)?;
     }
-    for (texture, styles, style) in [("texplane", FLOOR_STYLE, class.floor_style), ("tex-wall", WALL_STYLE, class.wall_style)] {
-        let file_name = styles.iter().find(|(s, _)| *s == style).map(|(_, f)| *f).expect("styles of built-in problem classes exist");
+    let floor = styles.floor.unwrap_or(class.floor_style);
+    let wall = styles.wall.unwrap_or(class.wall_style);
+    for (texture, table, style) in [("texplane", FLOOR_STYLE, floor), ("tex-wall", WALL_STYLE, wall)] {
+        let Some(file_name) = table.iter().find(|(s, _)| *s == style).map(|(_, f)| *f) else {
+            let known = table.iter().map(|(s, _)| *s).collect::<Vec<_>>().join(", ");
+            return Err(SceneError::Problem { bddl: PathBuf::new(), message: format!("unknown style '{style}' (known: {known})") });
+        };
         let asset = arena.section_mut("asset");
         if let Some(tex) = asset.children.iter_mut().find(|t| t.tag == "texture" && t.get("name") == Some(texture)) {
             let old = PathBuf::from(tex.get("file").unwrap_or_default());

@@ -139,6 +139,9 @@ impl Registry {
                     return Err(err(format!("task id '{}' appears twice", t.id)));
                 }
                 let base = self.task(&t.base).map_err(|_| err(format!("task '{}': unknown base task '{}'", t.id, t.base)))?;
+                if let Some(v) = t.pool.iter().find(|v| v.changes_scene()) {
+                    return Err(err(format!("task '{}': {}", t.id, crate::variation::VariationError::NotPerEpisode(v.name()))));
+                }
                 let mut variations = t.variations;
                 variations.extend(t.instruction.map(|instruction| Variation::Language { instruction }));
                 Ok(Task {

@@ -1,10 +1,16 @@
-//! Variations of a base task, as data: LIBERO-Plus camera viewpoints and robot initial states,
-//! and instruction paraphrases. Each is applied when an episode starts, on the environment's own
-//! model copy, so the compiled scene is shared by all variants.
+//! Variations of a base task, as data: the LIBERO-PRO perturbations (swap, object, task,
+//! language, position) and the LIBERO-Plus dimensions (camera, robot init, light, background,
+//! sensor noise, layout).
+//!
+//! Scene variations (object, task, background) change what is compiled, so a task fixes them;
+//! episode variations are applied when an episode starts, on the environment's own model copy,
+//! so one compiled scene serves every variant and they may be drawn per episode.
 
 use serde::{Deserialize, Serialize};
 
+use crate::bddl::{Atom, Problem};
 use crate::env::{Env, EnvError};
+use crate::noise::SensorNoise;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -16,6 +22,57 @@ pub enum Variation {
     RobotInit(RobotInit),
     /// A paraphrased instruction (LIBERO-PRO's Language perturbation).
     Language { instruction: String },
+    /// LIBERO-PRO's Swap: two objects exchange their starting places (their horizontal
+    /// positions in the loaded state; each keeps its own height and orientation).
+    Swap { a: String, b: String },
+    /// LIBERO-PRO's Object: every instance of category `from` becomes category `to` (a
+    /// recoloured or resized asset), at the same pose; the instruction is unchanged.
+    Object { from: String, to: String },
+    /// LIBERO-PRO's Task: a new goal (a BDDL goal such as `(And (On a b) (Close c))`) and
+    /// instruction on the same scene.
+    Task { instruction: String, goal: String },
+    /// LIBERO-PRO's Position: an object starts moved by (dx, dy) metres.
+    Position { object: String, dx: f64, dy: f64 },
+    /// LIBERO-Plus's Light: every light's diffuse and specular colour scaled by `intensity` and
+    /// multiplied by `color`, its position moved by `offset`.
+    Light(Light),
+    /// LIBERO-Plus's Background: LIBERO's floor and wall style names (`light-gray`, `wood-plank`,
+    /// `gray-ceramic`, ... / `light-gray-plaster`, `yellow-linen`, ...).
+    Background { floor: Option<String>, wall: Option<String> },
+    /// LIBERO-Plus's Sensor noise on the agentview image.
+    SensorNoise(SensorNoise),
+    /// LIBERO-Plus's Layout: objects placed by LIBERO's samplers from the episode's stream
+    /// instead of a stored init state.
+    Layout,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Light {
+    #[serde(default = "one")]
+    pub intensity: f64,
+    #[serde(default = "white")]
+    pub color: [f64; 3],
+    #[serde(default)]
+    pub offset: [f64; 3],
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn white() -> [f64; 3] {
+    [1.0; 3]
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum VariationError {
+    #[error("{what}: '{name}' is not in this scene")]
+    Unknown { what: &'static str, name: String },
+    #[error("goal '{goal}': {message}")]
+    Goal { goal: String, message: String },
+    #[error("a {0} variation changes the compiled scene, so it cannot be drawn per episode; put it in the task's `variations`")]
+    NotPerEpisode(&'static str),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -103,7 +160,59 @@ impl CameraView {
 }
 
 impl Variation {
-    /// Applies the variation to an episode that has just been reset.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Variation::Camera(_) => "camera",
+            Variation::RobotInit(_) => "robot_init",
+            Variation::Language { .. } => "language",
+            Variation::Swap { .. } => "swap",
+            Variation::Object { .. } => "object",
+            Variation::Task { .. } => "task",
+            Variation::Position { .. } => "position",
+            Variation::Light(_) => "light",
+            Variation::Background { .. } => "background",
+            Variation::SensorNoise(_) => "sensor_noise",
+            Variation::Layout => "layout",
+        }
+    }
+
+    /// Whether the variation changes the compiled scene (and so is fixed per task).
+    pub fn changes_scene(&self) -> bool {
+        matches!(self, Variation::Object { .. } | Variation::Task { .. } | Variation::Background { .. })
+    }
+
+    /// Scene variations edit the parsed problem before the scene is assembled.
+    pub fn edit_problem(&self, problem: &mut Problem) -> Result<(), VariationError> {
+        match self {
+            Variation::Object { from, to } => {
+                let mut found = false;
+                for inst in problem.objects.iter_mut().chain(problem.fixtures.iter_mut()).filter(|i| &i.category == from) {
+                    inst.category = to.clone();
+                    found = true;
+                }
+                if !found {
+                    return Err(VariationError::Unknown { what: "object category", name: from.clone() });
+                }
+            }
+            Variation::Task { instruction, goal } => {
+                problem.goal = parse_goal(goal)?;
+                problem.language = instruction.clone();
+            }
+            Variation::Language { instruction } => problem.language = instruction.clone(),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Floor and wall style overrides of a Background variation.
+    pub fn styles(&self) -> (Option<&str>, Option<&str>) {
+        match self {
+            Variation::Background { floor, wall } => (floor.as_deref(), wall.as_deref()),
+            _ => (None, None),
+        }
+    }
+
+    /// Applies an episode variation to an episode that has just been reset.
     pub fn apply(&self, env: &mut Env) -> Result<(), EnvError> {
         match self {
             Variation::Camera(view) => {
@@ -119,17 +228,43 @@ impl Variation {
                 env.set_arm_joints(&r.joints);
                 Ok(())
             }
-            Variation::Language { .. } => Ok(()),
+            Variation::Swap { a, b } => {
+                let (pa, pb) = (env.object_pose(a)?, env.object_pose(b)?);
+                env.set_object_pose(a, [pb.0[0], pb.0[1], pa.0[2]], pa.1)?;
+                env.set_object_pose(b, [pa.0[0], pa.0[1], pb.0[2]], pb.1)
+            }
+            Variation::Position { object, dx, dy } => {
+                let (p, q) = env.object_pose(object)?;
+                env.set_object_pose(object, [p[0] + dx, p[1] + dy, p[2]], q)
+            }
+            Variation::Light(light) => {
+                env.scale_lights(light.intensity, light.color, light.offset);
+                Ok(())
+            }
+            Variation::SensorNoise(noise) => {
+                env.set_agentview_noise(Some(*noise));
+                Ok(())
+            }
+            // Handled when the scene is built or, for Layout, by how the episode starts.
+            Variation::Language { .. } | Variation::Object { .. } | Variation::Task { .. } | Variation::Background { .. } | Variation::Layout => Ok(()),
         }
     }
 
     /// The instruction a policy receives under this variation, if it changes it.
     pub fn instruction(&self) -> Option<&str> {
         match self {
-            Variation::Language { instruction } => Some(instruction),
+            Variation::Language { instruction } | Variation::Task { instruction, .. } => Some(instruction),
             _ => None,
         }
     }
+}
+
+/// Parses a goal written in BDDL, `(And (On a b) ...)` or a single atom.
+pub fn parse_goal(goal: &str) -> Result<Vec<Atom>, VariationError> {
+    let text = format!("(define (problem x) (:goal {goal}))");
+    crate::bddl::parse_str(&text, std::path::Path::new("goal"))
+        .map(|p| p.goal)
+        .map_err(|e| VariationError::Goal { goal: goal.to_string(), message: e.to_string() })
 }
 
 #[cfg(test)]
@@ -184,5 +319,34 @@ mod tests {
         assert!(matches!(f.v[0], Variation::Camera(CameraView { horizontal: 61.0, .. })));
         assert_eq!(f.v[2].instruction(), Some("Put it there"));
         assert!(toml::from_str::<F>("v = [{ zoom = { x = 1 } }]").is_err());
+        let f: F = toml::from_str(
+            r#"v = [{ swap = { a = "x_1", b = "y_1" } }, { object = { from = "plate", to = "yellow_plate" } },
+                    { task = { instruction = "Open it", goal = "(And (Open c_1) (On a_1 b_1))" } },
+                    { position = { object = "x_1", dx = 0.07, dy = 0.0 } }, { light = { intensity = 0.5 } },
+                    { background = { floor = "wood-plank" } }, { sensor_noise = { kind = "fog", severity = 3 } }, "layout"]"#,
+        )
+        .unwrap();
+        assert_eq!(f.v.len(), 8);
+        assert!(f.v[1].changes_scene() && !f.v[0].changes_scene() && f.v[5].changes_scene());
+        assert!(matches!(f.v[4], Variation::Light(Light { intensity: 0.5, color: [1.0, 1.0, 1.0], .. })));
+        assert_eq!(f.v[7], Variation::Layout);
+    }
+
+    #[test]
+    fn problem_edits() {
+        let text = "(define (problem LIBERO_Tabletop_Manipulation) (:language Put the bowl on the plate)
+            (:fixtures main_table - table) (:objects bowl_1 - akita_black_bowl plate_1 - plate)
+            (:goal (And (On bowl_1 plate_1))))";
+        let mut p = crate::bddl::parse_str(text, std::path::Path::new("t.bddl")).unwrap();
+        Variation::Object { from: "plate".into(), to: "yellow_plate".into() }.edit_problem(&mut p).unwrap();
+        assert_eq!(p.objects[1].category, "yellow_plate");
+        assert_eq!(p.objects[1].name, "plate_1");
+        assert_eq!(p.language, "Put the bowl on the plate");
+        let task = Variation::Task { instruction: "Put the plate on the bowl".into(), goal: "(And (On plate_1 bowl_1))".into() };
+        task.edit_problem(&mut p).unwrap();
+        assert_eq!(p.goal[0].args, ["plate_1", "bowl_1"]);
+        assert_eq!(p.language, "Put the plate on the bowl");
+        assert!(Variation::Object { from: "cup".into(), to: "mug".into() }.edit_problem(&mut p).is_err());
+        assert!(Variation::Task { instruction: String::new(), goal: "(And (On a b)".into() }.edit_problem(&mut p).is_err());
     }
 }
