@@ -330,21 +330,19 @@ fn robot_init_variants_start_the_arm_at_the_perturbed_joints() {
 }
 
 #[test]
-fn eval_runs_the_integral_suite_and_names_the_missing_embodiment() {
+fn eval_runs_every_integral_task() {
     let dir = tmp("integral-eval");
     let o = run(&["eval", "--policy", "zero", "--episodes", "1", "--seeds", "0", "--out", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("10 task(s) need embodiment 'ur5e'"), "{}", stderr(&o));
     let lines: Vec<Value> = std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 20);
     for l in &lines {
-        let ur5 = l["task"].as_str().unwrap().starts_with("integral/ur5-");
-        assert_eq!(l["error"].is_null(), !ur5, "{l}");
-        if ur5 {
-            assert!(l["error"].as_str().unwrap().contains("unknown embodiment 'ur5e'"), "{l}");
-        }
+        assert!(l["error"].is_null(), "{l}");
+        assert!(l["steps"].as_u64().unwrap() > 0, "{l}");
     }
     let s: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     let cats = s["categories"].as_object().unwrap();
-    assert_eq!(cats.len(), 6, "{cats:?}");
+    assert_eq!(cats.keys().collect::<Vec<_>>(), ["Camera", "Object", "RobotInit", "Swap", "Task", "UR5"]);
+    let ur5: Vec<&Value> = s["tasks"].as_array().unwrap().iter().filter(|t| t["category"] == "UR5").collect();
+    assert!(ur5.len() == 10 && ur5.iter().all(|t| t["embodiment"] == "ur5e"));
 }

@@ -65,7 +65,10 @@ pub struct BasePlacement {
     pub table_length_factor: f64,
 }
 
-const BUILTIN: &[(&str, &str)] = &[("panda", include_str!("../../assets/embodiments/panda.toml"))];
+const BUILTIN: &[(&str, &str)] = &[
+    ("panda", include_str!("../../assets/embodiments/panda.toml")),
+    ("ur5e", include_str!("../../assets/embodiments/ur5e.toml")),
+];
 
 impl EmbodimentSpec {
     pub fn parse(text: &str, file: &Path) -> Result<Self, EmbodimentError> {

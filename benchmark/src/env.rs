@@ -51,6 +51,19 @@ pub enum EnvError {
     UnknownCamera(String),
 }
 
+/// The robot joints at the start of LIBERO's stored states (a MountedPanda or OnTheGroundPanda).
+const LIBERO_ROBOT_JOINTS: [&str; 9] = [
+    "robot0_joint1",
+    "robot0_joint2",
+    "robot0_joint3",
+    "robot0_joint4",
+    "robot0_joint5",
+    "robot0_joint6",
+    "robot0_joint7",
+    "gripper0_finger_joint1",
+    "gripper0_finger_joint2",
+];
+
 /// Model-side indices resolved once per compiled scene.
 #[derive(Debug)]
 pub struct SceneIndex {
@@ -161,18 +174,26 @@ impl SceneIndex {
             regions.push(RegionIndex { site, parent, joint_qpos });
         }
 
-        // LIBERO's qpos order: arm, gripper, then each object's joints (movable objects first).
-        let mut libero_joints: Vec<usize> = arm_joints.iter().chain(&gripper_joints).copied().collect();
-        for obj in &scene.objects {
-            libero_joints.extend(obj.joints.iter().map(|n| joint(n)).collect::<Result<Vec<_>, _>>()?);
-        }
+        // LIBERO's stored states were recorded with the Panda: its 7 arm and 2 finger joints, then
+        // each object's joints (movable objects first). Joints are matched by name, so another
+        // embodiment takes only the objects and starts at its own home pose.
         let (mut qpos_map, mut qvel_map, mut lq, mut lv) = (Vec::new(), Vec::new(), 0, 0);
-        for j in libero_joints {
-            let (wq, wv) = qpos_width(model.jnt_type()[j]);
-            qpos_map.push((qposadr[j] as usize, lq, wq));
-            qvel_map.push((dofadr[j] as usize, lv, wv));
-            lq += wq;
-            lv += wv;
+        for name in LIBERO_ROBOT_JOINTS {
+            if let Some(j) = id_of(model, MjtObj::mjOBJ_JOINT, name) {
+                qpos_map.push((qposadr[j] as usize, lq, 1));
+                qvel_map.push((dofadr[j] as usize, lv, 1));
+            }
+            lq += 1;
+            lv += 1;
+        }
+        for obj in &scene.objects {
+            for j in obj.joints.iter().map(|n| joint(n)).collect::<Result<Vec<_>, _>>()? {
+                let (wq, wv) = qpos_width(model.jnt_type()[j]);
+                qpos_map.push((qposadr[j] as usize, lq, wq));
+                qvel_map.push((dofadr[j] as usize, lv, wv));
+                lq += wq;
+                lv += wv;
+            }
         }
 
         Ok(SceneIndex {
@@ -594,6 +615,48 @@ impl Env {
         self.forward();
         self.update_visual_state();
         Ok(())
+    }
+
+    /// The grip site's world pose `(position, row-major rotation)`.
+    pub fn grip_pose(&self) -> ([f64; 3], [f64; 9]) {
+        let s = self.compiled.index.grip_site;
+        (self.data.site_xpos()[s], self.data.site_xmat()[s])
+    }
+
+    /// Arm joints that put the grip site at `pos` with rotation `mat`, by damped least squares
+    /// from `start`; returns the joints and the final position and orientation errors. Used to
+    /// place a new embodiment's home pose where the Panda's grip site starts.
+    pub fn solve_arm_ik(&mut self, pos: [f64; 3], mat: [f64; 9], start: &[f64]) -> (Vec<f64>, f64, f64) {
+        let ix = &self.compiled.index;
+        let (arm_qpos, n) = (ix.arm_qpos.clone(), ix.arm_qpos.len());
+        let target_ori = Matrix3::from_row_slice(&mat);
+        let mut q = start.to_vec();
+        let mut errs = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..500 {
+            for (a, v) in arm_qpos.iter().zip(&q) {
+                self.data.qpos_mut()[*a] = *v;
+            }
+            self.forward();
+            self.load_arm_state();
+            let w = &self.work;
+            let e_pos = Vector3::from(pos) - w.ee_pos;
+            let e_ori = crate::control::orientation_error(&target_ori, &w.ee_ori);
+            errs = (e_pos.norm(), e_ori.norm());
+            if errs.0 < 1e-7 && errs.1 < 1e-7 {
+                break;
+            }
+            let mut j = DMatrix::<f64>::zeros(6, n);
+            j.rows_mut(0, 3).copy_from(&w.jac_pos);
+            j.rows_mut(3, 3).copy_from(&w.jac_ori);
+            let e = nalgebra::DVector::from_iterator(6, e_pos.iter().chain(e_ori.iter()).copied());
+            let damped = &j * j.transpose() + DMatrix::<f64>::identity(6, 6) * 1e-4;
+            let Some(inv) = damped.try_inverse() else { break };
+            let dq = j.transpose() * inv * e;
+            for (qi, d) in q.iter_mut().zip(dq.iter()) {
+                *qi += d.clamp(-0.2, 0.2);
+            }
+        }
+        (q, errs.0, errs.1)
     }
 
     /// Sets the arm joints (LIBERO-Plus robot-init variants) with zero velocity and makes them

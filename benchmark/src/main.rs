@@ -180,6 +180,15 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         jobs: usize,
     },
+    /// Solve an embodiment's home arm pose so that its grip site starts where the Panda's does
+    /// (position and orientation), and print it for the embodiment's spec file.
+    Calibrate {
+        #[arg(long)]
+        embodiment: String,
+        /// The scene to solve in (the pose relative to the robot base is the same in all).
+        #[arg(long, default_value = "libero_goal/put_the_bowl_on_the_plate")]
+        task: String,
+    },
     /// Measure simulation throughput in control steps per second.
     Bench {
         #[arg(long, default_value = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket")]
@@ -214,6 +223,7 @@ fn main() -> ExitCode {
         Command::Report { dir, format } => report(&dir, &format),
         Command::Compare { dirs, format, svg } => compare(&dirs, &format, svg.as_deref()),
         Command::Bench { task, steps, size, cameras, jobs, json } => bench(&task, steps, size, &cameras, jobs, json),
+        Command::Calibrate { embodiment, task } => calibrate(&embodiment, &task),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -582,6 +592,25 @@ fn compare(dirs: &[PathBuf], format: &str, svg: Option<&Path>) -> Result<(), Err
     if let Some(path) = svg {
         fs::write(path, report::svg_chart(&runs)).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
+    Ok(())
+}
+
+fn calibrate(embodiment: &str, id: &str) -> Result<(), Error> {
+    let home_pose = |e: &str| -> Result<(Env, [f64; 3], [f64; 9]), Error> {
+        let loaded = load(find_task(id, None, Some(e))?, 64, &[])?;
+        let mut env = Env::new(loaded.scene.clone());
+        env.reset_to_state(&loaded.states, 0, &mut episode_rng(0))?;
+        let home = env.scene().embodiment.arm.home_qpos.clone();
+        env.set_arm_joints(&home);
+        let (p, m) = env.grip_pose();
+        Ok((env, p, m))
+    };
+    let (_, pos, mat) = home_pose("panda")?;
+    let (mut env, _, _) = home_pose(embodiment)?;
+    let start = env.scene().embodiment.arm.home_qpos.clone();
+    let (q, e_pos, e_ori) = env.solve_arm_ik(pos, mat, &start);
+    println!("home_qpos = [{}]", q.iter().map(|v| format!("{v:.6}")).collect::<Vec<_>>().join(", "));
+    eprintln!("grip site {:.2e} m and {:.2e} rad from the Panda's home pose {pos:.4?}", e_pos, e_ori);
     Ok(())
 }
 

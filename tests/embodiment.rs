@@ -1,0 +1,74 @@
+//! The UR5e in LIBERO scenes: placement, init-state transfer and the shared OSC_POSE controller.
+
+use std::sync::Arc;
+
+use libero_integral::assets::DataRoot;
+use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env};
+use libero_integral::init_states::InitStates;
+use libero_integral::suite::Registry;
+use rand::SeedableRng;
+
+fn env_for(id: &str, embodiment: &str) -> Env {
+    let data = DataRoot::locate().unwrap();
+    let task = Registry::builtin().task(id).unwrap();
+    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, embodiment, 64, &[]).unwrap());
+    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
+    let mut env = Env::new(scene);
+    env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
+    env
+}
+
+const TASKS: [&str; 3] = [
+    "libero_goal/put_the_bowl_on_the_plate",
+    "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket",
+    "libero_object/pick_up_the_orange_juice_and_place_it_in_the_basket",
+];
+
+#[test]
+fn ur5e_home_grip_site_is_the_pandas_in_every_arena_family() {
+    for id in TASKS {
+        let (mut panda, mut ur5e) = (env_for(id, "panda"), env_for(id, "ur5e"));
+        for env in [&mut panda, &mut ur5e] {
+            let home = env.scene().embodiment.arm.home_qpos.clone();
+            env.set_arm_joints(&home);
+        }
+        let ((pp, pm), (up, um)) = (panda.grip_pose(), ur5e.grip_pose());
+        let d = (0..3).map(|i| (pp[i] - up[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(d < 1e-4, "{id}: UR5e grip site {up:?} vs Panda {pp:?}");
+        assert!((0..9).all(|i| (pm[i] - um[i]).abs() < 1e-4), "{id}: orientation differs");
+    }
+}
+
+#[test]
+fn objects_of_the_stored_state_carry_over_by_joint_name() {
+    for id in TASKS {
+        let (panda, ur5e) = (env_for(id, "panda"), env_for(id, "ur5e"));
+        assert_eq!(ur5e.proprio().joint_pos.len(), 6);
+        for o in panda.scene().objects.iter().filter(|o| !o.is_fixture) {
+            assert_eq!(panda.object_pose(&o.name).unwrap(), ur5e.object_pose(&o.name).unwrap(), "{id}: {}", o.name);
+        }
+        assert_eq!(ur5e.proprio().joint_pos, ur5e.scene().embodiment.arm.home_qpos, "the arm starts at its home pose");
+    }
+}
+
+#[test]
+fn the_same_action_moves_both_robots_the_same_way() {
+    let id = TASKS[0];
+    let mut moved = Vec::new();
+    for embodiment in ["panda", "ur5e"] {
+        let mut env = env_for(id, embodiment);
+        for _ in 0..10 {
+            env.step(&DUMMY_ACTION, |_| {}).unwrap();
+        }
+        let start = env.grip_pose().0;
+        for _ in 0..10 {
+            env.step(&[0.0, 1.0, -0.5, 0.0, 0.0, 0.0, 1.0], |_| {}).unwrap();
+        }
+        let end = env.grip_pose().0;
+        moved.push([end[0] - start[0], end[1] - start[1], end[2] - start[2]]);
+    }
+    let (p, u) = (moved[0], moved[1]);
+    assert!(u[1] > 0.05 && u[2] < -0.02, "UR5e moved {u:?}");
+    let diff = (0..3).map(|i| (p[i] - u[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(diff < 0.3 * (p[1].powi(2) + p[2].powi(2)).sqrt(), "Panda moved {p:?}, UR5e {u:?}");
+}
