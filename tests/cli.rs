@@ -346,3 +346,20 @@ fn eval_runs_every_integral_task() {
     let ur5: Vec<&Value> = s["tasks"].as_array().unwrap().iter().filter(|t| t["category"] == "UR5").collect();
     assert!(ur5.len() == 10 && ur5.iter().all(|t| t["embodiment"] == "ur5e"));
 }
+
+#[test]
+fn a_new_embodiment_is_a_spec_file() {
+    let dir = tmp("embodiments");
+    let spec = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/embodiments/ur5e.toml")).unwrap();
+    std::fs::write(dir.join("my_ur5e.toml"), spec.replace("name = \"ur5e\"", "name = \"my_ur5e\"")).unwrap();
+    let out = dir.join("out");
+    let o = bin()
+        .args(["render", "--task", BOWL_PLATE, "--embodiment", "my_ur5e", "--size", "64", "--out", out.to_str().unwrap()])
+        .env("LIBERO_INTEGRAL_EMBODIMENTS", &dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("agentview.png").exists());
+    let o = run(&["tasks", "--suite", "libero_goal", "--embodiment", "my_ur5e"]);
+    assert_one_line_error(&o, "unknown embodiment 'my_ur5e' (known: panda, ur5e)");
+}

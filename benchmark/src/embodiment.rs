@@ -1,6 +1,7 @@
 //! Robot embodiments as data: an arm, a gripper and how LIBERO places them in each arena.
 //!
-//! Specs live in `assets/embodiments/*.toml`; adding a robot is adding a file there.
+//! Specs live in `assets/embodiments/*.toml` (or a folder named by `LIBERO_INTEGRAL_EMBODIMENTS`);
+//! adding a robot is adding a file.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -65,10 +66,36 @@ pub struct BasePlacement {
     pub table_length_factor: f64,
 }
 
-const BUILTIN: &[(&str, &str)] = &[
-    ("panda", include_str!("../../assets/embodiments/panda.toml")),
-    ("ur5e", include_str!("../../assets/embodiments/ur5e.toml")),
-];
+/// Where embodiment specs are found: the project's `assets/embodiments/`, and any folders in
+/// `LIBERO_INTEGRAL_EMBODIMENTS` (colon-separated), so a new robot is a new file, not new code.
+pub const EMBODIMENTS_ENV: &str = "LIBERO_INTEGRAL_EMBODIMENTS";
+
+fn spec_dirs() -> Vec<PathBuf> {
+    let mut dirs = vec![PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/embodiments"))];
+    if let Some(extra) = std::env::var_os(EMBODIMENTS_ENV) {
+        dirs.extend(std::env::split_paths(&extra));
+    }
+    dirs
+}
+
+/// Names of every embodiment with a spec file.
+pub fn available() -> Vec<String> {
+    let mut names: Vec<String> = spec_dirs()
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flatten()
+        .filter_map(|e| {
+            let p = e.ok()?.path();
+            if p.extension()? != "toml" {
+                return None;
+            }
+            Some(p.file_stem()?.to_string_lossy().into_owned())
+        })
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
 
 impl EmbodimentSpec {
     pub fn parse(text: &str, file: &Path) -> Result<Self, EmbodimentError> {
@@ -81,16 +108,20 @@ impl EmbodimentSpec {
         if spec.gripper.actuators.len() != spec.gripper.direction.len() {
             return bad("gripper.actuators and gripper.direction must have the same length".into());
         }
+        if spec.gripper.joints.len() != spec.gripper.home_qpos.len() {
+            return bad("gripper.joints and gripper.home_qpos must have the same length".into());
+        }
         Ok(spec)
     }
 
-    /// A built-in embodiment by name.
+    /// The embodiment `name` from its spec file (later folders override earlier ones).
     pub fn builtin(name: &str) -> Result<Self, EmbodimentError> {
-        let Some((_, text)) = BUILTIN.iter().find(|(n, _)| *n == name) else {
-            let known = BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ");
-            return Err(EmbodimentError::Unknown(name.to_string(), known));
+        let file = spec_dirs().into_iter().rev().map(|d| d.join(format!("{name}.toml"))).find(|f| f.is_file());
+        let Some(file) = file else {
+            return Err(EmbodimentError::Unknown(name.to_string(), available().join(", ")));
         };
-        Self::parse(text, Path::new(&format!("assets/embodiments/{name}.toml")))
+        let text = std::fs::read_to_string(&file).map_err(|e| EmbodimentError::Spec { file: file.clone(), message: e.to_string() })?;
+        Self::parse(&text, &file)
     }
 
     pub fn family(&self, family: &str) -> Result<&FamilySpec, EmbodimentError> {

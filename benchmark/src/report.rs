@@ -213,7 +213,7 @@ pub fn comparison(runs: &[Summary], latex: bool) -> String {
     let fmt = |v: Option<(f64, f64)>, best: f64, seeds: usize| -> String {
         let Some((r, se)) = v else { return "–".into() };
         let text = if seeds > 1 && !se.is_nan() { format!("{} ± {}", pct(r), pct(se)) } else { pct(r) };
-        match (r == best, latex) {
+        match (runs.len() > 1 && r == best, latex) {
             (true, true) => format!("\\textbf{{{text}}}"),
             (true, false) => format!("**{text}**"),
             _ => text,
