@@ -363,3 +363,32 @@ fn a_new_embodiment_is_a_spec_file() {
     let o = run(&["tasks", "--suite", "libero_goal", "--embodiment", "my_ur5e"]);
     assert_one_line_error(&o, "unknown embodiment 'my_ur5e' (known: panda, ur5e)");
 }
+
+#[test]
+fn rollout_tracks_follow_the_contract() {
+    let dir = tmp("tracks");
+    let trace = dir.join("t.jsonl");
+    let o = run(&["rollout", "--task", BOWL_PLATE, "--policy", "random:3", "--steps", "20", "--tracks", "--size", "128", "--trace", trace.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<Value> = std::fs::read_to_string(&trace).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 21);
+    for l in &lines {
+        let t = &l["tracks"];
+        for (view, key, n) in [("agentview", "gripper", 7), ("wrist", "gripper", 7), ("wrist", "grid", 25)] {
+            let pts = t[view][key].as_array().unwrap_or_else(|| panic!("missing tracks.{view}.{key} in {l}"));
+            assert_eq!(pts.len(), n);
+            for p in pts {
+                let v = p.as_array().unwrap();
+                assert_eq!(v.len(), 3);
+                assert!(v[2] == 0.0 || v[2] == 1.0);
+                if v[2] == 1.0 {
+                    let (u, vv) = (v[0].as_f64().unwrap(), v[1].as_f64().unwrap());
+                    assert!((0.0..128.0).contains(&u) && (0.0..128.0).contains(&vv), "visible point outside the image: {p}");
+                }
+            }
+        }
+    }
+    // The first grid is a uniform 5×5 lattice of pixel centres over the wrist image.
+    let g0 = &lines[0]["tracks"]["wrist"]["grid"][0];
+    assert!((g0[0].as_f64().unwrap() - 12.8).abs() < 1e-6 && (g0[1].as_f64().unwrap() - 12.8).abs() < 1e-6, "{g0}");
+}

@@ -23,6 +23,19 @@ pub struct EmbodimentSpec {
     pub arm: ArmSpec,
     pub gripper: GripperSpec,
     pub families: BTreeMap<String, FamilySpec>,
+    /// The 7 gripper keypoints of visual tracks.
+    #[serde(default)]
+    pub keypoints: Vec<Keypoint>,
+}
+
+/// A point fixed on a body of the arm or the gripper.
+#[derive(Debug, Clone, Deserialize)]
+pub struct Keypoint {
+    pub name: String,
+    /// `arm` or `gripper`: which model the body belongs to (and so its name prefix).
+    pub part: String,
+    pub body: String,
+    pub offset: [f64; 3],
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -107,6 +120,9 @@ impl EmbodimentSpec {
         }
         if spec.gripper.actuators.len() != spec.gripper.direction.len() {
             return bad("gripper.actuators and gripper.direction must have the same length".into());
+        }
+        if let Some(k) = spec.keypoints.iter().find(|k| k.part != "arm" && k.part != "gripper") {
+            return bad(format!("keypoint '{}': part must be \"arm\" or \"gripper\"", k.name));
         }
         if spec.gripper.joints.len() != spec.gripper.home_qpos.len() {
             return bad("gripper.joints and gripper.home_qpos must have the same length".into());

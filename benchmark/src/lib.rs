@@ -16,4 +16,5 @@ pub mod report;
 pub mod scene;
 pub mod stats;
 pub mod suite;
+pub mod tracks;
 pub mod variation;

@@ -380,9 +380,6 @@ fn read_set_file(path: &Path) -> Result<Vec<(String, [f64; 3], [f64; 4])>, Error
 }
 
 fn rollout(args: &RolloutArgs) -> Result<(), Error> {
-    if args.tracks {
-        return Err("--tracks: ground-truth visual tracks are not built yet".into());
-    }
     let mut policy = libero_policies::from_spec(&args.policy)?;
     let sets = args.set.as_deref().map(read_set_file).transpose()?;
     let needs = policy.needs();
@@ -404,7 +401,12 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
 
     let file = fs::File::create(&args.trace).map_err(|e| format!("cannot write {}: {e}", args.trace.display()))?;
     let mut out = BufWriter::new(file);
+    let mut tracker = if args.tracks { Some(libero_integral::tracks::Tracker::new(&env, args.size)?) } else { None };
     let mut line0 = trace_line(&env, 0, None);
+    if let Some(t) = tracker.as_mut() {
+        t.anchor_grid(&env)?;
+        line0["tracks"] = serde_json::to_value(t.observe(&env)?)?;
+    }
     let cams: BTreeMap<&str, camera::CameraInfo> =
         camera::CAMERAS.iter().map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i))).collect::<Result<_, _>>()?;
     line0["cameras"] = serde_json::to_value(cams)?;
@@ -413,7 +415,23 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     let protocol = libero_integral::episode::Protocol { wait_steps: args.wait, replan: args.replan, max_steps: args.steps.unwrap_or(loaded.task.max_steps) };
     let mut write_err = None;
     let outcome = libero_integral::episode::run(&mut env, renderer.as_mut(), policy.as_mut(), &needs, &info, &protocol, |e, step, action| {
-        if let Err(err) = writeln!(out, "{}", trace_line(e, step, Some(action))) {
+        let mut line = trace_line(e, step, Some(action));
+        if let Some(t) = tracker.as_mut() {
+            let observed = t.observe(e).map_err(|err| err.to_string()).and_then(|tr| serde_json::to_value(tr).map_err(|err| err.to_string()));
+            match observed {
+                Ok(v) => line["tracks"] = v,
+                Err(err) => {
+                    write_err.get_or_insert(std::io::Error::other(err));
+                }
+            }
+            // The wrist grid starts afresh at every horizon, like a policy's chunk.
+            if step % libero_integral::tracks::HORIZON == 0 {
+                if let Err(err) = t.anchor_grid(e) {
+                    write_err.get_or_insert(std::io::Error::other(err.to_string()));
+                }
+            }
+        }
+        if let Err(err) = writeln!(out, "{line}") {
             write_err.get_or_insert(err);
         }
     });

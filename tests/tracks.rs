@@ -1,0 +1,150 @@
+//! Ground-truth visual tracks on a real scene: projection, gripper keypoints, scene points.
+
+use std::sync::Arc;
+
+use libero_integral::assets::DataRoot;
+use libero_integral::camera::mujoco_camera;
+use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env};
+use libero_integral::init_states::InitStates;
+use libero_integral::suite::Registry;
+use libero_integral::tracks::{CameraModel, Tracker, pixel_hit};
+use rand::SeedableRng;
+
+const SIZE: usize = 256;
+
+fn env_for(id: &str, embodiment: &str) -> Env {
+    let data = DataRoot::locate().unwrap();
+    let task = Registry::builtin().task(id).unwrap();
+    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, embodiment, 64, &[]).unwrap());
+    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
+    let mut env = Env::new(scene);
+    env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
+    env
+}
+
+fn camera(env: &Env, name: &str) -> CameraModel {
+    CameraModel::of(env, mujoco_camera(env, name).unwrap(), SIZE)
+}
+
+/// Is `body` the gripper's or a body inside it?
+fn in_gripper(env: &Env, mut body: usize, gripper_root: usize) -> bool {
+    loop {
+        if body == gripper_root {
+            return true;
+        }
+        if body == 0 {
+            return false;
+        }
+        body = env.model().body_parentid()[body] as usize;
+    }
+}
+
+#[test]
+fn projection_round_trips_and_lands_on_the_gripper() {
+    for embodiment in ["panda", "ur5e"] {
+        let mut env = env_for("libero_goal/put_the_bowl_on_the_plate", embodiment);
+        for _ in 0..10 {
+            env.step(&DUMMY_ACTION, |_| {}).unwrap();
+        }
+        let hand = env.compiled.index.hand_body;
+        let tracker = Tracker::new(&env, SIZE).unwrap();
+        let tracks = tracker.observe(&env).unwrap();
+        let points = tracker.keypoint_positions(&env);
+        for (view, name) in [(&tracks.agentview, "agentview"), (&tracks.wrist, "wrist")] {
+            let cam = camera(&env, name);
+            for (k, (t, p)) in view.gripper.iter().zip(&points).enumerate() {
+                let (u, v, d) = cam.project(*p);
+                let back = cam.unproject(u, v, d);
+                assert!((back - p).norm() < 1e-9, "{embodiment} {name}: unproject(project(p)) != p");
+                if t[2] == 1.0 && k != 2 {
+                    // A visible keypoint (the TCP, between the fingers, excepted) sits on the
+                    // gripper's pixels: the ray through its pixel first hits the hand or gripper.
+                    let (body, _) = pixel_hit(&env, &cam, t[0], t[1]).unwrap_or_else(|| panic!("{embodiment} {name} keypoint {k}: ray hits nothing"));
+                    assert!(in_gripper(&env, body, hand), "{embodiment} {name} keypoint {k} at ({:.1}, {:.1}) shows body {body}", t[0], t[1]);
+                }
+            }
+            assert!(view.gripper.iter().filter(|t| t[2] == 1.0).count() >= 2, "{embodiment} {name}: most keypoints hidden: {:?}", view.gripper);
+        }
+        let k = cam_intr(&camera(&env, "agentview"));
+        assert!((k - SIZE as f64 / 2.0 / (22.5f64).to_radians().tan()).abs() < 1e-9, "agentview fovy is 45°");
+    }
+}
+
+fn cam_intr(c: &CameraModel) -> f64 {
+    c.intrinsics()[0][0]
+}
+
+#[test]
+fn wrist_keypoints_ride_with_the_camera_agentview_ones_follow_the_hand() {
+    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate", "panda");
+    for _ in 0..10 {
+        env.step(&DUMMY_ACTION, |_| {}).unwrap();
+    }
+    let tracker = Tracker::new(&env, SIZE).unwrap();
+    let before = tracker.observe(&env).unwrap();
+    for _ in 0..10 {
+        env.step(&[0.6, -0.4, 0.3, 0.0, 0.0, 0.2, -1.0], |_| {}).unwrap();
+    }
+    let after = tracker.observe(&env).unwrap();
+    // Keypoints inside the image in both states (the flange sits behind the wrist camera).
+    let inside = |t: &[f64; 3]| (0.0..SIZE as f64).contains(&t[0]) && (0.0..SIZE as f64).contains(&t[1]);
+    let shift = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+        a.iter().zip(b).filter(|(x, y)| inside(x) && inside(y)).map(|(x, y)| ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2)).sqrt()).fold(0.0, f64::max)
+    };
+    assert!(shift(&before.wrist.gripper, &after.wrist.gripper) < 2.0, "wrist keypoints moved");
+    assert!(shift(&before.agentview.gripper, &after.agentview.gripper) > 10.0, "agentview keypoints did not follow the hand");
+}
+
+#[test]
+fn scene_points_stay_on_static_geometry_and_move_with_objects() {
+    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate", "panda");
+    for _ in 0..10 {
+        env.step(&DUMMY_ACTION, |_| {}).unwrap();
+    }
+    let mut tracker = Tracker::new(&env, SIZE).unwrap();
+    tracker.anchor_grid(&env).unwrap();
+    let wrist = camera(&env, "wrist");
+    // The points under each grid pixel now, and which body they are on.
+    let step = SIZE as f64 / 5.0;
+    let seeds: Vec<_> = (0..25).map(|i| pixel_hit(&env, &wrist, step * ((i % 5) as f64 + 0.5), step * ((i / 5) as f64 + 0.5))).collect();
+    for _ in 0..8 {
+        env.step(&[0.4, 0.3, 0.2, 0.0, 0.0, 0.0, -1.0], |_| {}).unwrap();
+    }
+    let grid = tracker.observe(&env).unwrap().wrist.grid.unwrap();
+    let moved_cam = camera(&env, "wrist");
+    let mut checked = 0;
+    for (g, seed) in grid.iter().zip(&seeds) {
+        let Some((body, point)) = seed else { continue };
+        if env.model().body_weldid()[*body] != 0 || g[2] != 1.0 {
+            continue;
+        }
+        // A static point re-projects to the pixel where that same point now renders.
+        let (_, hit) = pixel_hit(&env, &moved_cam, g[0], g[1]).unwrap();
+        assert!((hit - point).norm() < 0.005, "static point {point:?} re-projects onto {hit:?}");
+        checked += 1;
+    }
+    assert!(checked > 0, "no grid point on static geometry stayed visible");
+
+    // Points on the bowl move with it.
+    let bowl = env.scene().objects.iter().position(|o| o.name == "akita_black_bowl_1").unwrap();
+    let bowl_body = env.compiled.index.objects[bowl].body;
+    // After a step the kinematics lag one substep (as in LIBERO); settle them so that only the
+    // bowl moves below.
+    env.forward();
+    let mut tracker = Tracker::new(&env, SIZE).unwrap();
+    tracker.anchor_grid(&env).unwrap();
+    let before = tracker.observe(&env).unwrap().wrist.grid.unwrap();
+    let cam = camera(&env, "wrist");
+    let bodies: Vec<Option<usize>> = (0..25).map(|i| pixel_hit(&env, &cam, step * ((i % 5) as f64 + 0.5), step * ((i / 5) as f64 + 0.5)).map(|(b, _)| b)).collect();
+    let (p, q) = env.object_pose("akita_black_bowl_1").unwrap();
+    env.set_object_pose("akita_black_bowl_1", [p[0] + 0.03, p[1], p[2]], q).unwrap();
+    let after = tracker.observe(&env).unwrap().wrist.grid.unwrap();
+    for i in 0..25 {
+        let d = ((before[i][0] - after[i][0]).powi(2) + (before[i][1] - after[i][1]).powi(2)).sqrt();
+        if bodies[i] == Some(bowl_body) {
+            assert!(d > 3.0, "grid point {i} on the bowl did not move");
+        } else if bodies[i].is_some_and(|b| env.model().body_weldid()[b] == 0) {
+            assert!(d < 1e-9, "grid point {i} on static geometry moved");
+        }
+    }
+}
