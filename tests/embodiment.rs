@@ -1,22 +1,10 @@
 //! The UR5e in LIBERO scenes: placement, init-state transfer and the shared OSC_POSE controller.
 
-use std::sync::Arc;
+mod common;
 
-use libero_integral::assets::DataRoot;
-use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env};
-use libero_integral::init_states::InitStates;
-use libero_integral::suite::Registry;
-use rand::SeedableRng;
 
-fn env_for(id: &str, embodiment: &str) -> Env {
-    let data = DataRoot::locate().unwrap();
-    let task = Registry::builtin().task(id).unwrap();
-    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, embodiment, 64, &[]).unwrap());
-    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
-    let mut env = Env::new(scene);
-    env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
-    env
-}
+use libero_integral::env::DUMMY_ACTION;
+
 
 const TASKS: [&str; 3] = [
     "libero_goal/put_the_bowl_on_the_plate",
@@ -27,7 +15,7 @@ const TASKS: [&str; 3] = [
 #[test]
 fn ur5e_home_grip_site_is_the_pandas_in_every_arena_family() {
     for id in TASKS {
-        let (mut panda, mut ur5e) = (env_for(id, "panda"), env_for(id, "ur5e"));
+        let (mut panda, mut ur5e) = (common::env_for(id, "panda", &[]), common::env_for(id, "ur5e", &[]));
         for env in [&mut panda, &mut ur5e] {
             let home = env.scene().embodiment.arm.home_qpos.clone();
             env.set_arm_joints(&home);
@@ -42,7 +30,7 @@ fn ur5e_home_grip_site_is_the_pandas_in_every_arena_family() {
 #[test]
 fn objects_of_the_stored_state_carry_over_by_joint_name() {
     for id in TASKS {
-        let (panda, ur5e) = (env_for(id, "panda"), env_for(id, "ur5e"));
+        let (panda, ur5e) = (common::env_for(id, "panda", &[]), common::env_for(id, "ur5e", &[]));
         assert_eq!(ur5e.proprio().joint_pos.len(), 6);
         for o in panda.scene().objects.iter().filter(|o| !o.is_fixture) {
             assert_eq!(panda.object_pose(&o.name).unwrap(), ur5e.object_pose(&o.name).unwrap(), "{id}: {}", o.name);
@@ -56,7 +44,7 @@ fn the_same_action_moves_both_robots_the_same_way() {
     let id = TASKS[0];
     let mut moved = Vec::new();
     for embodiment in ["panda", "ur5e"] {
-        let mut env = env_for(id, embodiment);
+        let mut env = common::env_for(id, embodiment, &[]);
         for _ in 0..10 {
             env.step(&DUMMY_ACTION, |_| {}).unwrap();
         }

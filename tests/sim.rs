@@ -1,24 +1,16 @@
 //! The simulator on real LIBERO scenes: BDDL coverage, success predicates, controller response
 //! and bad actions.
 
+mod common;
+
 use std::sync::Arc;
 
 use libero_integral::assets::DataRoot;
 use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env, EnvError};
-use libero_integral::init_states::InitStates;
 use libero_integral::predicates::State;
 use libero_integral::suite::Registry;
 use rand::SeedableRng;
 
-fn env_for(id: &str) -> Env {
-    let data = DataRoot::locate().unwrap();
-    let task = Registry::builtin().task(id).unwrap();
-    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap());
-    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
-    let mut env = Env::new(scene);
-    env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
-    env
-}
 
 fn settle(env: &mut Env, steps: usize) {
     for _ in 0..steps {
@@ -67,7 +59,7 @@ fn every_libero_and_pro_bddl_parses() {
 #[test]
 fn in_basket_true_inside_false_outside() {
     let id = "libero_10/LIVING_ROOM_SCENE2_put_both_the_cream_cheese_box_and_the_butter_in_the_basket";
-    let mut env = env_for(id);
+    let mut env = common::env_for(id, "panda", &[]);
     settle(&mut env, 10);
     let atom = "(in cream_cheese_1 basket_1_contain_region)";
     assert!(!holds(&env, atom));
@@ -82,7 +74,7 @@ fn in_basket_true_inside_false_outside() {
 
 #[test]
 fn on_plate_needs_contact_and_centring_within_3cm() {
-    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate");
+    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     settle(&mut env, 10);
     let atom = "(on akita_black_bowl_1 plate_1)";
     assert!(!holds(&env, atom));
@@ -101,7 +93,7 @@ fn on_plate_needs_contact_and_centring_within_3cm() {
 
 #[test]
 fn on_stove_region_and_stove_knob() {
-    let mut env = env_for("libero_10/KITCHEN_SCENE8_put_both_moka_pots_on_the_stove");
+    let mut env = common::env_for("libero_10/KITCHEN_SCENE8_put_both_moka_pots_on_the_stove", "panda", &[]);
     settle(&mut env, 10);
     // KITCHEN_SCENE8's stove starts switched on (knob near 1.44 rad), as in LIBERO.
     assert!(holds(&env, "(turnon flat_stove_1)"));
@@ -121,7 +113,7 @@ fn on_stove_region_and_stove_knob() {
 
 #[test]
 fn microwave_open_and_close_follow_the_door_joint() {
-    let mut env = env_for("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it");
+    let mut env = common::env_for("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it", "panda", &[]);
     let close = "(close microwave_1)";
     // The door starts open (q = -1.579).
     assert!(!holds(&env, close));
@@ -134,7 +126,7 @@ fn microwave_open_and_close_follow_the_door_joint() {
 
 #[test]
 fn osc_pose_moves_the_gripper_along_the_commanded_axis() {
-    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate");
+    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     settle(&mut env, 10);
     let start = env.data().site_xpos()[env.compiled.index.grip_site];
     for _ in 0..10 {
@@ -150,7 +142,7 @@ fn osc_pose_moves_the_gripper_along_the_commanded_axis() {
 
 #[test]
 fn bad_actions_are_rejected_before_touching_the_simulation() {
-    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate");
+    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     let before = env.data().qpos().to_vec();
     let err = env.step(&[0.0; 6], |_| {}).unwrap_err();
     assert!(matches!(err, EnvError::ActionDim(6)), "{err}");

@@ -1,26 +1,14 @@
 //! Ground-truth visual tracks on a real scene: projection, gripper keypoints, scene points.
 
-use std::sync::Arc;
+mod common;
 
-use libero_integral::assets::DataRoot;
+
 use libero_integral::camera::mujoco_camera;
-use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env};
-use libero_integral::init_states::InitStates;
-use libero_integral::suite::Registry;
+use libero_integral::env::{DUMMY_ACTION, Env};
 use libero_integral::tracks::{CameraModel, Tracker, pixel_hit};
-use rand::SeedableRng;
 
 const SIZE: usize = 256;
 
-fn env_for(id: &str, embodiment: &str) -> Env {
-    let data = DataRoot::locate().unwrap();
-    let task = Registry::builtin().task(id).unwrap();
-    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, embodiment, 64, &[]).unwrap());
-    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
-    let mut env = Env::new(scene);
-    env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
-    env
-}
 
 fn camera(env: &Env, name: &str) -> CameraModel {
     CameraModel::of(env, mujoco_camera(env, name).unwrap(), SIZE)
@@ -42,7 +30,7 @@ fn in_gripper(env: &Env, mut body: usize, gripper_root: usize) -> bool {
 #[test]
 fn projection_round_trips_and_lands_on_the_gripper() {
     for embodiment in ["panda", "ur5e"] {
-        let mut env = env_for("libero_goal/put_the_bowl_on_the_plate", embodiment);
+        let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", embodiment, &[]);
         for _ in 0..10 {
             env.step(&DUMMY_ACTION, |_| {}).unwrap();
         }
@@ -76,7 +64,7 @@ fn cam_intr(c: &CameraModel) -> f64 {
 
 #[test]
 fn wrist_keypoints_ride_with_the_camera_agentview_ones_follow_the_hand() {
-    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate", "panda");
+    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     for _ in 0..10 {
         env.step(&DUMMY_ACTION, |_| {}).unwrap();
     }
@@ -97,7 +85,7 @@ fn wrist_keypoints_ride_with_the_camera_agentview_ones_follow_the_hand() {
 
 #[test]
 fn scene_points_stay_on_static_geometry_and_move_with_objects() {
-    let mut env = env_for("libero_goal/put_the_bowl_on_the_plate", "panda");
+    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     for _ in 0..10 {
         env.step(&DUMMY_ACTION, |_| {}).unwrap();
     }

@@ -1,6 +1,7 @@
 //! Each LIBERO-PRO and LIBERO-Plus variation's effect on a real scene, its image or its goal.
 
-use std::sync::Arc;
+mod common;
+
 
 use libero_integral::assets::DataRoot;
 use libero_integral::camera::Renderer;
@@ -15,23 +16,6 @@ use rand::SeedableRng;
 
 const BOWL_PLATE: &str = "libero_goal/put_the_bowl_on_the_plate";
 
-fn env_with(id: &str, variations: &[Variation]) -> Env {
-    let data = DataRoot::locate().unwrap();
-    let task = Registry::builtin().task(id).unwrap();
-    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64, variations).unwrap());
-    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
-    let mut env = Env::new(scene);
-    let rng = &mut rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    if variations.contains(&Variation::Layout) {
-        env.reset_sampled(rng).unwrap();
-    } else {
-        env.reset_to_state(&states, 0, rng).unwrap();
-    }
-    for v in variations {
-        v.apply(&mut env).unwrap();
-    }
-    env
-}
 
 fn agentview(env: &mut Env) -> RgbImage {
     Renderer::new(env, 64).unwrap().render(env, "agentview").unwrap()
@@ -43,8 +27,8 @@ fn mad(a: &RgbImage, b: &RgbImage) -> f64 {
 
 #[test]
 fn swap_exchanges_starting_places() {
-    let base = env_with(BOWL_PLATE, &[]);
-    let swapped = env_with(BOWL_PLATE, &[Variation::Swap { a: "akita_black_bowl_1".into(), b: "plate_1".into() }]);
+    let base = common::env_for(BOWL_PLATE, "panda", &[]);
+    let swapped = common::env_for(BOWL_PLATE, "panda", &[Variation::Swap { a: "akita_black_bowl_1".into(), b: "plate_1".into() }]);
     let (b0, p0) = (base.object_pose("akita_black_bowl_1").unwrap(), base.object_pose("plate_1").unwrap());
     let (b1, p1) = (swapped.object_pose("akita_black_bowl_1").unwrap(), swapped.object_pose("plate_1").unwrap());
     assert_eq!(&b1.0[..2], &p0.0[..2]);
@@ -54,8 +38,8 @@ fn swap_exchanges_starting_places() {
 
 #[test]
 fn position_moves_one_object() {
-    let base = env_with(BOWL_PLATE, &[]);
-    let moved = env_with(BOWL_PLATE, &[Variation::Position { object: "akita_black_bowl_1".into(), dx: 0.07, dy: -0.02 }]);
+    let base = common::env_for(BOWL_PLATE, "panda", &[]);
+    let moved = common::env_for(BOWL_PLATE, "panda", &[Variation::Position { object: "akita_black_bowl_1".into(), dx: 0.07, dy: -0.02 }]);
     let (a, b) = (base.object_pose("akita_black_bowl_1").unwrap().0, moved.object_pose("akita_black_bowl_1").unwrap().0);
     assert!((b[0] - a[0] - 0.07).abs() < 1e-12 && (b[1] - a[1] + 0.02).abs() < 1e-12);
     assert_eq!(base.object_pose("plate_1").unwrap(), moved.object_pose("plate_1").unwrap());
@@ -63,8 +47,8 @@ fn position_moves_one_object() {
 
 #[test]
 fn object_replaces_the_asset_and_keeps_names_and_goal() {
-    let mut base = env_with(BOWL_PLATE, &[]);
-    let mut yellow = env_with(BOWL_PLATE, &[Variation::Object { from: "plate".into(), to: "yellow_plate".into() }]);
+    let mut base = common::env_for(BOWL_PLATE, "panda", &[]);
+    let mut yellow = common::env_for(BOWL_PLATE, "panda", &[Variation::Object { from: "plate".into(), to: "yellow_plate".into() }]);
     let plate = yellow.scene().object("plate_1").unwrap();
     assert_eq!(plate.category, "yellow_plate");
     assert_eq!(yellow.scene().problem.goal, base.scene().problem.goal);
@@ -74,7 +58,7 @@ fn object_replaces_the_asset_and_keeps_names_and_goal() {
 #[test]
 fn task_sets_a_new_goal_and_instruction() {
     let goal = "(And (On plate_1 akita_black_bowl_1))";
-    let env = env_with(BOWL_PLATE, &[Variation::Task { instruction: "Put the plate on the bowl".into(), goal: goal.into() }]);
+    let env = common::env_for(BOWL_PLATE, "panda", &[Variation::Task { instruction: "Put the plate on the bowl".into(), goal: goal.into() }]);
     let cs = &env.compiled;
     assert_eq!(cs.scene.problem.language, "Put the plate on the bowl");
     assert_eq!(cs.scene.problem.goal[0].args, ["plate_1", "akita_black_bowl_1"]);
@@ -88,13 +72,13 @@ fn task_sets_a_new_goal_and_instruction() {
 
 #[test]
 fn light_and_background_change_the_image() {
-    let mut base = env_with(BOWL_PLATE, &[]);
+    let mut base = common::env_for(BOWL_PLATE, "panda", &[]);
     let reference = agentview(&mut base);
-    let mut dim = env_with(BOWL_PLATE, &[Variation::Light(Light { intensity: 0.4, color: [1.0, 0.8, 0.6], offset: [0.0; 3] })]);
+    let mut dim = common::env_for(BOWL_PLATE, "panda", &[Variation::Light(Light { intensity: 0.4, color: [1.0, 0.8, 0.6], offset: [0.0; 3] })]);
     let dark = agentview(&mut dim);
     let mean = |i: &RgbImage| i.data.iter().map(|v| *v as f64).sum::<f64>() / i.data.len() as f64;
     assert!(mean(&dark) < mean(&reference) - 5.0, "dimmer light must darken the image");
-    let mut wood = env_with(BOWL_PLATE, &[Variation::Background { floor: Some("wood-plank".into()), wall: Some("dark-green".into()) }]);
+    let mut wood = common::env_for(BOWL_PLATE, "panda", &[Variation::Background { floor: Some("wood-plank".into()), wall: Some("dark-green".into()) }]);
     assert!(mad(&agentview(&mut wood), &reference) > 2.0, "new floor and wall textures must show");
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task(BOWL_PLATE).unwrap();
@@ -105,23 +89,23 @@ fn light_and_background_change_the_image() {
 
 #[test]
 fn lights_and_cameras_are_restored_at_the_next_reset() {
-    let mut env = env_with(BOWL_PLATE, &[Variation::Light(Light { intensity: 0.2, color: [1.0; 3], offset: [0.0; 3] })]);
+    let mut env = common::env_for(BOWL_PLATE, "panda", &[Variation::Light(Light { intensity: 0.2, color: [1.0; 3], offset: [0.0; 3] })]);
     let dark = agentview(&mut env);
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task(BOWL_PLATE).unwrap();
     let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
     env.reset_to_state(&states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
     let restored = agentview(&mut env);
-    let mut fresh = env_with(BOWL_PLATE, &[]);
+    let mut fresh = common::env_for(BOWL_PLATE, "panda", &[]);
     assert_eq!(restored, agentview(&mut fresh));
     assert_ne!(dark, restored);
 }
 
 #[test]
 fn sensor_noise_corrupts_only_the_agentview() {
-    let mut base = env_with(BOWL_PLATE, &[]);
+    let mut base = common::env_for(BOWL_PLATE, "panda", &[]);
     let noise = Variation::SensorNoise(SensorNoise { kind: NoiseKind::MotionBlur, severity: 4 });
-    let mut noisy = env_with(BOWL_PLATE, &[noise]);
+    let mut noisy = common::env_for(BOWL_PLATE, "panda", &[noise]);
     assert!(mad(&agentview(&mut base), &agentview(&mut noisy)) > 1.0);
     let wrist = |e: &mut Env| Renderer::new(e, 64).unwrap().render(e, "wrist").unwrap();
     assert_eq!(wrist(&mut base), wrist(&mut noisy));
@@ -129,7 +113,7 @@ fn sensor_noise_corrupts_only_the_agentview() {
 
 #[test]
 fn layout_places_objects_with_the_sampler() {
-    let base = env_with(BOWL_PLATE, &[]);
-    let sampled = env_with(BOWL_PLATE, &[Variation::Layout]);
+    let base = common::env_for(BOWL_PLATE, "panda", &[]);
+    let sampled = common::env_for(BOWL_PLATE, "panda", &[Variation::Layout]);
     assert_ne!(base.object_pose("akita_black_bowl_1").unwrap().0, sampled.object_pose("akita_black_bowl_1").unwrap().0);
 }

@@ -5,7 +5,10 @@
 //! impedance, delta actions scaled from [-1, 1] to ±0.05 m and ±0.5 rad, position and
 //! orientation decoupled, no interpolation, null-space posture gain 10.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Unit, Vector3};
+use nalgebra::{DMatrix, Matrix3, Rotation3, SMatrix, SVector, Unit, Vector3};
+
+/// The most arm joints the controller handles (the Panda has 7).
+pub const MAX_DOF: usize = 7;
 
 pub const KP: f64 = 150.0;
 pub const DAMPING_RATIO: f64 = 1.0;
@@ -73,43 +76,68 @@ impl OscPose {
         self.goal_ori = state.ee_ori;
     }
 
-    /// Arm torques for this substep, clipped to the actuators' ranges.
-    pub fn torques(&self, state: &ArmState) -> Vec<f64> {
+    /// Arm torques for this substep, clipped to the actuators' ranges, written into `out`.
+    ///
+    /// Computed on fixed-size matrices padded to [`MAX_DOF`] so the substep loop does not
+    /// allocate: padded joints get unit inertia and zero Jacobian columns, which leaves the
+    /// real joints' torques unchanged.
+    pub fn torques(&self, state: &ArmState, out: &mut [f64]) {
+        let n = state.joint_pos.len();
+        assert!(n <= MAX_DOF, "arms have at most {MAX_DOF} joints");
         let kd = 2.0 * KP.sqrt() * DAMPING_RATIO;
         let force = (self.goal_pos - state.ee_pos) * KP - state.ee_lin_vel * kd;
         let ori_err = orientation_error(&self.goal_ori, &state.ee_ori);
         let torque = ori_err * KP - state.ee_ang_vel * kd;
 
-        let n = state.joint_pos.len();
-        let m_inv = state.mass.clone().try_inverse().unwrap_or_else(|| state.mass.clone().pseudo_inverse(1e-12).unwrap());
-        let mut j_full = DMatrix::<f64>::zeros(6, n);
-        j_full.rows_mut(0, 3).copy_from(state.jac_pos);
-        j_full.rows_mut(3, 3).copy_from(state.jac_ori);
-        let lambda_full = pinv(&(&j_full * &m_inv * j_full.transpose()));
-        let lambda_pos = pinv(&(state.jac_pos * &m_inv * state.jac_pos.transpose()));
-        let lambda_ori = pinv(&(state.jac_ori * &m_inv * state.jac_ori.transpose()));
+        let mut mass = SMatrix::<f64, MAX_DOF, MAX_DOF>::identity();
+        let mut j_full = SMatrix::<f64, 6, MAX_DOF>::zeros();
+        for c in 0..n {
+            for r in 0..n {
+                mass[(r, c)] = state.mass[(r, c)];
+            }
+            for r in 0..3 {
+                j_full[(r, c)] = state.jac_pos[(r, c)];
+                j_full[(r + 3, c)] = state.jac_ori[(r, c)];
+            }
+        }
+        let m_inv = mass.try_inverse().unwrap_or_else(|| pinv_dof(&mass));
+        let (j_pos, j_ori) = (j_full.fixed_rows::<3>(0).into_owned(), j_full.fixed_rows::<3>(3).into_owned());
+        let lambda_full = pinv6(&(j_full * m_inv * j_full.transpose()));
+        let lambda_pos = pinv3(&(j_pos * m_inv * j_pos.transpose()));
+        let lambda_ori = pinv3(&(j_ori * m_inv * j_ori.transpose()));
 
-        let f = &lambda_pos * DVector::from_column_slice(force.as_slice());
-        let t = &lambda_ori * DVector::from_column_slice(torque.as_slice());
-        let wrench = DVector::from_iterator(6, f.iter().chain(t.iter()).copied());
-        let mut tau = j_full.transpose() * wrench + DVector::from_column_slice(state.bias);
-
-        let jbar = &m_inv * j_full.transpose() * &lambda_full;
-        let nullspace = DMatrix::<f64>::identity(n, n) - jbar * &j_full;
+        let f = lambda_pos * force;
+        let t = lambda_ori * torque;
+        let wrench = SVector::<f64, 6>::new(f[0], f[1], f[2], t[0], t[1], t[2]);
+        let mut bias = SVector::<f64, MAX_DOF>::zeros();
+        let mut posture_acc = SVector::<f64, MAX_DOF>::zeros();
         let kv = NULLSPACE_KP.sqrt() * 2.0;
-        let posture_acc = DVector::from_iterator(n, (0..n).map(|i| NULLSPACE_KP * (self.posture[i] - state.joint_pos[i]) - kv * state.joint_vel[i]));
-        tau += nullspace.transpose() * (state.mass * posture_acc);
-
-        (0..n).map(|i| tau[i].clamp(self.torque_low[i], self.torque_high[i])).collect()
+        for i in 0..n {
+            bias[i] = state.bias[i];
+            posture_acc[i] = NULLSPACE_KP * (self.posture[i] - state.joint_pos[i]) - kv * state.joint_vel[i];
+        }
+        let jbar = m_inv * j_full.transpose() * lambda_full;
+        let nullspace = SMatrix::<f64, MAX_DOF, MAX_DOF>::identity() - jbar * j_full;
+        let tau = j_full.transpose() * wrench + bias + nullspace.transpose() * (mass * posture_acc);
+        for i in 0..n {
+            out[i] = tau[i].clamp(self.torque_low[i], self.torque_high[i]);
+        }
     }
 }
 
-/// numpy's `pinv` (singular values below 1e-15 × the largest are dropped).
-fn pinv(m: &DMatrix<f64>) -> DMatrix<f64> {
-    let svd = m.clone().svd(true, true);
-    let max = svd.singular_values.max();
-    svd.pseudo_inverse(1e-15 * max).expect("SVD computed with U and V")
+/// numpy's `pinv` (singular values below 1e-15 × the largest are dropped), per matrix size.
+macro_rules! pinv_fn {
+    ($name:ident, $n:expr) => {
+        fn $name(m: &SMatrix<f64, $n, $n>) -> SMatrix<f64, $n, $n> {
+            let svd = m.svd(true, true);
+            let max = svd.singular_values.max();
+            svd.pseudo_inverse(1e-15 * max).expect("SVD computed with U and V")
+        }
+    };
 }
+pinv_fn!(pinv3, 3);
+pinv_fn!(pinv6, 6);
+pinv_fn!(pinv_dof, MAX_DOF);
 
 /// robosuite's `orientation_error`: half the sum of column cross products.
 pub fn orientation_error(desired: &Matrix3<f64>, current: &Matrix3<f64>) -> Vector3<f64> {

@@ -705,7 +705,8 @@ impl Env {
             if sub == 0 {
                 self.osc.set_goal(&delta, &state);
             }
-            let tau = self.osc.torques(&state);
+            let mut tau = [0.0; crate::control::MAX_DOF];
+            self.osc.torques(&state, &mut tau);
             let ix = &self.compiled.index;
             let ctrl = self.data.ctrl_mut();
             for (a, t) in ix.arm_act.iter().zip(&tau) {
