@@ -392,3 +392,18 @@ fn rollout_tracks_follow_the_contract() {
     let g0 = &lines[0]["tracks"]["wrist"]["grid"][0];
     assert!((g0[0].as_f64().unwrap() - 12.8).abs() < 1e-6 && (g0[1].as_f64().unwrap() - 12.8).abs() < 1e-6, "{g0}");
 }
+
+#[test]
+fn rollout_writes_a_video_with_one_frame_per_line() {
+    let dir = tmp("video");
+    let (trace, video) = (dir.join("t.jsonl"), dir.join("v.gif"));
+    let o = run(&["rollout", "--task", BOWL_PLATE, "--policy", "random:1", "--steps", "6", "--tracks", "--size", "64", "--video", video.to_str().unwrap(), "--trace", trace.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut decoder = gif::DecodeOptions::new().read_info(std::fs::File::open(&video).unwrap()).unwrap();
+    let mut frames = 0;
+    while let Some(f) = decoder.read_next_frame().unwrap() {
+        assert_eq!((f.width, f.height), (64, 64));
+        frames += 1;
+    }
+    assert_eq!(frames, 7, "line 0 and six steps");
+}

@@ -59,7 +59,7 @@ pub struct Outcome {
 }
 
 /// Runs the protocol on an environment that has been reset. `on_step(env, step, action)` sees
-/// every policy step (after the action was applied).
+/// every policy step (after the action was applied); it may render.
 pub fn run(
     env: &mut Env,
     mut renderer: Option<&mut Renderer>,
@@ -67,7 +67,7 @@ pub fn run(
     needs: &Needs,
     task: &TaskInfo,
     protocol: &Protocol,
-    mut on_step: impl FnMut(&Env, u32, &[f64; 7]),
+    mut on_step: impl FnMut(&mut Env, u32, &[f64; 7]),
 ) -> Outcome {
     let fail = |steps, e: String| Outcome { success: false, steps, error: Some(e) };
     for _ in 0..protocol.wait_steps {

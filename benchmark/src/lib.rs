@@ -18,3 +18,4 @@ pub mod stats;
 pub mod suite;
 pub mod tracks;
 pub mod variation;
+pub mod video;

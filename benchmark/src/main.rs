@@ -112,6 +112,9 @@ enum Command {
         /// Add ground-truth visual tracks to every line.
         #[arg(long)]
         tracks: bool,
+        /// Also write an agentview video (GIF, 20 fps) with the tracks drawn on it.
+        #[arg(long)]
+        video: Option<PathBuf>,
         #[arg(long, default_value_t = 256)]
         size: usize,
     },
@@ -213,8 +216,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Tasks { suite, embodiment, json } => tasks(&suite, embodiment.as_deref(), json),
         Command::Render { start, size, out } => render(&start, size, &out),
-        Command::Rollout { start, set, policy, steps, wait, replan, trace, tracks, size } => {
-            rollout(&RolloutArgs { start, set, policy, steps, wait, replan, trace, tracks, size })
+        Command::Rollout { start, set, policy, steps, wait, replan, trace, tracks, video, size } => {
+            rollout(&RolloutArgs { start, set, policy, steps, wait, replan, trace, tracks, video, size })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), embodiment.as_deref(), jobs),
         Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment } => {
@@ -360,6 +363,7 @@ struct RolloutArgs {
     replan: usize,
     trace: PathBuf,
     tracks: bool,
+    video: Option<PathBuf>,
     size: usize,
 }
 
@@ -402,10 +406,20 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     let file = fs::File::create(&args.trace).map_err(|e| format!("cannot write {}: {e}", args.trace.display()))?;
     let mut out = BufWriter::new(file);
     let mut tracker = if args.tracks { Some(libero_integral::tracks::Tracker::new(&env, args.size)?) } else { None };
+    let mut video = match &args.video {
+        Some(path) => Some((libero_integral::video::Gif::create(path, args.size, args.size)?, Renderer::new(&env, args.size)?, libero_integral::video::Trail::default())),
+        None => None,
+    };
     let mut line0 = trace_line(&env, 0, None);
+    let mut tracks0 = None;
     if let Some(t) = tracker.as_mut() {
         t.anchor_grid(&env)?;
-        line0["tracks"] = serde_json::to_value(t.observe(&env)?)?;
+        let tr = t.observe(&env)?;
+        line0["tracks"] = serde_json::to_value(&tr)?;
+        tracks0 = Some(tr);
+    }
+    if let Some((gif, r, trail)) = video.as_mut() {
+        video_frame(&mut env, gif, r, trail, tracks0.as_ref(), args.size)?;
     }
     let cams: BTreeMap<&str, camera::CameraInfo> =
         camera::CAMERAS.iter().map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i))).collect::<Result<_, _>>()?;
@@ -416,19 +430,29 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     let mut write_err = None;
     let outcome = libero_integral::episode::run(&mut env, renderer.as_mut(), policy.as_mut(), &needs, &info, &protocol, |e, step, action| {
         let mut line = trace_line(e, step, Some(action));
+        let mut observed_tracks = None;
         if let Some(t) = tracker.as_mut() {
-            let observed = t.observe(e).map_err(|err| err.to_string()).and_then(|tr| serde_json::to_value(tr).map_err(|err| err.to_string()));
-            match observed {
-                Ok(v) => line["tracks"] = v,
+            let observed = t.observe(e).map_err(|err| err.to_string());
+            match observed.as_ref().map(serde_json::to_value) {
+                Ok(Ok(v)) => line["tracks"] = v,
+                Ok(Err(err)) => {
+                    write_err.get_or_insert(std::io::Error::other(err.to_string()));
+                }
                 Err(err) => {
-                    write_err.get_or_insert(std::io::Error::other(err));
+                    write_err.get_or_insert(std::io::Error::other(err.clone()));
                 }
             }
+            observed_tracks = observed.ok();
             // The wrist grid starts afresh at every horizon, like a policy's chunk.
             if step % libero_integral::tracks::HORIZON == 0 {
                 if let Err(err) = t.anchor_grid(e) {
                     write_err.get_or_insert(std::io::Error::other(err.to_string()));
                 }
+            }
+        }
+        if let Some((gif, r, trail)) = video.as_mut() {
+            if let Err(err) = video_frame(e, gif, r, trail, observed_tracks.as_ref(), args.size) {
+                write_err.get_or_insert(std::io::Error::other(err.to_string()));
             }
         }
         if let Err(err) = writeln!(out, "{line}") {
@@ -443,6 +467,24 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
         return Err(err.into());
     }
     out.flush()?;
+    Ok(())
+}
+
+/// One agentview frame with the current tracks drawn, appended to the video.
+fn video_frame(
+    env: &mut Env,
+    gif: &mut libero_integral::video::Gif,
+    renderer: &mut Renderer,
+    trail: &mut libero_integral::video::Trail,
+    tracks: Option<&libero_integral::tracks::Tracks>,
+    size: usize,
+) -> Result<(), Error> {
+    let mut frame = renderer.render(env, "agentview")?;
+    if let Some(t) = tracks {
+        trail.push(t.agentview.gripper.clone());
+        libero_integral::video::draw(&mut frame, &trail.0, None, size);
+    }
+    gif.frame(&frame)?;
     Ok(())
 }
 
