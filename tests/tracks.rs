@@ -136,3 +136,38 @@ fn scene_points_stay_on_static_geometry_and_move_with_objects() {
         }
     }
 }
+
+/// Asks for tracks and predicts that every point stays where it is while holding still.
+struct StillPredictor {
+    saw_tracks: bool,
+}
+
+impl libero_interface::Policy for StillPredictor {
+    fn needs(&self) -> libero_interface::Needs {
+        libero_interface::Needs { cameras: vec![], image_size: 128, tracks: true }
+    }
+    fn reset(&mut self, _: &libero_interface::TaskInfo, _: u64) -> Result<(), libero_interface::PolicyError> {
+        Ok(())
+    }
+    fn act(&mut self, obs: &libero_interface::Observation) -> Result<libero_interface::ActionChunk, libero_interface::PolicyError> {
+        let t = obs.tracks.as_ref().expect("tracks were asked for");
+        self.saw_tracks = true;
+        let hold = |v: &libero_interface::ViewTracks| v.points().map(|p| vec![[p[0], p[1]]; 5]).collect::<Vec<_>>();
+        let tracks = [("agentview".to_string(), hold(&t.agentview)), ("wrist".to_string(), hold(&t.wrist))].into();
+        Ok(libero_interface::ActionChunk { actions: vec![DUMMY_ACTION; 5], tracks: Some(tracks) })
+    }
+}
+
+#[test]
+fn episodes_score_predicted_tracks() {
+    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
+    let mut policy = StillPredictor { saw_tracks: false };
+    let needs = libero_interface::Policy::needs(&policy);
+    let task = libero_interface::TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 20, cameras: vec![] };
+    let protocol = libero_integral::episode::Protocol { wait_steps: 10, replan: 5, max_steps: 20 };
+    let out = libero_integral::episode::run(&mut env, None, &mut policy, &needs, &task, &protocol, |_, _, _| {});
+    assert!(policy.saw_tracks && out.error.is_none());
+    let (err, delta) = out.tracks.expect("tracks were scored");
+    // Holding still, the points barely move: small error, most within TAP-Vid's thresholds.
+    assert!(err < 2.0 && delta > 0.6, "error {err} px, δ_avg {delta}");
+}

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::Renderer;
 use crate::env::{DUMMY_ACTION, Env};
 use crate::predicates;
+use crate::tracks::Tracker;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Protocol {
@@ -32,6 +33,57 @@ pub struct EpisodeResult {
     pub steps: u32,
     pub seconds: f64,
     pub error: Option<String>,
+    /// For policies that predict tracks: mean pixel error against the executed motion's
+    /// ground truth, and TAP-Vid's δ_avg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track_error: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track_delta_avg: Option<f64>,
+}
+
+/// Accumulates predicted-versus-true track errors over the visible true points.
+#[derive(Debug, Default, Clone)]
+pub struct TrackScore {
+    error_sum: f64,
+    points: usize,
+    within: [usize; 5],
+    /// TAP-Vid's thresholds (1, 2, 4, 8, 16 px) are for 256² images; scaled to the image size.
+    scale: f64,
+}
+
+impl TrackScore {
+    pub fn new(image_size: usize) -> Self {
+        TrackScore { scale: image_size as f64 / 256.0, ..Default::default() }
+    }
+
+    /// Compares step `k` of a prediction (per view, N × H × [u, v]) with the true tracks.
+    pub fn add(&mut self, predicted: &BTreeMap<String, Vec<Vec<[f64; 2]>>>, k: usize, truth: &libero_interface::Tracks) {
+        for (view, gt) in [("agentview", &truth.agentview), ("wrist", &truth.wrist)] {
+            let Some(pred) = predicted.get(view) else { continue };
+            for (p, g) in pred.iter().zip(gt.points()) {
+                let Some(uv) = p.get(k) else { continue };
+                if g[2] != 1.0 {
+                    continue;
+                }
+                let e = ((uv[0] - g[0]).powi(2) + (uv[1] - g[1]).powi(2)).sqrt();
+                self.error_sum += e;
+                self.points += 1;
+                for (i, t) in [1.0, 2.0, 4.0, 8.0, 16.0].iter().enumerate() {
+                    if e < t * self.scale {
+                        self.within[i] += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// `(mean pixel error, δ_avg)`, if any point was scored.
+    pub fn result(&self) -> Option<(f64, f64)> {
+        (self.points > 0).then(|| {
+            let n = self.points as f64;
+            (self.error_sum / n, self.within.iter().map(|w| *w as f64 / n).sum::<f64>() / 5.0)
+        })
+    }
 }
 
 /// Which stored init state episode `episode` of seed `seed` uses, with `per_seed` episodes per
@@ -56,6 +108,7 @@ pub struct Outcome {
     pub success: bool,
     pub steps: u32,
     pub error: Option<String>,
+    pub tracks: Option<(f64, f64)>,
 }
 
 /// Runs the protocol on an environment that has been reset. `on_step(env, step, action)` sees
@@ -69,7 +122,13 @@ pub fn run(
     protocol: &Protocol,
     mut on_step: impl FnMut(&mut Env, u32, &[f64; 7]),
 ) -> Outcome {
-    let fail = |steps, e: String| Outcome { success: false, steps, error: Some(e) };
+    let fail = |steps, e: String| Outcome { success: false, steps, error: Some(e), tracks: None };
+    let mut tracker = match needs.tracks.then(|| Tracker::new(env, needs.image_size.max(1))).transpose() {
+        Ok(t) => t,
+        Err(e) => return fail(0, e.to_string()),
+    };
+    let mut score = TrackScore::new(needs.image_size.max(1));
+    let mut predicted: Option<(BTreeMap<String, Vec<Vec<[f64; 2]>>>, usize)> = None;
     for _ in 0..protocol.wait_steps {
         if let Err(e) = env.step(&DUMMY_ACTION, |_| {}) {
             return fail(0, e.to_string());
@@ -90,7 +149,11 @@ pub fn run(
     let mut step = 0u32;
     while step < protocol.max_steps {
         if plan.is_empty() {
-            let obs = Observation { step, images: std::mem::take(&mut images), state: env.proprio().clone(), instruction: task.instruction.clone() };
+            let tracks = match tracker.as_mut().map(|t| t.anchor_grid(env).and_then(|_| t.observe(env))).transpose() {
+                Ok(t) => t,
+                Err(e) => return fail(step, e.to_string()),
+            };
+            let obs = Observation { step, images: std::mem::take(&mut images), state: env.proprio().clone(), instruction: task.instruction.clone(), tracks };
             let chunk = match policy.act(&obs) {
                 Ok(c) => c,
                 Err(e) => return fail(step, format!("policy failed: {e}")),
@@ -98,6 +161,7 @@ pub fn run(
             if chunk.actions.is_empty() {
                 break;
             }
+            predicted = chunk.tracks.map(|p| (p, 0));
             plan.extend(chunk.actions.into_iter().take(protocol.replan.max(1)));
         }
         let action = plan.pop_front().expect("plan is not empty");
@@ -121,18 +185,43 @@ pub fn run(
             return fail(step, e);
         }
         step += 1;
+        if let (Some(t), Some((pred, k))) = (tracker.as_ref(), predicted.as_mut()) {
+            match t.observe(env) {
+                Ok(truth) => score.add(pred, *k, &truth),
+                Err(e) => return fail(step, e.to_string()),
+            }
+            *k += 1;
+        }
         on_step(env, step, &action);
         let cs = &env.compiled;
         if (predicates::State { cs, data: env.data() }).all(&cs.scene.problem.goal) {
-            return Outcome { success: true, steps: step, error: None };
+            return Outcome { success: true, steps: step, error: None, tracks: score.result() };
         }
     }
-    Outcome { success: false, steps: step, error: None }
+    Outcome { success: false, steps: step, error: None, tracks: score.result() }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn track_score_is_the_mean_error_and_tap_vid_delta() {
+        let truth = libero_interface::Tracks {
+            agentview: libero_interface::ViewTracks { gripper: vec![[10.0, 10.0, 1.0], [0.0, 0.0, 0.0]], grid: None },
+            wrist: libero_interface::ViewTracks { gripper: vec![[50.0, 50.0, 1.0]], grid: Some(vec![[5.0, 5.0, 1.0]]) },
+        };
+        let pred: BTreeMap<String, Vec<Vec<[f64; 2]>>> =
+            [("agentview".to_string(), vec![vec![[13.0, 14.0]], vec![[100.0, 100.0]]]), ("wrist".to_string(), vec![vec![[50.0, 50.0]], vec![[5.0, 35.0]]])].into();
+        let mut s = TrackScore::new(256);
+        s.add(&pred, 0, &truth);
+        // Errors 5, 0 and 30 px on the three visible points (the hidden one is not scored).
+        let (err, delta) = s.result().unwrap();
+        assert!((err - 35.0 / 3.0).abs() < 1e-12);
+        // Within 1, 2, 4 px: 1 of 3; within 8 and 16 px: 2 of 3.
+        assert!((delta - (1.0 + 1.0 + 1.0 + 2.0 + 2.0) / 15.0).abs() < 1e-12);
+        assert!(TrackScore::new(256).result().is_none());
+    }
 
     #[test]
     fn seeds_take_consecutive_blocks_of_init_states() {

@@ -209,7 +209,7 @@ fn prepare(dir: &Path, spec: &RunSpec, resume: bool) -> Result<HashSet<(String, 
 }
 
 fn failed(task: &Task, seed: u64, episode: usize, init_index: usize, error: String) -> EpisodeResult {
-    EpisodeResult { task: task.id.clone(), seed, episode, init_index, success: false, steps: 0, seconds: 0.0, error: Some(error) }
+    EpisodeResult { task: task.id.clone(), seed, episode, init_index, success: false, steps: 0, seconds: 0.0, error: Some(error), track_error: None, track_delta_avg: None }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -283,5 +283,7 @@ fn run_one(
         steps: out.steps,
         seconds: t0.elapsed().as_secs_f64(),
         error: out.error,
+        track_error: out.tracks.map(|t| t.0),
+        track_delta_avg: out.tracks.map(|t| t.1),
     }
 }

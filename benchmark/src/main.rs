@@ -746,7 +746,7 @@ fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json:
                 env.reset_to_state(&states, j % states.rows, &mut episode_rng(j as u64)).map_err(|e| e.to_string())?;
                 let mut renderer = if cams.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(|e| e.to_string())?) };
                 let mut policy = libero_policies::Random::new(j as u64);
-                let obs = Observation { step: 0, images: BTreeMap::new(), state: Default::default(), instruction: String::new() };
+                let obs = Observation { step: 0, images: BTreeMap::new(), state: Default::default(), instruction: String::new(), tracks: None };
                 start.wait();
                 for _ in 0..steps {
                     let action = policy.act(&obs).map_err(|e| e.to_string())?.actions[0];

@@ -24,6 +24,16 @@ pub struct TaskSummary {
     pub wilson95: [f64; 2],
     pub per_seed: Vec<f64>,
     pub errors: usize,
+    /// Mean over episodes of the track metrics, for policies that predict tracks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track_error: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track_delta_avg: Option<f64>,
+}
+
+fn mean_of(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let v: Vec<f64> = values.collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -105,6 +115,8 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             wilson95: stats::wilson(k, all.len()),
             per_seed: seeds.iter().map(|c| rate(c.iter().filter(|s| **s).count(), c.len())).collect(),
             errors: errors.get(t.id.as_str()).copied().unwrap_or(0),
+            track_error: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_error)),
+            track_delta_avg: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_delta_avg)),
         });
     }
     let mut categories = BTreeMap::new();
@@ -169,6 +181,11 @@ pub fn markdown(s: &Summary) -> String {
     let _ = writeln!(out, "| {} | {} | {} |\n", s.policy, cells.join(" | "), overall);
     let _ = writeln!(out, "Success rate in %, mean ± standard error across seeds.\n");
     let _ = writeln!(out, "Overall: t 95% interval {} across seeds; stratified bootstrap 95% interval {}; IQM {} {}.\n", interval(s.overall.ci95), interval(s.overall.bootstrap95), pct(s.overall.iqm), interval(s.overall.iqm_bootstrap95));
+    if s.tasks.iter().any(|t| t.track_error.is_some()) {
+        let e = mean_of(s.tasks.iter().filter_map(|t| t.track_error)).unwrap_or(f64::NAN);
+        let d = mean_of(s.tasks.iter().filter_map(|t| t.track_delta_avg)).unwrap_or(f64::NAN);
+        let _ = writeln!(out, "Predicted tracks: mean error {e:.2} px, TAP-Vid δ_avg {}.\n", pct(d));
+    }
     let _ = writeln!(out, "## By task\n");
     let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors |");
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");

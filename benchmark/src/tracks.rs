@@ -9,7 +9,6 @@
 use mujoco_rs::mujoco_c::mj_ray;
 use mujoco_rs::prelude::*;
 use nalgebra::{Matrix3, Vector3};
-use serde::Serialize;
 
 use crate::env::Env;
 
@@ -70,8 +69,7 @@ fn cast(env: &Env, from: Vector3<f64>, dir: Vector3<f64>) -> Option<(f64, usize)
     (geom >= 0).then_some((dist, geom as usize))
 }
 
-/// `[u, v, visible]`, the contract's track point.
-pub type TrackPoint = [f64; 3];
+pub use libero_interface::{TrackPoint, Tracks, ViewTracks};
 
 /// Whether `body` is `root` or lies below it.
 fn in_subtree(env: &Env, mut body: usize, root: usize) -> bool {
@@ -122,19 +120,6 @@ pub struct Tracker {
 }
 
 pub const GRID: usize = 5;
-
-#[derive(Debug, Clone, Serialize)]
-pub struct ViewTracks {
-    pub gripper: Vec<TrackPoint>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub grid: Option<Vec<TrackPoint>>,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct Tracks {
-    pub agentview: ViewTracks,
-    pub wrist: ViewTracks,
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrackError {

@@ -3,6 +3,8 @@
 
 use std::collections::BTreeMap;
 
+use serde::Serialize;
+
 /// What the benchmark tells a policy when an episode starts.
 #[derive(Debug, Clone)]
 pub struct TaskInfo {
@@ -22,6 +24,34 @@ pub struct Needs {
     /// Camera names: `agentview`, `wrist`.
     pub cameras: Vec<String>,
     pub image_size: usize,
+    /// Ground-truth visual tracks in each observation (pixels of an `image_size` image).
+    pub tracks: bool,
+}
+
+/// A track point in pixels of an upright image: `[u, v, visible]` (u right, v down, origin at the
+/// top-left pixel's corner; visible is 1 or 0).
+pub type TrackPoint = [f64; 3];
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ViewTracks {
+    /// The embodiment's 7 gripper keypoints.
+    pub gripper: Vec<TrackPoint>,
+    /// The 5×5 wrist-view scene grid (wrist view only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grid: Option<Vec<TrackPoint>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Tracks {
+    pub agentview: ViewTracks,
+    pub wrist: ViewTracks,
+}
+
+impl ViewTracks {
+    /// Gripper keypoints, then grid points: the order of predicted tracks.
+    pub fn points(&self) -> impl Iterator<Item = &TrackPoint> {
+        self.gripper.iter().chain(self.grid.iter().flatten())
+    }
 }
 
 /// An upright (row 0 at the top) 8-bit RGB image.
@@ -73,6 +103,9 @@ pub struct Observation {
     pub images: BTreeMap<String, RgbImage>,
     pub state: Proprio,
     pub instruction: String,
+    /// Present when the policy's [`Needs`] ask for tracks; the wrist grid is re-seeded at the
+    /// start of every chunk.
+    pub tracks: Option<Tracks>,
 }
 
 /// H actions of LIBERO's OSC_POSE: `[dx, dy, dz, rx, ry, rz, gripper]`, each in [-1, 1]
@@ -80,6 +113,9 @@ pub struct Observation {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ActionChunk {
     pub actions: Vec<[f64; 7]>,
+    /// Predicted tracks for the chunk's steps, per view (`agentview`, `wrist`): N points (in
+    /// [`ViewTracks::points`] order) × H steps × `[u, v]`, step 0 being after the first action.
+    pub tracks: Option<BTreeMap<String, Vec<Vec<[f64; 2]>>>>,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -18,7 +18,7 @@ impl Policy for Zero {
         Ok(())
     }
     fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
-        Ok(ActionChunk { actions: vec![DUMMY] })
+        Ok(ActionChunk { actions: vec![DUMMY], tracks: None })
     }
 }
 
@@ -37,7 +37,7 @@ impl Random {
     }
 
     pub fn with_cameras(mut self) -> Self {
-        self.needs = Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: 256 };
+        self.needs = Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: 256, tracks: false };
         self
     }
 
@@ -66,7 +66,7 @@ impl Policy for Random {
             *v = 2.0 * self.next() - 1.0;
         }
         a[6] = if self.next() < 0.5 { -1.0 } else { 1.0 };
-        Ok(ActionChunk { actions: vec![a] })
+        Ok(ActionChunk { actions: vec![a], tracks: None })
     }
 }
 
@@ -103,7 +103,7 @@ impl Policy for Replay {
     fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
         let chunk = self.actions.get(self.next).map(|a| vec![*a]).unwrap_or_default();
         self.next += 1;
-        Ok(ActionChunk { actions: chunk })
+        Ok(ActionChunk { actions: chunk, tracks: None })
     }
 }
 
@@ -134,7 +134,7 @@ mod tests {
     use super::*;
 
     fn obs() -> Observation {
-        Observation { step: 0, images: Default::default(), state: Default::default(), instruction: String::new() }
+        Observation { step: 0, images: Default::default(), state: Default::default(), instruction: String::new(), tracks: None }
     }
 
     fn task() -> TaskInfo {
