@@ -121,6 +121,19 @@ fn an_interrupted_run_resumes_to_exactly_the_uninterrupted_episodes() {
 }
 
 #[test]
+fn eval_records_videos_of_chosen_episodes() {
+    let dir = tmp("videos");
+    let args: Vec<String> = ["eval", "--suite", "libero", "--tasks", SPATIAL, "--policy", "zero", "--episodes", "2", "--seeds", "0,1", "--videos", "1", "--out"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([dir.display().to_string()])
+        .collect();
+    run(&args);
+    let videos: Vec<String> = std::fs::read_dir(dir.join("videos")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert_eq!(videos, [format!("{}_s0_e0.gif", SPATIAL.replace('/', "__"))], "only episode 0 of the first seed");
+}
+
+#[test]
 fn report_formats_and_compare() {
     let (a, b) = (tmp("ra"), tmp("rb"));
     run(&eval_args(&a, "random:1", "2"));

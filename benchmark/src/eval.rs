@@ -109,19 +109,31 @@ struct Slot {
 
 type Loaded = Result<(Arc<CompiledScene>, Arc<InitStates>), String>;
 
+/// How a run is carried out (none of it changes its results).
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub jobs: usize,
+    pub resume: bool,
+    /// Videos of the first `videos` episodes of the first seed of every task.
+    pub videos: usize,
+}
+
 /// Runs every missing episode of `spec` into `dir`. `make_policy` builds one policy per worker.
 pub fn run(
     data: &DataRoot,
     tasks: &[Task],
     spec: &RunSpec,
     dir: &Path,
-    jobs: usize,
-    resume: bool,
+    options: &Options,
     make_policy: &(dyn Fn() -> Result<Box<dyn Policy>, PolicyError> + Sync),
     progress: &mut dyn Progress,
 ) -> Result<(), EvalError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
-    let done = prepare(dir, spec, resume)?;
+    let done = prepare(dir, spec, options.resume)?;
+    let video_dir = dir.join("videos");
+    if options.videos > 0 {
+        fs::create_dir_all(&video_dir).map_err(io(&video_dir))?;
+    }
     let needs = make_policy()?.needs();
 
     let mut work = Vec::new();
@@ -141,7 +153,7 @@ pub fn run(
 
     let queue = Mutex::new(work.into_iter());
     let scenes: Mutex<BTreeMap<String, Arc<OnceLock<Loaded>>>> = Mutex::new(BTreeMap::new());
-    let size = needs.image_size.max(1);
+    let size = needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 });
     let load = |task: &Task| -> Loaded {
         let cell = scenes.lock().unwrap().entry(task.id.clone()).or_default().clone();
         cell.get_or_init(|| {
@@ -156,16 +168,18 @@ pub fn run(
     let mut file = OpenOptions::new().create(true).append(true).open(&path).map_err(io(&path))?;
     let (tx, rx) = mpsc::channel::<EpisodeResult>();
     std::thread::scope(|scope| -> Result<(), EvalError> {
-        for _ in 0..jobs.max(1) {
+        for _ in 0..options.jobs.max(1) {
             let tx = tx.clone();
             let (queue, load, needs) = (&queue, &load, &needs);
+            let video_dir = &video_dir;
             scope.spawn(move || {
                 let mut policy = make_policy();
                 let mut slot: Option<Slot> = None;
                 loop {
                     let Some((task, seed, e)) = queue.lock().unwrap().next() else { break };
+                    let video = (seed == spec.seeds[0] && e < options.videos).then(|| video_dir.join(format!("{}_s{seed}_e{e}.gif", task.id.replace('/', "__"))));
                     let result = match policy.as_mut() {
-                        Ok(p) => run_one(&task, seed, e, spec, load, &mut slot, p.as_mut(), needs),
+                        Ok(p) => run_one(&task, seed, e, spec, load, &mut slot, p.as_mut(), needs, video.as_deref()),
                         Err(err) => failed(&task, seed, e, 0, format!("cannot create the policy: {err}")),
                     };
                     if tx.send(result).is_err() {
@@ -208,6 +222,33 @@ fn prepare(dir: &Path, spec: &RunSpec, resume: bool) -> Result<HashSet<(String, 
     Ok(existing.into_iter().map(|r| (r.task, r.seed, r.episode)).collect())
 }
 
+/// An episode's agentview video with its gripper tracks drawn.
+struct Recorder {
+    gif: crate::video::Gif,
+    renderer: Renderer,
+    tracker: crate::tracks::Tracker,
+    trail: crate::video::Trail,
+}
+
+const VIDEO_SIZE: usize = 256;
+
+impl Recorder {
+    fn new(env: &Env, path: &Path) -> Result<Self, String> {
+        Ok(Recorder {
+            gif: crate::video::Gif::create(path, VIDEO_SIZE, VIDEO_SIZE).map_err(|e| e.to_string())?,
+            renderer: Renderer::new(env, VIDEO_SIZE).map_err(|e| e.to_string())?,
+            tracker: crate::tracks::Tracker::new(env, VIDEO_SIZE).map_err(|e| e.to_string())?,
+            trail: crate::video::Trail::default(),
+        })
+    }
+
+    fn frame(&mut self, env: &mut Env) -> Result<(), String> {
+        let tracks = self.tracker.observe(env).map_err(|e| e.to_string())?;
+        let img = crate::video::agentview_frame(env, &mut self.renderer, &mut self.trail, Some(&tracks)).map_err(|e| e.to_string())?;
+        self.gif.frame(&img).map_err(|e| e.to_string())
+    }
+}
+
 fn failed(task: &Task, seed: u64, episode: usize, init_index: usize, error: String) -> EpisodeResult {
     EpisodeResult { task: task.id.clone(), seed, episode, init_index, success: false, steps: 0, seconds: 0.0, error: Some(error), track_error: None, track_delta_avg: None }
 }
@@ -222,6 +263,7 @@ fn run_one(
     slot: &mut Option<Slot>,
     policy: &mut dyn Policy,
     needs: &libero_interface::Needs,
+    video: Option<&Path>,
 ) -> EpisodeResult {
     let t0 = Instant::now();
     if slot.as_ref().is_none_or(|s| s.task != task.id) {
@@ -273,7 +315,19 @@ fn run_one(
         return failed(task, seed, e, init, format!("policy failed at reset: {err}"));
     }
     let protocol = Protocol { wait_steps: spec.wait_steps, replan: spec.replan, max_steps: task.max_steps };
-    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &info, &protocol, |_, _, _| {});
+    let mut recorder = match video.map(|path| Recorder::new(&s.env, path)).transpose() {
+        Ok(r) => r,
+        Err(err) => return failed(task, seed, e, init, err),
+    };
+    let mut video_err = None;
+    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &info, &protocol, |env, _, _| {
+        if let Some(r) = recorder.as_mut() {
+            if let Err(err) = r.frame(env) {
+                video_err.get_or_insert(err);
+            }
+        }
+    });
+    let error = out.error.or(video_err);
     EpisodeResult {
         task: task.id.clone(),
         seed,
@@ -282,7 +336,7 @@ fn run_one(
         success: out.success,
         steps: out.steps,
         seconds: t0.elapsed().as_secs_f64(),
-        error: out.error,
+        error,
         track_error: out.tracks.map(|t| t.0),
         track_delta_avg: out.tracks.map(|t| t.1),
     }

@@ -146,6 +146,10 @@ enum Command {
         /// Actions of each chunk executed before asking the policy again.
         #[arg(long, default_value_t = 5)]
         replan: usize,
+        /// Write agentview videos (GIF, with gripper tracks) of the first K episodes of the first
+        /// seed of every task into DIR/videos/.
+        #[arg(long, default_value_t = 0)]
+        videos: usize,
         /// Put every task on this embodiment instead of the suite's.
         #[arg(long)]
         embodiment: Option<String>,
@@ -220,8 +224,8 @@ fn main() -> ExitCode {
             rollout(&RolloutArgs { start, set, policy, steps, wait, replan, trace, tracks, video, size })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), embodiment.as_deref(), jobs),
-        Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment } => {
-            eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, embodiment })
+        Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, embodiment } => {
+            eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, embodiment })
         }
         Command::Report { dir, format } => report(&dir, &format),
         Command::Compare { dirs, format, svg } => compare(&dirs, &format, svg.as_deref()),
@@ -419,7 +423,7 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
         tracks0 = Some(tr);
     }
     if let Some((gif, r, trail)) = video.as_mut() {
-        video_frame(&mut env, gif, r, trail, tracks0.as_ref(), args.size)?;
+        video_frame(&mut env, gif, r, trail, tracks0.as_ref())?;
     }
     let cams: BTreeMap<&str, camera::CameraInfo> =
         camera::CAMERAS.iter().map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i))).collect::<Result<_, _>>()?;
@@ -451,7 +455,7 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
             }
         }
         if let Some((gif, r, trail)) = video.as_mut() {
-            if let Err(err) = video_frame(e, gif, r, trail, observed_tracks.as_ref(), args.size) {
+            if let Err(err) = video_frame(e, gif, r, trail, observed_tracks.as_ref()) {
                 write_err.get_or_insert(std::io::Error::other(err.to_string()));
             }
         }
@@ -477,14 +481,8 @@ fn video_frame(
     renderer: &mut Renderer,
     trail: &mut libero_integral::video::Trail,
     tracks: Option<&libero_integral::tracks::Tracks>,
-    size: usize,
 ) -> Result<(), Error> {
-    let mut frame = renderer.render(env, "agentview")?;
-    if let Some(t) = tracks {
-        trail.push(t.agentview.gripper.clone());
-        libero_integral::video::draw(&mut frame, &trail.0, None, size);
-    }
-    gif.frame(&frame)?;
+    gif.frame(&libero_integral::video::agentview_frame(env, renderer, trail, tracks)?)?;
     Ok(())
 }
 
@@ -524,6 +522,7 @@ struct EvalArgs {
     resume: bool,
     wait: u32,
     replan: usize,
+    videos: usize,
     embodiment: Option<String>,
 }
 
@@ -591,7 +590,8 @@ fn eval(args: &EvalArgs) -> Result<(), Error> {
     );
     let policy = args.policy.clone();
     let make = move || libero_policies::from_spec(&policy);
-    libero_integral::eval::run(&data, &tasks, &spec, &args.out, jobs, args.resume, &make, &mut Bar(bar, Instant::now()))?;
+    let options = libero_integral::eval::Options { jobs, resume: args.resume, videos: args.videos };
+    libero_integral::eval::run(&data, &tasks, &spec, &args.out, &options, &make, &mut Bar(bar, Instant::now()))?;
     let summary = libero_integral::report::write(&args.out)?;
     print!("{}", libero_integral::report::comparison(std::slice::from_ref(&summary), false));
     eprintln!("wrote {}/episodes.jsonl, summary.json, report.md, categories.svg", args.out.display());

@@ -61,6 +61,17 @@ pub fn draw(frame: &mut RgbImage, history: &VecDeque<Vec<TrackPoint>>, grid: Opt
     }
 }
 
+/// The agentview frame of the current state with `tracks` drawn on it (their gripper keypoints
+/// join `trail`).
+pub fn agentview_frame(env: &mut crate::env::Env, renderer: &mut crate::camera::Renderer, trail: &mut Trail, tracks: Option<&crate::tracks::Tracks>) -> Result<RgbImage, crate::camera::CameraError> {
+    let mut frame = renderer.render(env, "agentview")?;
+    if let Some(t) = tracks {
+        trail.push(t.agentview.gripper.clone());
+        draw(&mut frame, &trail.0, None, renderer.size());
+    }
+    Ok(frame)
+}
+
 /// Keypoint history for trails.
 #[derive(Default)]
 pub struct Trail(pub VecDeque<Vec<TrackPoint>>);
