@@ -30,6 +30,8 @@ pub enum EnvError {
     #[error(transparent)]
     Bddl(#[from] crate::bddl::BddlError),
     #[error(transparent)]
+    InitState(#[from] crate::init_states::InitStateError),
+    #[error(transparent)]
     Predicate(#[from] crate::predicates::PredicateError),
     #[error(transparent)]
     Placement(#[from] crate::placement::PlacementError),
@@ -424,13 +426,7 @@ impl Env {
                 nv: ix.libero_nv,
             });
         }
-        let state = states.row(row).map_err(|e| EnvError::InitLayout {
-            file: e.to_string(),
-            found: states.cols,
-            expected,
-            nq: ix.libero_nq,
-            nv: ix.libero_nv,
-        })?;
+        let state = states.row(row)?;
         let fixtures = crate::placement::sample_fixtures(&self.compiled.scene, rng);
         self.reset_home(&fixtures);
         let ix = &self.compiled.index;
