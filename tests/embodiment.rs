@@ -60,3 +60,34 @@ fn the_same_action_moves_both_robots_the_same_way() {
     let diff = (0..3).map(|i| (p[i] - u[i]).powi(2)).sum::<f64>().sqrt();
     assert!(diff < 0.3 * (p[1].powi(2) + p[2].powi(2)).sqrt(), "Panda moved {p:?}, UR5e {u:?}");
 }
+
+#[test]
+fn ur5e_reaches_above_every_object_and_region_of_the_ur5_tasks() {
+    let registry = libero_integral::suite::Registry::builtin();
+    let tasks: Vec<_> = registry.tasks("integral").unwrap().into_iter().filter(|t| t.category.as_deref() == Some("UR5")).collect();
+    assert_eq!(tasks.len(), 10);
+    let mut unreachable = Vec::new();
+    for task in tasks {
+        let mut env = common::env_for(&task.id, "ur5e", &[]);
+        let home = env.scene().embodiment.arm.home_qpos.clone();
+        env.set_arm_joints(&home);
+        let (_, down) = env.grip_pose();
+        let mut targets: Vec<(String, [f64; 3])> = env.scene().objects.iter().filter(|o| !o.is_fixture).map(|o| (o.name.clone(), env.object_pose(&o.name).unwrap().0)).collect();
+        for (r, ix) in env.scene().regions.iter().zip(&env.compiled.index.regions) {
+            targets.push((r.name.clone(), env.data().site_xpos()[ix.site]));
+        }
+        for (name, p) in targets {
+            // 8 cm above the target, gripper pointing down as at home.
+            let (q, e_pos, e_ori) = env.solve_arm_ik([p[0], p[1], p[2] + 0.08], down, &home);
+            let ranges = env.model().jnt_range();
+            let within = env.scene().robot.arm_joints.iter().zip(&q).all(|(j, v)| {
+                let id = env.model().name_to_id(mujoco_rs::prelude::MjtObj::mjOBJ_JOINT, j) as usize;
+                (ranges[id][0]..=ranges[id][1]).contains(v)
+            });
+            if e_pos > 0.005 || e_ori > 0.02 || !within {
+                unreachable.push(format!("{}: {name} (error {e_pos:.3} m, {e_ori:.3} rad, within limits {within})", task.id));
+            }
+        }
+    }
+    assert!(unreachable.is_empty(), "the UR5e cannot reach:\n{}", unreachable.join("\n"));
+}
