@@ -302,9 +302,10 @@ fn tasks(selector: &str, embodiment: Option<&str>, as_json: bool) -> Result<(), 
     } else {
         let out = std::io::stdout();
         let mut out = out.lock();
-        writeln!(out, "{:<4} {:<10} {:<100} language", "#", "max_steps", "id")?;
+        let width = tasks.iter().map(|t| t.id.len()).max().unwrap_or(2);
+        writeln!(out, "{:<4} {:<10} {:<6} {:<10} {:<width$} language", "#", "category", "robot", "max_steps", "id")?;
         for (i, t) in tasks.iter().enumerate() {
-            writeln!(out, "{:<4} {:<10} {:<100} {}", i, t.max_steps, t.id, t.language)?;
+            writeln!(out, "{:<4} {:<10} {:<6} {:<10} {:<width$} {}", i, t.category.as_deref().unwrap_or("-"), t.embodiment, t.max_steps, t.id, t.language)?;
         }
     }
     Ok(())
