@@ -185,6 +185,7 @@ fn unknown_task_embodiment_policy_and_suite_are_one_line_errors() {
     assert_one_line_error(&run(&["render", "--task", LIVING2, "--embodiment", "r2d2", "--out", t]), "unknown embodiment 'r2d2'");
     assert_one_line_error(&run(&["rollout", "--task", LIVING2, "--policy", "magic", "--trace", t]), "unknown policy 'magic'");
     assert_one_line_error(&run(&["tasks", "--suite", "libero_11"]), "unknown suite 'libero_11'");
+    assert_one_line_error(&run(&["eval", "--suite", "libero_10", "--policy", "zero", "--seeds", "0,1,0", "--out", t]), "seed 0 is given twice");
     assert_one_line_error(&run(&["render", "--task", BOWL_PLATE, "--init", "77", "--out", t]), "init state 77 does not exist (the file has 50)");
     assert_one_line_error(&run(&["render", "--task", "integral/camera-two-mugs-plates", "--variant", "99", "--out", t]), "--variant 99");
 }

@@ -14,18 +14,6 @@ fn camera(env: &Env, name: &str) -> CameraModel {
     CameraModel::of(env, mujoco_camera(env, name).unwrap(), SIZE)
 }
 
-/// Is `body` the gripper's or a body inside it?
-fn in_gripper(env: &Env, mut body: usize, gripper_root: usize) -> bool {
-    loop {
-        if body == gripper_root {
-            return true;
-        }
-        if body == 0 {
-            return false;
-        }
-        body = env.model().body_parentid()[body] as usize;
-    }
-}
 
 #[test]
 fn projection_round_trips_and_lands_on_the_gripper() {
@@ -48,7 +36,7 @@ fn projection_round_trips_and_lands_on_the_gripper() {
                     // A visible keypoint (the TCP, between the fingers, excepted) sits on the
                     // gripper's pixels: the ray through its pixel first hits the hand or gripper.
                     let (body, _) = pixel_hit(&env, &cam, t[0], t[1]).unwrap_or_else(|| panic!("{embodiment} {name} keypoint {k}: ray hits nothing"));
-                    assert!(in_gripper(&env, body, hand), "{embodiment} {name} keypoint {k} at ({:.1}, {:.1}) shows body {body}", t[0], t[1]);
+                    assert!(libero_integral::env::in_subtree(env.model(), body, hand), "{embodiment} {name} keypoint {k} at ({:.1}, {:.1}) shows body {body}", t[0], t[1]);
                 }
             }
             assert!(view.gripper.iter().filter(|t| t[2] == 1.0).count() >= 2, "{embodiment} {name}: most keypoints hidden: {:?}", view.gripper);

@@ -114,6 +114,20 @@ fn id_of(model: &MjModel, kind: MjtObj, name: &str) -> Option<usize> {
     (id >= 0).then_some(id as usize)
 }
 
+/// Whether `body` is `root` or lies below it in the kinematic tree.
+pub fn in_subtree(model: &MjModel, mut body: usize, root: usize) -> bool {
+    let parents = model.body_parentid();
+    loop {
+        if body == root {
+            return true;
+        }
+        if body == 0 {
+            return false;
+        }
+        body = parents[body] as usize;
+    }
+}
+
 fn qpos_width(t: MjtJoint) -> (usize, usize) {
     match t {
         MjtJoint::mjJNT_FREE => (7, 6),
@@ -139,22 +153,12 @@ impl SceneIndex {
         let gripper_joints = scene.robot.gripper_joints.iter().map(|n| joint(n)).collect::<Result<Vec<_>, _>>()?;
         let gripper_act = scene.robot.gripper_actuators.iter().map(|n| actuator(n)).collect::<Result<Vec<_>, _>>()?;
 
-        let body_parent = model.body_parentid();
-        let in_subtree = |mut b: usize, root: usize| loop {
-            if b == root {
-                return true;
-            }
-            if b == 0 {
-                return false;
-            }
-            b = body_parent[b] as usize;
-        };
         let mut geom_owner = vec![None; model.ffi().ngeom as usize];
         let mut objects = Vec::new();
         for (k, obj) in scene.objects.iter().enumerate() {
             let body = id_of(model, MjtObj::mjOBJ_BODY, &obj.root_body).ok_or_else(|| missing("body", &obj.root_body))?;
             for (g, owner) in geom_owner.iter_mut().enumerate() {
-                if model.geom_group()[g] == 0 && in_subtree(model.geom_bodyid()[g] as usize, body) {
+                if model.geom_group()[g] == 0 && in_subtree(model, model.geom_bodyid()[g] as usize, body) {
                     *owner = Some(k);
                 }
             }

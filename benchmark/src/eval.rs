@@ -129,7 +129,8 @@ pub fn run(
     progress: &mut dyn Progress,
 ) -> Result<(), EvalError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
-    let done = prepare(dir, spec, options.resume)?;
+    let existing = prepare(dir, spec, options.resume)?;
+    let done: HashSet<(String, u64, usize)> = existing.iter().map(|r| (r.task.clone(), r.seed, r.episode)).collect();
     let video_dir = dir.join("videos");
     if options.videos > 0 {
         fs::create_dir_all(&video_dir).map_err(io(&video_dir))?;
@@ -148,7 +149,7 @@ pub fn run(
     }
     let total = tasks.len() * spec.seeds.len() * spec.episodes_per_task;
     progress.start(total, total - work.len());
-    let mut successes = read_episodes(dir)?.iter().filter(|r| r.success).count();
+    let mut successes = existing.iter().filter(|r| r.success).count();
     let mut finished = total - work.len();
 
     let queue = Mutex::new(work.into_iter());
@@ -203,7 +204,7 @@ pub fn run(
 }
 
 /// Checks `dir` against the run and returns the episodes already done.
-fn prepare(dir: &Path, spec: &RunSpec, resume: bool) -> Result<HashSet<(String, u64, usize)>, EvalError> {
+fn prepare(dir: &Path, spec: &RunSpec, resume: bool) -> Result<Vec<EpisodeResult>, EvalError> {
     let run_path = dir.join(RUN_FILE);
     let existing = read_episodes(dir)?;
     if run_path.exists() {
@@ -219,7 +220,7 @@ fn prepare(dir: &Path, spec: &RunSpec, resume: bool) -> Result<HashSet<(String, 
     }
     let text = serde_json::to_string_pretty(spec).expect("run spec serializes");
     fs::write(&run_path, text).map_err(io(&run_path))?;
-    Ok(existing.into_iter().map(|r| (r.task, r.seed, r.episode)).collect())
+    Ok(existing)
 }
 
 /// An episode's agentview video with its gripper tracks drawn.

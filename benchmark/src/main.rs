@@ -563,6 +563,9 @@ fn eval(args: &EvalArgs) -> Result<(), Error> {
     if episodes == 0 || args.seeds.is_empty() {
         return Err("--episodes must be at least 1 and --seeds must name at least one seed".into());
     }
+    if let Some(s) = args.seeds.iter().enumerate().find_map(|(i, s)| args.seeds[..i].contains(s).then_some(s)) {
+        return Err(format!("--seeds: seed {s} is given twice").into());
+    }
     let mut missing: BTreeMap<&str, usize> = BTreeMap::new();
     for t in &tasks {
         if libero_integral::embodiment::EmbodimentSpec::builtin(&t.embodiment).is_err() {

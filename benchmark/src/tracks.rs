@@ -71,20 +71,6 @@ fn cast(env: &Env, from: Vector3<f64>, dir: Vector3<f64>) -> Option<(f64, usize)
 
 pub use libero_interface::{TrackPoint, Tracks, ViewTracks};
 
-/// Whether `body` is `root` or lies below it.
-fn in_subtree(env: &Env, mut body: usize, root: usize) -> bool {
-    let parents = env.model().body_parentid();
-    loop {
-        if body == root {
-            return true;
-        }
-        if body == 0 {
-            return false;
-        }
-        body = parents[body] as usize;
-    }
-}
-
 /// Projects `p` and decides whether the camera sees it: nothing may lie in front of it, except,
 /// for a keypoint, the robot's own hand within 5 cm (a point inside a finger is seen where the
 /// finger's surface is).
@@ -94,7 +80,7 @@ fn visible_point(env: &Env, cam: &CameraModel, p: Vector3<f64>, hand: Option<usi
     let dist = (p - cam.pos).norm();
     let seen = inside
         && cast(env, cam.pos, (p - cam.pos) / dist).is_none_or(|(hit, geom)| {
-            hit >= dist - 0.005 || (hand.is_some_and(|h| in_subtree(env, env.model().geom_bodyid()[geom] as usize, h)) && hit >= dist - 0.05)
+            hit >= dist - 0.005 || (hand.is_some_and(|h| crate::env::in_subtree(env.model(), env.model().geom_bodyid()[geom] as usize, h)) && hit >= dist - 0.05)
         });
     [u, v, if seen { 1.0 } else { 0.0 }]
 }
