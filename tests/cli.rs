@@ -333,9 +333,9 @@ fn robot_init_variants_start_the_arm_at_the_perturbed_joints() {
 }
 
 #[test]
-fn eval_runs_every_integral_task() {
+fn the_scripted_expert_solves_the_integral_tasks() {
     let dir = tmp("integral-eval");
-    let o = run(&["eval", "--policy", "zero", "--episodes", "1", "--seeds", "0", "--out", dir.to_str().unwrap()]);
+    let o = run(&["eval", "--policy", "scripted", "--episodes", "1", "--seeds", "0", "--out", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let lines: Vec<Value> = std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 20);
@@ -343,6 +343,9 @@ fn eval_runs_every_integral_task() {
         assert!(l["error"].is_null(), "{l}");
         assert!(l["steps"].as_u64().unwrap() > 0, "{l}");
     }
+    // Every task but the plate one (see the README's expert section) is solved on episode 0.
+    let failed: Vec<&str> = lines.iter().filter(|l| l["success"] != true).map(|l| l["task"].as_str().unwrap()).collect();
+    assert!(failed.len() <= 2, "the expert failed {failed:?}");
     let s: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     let cats = s["categories"].as_object().unwrap();
     assert_eq!(cats.keys().collect::<Vec<_>>(), ["Camera", "Object", "RobotInit", "Swap", "Task", "UR5"]);

@@ -132,7 +132,7 @@ struct StillPredictor {
 
 impl libero_interface::Policy for StillPredictor {
     fn needs(&self) -> libero_interface::Needs {
-        libero_interface::Needs { cameras: vec![], image_size: 128, tracks: true }
+        libero_interface::Needs { cameras: vec![], image_size: 128, tracks: true, ..Default::default() }
     }
     fn reset(&mut self, _: &libero_interface::TaskInfo, _: u64) -> Result<(), libero_interface::PolicyError> {
         Ok(())

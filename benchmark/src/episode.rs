@@ -153,7 +153,14 @@ pub fn run(
                 Ok(t) => t,
                 Err(e) => return fail(step, e.to_string()),
             };
-            let obs = Observation { step, images: std::mem::take(&mut images), state: env.proprio().clone(), instruction: task.instruction.clone(), tracks };
+            let obs = Observation {
+                step,
+                images: std::mem::take(&mut images),
+                state: env.proprio().clone(),
+                instruction: task.instruction.clone(),
+                tracks,
+                world: needs.privileged.then(|| crate::world::snapshot(env)),
+            };
             let chunk = match policy.act(&obs) {
                 Ok(c) => c,
                 Err(e) => return fail(step, format!("policy failed: {e}")),

@@ -19,3 +19,4 @@ pub mod suite;
 pub mod tracks;
 pub mod variation;
 pub mod video;
+pub mod world;

@@ -95,7 +95,7 @@ enum Command {
         /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}} applied after the init state.
         #[arg(long)]
         set: Option<PathBuf>,
-        /// zero, random[:SEED], replay:FILE
+        /// scripted[:TEMPERATURE] (the privileged expert), zero, random[:SEED][:cameras], replay:FILE
         #[arg(long)]
         policy: String,
         /// Control steps to run (default: the task's step cap).
@@ -125,6 +125,7 @@ enum Command {
         /// Only these task ids (comma-separated).
         #[arg(long, value_delimiter = ',')]
         tasks: Vec<String>,
+        /// scripted[:TEMPERATURE] (the privileged expert), zero, random[:SEED][:cameras], replay:FILE
         #[arg(long)]
         policy: String,
         /// Episodes per task per seed (default: the suite's, else 10).
@@ -750,7 +751,7 @@ fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json:
                 env.reset_to_state(&states, j % states.rows, &mut episode_rng(j as u64)).map_err(|e| e.to_string())?;
                 let mut renderer = if cams.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(|e| e.to_string())?) };
                 let mut policy = libero_policies::Random::new(j as u64);
-                let obs = Observation { step: 0, images: BTreeMap::new(), state: Default::default(), instruction: String::new(), tracks: None };
+                let obs = Observation::default();
                 start.wait();
                 for _ in 0..steps {
                     let action = policy.act(&obs).map_err(|e| e.to_string())?.actions[0];

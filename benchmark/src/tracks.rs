@@ -121,22 +121,33 @@ fn body_pose(env: &Env, body: usize) -> (Vector3<f64>, Matrix3<f64>) {
     (Vector3::from(env.data().xpos()[body]), Matrix3::from_row_slice(&env.data().xmat()[body]))
 }
 
+/// The embodiment's keypoints as (body id, offset in the body frame).
+pub fn keypoint_bodies(env: &Env) -> Result<Vec<(usize, Vector3<f64>)>, TrackError> {
+    env.scene()
+        .embodiment
+        .keypoints
+        .iter()
+        .map(|k| {
+            let name = format!("{}0_{}", if k.part == "arm" { "robot" } else { "gripper" }, k.body);
+            let id = env.model().name_to_id(MjtObj::mjOBJ_BODY, &name);
+            if id < 0 { Err(TrackError::Body(name)) } else { Ok((id as usize, Vector3::from(k.offset))) }
+        })
+        .collect()
+}
+
+/// A point fixed in a body, in world coordinates.
+pub fn body_point(env: &Env, body: usize, offset: &Vector3<f64>) -> Vector3<f64> {
+    let (p, r) = body_pose(env, body);
+    p + r * offset
+}
+
 impl Tracker {
     pub fn new(env: &Env, size: usize) -> Result<Self, TrackError> {
         let spec = &env.scene().embodiment;
         if spec.keypoints.is_empty() {
             return Err(TrackError::NoKeypoints(spec.name.clone()));
         }
-        let keypoints = spec
-            .keypoints
-            .iter()
-            .map(|k| {
-                let name = format!("{}0_{}", if k.part == "arm" { "robot" } else { "gripper" }, k.body);
-                let id = env.model().name_to_id(MjtObj::mjOBJ_BODY, &name);
-                if id < 0 { Err(TrackError::Body(name)) } else { Ok((id as usize, Vector3::from(k.offset))) }
-            })
-            .collect::<Result<_, _>>()?;
-        Ok(Tracker { keypoints, grid: vec![None; GRID * GRID], size })
+        Ok(Tracker { keypoints: keypoint_bodies(env)?, grid: vec![None; GRID * GRID], size })
     }
 
     /// Re-seeds the wrist grid: the scene points under a uniform 5×5 grid of pixels, attached to
@@ -162,13 +173,7 @@ impl Tracker {
 
     /// World positions of the keypoints.
     pub fn keypoint_positions(&self, env: &Env) -> Vec<Vector3<f64>> {
-        self.keypoints
-            .iter()
-            .map(|(body, offset)| {
-                let (p, r) = body_pose(env, *body);
-                p + r * offset
-            })
-            .collect()
+        self.keypoints.iter().map(|(body, offset)| body_point(env, *body, offset)).collect()
     }
 
     /// Tracks of the current state.

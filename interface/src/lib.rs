@@ -26,6 +26,9 @@ pub struct Needs {
     pub image_size: usize,
     /// Ground-truth visual tracks in each observation (pixels of an `image_size` image).
     pub tracks: bool,
+    /// The simulator's state as a [`World`] in each observation: for scripted experts and
+    /// oracles only, never for a policy being evaluated.
+    pub privileged: bool,
 }
 
 /// A track point in pixels of an upright image: `[u, v, visible]` (u right, v down, origin at the
@@ -96,7 +99,7 @@ pub fn quat_to_axis_angle(q: [f64; 4]) -> [f64; 3] {
     [q[1] * angle / den, q[2] * angle / den, q[3] * angle / den]
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Observation {
     /// Control step index within the episode (after the wait steps).
     pub step: u32,
@@ -106,6 +109,106 @@ pub struct Observation {
     /// Present when the policy's [`Needs`] ask for tracks; the wrist grid is re-seeded at the
     /// start of every chunk.
     pub tracks: Option<Tracks>,
+    /// Present when the policy's [`Needs`] ask for privileged state.
+    pub world: Option<World>,
+}
+
+/// A rigid frame: world position and row-major rotation (local to world).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Frame {
+    pub pos: [f64; 3],
+    pub mat: [f64; 9],
+}
+
+impl Frame {
+    /// A point given in this frame, in world coordinates.
+    pub fn to_world(&self, p: [f64; 3]) -> [f64; 3] {
+        let m = &self.mat;
+        std::array::from_fn(|r| self.pos[r] + m[3 * r] * p[0] + m[3 * r + 1] * p[1] + m[3 * r + 2] * p[2])
+    }
+
+    /// Column `c` of the rotation: the frame's local axis `c` in world coordinates.
+    pub fn axis(&self, c: usize) -> [f64; 3] {
+        [self.mat[c], self.mat[3 + c], self.mat[6 + c]]
+    }
+}
+
+/// The simulator's state as a scripted expert plans from it: the goal, and every object's pose,
+/// collision geometry, joints and regions.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct World {
+    /// The BDDL goal conjunction, in file order, with whether each atom holds now.
+    pub goal: Vec<GoalAtom>,
+    /// Movable objects and fixtures by BDDL name.
+    pub objects: BTreeMap<String, WorldObject>,
+    /// Region sites by name (`plate_1_contain_region`, `main_table_plate_region`).
+    pub regions: BTreeMap<String, WorldRegion>,
+    /// The robot's grip site (`robot0_eef_pos`) and its gripper keypoints by name (the
+    /// embodiment spec's `left_fingertip`, `right_fingertip`, ...), world frame.
+    pub grip: Frame,
+    pub keypoints: BTreeMap<String, [f64; 3]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GoalAtom {
+    /// Lower case: `on`, `in`, `open`, `close`, `turnon`, `turnoff`, `up`.
+    pub predicate: String,
+    pub args: Vec<String>,
+    pub holds: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorldObject {
+    /// LIBERO's object category (`akita_black_bowl`, `microwave`).
+    pub category: String,
+    /// Has a free joint (can be picked up).
+    pub movable: bool,
+    /// The root body `{name}_main`, whose origin LIBERO's predicates test.
+    pub frame: Frame,
+    /// LIBERO's `bottom_site` and `top_site` offsets and `horizontal_radius_site`, in `frame`.
+    pub bottom_offset: [f64; 3],
+    pub top_offset: [f64; 3],
+    pub horizontal_radius: f64,
+    /// The collision geoms, each as a box.
+    pub parts: Vec<Part>,
+    /// Hinge and slide joints (doors, drawers, knobs).
+    pub joints: Vec<WorldJoint>,
+}
+
+/// A collision geom as a box: its world frame, and its bounding box in that frame (centre and
+/// half sizes; exact for boxes, the mesh's bounds for meshes).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Part {
+    /// The body the geom belongs to.
+    pub body: String,
+    pub frame: Frame,
+    pub center: [f64; 3],
+    pub half: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorldJoint {
+    pub name: String,
+    pub slide: bool,
+    pub qpos: f64,
+    pub range: [f64; 2],
+    /// World position of the joint and its axis.
+    pub anchor: [f64; 3],
+    pub axis: [f64; 3],
+    /// The body the joint moves.
+    pub body: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorldRegion {
+    pub frame: Frame,
+    /// Half sizes, as LIBERO's region tests use them.
+    pub size: [f64; 3],
+    /// The object the site belongs to; `None` for a table region.
+    pub parent: Option<String>,
+    /// Joints of the body holding the site (a drawer's slide), which `Open`/`Close` of the
+    /// region test.
+    pub joints: Vec<String>,
 }
 
 /// H actions of LIBERO's OSC_POSE: `[dx, dy, dz, rx, ry, rz, gripper]`, each in [-1, 1]

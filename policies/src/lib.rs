@@ -5,6 +5,9 @@ use std::path::Path;
 
 use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, TaskInfo};
 
+mod scripted;
+pub use scripted::Scripted;
+
 /// LIBERO's dummy action: hold still, gripper open.
 pub const DUMMY: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
 
@@ -22,33 +25,48 @@ impl Policy for Zero {
     }
 }
 
+/// SplitMix64: small, fast, and the same on every platform.
+pub(crate) struct SplitMix(u64);
+
+impl SplitMix {
+    pub(crate) fn new(seed: u64) -> Self {
+        SplitMix(seed)
+    }
+
+    /// Uniform in [0, 1).
+    pub(crate) fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Standard normal (Box–Muller).
+    pub(crate) fn gaussian(&mut self) -> f64 {
+        let u = 1.0 - self.uniform();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * self.uniform()).cos()
+    }
+}
+
 /// Uniform actions in [-1, 1]⁶ with a random open/close command, from a seeded stream
 /// (`random:SEED` fixes the stream; the episode seed is mixed in). `random:SEED:cameras` also
 /// asks for both 256² cameras, which it ignores: a stand-in for an image policy's rendering cost.
 pub struct Random {
     base_seed: u64,
-    state: u64,
+    rng: SplitMix,
     needs: Needs,
 }
 
 impl Random {
     pub fn new(base_seed: u64) -> Self {
-        Random { base_seed, state: base_seed, needs: Needs::default() }
+        Random { base_seed, rng: SplitMix::new(base_seed), needs: Needs::default() }
     }
 
     pub fn with_cameras(mut self) -> Self {
-        self.needs = Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: 256, tracks: false };
+        self.needs = Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: 256, ..Needs::default() };
         self
-    }
-
-    /// SplitMix64: small, fast, and the same on every platform.
-    fn next(&mut self) -> f64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
     }
 }
 
@@ -57,15 +75,15 @@ impl Policy for Random {
         self.needs.clone()
     }
     fn reset(&mut self, _: &TaskInfo, seed: u64) -> Result<(), PolicyError> {
-        self.state = self.base_seed ^ seed.wrapping_mul(0xA24B_AED4_963E_E407);
+        self.rng = SplitMix::new(self.base_seed ^ seed.wrapping_mul(0xA24B_AED4_963E_E407));
         Ok(())
     }
     fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
         let mut a = [0.0; 7];
         for v in a.iter_mut().take(6) {
-            *v = 2.0 * self.next() - 1.0;
+            *v = 2.0 * self.rng.uniform() - 1.0;
         }
-        a[6] = if self.next() < 0.5 { -1.0 } else { 1.0 };
+        a[6] = if self.rng.uniform() < 0.5 { -1.0 } else { 1.0 };
         Ok(ActionChunk { actions: vec![a], tracks: None })
     }
 }
@@ -123,9 +141,16 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
             let policy = Random::new(seed);
             Ok(Box::new(if cameras { policy.with_cameras() } else { policy }))
         }
+        ("scripted", None) => Ok(Box::new(Scripted::new(0.0, 0))),
+        ("scripted", Some(arg)) => {
+            let t: f64 = arg.parse().ok().filter(|t: &f64| t.is_finite() && *t >= 0.0).ok_or_else(|| {
+                PolicyError::Spec(format!("policy '{spec}': expected scripted[:TEMPERATURE], a non-negative noise scale"))
+            })?;
+            Ok(Box::new(Scripted::new(t, 0)))
+        }
         ("replay", Some(file)) => Ok(Box::new(Replay::from_file(Path::new(file))?)),
         ("replay", None) => Err(PolicyError::Spec("policy 'replay' needs a file: replay:FILE".into())),
-        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: zero, random[:SEED][:cameras], replay:FILE)"))),
+        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: scripted[:TEMPERATURE], zero, random[:SEED][:cameras], replay:FILE)"))),
     }
 }
 
@@ -134,7 +159,7 @@ mod tests {
     use super::*;
 
     fn obs() -> Observation {
-        Observation { step: 0, images: Default::default(), state: Default::default(), instruction: String::new(), tracks: None }
+        Observation::default()
     }
 
     fn task() -> TaskInfo {
@@ -162,6 +187,8 @@ mod tests {
         assert!(err("random:1:fast").contains("random[:SEED][:cameras]"));
         assert_eq!(from_spec("random:1:cameras").unwrap().needs().cameras, ["agentview", "wrist"]);
         assert!(err("replay").contains("replay:FILE"));
+        assert!(err("scripted:-1").contains("scripted[:TEMPERATURE]"));
+        assert!(from_spec("scripted:0.2").unwrap().needs().privileged);
         let dir = std::env::temp_dir().join(format!("replay-test-{}", std::process::id()));
         std::fs::write(&dir, "[[0,0,0,0,0,0]]").unwrap();
         assert!(err(&format!("replay:{}", dir.display())).contains("action 0 has 6 values"));

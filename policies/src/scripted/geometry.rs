@@ -1,0 +1,282 @@
+//! Geometry the expert plans with: bounds and boxes of collision geometry, grasps synthesized
+//! from them, and the shape of containers (walls, cavities).
+
+use libero_interface::{Part, World, WorldObject, WorldRegion};
+use nalgebra::Vector3;
+
+pub(super) type V3 = Vector3<f64>;
+
+pub(super) fn v(a: [f64; 3]) -> V3 {
+    V3::from(a)
+}
+
+/// Largest opening a parallel gripper of LIBERO's robots grasps reliably.
+pub(super) const MAX_GRASP_WIDTH: f64 = 0.075;
+
+/// A box aligned with the world axes.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Aabb {
+    pub(super) lo: V3,
+    pub(super) hi: V3,
+}
+
+impl Aabb {
+    pub(super) fn center(&self) -> V3 {
+        (self.lo + self.hi) / 2.0
+    }
+}
+
+/// The world-aligned bounds of an object's collision geometry.
+pub(super) fn bounds(obj: &WorldObject) -> Aabb {
+    let mut lo = V3::repeat(f64::INFINITY);
+    let mut hi = V3::repeat(f64::NEG_INFINITY);
+    for p in &obj.parts {
+        let c = v(p.frame.to_world(p.center));
+        let e = V3::from_fn(|r, _| (0..3).map(|k| p.frame.mat[3 * r + k].abs() * p.half[k]).sum());
+        lo = lo.inf(&(c - e));
+        hi = hi.sup(&(c + e));
+    }
+    Aabb { lo, hi }
+}
+
+/// A collision box's corners in world coordinates.
+pub(super) fn corners(p: &Part) -> [V3; 8] {
+    std::array::from_fn(|i| {
+        let s = [[-1.0, 1.0][i & 1], [-1.0, 1.0][(i >> 1) & 1], [-1.0, 1.0][i >> 2]];
+        v(p.frame.to_world(std::array::from_fn(|k| p.center[k] + s[k] * p.half[k])))
+    })
+}
+
+pub(super) fn interval(points: &[V3], axis: &V3) -> (f64, f64) {
+    points.iter().map(|p| p.dot(axis)).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)))
+}
+
+pub(super) fn overlaps(a: (f64, f64), lo: f64, hi: f64) -> bool {
+    a.0 < hi && a.1 > lo
+}
+
+/// Horizontal directions tried for the closing axis, 15° apart (a parallel gripper is symmetric).
+pub(super) fn yaw_axes() -> impl Iterator<Item = V3> {
+    (0..12).map(|k| {
+        let a = k as f64 * std::f64::consts::PI / 12.0;
+        V3::new(a.cos(), a.sin(), 0.0)
+    })
+}
+
+/// The horizontal direction along which the object is narrowest.
+pub(super) fn narrow_axis(obj: &WorldObject) -> V3 {
+    let points: Vec<V3> = obj.parts.iter().flat_map(corners).collect();
+    let width = |u: &V3| {
+        let (lo, hi) = interval(&points, u);
+        hi - lo
+    };
+    yaw_axes().min_by(|a, b| width(a).total_cmp(&width(b))).expect("twelve axes")
+}
+
+/// Where and how to close the gripper on an object: the grip-site position and the horizontal
+/// direction the fingers close along.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Grasp {
+    pub(super) pos: V3,
+    pub(super) axis: V3,
+}
+
+/// Objects that are one hollow mesh (bowls, mugs, plates): no narrow dimension, so they are
+/// grasped at the rim.
+pub(super) fn is_rimmed(obj: &WorldObject) -> bool {
+    obj.parts.len() == 1 && ["bowl", "ramekin", "mug", "cup", "plate"].iter().any(|k| obj.category.contains(k))
+}
+
+/// Half the width of a finger across its closing axis.
+pub(super) const FINGER_HALF_WIDTH: f64 = 0.012;
+
+/// How far above the grip site the open fingers reach before the palm.
+pub(super) const FINGER_LENGTH: f64 = 0.05;
+
+/// Half the opening of the open gripper, with a margin.
+pub(super) const OPEN_HALF: f64 = 0.038;
+
+/// A top-down grasp from the collision boxes: the fingers' band must hold between 1 and 7.5 cm
+/// of material along the closing axis, and everything the open fingers sweep past on the way
+/// down must fit between them. Among the grasps that pass, the one nearest the object's centre
+/// (in plan and height) wins: a can at mid-height, a moka pot by its handle, a bottle by its
+/// body. With `reach_out` the one farthest out wins (a mug by its handle, so the hand can stay
+/// outside the microwave the mug goes into).
+pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool) -> Option<Grasp> {
+    let b = bounds(obj);
+    let centre = b.center();
+    let boxes: Vec<[V3; 8]> = obj.parts.iter().map(corners).collect();
+    let z_ranges: Vec<(f64, f64)> = boxes.iter().map(|c| interval(c, &V3::z())).collect();
+    let top = b.hi.z - 0.008;
+    let bottom = (b.lo.z + 0.012).min(centre.z);
+    let heights: Vec<f64> = if bottom >= top { vec![centre.z] } else { (0..).map(|i| top - 0.01 * i as f64).take_while(|z| *z >= bottom).collect() };
+    let mut anchors = vec![centre];
+    anchors.extend(boxes.iter().map(|c| c.iter().sum::<V3>() / 8.0));
+    let mut best: Option<(f64, Grasp)> = None;
+    for u in yaw_axes() {
+        let w = V3::new(-u.y, u.x, 0.0);
+        let spans: Vec<((f64, f64), (f64, f64))> = boxes.iter().map(|c| (interval(c, &u), interval(c, &w))).collect();
+        for anchor in &anchors {
+            let aw = anchor.dot(&w);
+            let in_plane: Vec<usize> = (0..boxes.len()).filter(|&i| overlaps(spans[i].1, aw - FINGER_HALF_WIDTH, aw + FINGER_HALF_WIDTH)).collect();
+            for &z in &heights {
+                let along = |lo: f64, hi: f64| {
+                    in_plane.iter().filter(|&&i| overlaps(z_ranges[i], lo, hi)).map(|&i| spans[i].0).fold((f64::INFINITY, f64::NEG_INFINITY), |a, s| (a.0.min(s.0), a.1.max(s.1)))
+                };
+                let held = along(z - 0.01, z + 0.01);
+                let width = held.1 - held.0;
+                if !(0.01..=MAX_GRASP_WIDTH).contains(&width) {
+                    continue;
+                }
+                let mid = (held.0 + held.1) / 2.0;
+                let swept = along(z - 0.01, z + FINGER_LENGTH);
+                if swept.0 < mid - OPEN_HALF || swept.1 > mid + OPEN_HALF {
+                    continue;
+                }
+                let pos = u * mid + w * aw + V3::z() * z;
+                let off = (pos.xy() - centre.xy()).norm();
+                let cost = if reach_out { (z - centre.z).abs() - off * 2.0 } else { off * 2.0 + (z - centre.z).abs() };
+                if best.as_ref().is_none_or(|(c, _)| cost < *c) {
+                    best = Some((cost, Grasp { pos, axis: u }));
+                }
+            }
+        }
+    }
+    best.map(|(_, g)| g)
+}
+
+pub(super) fn plan_grasp(obj: &WorldObject, reach_out: bool) -> Grasp {
+    let b = bounds(obj);
+    if let Some(g) = synthesize_grasp(obj, reach_out).filter(|_| !is_rimmed(obj)) {
+        return g;
+    }
+    // The rim on the side facing the robot (-x), along the narrower axis so a mug's handle
+    // (which widens the other axis) stays out of the way; the fingers close radially.
+    let narrow = narrow_axis(obj);
+    let dir = if narrow.x > 0.0 { -narrow } else { narrow };
+    let (lo, hi) = interval(&obj.parts.iter().flat_map(corners).collect::<Vec<_>>(), &dir);
+    let half = (hi - lo) / 2.0;
+    let centre = V3::new(b.center().x, b.center().y, 0.0);
+    // A flat object (a plate) is pinched at its raised edge, the outer finger down at the
+    // table; a deep one 1.5 cm below its rim.
+    let (inset, z) = if b.hi.z - b.lo.z < 0.03 { (0.008, b.lo.z + 0.004) } else { (0.012, b.hi.z - 0.015) };
+    let rim = centre + dir * (half - inset);
+    Grasp { pos: V3::new(rim.x, rim.y, z), axis: dir }
+}
+
+/// Whether a world point lies inside a collision box.
+pub(super) fn contains(part: &Part, p: &V3) -> bool {
+    let q = nalgebra::Matrix3::from_row_slice(&part.frame.mat).transpose() * (p - v(part.frame.pos));
+    (0..3).all(|k| (q[k] - part.center[k]).abs() <= part.half[k])
+}
+
+/// Sample points of an object's collision boxes (5 × 5 × 5 per box), world frame.
+pub(super) fn box_points(obj: &WorldObject) -> impl Iterator<Item = V3> + '_ {
+    obj.parts.iter().flat_map(|part| {
+        (0..125).map(move |i| {
+            let t = |k: usize| -1.0 + 0.5 * ((i / 5usize.pow(k as u32)) % 5) as f64;
+            v(part.frame.to_world(std::array::from_fn(|k| part.center[k] + t(k) * part.half[k])))
+        })
+    })
+}
+
+/// For a region under a roof of its parent (the microwave's cavity), the horizontal direction
+/// out through its open side: the region face with no wall behind it.
+pub(super) fn enclosure(world: &World, target: &str) -> Option<V3> {
+    let region = world.regions.get(target)?;
+    let parent = world.objects.get(region.parent.as_ref()?)?;
+    let f = &region.frame;
+    let m = nalgebra::Matrix3::from_row_slice(&f.mat);
+    let local: Vec<V3> = box_points(parent).map(|p| m.transpose() * (p - v(f.pos))).collect();
+    let size = v(region.size);
+    // A roof covers most of a 4 × 4 grid over the region within 4 cm above its top.
+    let covered = |q: V3| parent.parts.iter().any(|part| contains(part, &(v(f.pos) + m * q)));
+    let cells = (0..16)
+        .filter(|i| {
+            let (a, b) = (-0.75 + 0.5 * (i % 4) as f64, -0.75 + 0.5 * (i / 4) as f64);
+            [-0.01, 0.01, 0.03].iter().any(|dz| covered(V3::new(a * size.x, b * size.y, size.z + dz)))
+        })
+        .count();
+    if cells < 12 {
+        return None;
+    }
+    let sides = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)];
+    let walls = |(k, sign): (usize, f64)| {
+        let other = 1 - k;
+        local.iter().filter(|q| (q[k] * sign - size[k]).abs() < 0.03 && q[other].abs() < size[other] * 0.6 && q.z.abs() < size.z * 0.6).count()
+    };
+    let (k, sign) = sides.into_iter().min_by_key(|s| walls(*s))?;
+    let d = v(f.axis(k)) * sign;
+    V3::new(d.x, d.y, 0.0).try_normalize(1e-6)
+}
+
+/// A cavity's real floor and roof: the top of the parent's geometry under the middle of the
+/// region and the bottom of what is over it.
+pub(super) fn cavity(world: &World, region: &WorldRegion) -> Option<(f64, f64)> {
+    let parent = world.objects.get(region.parent.as_ref()?)?;
+    let f = &region.frame;
+    let m = nalgebra::Matrix3::from_row_slice(&f.mat);
+    let middle: Vec<(f64, f64)> = box_points(parent)
+        .filter_map(|p| {
+            let q = m.transpose() * (p - v(f.pos));
+            (q.x.abs() < region.size[0] * 0.5 && q.y.abs() < region.size[1] * 0.5).then_some((q.z, p.z))
+        })
+        .collect();
+    let floor = middle.iter().filter(|(q, _)| *q < 0.0).map(|(_, z)| *z).reduce(f64::max)?;
+    let roof = middle.iter().filter(|(q, _)| *q > 0.0).map(|(_, z)| *z).reduce(f64::min)?;
+    Some((floor, roof))
+}
+
+#[cfg(test)]
+mod tests {
+    use libero_interface::Frame;
+
+    use super::*;
+
+    const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+
+    fn part(pos: [f64; 3], half: [f64; 3]) -> Part {
+        Part { body: "b".into(), frame: Frame { pos, mat: IDENTITY }, center: [0.0; 3], half }
+    }
+
+    fn object(parts: Vec<Part>) -> WorldObject {
+        WorldObject {
+            category: "thing".into(),
+            movable: true,
+            frame: Frame { pos: [0.0; 3], mat: IDENTITY },
+            bottom_offset: [0.0; 3],
+            top_offset: [0.0; 3],
+            horizontal_radius: 0.0,
+            parts,
+            joints: vec![],
+        }
+    }
+
+    #[test]
+    fn a_box_is_grasped_across_its_narrow_side_near_mid_height() {
+        let g = synthesize_grasp(&object(vec![part([0.1, 0.2, 0.06], [0.02, 0.05, 0.06])]), false).unwrap();
+        assert!((g.pos - V3::new(0.1, 0.2, 0.06)).norm() < 0.011, "{:?}", g.pos);
+        assert!(g.axis.x.abs() > 0.99, "closes along x, the 4 cm side: {:?}", g.axis);
+    }
+
+    #[test]
+    fn nothing_wider_than_the_gripper_is_grasped() {
+        assert!(synthesize_grasp(&object(vec![part([0.0, 0.0, 0.05], [0.06, 0.06, 0.05])]), false).is_none());
+    }
+
+    #[test]
+    fn a_wide_pot_is_grasped_by_its_handle() {
+        let pot = object(vec![part([0.0, 0.0, 0.07], [0.045, 0.045, 0.07]), part([0.075, 0.0, 0.08], [0.01, 0.006, 0.04])]);
+        let g = synthesize_grasp(&pot, false).unwrap();
+        assert!((g.pos.x - 0.075).abs() < 0.01 && g.pos.y.abs() < 0.01, "{:?}", g.pos);
+        assert!(g.axis.y.abs() > 0.99, "pinches the handle across its 1.2 cm: {:?}", g.axis);
+    }
+
+    #[test]
+    fn a_point_is_in_a_rotated_box_only_inside_it() {
+        // Rotated a quarter turn about z: the 10 cm side lies along world y.
+        let p = Part { body: "b".into(), frame: Frame { pos: [1.0, 0.0, 0.0], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] }, center: [0.0; 3], half: [0.05, 0.01, 0.01] };
+        assert!(contains(&p, &V3::new(1.0, 0.04, 0.0)));
+        assert!(!contains(&p, &V3::new(1.04, 0.0, 0.0)));
+    }
+}

@@ -1,0 +1,284 @@
+//! Pick-and-place: grasp, lift, carry, put down on or into the target, back off.
+
+use libero_interface::{Part, PolicyError, World, WorldObject, WorldRegion};
+use nalgebra::Rotation3;
+
+use super::geometry::*;
+use super::hand::*;
+use super::{GRIP_STEPS, Held, MOTION_TIMEOUT, Phase, Progress, STALL_STEPS, advance, object, retry, transit};
+
+/// Where the held object's origin should go for `On`/`In` `target`: the free spot of the target
+/// surface, farthest from the other movable objects.
+pub(super) fn place_target(world: &World, held: &str, held_bottom: f64, target: &str, inside: bool) -> Result<V3, PolicyError> {
+    let others: Vec<V3> = world.objects.iter().filter(|(n, o)| o.movable && n.as_str() != held && n.as_str() != target).map(|(_, o)| v(o.frame.pos)).collect();
+    // The spot nearest the centre with room for the object, else the roomiest one.
+    let free = |mut candidates: Vec<V3>| -> V3 {
+        let clearance = |p: &V3| others.iter().map(|o| (o.xy() - p.xy()).norm()).fold(f64::INFINITY, f64::min);
+        let centre = candidates[0];
+        candidates.sort_by(|a, b| (a - centre).norm().total_cmp(&(b - centre).norm()));
+        candidates.iter().find(|c| clearance(c) > 0.08).copied().unwrap_or_else(|| {
+            candidates.into_iter().max_by(|a, b| clearance(a).total_cmp(&clearance(b))).expect("at least one candidate")
+        })
+    };
+    if let Some(region) = world.regions.get(target) {
+        let f = &region.frame;
+        let (sx, sy) = (region.size[0], region.size[1]);
+        // Candidates on a 3×3 grid over the region's inner half; the centre wins ties.
+        let mut candidates = vec![v(f.pos)];
+        for i in [-0.5, 0.0, 0.5] {
+            for j in [-0.5, 0.0, 0.5] {
+                candidates.push(v(f.to_world([i * sx, j * sy, 0.0])));
+            }
+        }
+        // Several objects going to one region get evenly spread spots, in goal order, along the
+        // region axis on which the held object is narrowest (a moka pot's handle then points
+        // away from its neighbour); a single one the freest spot.
+        let sharing: Vec<&str> = world.goal.iter().filter(|a| matches!(a.predicate.as_str(), "on" | "in") && a.args.get(1).is_some_and(|t| t == target)).map(|a| a.args[0].as_str()).collect();
+        let mut p = match sharing.iter().position(|o| *o == held) {
+            Some(k) if sharing.len() > 1 => {
+                let (ax, ay) = (v(f.axis(0)), v(f.axis(1)));
+                let narrow = narrow_axis(object(world, held)?);
+                let (axis, size) = if ax.dot(&narrow).abs() > ay.dot(&narrow).abs() { (ax, sx) } else { (ay, sy) };
+                let t = -0.6 + 1.2 * k as f64 / (sharing.len() - 1) as f64;
+                v(f.pos) + axis * (t * size)
+            }
+            _ if inside => fit_into(world, object(world, held)?, region, target),
+            _ => free(candidates),
+        };
+        // On: the object's bottom just above the site's top face. In: its bottom near the
+        // region's floor, its origin then inside; into a cavity, just above the real floor,
+        // as the object slides in under the roof.
+        if inside && enclosure(world, target).is_some() {
+            p.z = cavity(world, region).map_or(f.pos[2] - region.size[2], |c| c.0) + held_bottom + 0.006;
+            return Ok(p);
+        }
+        let surface = if inside { f.pos[2] - region.size[2] } else { f.pos[2] + region.size[2] };
+        p.z = surface + held_bottom + if inside { 0.03 } else { 0.012 };
+        return Ok(p);
+    }
+    let base = object(world, target)?;
+    let top = bounds(base).hi.z;
+    let mut p = v(base.frame.pos);
+    p.z = top + held_bottom + 0.015;
+    Ok(p)
+}
+
+pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, target: &str, inside: bool) -> Result<[f64; 7], PolicyError> {
+    let obj = object(world, name)?;
+    let origin = v(obj.frame.pos);
+    if p.grasp.is_none() {
+        p.entry = if inside { enclosure(world, target) } else { None };
+        let g = plan_grasp(obj, p.entry.is_some());
+        p.carry_z = carry_height(world, obj, target, &g);
+        p.grasp = Some(g);
+    }
+    let carry_z = p.carry_z;
+    let timed_out = p.steps > MOTION_TIMEOUT || p.still > STALL_STEPS;
+    Ok(match p.phase {
+        Phase::Approach => {
+            let g = p.grasp.expect("planned above");
+            let above = transit(p, h, V3::new(g.pos.x, g.pos.y, g.pos.z + 0.08));
+            if reached(h, above, g.axis, 0.02) || timed_out {
+                advance(p, Phase::Descend);
+            }
+            steer(h, above, g.axis, 1.0, -1.0)
+        }
+        Phase::Descend => {
+            let g = p.grasp.expect("planned in Approach");
+            if reached(h, g.pos, g.axis, 0.008) || timed_out {
+                advance(p, Phase::Close);
+            }
+            steer(h, g.pos, g.axis, 0.7, -1.0)
+        }
+        Phase::Close => {
+            let g = p.grasp.expect("planned in Approach");
+            if p.steps >= GRIP_STEPS {
+                p.held = Some(Held { origin: origin - h.pos, bottom: origin.z - bounds(obj).lo.z });
+                advance(p, Phase::Lift);
+            }
+            steer(h, g.pos, g.axis, 0.3, 1.0)
+        }
+        Phase::Lift => {
+            let held = p.held.expect("captured in Close");
+            let g = p.grasp.expect("planned in Approach");
+            let up = V3::new(g.pos.x, g.pos.y, carry_z);
+            if (origin - h.pos - held.origin).norm() > 0.05 {
+                retry(p);
+            } else if reached(h, up, h.closing, 0.02) || timed_out {
+                p.place = Some(place_target(world, name, held.bottom, target, inside)?);
+                advance(p, Phase::Carry);
+            }
+            // Slowly off the support: a jerk swings a heavy object out of a rim pinch.
+            let speed = if h.pos.z - g.pos.z < 0.04 { 0.25 } else { 0.8 };
+            steer(h, up, g.axis, speed, 1.0)
+        }
+        Phase::Carry | Phase::Lower | Phase::Insert => {
+            let held = p.held.expect("captured in Close");
+            let to = p.place.expect("planned in Lift");
+            if (origin - h.pos - held.origin).norm() > 0.06 {
+                retry(p);
+                return Ok(steer(h, h.pos, h.closing, 0.0, 1.0));
+            }
+            // Closed on the object, not the hand: where the object sits in the fingers now.
+            let mut grip_goal = to - (origin - h.pos);
+            // Into a cavity the object, as it hangs now, goes midway between floor and roof.
+            if let Some((floor, roof)) = p.entry.and_then(|_| cavity(world, &world.regions[target])) {
+                let b = bounds(obj);
+                grip_goal.z = h.pos.z + (floor + roof) / 2.0 - (b.lo.z + b.hi.z) / 2.0;
+            }
+            // Into a cavity: while carrying, turn the object slowly until the hand, on its
+            // handle, faces out of the opening; then come in through it from 15 cm out at the
+            // final height without turning.
+            let turn = p.entry.map_or(0.0, |out| {
+                let hold_dir = h.pos - origin;
+                signed_angle(&V3::new(hold_dir.x, hold_dir.y, 0.0), &out)
+            });
+            let axis = match p.entry {
+                Some(_) if p.phase == Phase::Carry => Rotation3::from_axis_angle(&V3::z_axis(), turn.clamp(-0.15, 0.15)) * h.closing,
+                Some(_) => h.closing,
+                None => place_axis(world, target, inside, obj, h).unwrap_or(p.grasp.expect("planned").axis),
+            };
+            // The staging point puts the object's leading side 3 cm outside the region's face.
+            let staging = p.entry.map_or(grip_goal, |out| {
+                let region = &world.regions[target];
+                let face = (0..2).map(|k| (v(region.frame.axis(k)).dot(&out)).abs() * region.size[k]).sum::<f64>() - (to - v(region.frame.pos)).dot(&out);
+                let leading = obj.parts.iter().flat_map(corners).map(|c| (c - origin).dot(&out)).fold(f64::INFINITY, f64::min);
+                grip_goal + out * (face - leading + 0.03) + V3::z() * 0.005
+            });
+            match p.phase {
+                Phase::Carry => {
+                    let above = V3::new(staging.x, staging.y, carry_z);
+                    if (reached(h, above, axis, 0.015) && turn.abs() < 0.15) || timed_out {
+                        advance(p, Phase::Lower);
+                    }
+                    steer(h, above, axis, 1.0, 1.0)
+                }
+                Phase::Lower if p.entry.is_some() => {
+                    if reached(h, staging, axis, 0.01) || timed_out {
+                        advance(p, Phase::Insert);
+                    }
+                    steer(h, staging, axis, 0.6, 1.0)
+                }
+                _ => {
+                    // Let go as soon as the atom holds (inside the region, resting on the target).
+                    if world.goal[p.atom].holds || reached(h, grip_goal, axis, 0.008) || timed_out {
+                        advance(p, Phase::Release);
+                    }
+                    steer(h, grip_goal, axis, 0.6, 1.0)
+                }
+            }
+        }
+        Phase::Release => {
+            if p.steps >= GRIP_STEPS {
+                advance(p, Phase::Retreat);
+            }
+            steer(h, h.pos, h.closing, 0.0, -1.0)
+        }
+        Phase::Retreat => {
+            // Straight up until the fingers are clear of whatever they let go of.
+            if p.steps == 1 {
+                p.retreat_z = (h.pos.z + FINGER_LENGTH + 0.03).max(carry_z);
+            }
+            // Out of a cavity the way the hand came in, first.
+            if let Some(out) = p.entry.filter(|_| p.steps < 12) {
+                return Ok(steer(h, h.pos + out * 0.05, h.closing, 0.5, -1.0));
+            }
+            let up = V3::new(h.pos.x, h.pos.y, p.retreat_z);
+            if (up - h.pos).norm() < 0.02 || timed_out {
+                if world.goal[p.atom].holds {
+                    advance(p, Phase::Done);
+                } else {
+                    p.grasp = None;
+                    advance(p, Phase::Approach);
+                }
+            }
+            steer(h, up, h.closing, 0.8, -1.0)
+        }
+        Phase::Done => hold(h),
+    })
+}
+
+/// Where the held object's origin fits best into a container region: the spot on a 15 × 15 grid
+/// over the region whose footprint (the object turned as [`place_axis`] will turn it) keeps the
+/// most room to the container's own walls and dividers, sampled as points of its collision
+/// boxes.
+pub(super) fn fit_into(world: &World, obj: &WorldObject, region: &WorldRegion, target: &str) -> V3 {
+    let f = &region.frame;
+    // Walls only: above the floor, and under the roof of a cavity (or 5 cm over an open top).
+    let above_top = if enclosure(world, target).is_some() { -0.02 } else { 0.05 };
+    let (lo_z, hi_z) = (f.pos[2] - region.size[2] + 0.02, f.pos[2] + region.size[2] + above_top);
+    // A box around the region's centre is the container's hull (a basket that is one mesh), not
+    // a wall.
+    let encloses = |part: &Part| contains(part, &v(f.pos));
+    let walls: Vec<V3> = region
+        .parent
+        .as_ref()
+        .and_then(|p| world.objects.get(p))
+        .map(|parent| {
+            let parent = WorldObject { parts: parent.parts.iter().filter(|q| !encloses(q)).cloned().collect(), ..parent.clone() };
+            box_points(&parent).filter(|p| p.z > lo_z && p.z < hi_z).collect()
+        })
+        .unwrap_or_default();
+    let narrow_obj = narrow_axis(obj);
+    let (n, turn) = match place_axis_turn(region, obj) {
+        Some((n, turn)) => (n, turn),
+        None => (narrow_obj, 0.0),
+    };
+    let l = V3::new(-n.y, n.x, 0.0);
+    let rot = Rotation3::from_axis_angle(&V3::z_axis(), turn);
+    let points: Vec<V3> = obj.parts.iter().flat_map(corners).collect();
+    let origin = v(obj.frame.pos);
+    let turned: Vec<V3> = points.iter().map(|p| rot * (p - origin)).collect();
+    let (n_lo, n_hi) = interval(&turned, &n);
+    let (l_lo, l_hi) = interval(&turned, &l);
+    let room = |q: &V3| {
+        walls.iter().map(|p| ((p - q).dot(&n) - n_hi).max(n_lo - (p - q).dot(&n)).max(((p - q).dot(&l) - l_hi).max(l_lo - (p - q).dot(&l)))).fold(f64::INFINITY, f64::min)
+    };
+    let centre = v(f.pos);
+    let mut best = (f64::NEG_INFINITY, centre);
+    for i in 0..15 {
+        for j in 0..15 {
+            let (a, b) = (-0.9 + 1.8 * i as f64 / 14.0, -0.9 + 1.8 * j as f64 / 14.0);
+            let q = v(f.to_world([a * region.size[0], b * region.size[1], 0.0]));
+            // Room counts up to 2 cm; beyond that the spot nearer the centre wins.
+            let score = room(&q).min(0.02) - 0.01 * (q - centre).norm();
+            if score > best.0 {
+                best = (score, q);
+            }
+        }
+    }
+    best.1
+}
+
+/// The closing axis that fits the held object into a target region narrower than the object's
+/// long side: the object's narrow axis turned onto the region's. `None` where any yaw fits.
+pub(super) fn place_axis(world: &World, target: &str, inside: bool, obj: &WorldObject, h: &Hand) -> Option<V3> {
+    let region = world.regions.get(target).filter(|_| inside)?;
+    let (_, turn) = place_axis_turn(region, obj)?;
+    Some(Rotation3::from_axis_angle(&V3::z_axis(), turn) * h.closing)
+}
+
+/// The region's narrow horizontal axis and the yaw that turns the object's narrow axis onto it.
+pub(super) fn place_axis_turn(region: &WorldRegion, obj: &WorldObject) -> Option<(V3, f64)> {
+    let (sx, sy) = (region.size[0], region.size[1]);
+    if (sx - sy).abs() < 0.01 {
+        return None;
+    }
+    let narrow = v(region.frame.axis(if sx <= sy { 0 } else { 1 }));
+    let narrow = V3::new(narrow.x, narrow.y, 0.0).try_normalize(1e-6)?;
+    Some((narrow, yaw_between(&narrow_axis(obj), &narrow)))
+}
+
+/// Grip-site height for moving between the pick and the place: the object's bottom 8 cm above
+/// the whole target (a region's parent: the stove, not just its burner) and above where it
+/// stands now.
+pub(super) fn carry_height(world: &World, held: &WorldObject, target: &str, grasp: &Grasp) -> f64 {
+    let b = bounds(held);
+    let target_object = world.regions.get(target).and_then(|r| r.parent.as_deref()).unwrap_or(target);
+    let target_top = match (world.objects.get(target_object), world.regions.get(target)) {
+        (Some(o), _) => bounds(o).hi.z,
+        (None, Some(r)) => r.frame.pos[2] + r.size[2],
+        (None, None) => b.lo.z,
+    };
+    target_top.max(b.lo.z) + 0.08 + (grasp.pos.z - b.lo.z)
+}

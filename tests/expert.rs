@@ -1,0 +1,86 @@
+//! The scripted expert on real LIBERO tasks: it must solve them through the same OSC_POSE actions
+//! any policy sends, on both robots, and its noise must be seeded.
+
+mod common;
+
+use libero_integral::episode::{self, Protocol};
+use libero_integral::suite::Registry;
+use libero_integral::world;
+use libero_interface::{Policy, TaskInfo};
+use libero_policies::Scripted;
+
+fn solve(id: &str, embodiment: &str, temperature: f64, seed: u64) -> (bool, u32, Vec<[f64; 7]>) {
+    let task = Registry::builtin().task(id).unwrap();
+    let mut env = common::env_for(id, embodiment, &[]);
+    let mut policy = Scripted::new(temperature, 0);
+    let info = TaskInfo { id: id.into(), instruction: String::new(), embodiment: embodiment.into(), max_steps: task.max_steps, cameras: vec![] };
+    policy.reset(&info, seed).unwrap();
+    let needs = policy.needs();
+    assert!(needs.privileged && needs.cameras.is_empty());
+    let protocol = Protocol { wait_steps: 10, replan: 5, max_steps: task.max_steps };
+    let mut actions = Vec::new();
+    let outcome = episode::run(&mut env, None, &mut policy, &needs, &info, &protocol, |_, _, a| actions.push(*a));
+    assert!(outcome.error.is_none(), "{id}: {:?}", outcome.error);
+    (outcome.success, outcome.steps, actions)
+}
+
+#[test]
+fn the_expert_solves_a_task_of_every_skill() {
+    for id in [
+        // Pick and place into a basket, onto a plate, two objects onto one burner.
+        "libero_object/pick_up_the_alphabet_soup_and_place_it_in_the_basket",
+        "libero_spatial/pick_up_the_black_bowl_next_to_the_plate_and_place_it_on_the_plate",
+        "libero_10/KITCHEN_SCENE8_put_both_moka_pots_on_the_stove",
+        // A drawer pulled open by its handle, a knob twisted.
+        "libero_goal/open_the_middle_drawer_of_the_cabinet",
+        "libero_goal/turn_on_the_stove",
+    ] {
+        let (success, steps, _) = solve(id, "panda", 0.0, 0);
+        assert!(success, "{id}: not solved in {steps} steps");
+    }
+}
+
+#[test]
+fn the_same_expert_solves_tasks_on_the_ur5e() {
+    for id in ["libero_goal/put_the_bowl_on_the_plate", "libero_object/pick_up_the_ketchup_and_place_it_in_the_basket"] {
+        let (success, steps, _) = solve(id, "ur5e", 0.0, 0);
+        assert!(success, "{id} on the UR5e: not solved in {steps} steps");
+    }
+}
+
+#[test]
+fn the_expert_puts_a_mug_into_the_microwave_and_closes_it() {
+    let (success, steps, _) = solve("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it", "panda", 0.0, 0);
+    assert!(success, "not solved in {steps} steps");
+}
+
+#[test]
+fn temperature_noise_is_seeded_per_episode() {
+    let id = "libero_goal/put_the_bowl_on_the_plate";
+    let (_, _, a) = solve(id, "panda", 0.3, 7);
+    let (_, _, b) = solve(id, "panda", 0.3, 7);
+    let (_, _, c) = solve(id, "panda", 0.3, 8);
+    assert_eq!(a, b, "same seed, same actions");
+    assert_ne!(a, c, "another seed, other actions");
+    let (_, _, clean) = solve(id, "panda", 0.0, 7);
+    assert_ne!(a, clean, "noise changes the actions");
+}
+
+#[test]
+fn the_world_snapshot_names_goal_objects_regions_and_keypoints() {
+    let env = common::env_for("libero_goal/open_the_top_drawer_and_put_the_bowl_inside", "panda", &[]);
+    let w = world::snapshot(&env);
+    assert_eq!(w.goal.len(), 1);
+    assert_eq!((w.goal[0].predicate.as_str(), w.goal[0].holds), ("in", false));
+    let bowl = &w.objects["akita_black_bowl_1"];
+    assert!(bowl.movable && !bowl.parts.is_empty());
+    let cabinet = &w.objects["wooden_cabinet_1"];
+    assert!(!cabinet.movable && cabinet.joints.iter().all(|j| j.slide));
+    let drawer = &w.regions["wooden_cabinet_1_top_region"];
+    assert_eq!(drawer.parent.as_deref(), Some("wooden_cabinet_1"));
+    assert_eq!(drawer.joints, ["wooden_cabinet_1_top_level"]);
+    assert_eq!(w.grip.pos, env.proprio().eef_pos);
+    for k in ["palm", "left_fingertip", "right_fingertip"] {
+        assert!(w.keypoints.contains_key(k), "keypoint {k}");
+    }
+}
