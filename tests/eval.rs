@@ -133,6 +133,51 @@ fn eval_records_videos_of_chosen_episodes() {
     assert_eq!(videos, [format!("{}_s0_e0.gif", SPATIAL.replace('/', "__"))], "only episode 0 of the first seed");
 }
 
+/// (shape, little-endian f64 values) of a float64 `.npy` inside an `.npz`.
+fn npz_f64(path: &Path, name: &str) -> (Vec<usize>, Vec<f64>) {
+    use std::io::Read;
+    let mut zip = zip::ZipArchive::new(std::fs::File::open(path).unwrap()).unwrap();
+    let mut bytes = Vec::new();
+    zip.by_name(&format!("{name}.npy")).unwrap().read_to_end(&mut bytes).unwrap();
+    assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00", "{name}: NumPy format 1.0");
+    let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
+    assert!(header.contains("'descr': '<f8'"), "{name}: {header}");
+    let shape = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
+    let shape: Vec<usize> = shape.split(',').filter(|d| !d.trim().is_empty()).map(|d| d.trim().parse().unwrap()).collect();
+    let values = bytes[10 + len..].chunks(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect();
+    (shape, values)
+}
+
+#[test]
+fn eval_exports_each_episode_with_actions_state_and_tracks() {
+    let dir = tmp("export");
+    let args: Vec<String> = ["eval", "--suite", "libero", "--tasks", GOAL, "--policy", "scripted", "--episodes", "1", "--seeds", "0", "--export", "--out"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([dir.display().to_string()])
+        .collect();
+    run(&args);
+    let (_, _, _, _, success, steps) = outcomes(&dir)[0].clone();
+    assert!(success, "the expert solves {GOAL}");
+    let file = dir.join("episodes").join(format!("{}_s0_e0.npz", GOAL.replace('/', "__")));
+    let t = steps as usize;
+    let (shape, actions) = npz_f64(&file, "actions");
+    assert_eq!(shape, [t, 7]);
+    assert!(actions.iter().all(|a| (-1.0..=1.0).contains(a)));
+    assert_eq!(npz_f64(&file, "joint_pos").0, [t, 7]);
+    assert_eq!(npz_f64(&file, "state").0, [t, 8]);
+    for (name, points) in [("tracks_agentview_gripper", 7), ("tracks_wrist_gripper", 7), ("tracks_wrist_grid", 25)] {
+        let (shape, v) = npz_f64(&file, name);
+        assert_eq!(shape, [t, points, 3], "{name}");
+        // Visible points lie in the 256² image.
+        assert!(v.chunks(3).filter(|p| p[2] == 1.0).all(|p| (0.0..=256.0).contains(&p[0]) && (0.0..=256.0).contains(&p[1])), "{name}");
+        assert!(v.chunks(3).any(|p| p[2] == 1.0), "{name}: some points are visible");
+    }
+    let (_, eef) = npz_f64(&file, "eef_pos");
+    assert!(eef.iter().all(|x| x.is_finite()) && eef.len() == 3 * t);
+}
+
 #[test]
 fn report_formats_and_compare() {
     let (a, b) = (tmp("ra"), tmp("rb"));

@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, HashSet};
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, OnceLock, mpsc};
+use std::sync::{Arc, Mutex, OnceLock, Weak, mpsc};
 use std::time::Instant;
 
 use libero_interface::{Policy, PolicyError, TaskInfo};
@@ -18,6 +18,7 @@ use crate::assets::DataRoot;
 use crate::camera::Renderer;
 use crate::env::{CompiledScene, Env};
 use crate::episode::{self, EpisodeResult, Protocol};
+use crate::export::EpisodeLog;
 use crate::init_states::InitStates;
 use crate::suite::Task;
 
@@ -105,6 +106,8 @@ struct Slot {
     env: Env,
     renderer: Option<Renderer>,
     states: Arc<InitStates>,
+    /// Keeps the task's compiled scene in the shared cache while this worker is on it.
+    _scene: Arc<OnceLock<Loaded>>,
 }
 
 type Loaded = Result<(Arc<CompiledScene>, Arc<InitStates>), String>;
@@ -116,6 +119,8 @@ pub struct Options {
     pub resume: bool,
     /// Videos of the first `videos` episodes of the first seed of every task.
     pub videos: usize,
+    /// Every episode as an `.npz` (actions, robot state, tracks) in `DIR/episodes/`.
+    pub export: bool,
 }
 
 /// Runs every missing episode of `spec` into `dir`. `make_policy` builds one policy per worker.
@@ -135,6 +140,7 @@ pub fn run(
     if options.videos > 0 {
         fs::create_dir_all(&video_dir).map_err(io(&video_dir))?;
     }
+    let export_dir = dir.join("episodes");
     let needs = make_policy()?.needs();
 
     let mut work = Vec::new();
@@ -153,16 +159,29 @@ pub fn run(
     let mut finished = total - work.len();
 
     let queue = Mutex::new(work.into_iter());
-    let scenes: Mutex<BTreeMap<String, Arc<OnceLock<Loaded>>>> = Mutex::new(BTreeMap::new());
+    // Workers on the same task share one compiled scene; the cache holds it only as long as a
+    // worker does, so a run over many tasks keeps no more scenes than it has workers.
+    let scenes: Mutex<BTreeMap<String, Weak<OnceLock<Loaded>>>> = Mutex::new(BTreeMap::new());
     let size = needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 });
-    let load = |task: &Task| -> Loaded {
-        let cell = scenes.lock().unwrap().entry(task.id.clone()).or_default().clone();
+    let load = |task: &Task| -> Arc<OnceLock<Loaded>> {
+        let cell = {
+            let mut scenes = scenes.lock().unwrap();
+            scenes.retain(|_, w| w.strong_count() > 0);
+            match scenes.get(&task.id).and_then(Weak::upgrade) {
+                Some(cell) => cell,
+                None => {
+                    let cell = Arc::new(OnceLock::new());
+                    scenes.insert(task.id.clone(), Arc::downgrade(&cell));
+                    cell
+                }
+            }
+        };
         cell.get_or_init(|| {
             let scene = CompiledScene::for_task(data, &task.bddl, &task.embodiment, size, &task.variations).map_err(|e| e.to_string())?;
             let states = InitStates::load(&data.file(&task.init_states).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
             Ok((Arc::new(scene), Arc::new(states)))
-        })
-        .clone()
+        });
+        cell
     };
 
     let path = dir.join(EPISODES_FILE);
@@ -172,15 +191,18 @@ pub fn run(
         for _ in 0..options.jobs.max(1) {
             let tx = tx.clone();
             let (queue, load, needs) = (&queue, &load, &needs);
-            let video_dir = &video_dir;
+            let (video_dir, export_dir) = (&video_dir, &export_dir);
             scope.spawn(move || {
                 let mut policy = make_policy();
                 let mut slot: Option<Slot> = None;
                 loop {
                     let Some((task, seed, e)) = queue.lock().unwrap().next() else { break };
-                    let video = (seed == spec.seeds[0] && e < options.videos).then(|| video_dir.join(format!("{}_s{seed}_e{e}.gif", task.id.replace('/', "__"))));
+                    let name = format!("{}_s{seed}_e{e}", task.id.replace('/', "__"));
+                    let video = (seed == spec.seeds[0] && e < options.videos).then(|| video_dir.join(format!("{name}.gif")));
+                    let export = options.export.then(|| export_dir.join(format!("{name}.npz")));
+                    let outputs = Outputs { video: video.as_deref(), export: export.as_deref() };
                     let result = match policy.as_mut() {
-                        Ok(p) => run_one(&task, seed, e, spec, load, &mut slot, p.as_mut(), needs, video.as_deref()),
+                        Ok(p) => run_one(&task, seed, e, spec, load, &mut slot, p.as_mut(), needs, outputs),
                         Err(err) => failed(&task, seed, e, 0, format!("cannot create the policy: {err}")),
                     };
                     if tx.send(result).is_err() {
@@ -254,23 +276,31 @@ fn failed(task: &Task, seed: u64, episode: usize, init_index: usize, error: Stri
     EpisodeResult { task: task.id.clone(), seed, episode, init_index, success: false, steps: 0, seconds: 0.0, error: Some(error), track_error: None, track_delta_avg: None }
 }
 
+/// Files an episode writes besides its result line.
+#[derive(Clone, Copy)]
+struct Outputs<'a> {
+    video: Option<&'a Path>,
+    export: Option<&'a Path>,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run_one(
     task: &Task,
     seed: u64,
     e: usize,
     spec: &RunSpec,
-    load: &dyn Fn(&Task) -> Loaded,
+    load: &dyn Fn(&Task) -> Arc<OnceLock<Loaded>>,
     slot: &mut Option<Slot>,
     policy: &mut dyn Policy,
     needs: &libero_interface::Needs,
-    video: Option<&Path>,
+    outputs: Outputs,
 ) -> EpisodeResult {
     let t0 = Instant::now();
     if slot.as_ref().is_none_or(|s| s.task != task.id) {
         *slot = None;
-        let (scene, states) = match load(task) {
-            Ok(l) => l,
+        let cell = load(task);
+        let (scene, states) = match cell.get().expect("load initializes the cell") {
+            Ok(l) => l.clone(),
             Err(err) => return failed(task, seed, e, 0, format!("cannot load the task: {err}")),
         };
         let env = Env::new(scene);
@@ -282,7 +312,7 @@ fn run_one(
                 Err(err) => return failed(task, seed, e, 0, err.to_string()),
             }
         };
-        *slot = Some(Slot { task: task.id.clone(), env, renderer, states });
+        *slot = Some(Slot { task: task.id.clone(), env, renderer, states, _scene: cell });
     }
     let s = slot.as_mut().expect("slot was just filled");
     let init = episode::init_index(seed, e, spec.episodes_per_task, s.states.rows);
@@ -316,19 +346,33 @@ fn run_one(
         return failed(task, seed, e, init, format!("policy failed at reset: {err}"));
     }
     let protocol = Protocol { wait_steps: spec.wait_steps, replan: spec.replan, max_steps: task.max_steps };
-    let mut recorder = match video.map(|path| Recorder::new(&s.env, path)).transpose() {
+    let mut recorder = match outputs.video.map(|path| Recorder::new(&s.env, path)).transpose() {
         Ok(r) => r,
         Err(err) => return failed(task, seed, e, init, err),
     };
-    let mut video_err = None;
-    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &info, &protocol, |env, _, _| {
+    let mut log = match outputs.export.map(|_| EpisodeLog::new(&s.env, crate::export::IMAGE_SIZE)).transpose() {
+        Ok(l) => l,
+        Err(err) => return failed(task, seed, e, init, err.to_string()),
+    };
+    let mut output_err = None;
+    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &info, &protocol, |env, step, action| {
         if let Some(r) = recorder.as_mut() {
             if let Err(err) = r.frame(env) {
-                video_err.get_or_insert(err);
+                output_err.get_or_insert(err);
+            }
+        }
+        if let Some(l) = log.as_mut() {
+            if let Err(err) = l.record(env, step, action) {
+                output_err.get_or_insert(err.to_string());
             }
         }
     });
-    let error = out.error.or(video_err);
+    if let (Some(l), Some(path)) = (log, outputs.export) {
+        if let Err(err) = l.write(path, out.success) {
+            output_err.get_or_insert(format!("cannot write {}: {err}", path.display()));
+        }
+    }
+    let error = out.error.or(output_err);
     EpisodeResult {
         task: task.id.clone(),
         seed,

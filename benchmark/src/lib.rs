@@ -6,6 +6,7 @@ pub mod embodiment;
 pub mod env;
 pub mod episode;
 pub mod eval;
+pub mod export;
 pub mod init_states;
 pub mod mjcf;
 pub mod noise;

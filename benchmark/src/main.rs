@@ -151,6 +151,10 @@ enum Command {
         /// seed of every task into DIR/videos/.
         #[arg(long, default_value_t = 0)]
         videos: usize,
+        /// Also write every episode as DIR/episodes/TASK_sSEED_eEPISODE.npz: actions, robot state
+        /// and ground-truth tracks after each step.
+        #[arg(long)]
+        export: bool,
         /// Put every task on this embodiment instead of the suite's.
         #[arg(long)]
         embodiment: Option<String>,
@@ -225,8 +229,8 @@ fn main() -> ExitCode {
             rollout(&RolloutArgs { start, set, policy, steps, wait, replan, trace, tracks, video, size })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), embodiment.as_deref(), jobs),
-        Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, embodiment } => {
-            eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, embodiment })
+        Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment } => {
+            eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment })
         }
         Command::Report { dir, format } => report(&dir, &format),
         Command::Compare { dirs, format, svg } => compare(&dirs, &format, svg.as_deref()),
@@ -525,6 +529,7 @@ struct EvalArgs {
     wait: u32,
     replan: usize,
     videos: usize,
+    export: bool,
     embodiment: Option<String>,
 }
 
@@ -595,7 +600,7 @@ fn eval(args: &EvalArgs) -> Result<(), Error> {
     );
     let policy = args.policy.clone();
     let make = move || libero_policies::from_spec(&policy);
-    let options = libero_integral::eval::Options { jobs, resume: args.resume, videos: args.videos };
+    let options = libero_integral::eval::Options { jobs, resume: args.resume, videos: args.videos, export: args.export };
     libero_integral::eval::run(&data, &tasks, &spec, &args.out, &options, &make, &mut Bar(bar, Instant::now()))?;
     let summary = libero_integral::report::write(&args.out)?;
     print!("{}", libero_integral::report::comparison(std::slice::from_ref(&summary), false));
