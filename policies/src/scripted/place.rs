@@ -7,8 +7,10 @@ use super::geometry::*;
 use super::hand::*;
 use super::{GRIP_STEPS, Held, MOTION_TIMEOUT, Phase, Progress, STALL_STEPS, advance, object, retry, transit};
 
-/// Where the held object's origin should go for `On`/`In` `target`: the free spot of the target
-/// surface, farthest from the other movable objects.
+/// Where the held object's origin should go for `On`/`In` `target`: evenly spread spots when
+/// several objects share a region, the spot with most room to a container's walls, else the
+/// spot nearest the region's centre that is clear of other movable objects; on an object, its
+/// origin. The height puts the object's bottom just above the surface.
 pub(super) fn place_target(world: &World, held: &str, held_bottom: f64, target: &str, inside: bool) -> Result<V3, PolicyError> {
     let others: Vec<V3> = world.objects.iter().filter(|(n, o)| o.movable && n.as_str() != held && n.as_str() != target).map(|(_, o)| v(o.frame.pos)).collect();
     // The spot nearest the centre with room for the object, else the roomiest one.
