@@ -109,7 +109,8 @@ pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool) -> Option<Gra
     let z_ranges: Vec<(f64, f64)> = boxes.iter().map(|c| interval(c, &V3::z())).collect();
     let top = b.hi.z - 0.008;
     let bottom = (b.lo.z + 0.012).min(centre.z);
-    let heights: Vec<f64> = if bottom >= top { vec![centre.z] } else { (0..).map(|i| top - 0.01 * i as f64).take_while(|z| *z >= bottom).collect() };
+    // 1 cm apart, at most 50 (an object taller than half a metre is not held by its top).
+    let heights: Vec<f64> = if bottom >= top { vec![centre.z] } else { (0..50).map(|i| top - 0.01 * i as f64).take_while(|z| *z >= bottom).collect() };
     let mut anchors = vec![centre];
     anchors.extend(boxes.iter().map(|c| c.iter().sum::<V3>() / 8.0));
     let mut best: Option<(f64, Grasp)> = None;
