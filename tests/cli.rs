@@ -367,7 +367,7 @@ fn a_new_embodiment_is_a_spec_file() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(out.join("agentview.png").exists());
     let o = run(&["tasks", "--suite", "libero_goal", "--embodiment", "my_ur5e"]);
-    assert_one_line_error(&o, "unknown embodiment 'my_ur5e' (known: panda, ur5e)");
+    assert_one_line_error(&o, "unknown embodiment 'my_ur5e' (known: iiwa, panda, ur5e)");
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! The UR5e in LIBERO scenes: placement, init-state transfer and the shared OSC_POSE controller.
+//! Other robots in LIBERO scenes: placement, init-state transfer and the shared OSC_POSE
+//! controller, for the UR5e and the IIWA (added by a spec file alone).
 
 mod common;
 
@@ -13,17 +14,19 @@ const TASKS: [&str; 3] = [
 ];
 
 #[test]
-fn ur5e_home_grip_site_is_the_pandas_in_every_arena_family() {
+fn home_grip_site_is_the_pandas_in_every_arena_family() {
     for id in TASKS {
-        let (mut panda, mut ur5e) = (common::env_for(id, "panda", &[]), common::env_for(id, "ur5e", &[]));
-        for env in [&mut panda, &mut ur5e] {
-            let home = env.scene().embodiment.arm.home_qpos.clone();
-            env.set_arm_joints(&home);
+        for other in ["ur5e", "iiwa"] {
+            let (mut panda, mut robot) = (common::env_for(id, "panda", &[]), common::env_for(id, other, &[]));
+            for env in [&mut panda, &mut robot] {
+                let home = env.scene().embodiment.arm.home_qpos.clone();
+                env.set_arm_joints(&home);
+            }
+            let ((pp, pm), (up, um)) = (panda.grip_pose(), robot.grip_pose());
+            let d = (0..3).map(|i| (pp[i] - up[i]).powi(2)).sum::<f64>().sqrt();
+            assert!(d < 1e-4, "{id}: {other} grip site {up:?} vs Panda {pp:?}");
+            assert!((0..9).all(|i| (pm[i] - um[i]).abs() < 1e-4), "{id}: {other} orientation differs");
         }
-        let ((pp, pm), (up, um)) = (panda.grip_pose(), ur5e.grip_pose());
-        let d = (0..3).map(|i| (pp[i] - up[i]).powi(2)).sum::<f64>().sqrt();
-        assert!(d < 1e-4, "{id}: UR5e grip site {up:?} vs Panda {pp:?}");
-        assert!((0..9).all(|i| (pm[i] - um[i]).abs() < 1e-4), "{id}: orientation differs");
     }
 }
 
@@ -40,10 +43,10 @@ fn objects_of_the_stored_state_carry_over_by_joint_name() {
 }
 
 #[test]
-fn the_same_action_moves_both_robots_the_same_way() {
+fn the_same_action_moves_every_robot_the_same_way() {
     let id = TASKS[0];
     let mut moved = Vec::new();
-    for embodiment in ["panda", "ur5e"] {
+    for embodiment in ["panda", "ur5e", "iiwa"] {
         let mut env = common::env_for(id, embodiment, &[]);
         for _ in 0..10 {
             env.step(&DUMMY_ACTION, |_| {}).unwrap();
@@ -55,10 +58,12 @@ fn the_same_action_moves_both_robots_the_same_way() {
         let end = env.grip_pose().0;
         moved.push([end[0] - start[0], end[1] - start[1], end[2] - start[2]]);
     }
-    let (p, u) = (moved[0], moved[1]);
-    assert!(u[1] > 0.05 && u[2] < -0.02, "UR5e moved {u:?}");
-    let diff = (0..3).map(|i| (p[i] - u[i]).powi(2)).sum::<f64>().sqrt();
-    assert!(diff < 0.3 * (p[1].powi(2) + p[2].powi(2)).sqrt(), "Panda moved {p:?}, UR5e {u:?}");
+    let p = moved[0];
+    for (name, u) in ["UR5e", "IIWA"].iter().zip(&moved[1..]) {
+        assert!(u[1] > 0.05 && u[2] < -0.02, "{name} moved {u:?}");
+        let diff = (0..3).map(|i| (p[i] - u[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(diff < 0.3 * (p[1].powi(2) + p[2].powi(2)).sqrt(), "Panda moved {p:?}, {name} {u:?}");
+    }
 }
 
 #[test]

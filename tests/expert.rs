@@ -41,10 +41,12 @@ fn the_expert_solves_a_task_of_every_skill() {
 }
 
 #[test]
-fn the_same_expert_solves_tasks_on_the_ur5e() {
-    for id in ["libero_goal/put_the_bowl_on_the_plate", "libero_object/pick_up_the_ketchup_and_place_it_in_the_basket"] {
-        let (success, steps, _) = solve(id, "ur5e", 0.0, 0);
-        assert!(success, "{id} on the UR5e: not solved in {steps} steps");
+fn the_same_expert_solves_tasks_on_the_ur5e_and_the_iiwa() {
+    for embodiment in ["ur5e", "iiwa"] {
+        for id in ["libero_goal/put_the_bowl_on_the_plate", "libero_object/pick_up_the_ketchup_and_place_it_in_the_basket"] {
+            let (success, steps, _) = solve(id, embodiment, 0.0, 0);
+            assert!(success, "{id} on the {embodiment}: not solved in {steps} steps");
+        }
     }
 }
 
