@@ -356,21 +356,21 @@ fn run_one(
     };
     let mut output_err = None;
     let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &info, &protocol, |env, step, action| {
-        if let Some(r) = recorder.as_mut() {
-            if let Err(err) = r.frame(env) {
-                output_err.get_or_insert(err);
-            }
+        if let Some(r) = recorder.as_mut()
+            && let Err(err) = r.frame(env)
+        {
+            output_err.get_or_insert(err);
         }
-        if let Some(l) = log.as_mut() {
-            if let Err(err) = l.record(env, step, action) {
-                output_err.get_or_insert(err.to_string());
-            }
+        if let Some(l) = log.as_mut()
+            && let Err(err) = l.record(env, step, action)
+        {
+            output_err.get_or_insert(err.to_string());
         }
     });
-    if let (Some(l), Some(path)) = (log, outputs.export) {
-        if let Err(err) = l.write(path, out.success) {
-            output_err.get_or_insert(format!("cannot write {}: {err}", path.display()));
-        }
+    if let (Some(l), Some(path)) = (log, outputs.export)
+        && let Err(err) = l.write(path, out.success)
+    {
+        output_err.get_or_insert(format!("cannot write {}: {err}", path.display()));
     }
     let error = out.error.or(output_err);
     EpisodeResult {

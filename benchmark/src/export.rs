@@ -98,7 +98,7 @@ impl EpisodeLog {
         self.agentview.extend(t.agentview.gripper.iter().flatten());
         self.wrist.extend(t.wrist.gripper.iter().flatten());
         self.grid.extend(t.wrist.grid.iter().flatten().flatten());
-        if step % HORIZON == 0 {
+        if step.is_multiple_of(HORIZON) {
             self.tracker.anchor_grid(env)?;
         }
         Ok(())
@@ -107,7 +107,7 @@ impl EpisodeLog {
     /// Writes the episode to `path` (deflated), creating its folder.
     pub fn write(&self, path: &Path, success: bool) -> std::io::Result<()> {
         let t = self.actions.len();
-        let per_step = |v: &Vec<f64>| if t == 0 { 0 } else { v.len() / t };
+        let per_step = |v: &Vec<f64>| v.len().checked_div(t).unwrap_or(0);
         let arrays = [
             ("actions", Array::f64s(vec![t, 7], self.actions.iter().flatten().copied())),
             ("eef_pos", Array::f64s(vec![t, 3], self.eef_pos.iter().copied())),
