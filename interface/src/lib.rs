@@ -127,6 +127,12 @@ impl Frame {
         std::array::from_fn(|r| self.pos[r] + m[3 * r] * p[0] + m[3 * r + 1] * p[1] + m[3 * r + 2] * p[2])
     }
 
+    /// A world point in this frame's coordinates.
+    pub fn to_local(&self, p: [f64; 3]) -> [f64; 3] {
+        let (m, d) = (&self.mat, [p[0] - self.pos[0], p[1] - self.pos[1], p[2] - self.pos[2]]);
+        std::array::from_fn(|c| m[c] * d[0] + m[3 + c] * d[1] + m[6 + c] * d[2])
+    }
+
     /// Column `c` of the rotation: the frame's local axis `c` in world coordinates.
     pub fn axis(&self, c: usize) -> [f64; 3] {
         [self.mat[c], self.mat[3 + c], self.mat[6 + c]]
@@ -238,6 +244,15 @@ pub trait Policy: Send {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frames_map_points_both_ways() {
+        // A quarter turn about z, moved to (1, 2, 3): local x is world y.
+        let f = Frame { pos: [1.0, 2.0, 3.0], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] };
+        assert_eq!(f.to_world([1.0, 0.0, 0.0]), [1.0, 3.0, 3.0]);
+        assert_eq!(f.axis(0), [0.0, 1.0, 0.0]);
+        assert_eq!(f.to_local(f.to_world([0.5, -0.25, 2.0])), [0.5, -0.25, 2.0]);
+    }
 
     #[test]
     fn axis_angle_of_a_quarter_turn_about_z() {

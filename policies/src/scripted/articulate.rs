@@ -57,8 +57,7 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
                 let out = travel(&anchor);
                 let front = points.iter().map(|q| q.dot(&out)).fold(f64::NEG_INFINITY, f64::max);
                 let handle: Vec<V3> = moving.iter().map(|q| corners(q)).filter(|c| interval(c, &out).1 > front - 0.025).flatten().collect();
-                let (lo, hi) = handle.iter().fold((V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY)), |(lo, hi), q| (lo.inf(q), hi.sup(q)));
-                Grasp { pos: (lo + hi) / 2.0 - out * 0.005, axis: V3::z() }
+                Grasp { pos: Aabb::of(&handle).center() - out * 0.005, axis: V3::z() }
             }
             Motion::Twist => {
                 let knob = WorldObject { parts: moving.iter().map(|q| (*q).clone()).collect(), ..obj.clone() };
@@ -67,7 +66,7 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             // Behind the face that leads the motion, at the part's middle height, the closed
             // fingers 4 cm off it (for a door, two thirds of the way out from the hinge).
             Motion::Push => {
-                let b = points.iter().fold(Aabb { lo: V3::repeat(f64::INFINITY), hi: V3::repeat(f64::NEG_INFINITY) }, |a, q| Aabb { lo: a.lo.inf(q), hi: a.hi.sup(q) });
+                let b = Aabb::of(&points);
                 let mut at = b.center();
                 if !j.slide {
                     let far = points.iter().copied().max_by(|a, c| (a - anchor).xy().norm().total_cmp(&(c - anchor).xy().norm())).expect("points");

@@ -21,6 +21,11 @@ pub(super) struct Aabb {
 }
 
 impl Aabb {
+    /// The smallest box around `points`.
+    pub(super) fn of<'a>(points: impl IntoIterator<Item = &'a V3>) -> Self {
+        points.into_iter().fold(Aabb { lo: V3::repeat(f64::INFINITY), hi: V3::repeat(f64::NEG_INFINITY) }, |a, q| Aabb { lo: a.lo.inf(q), hi: a.hi.sup(q) })
+    }
+
     pub(super) fn center(&self) -> V3 {
         (self.lo + self.hi) / 2.0
     }
@@ -167,7 +172,7 @@ pub(super) fn plan_grasp(obj: &WorldObject, reach_out: bool) -> Grasp {
 
 /// Whether a world point lies inside a collision box.
 pub(super) fn contains(part: &Part, p: &V3) -> bool {
-    let q = nalgebra::Matrix3::from_row_slice(&part.frame.mat).transpose() * (p - v(part.frame.pos));
+    let q = part.frame.to_local((*p).into());
     (0..3).all(|k| (q[k] - part.center[k]).abs() <= part.half[k])
 }
 
@@ -187,11 +192,10 @@ pub(super) fn enclosure(world: &World, target: &str) -> Option<V3> {
     let region = world.regions.get(target)?;
     let parent = world.objects.get(region.parent.as_ref()?)?;
     let f = &region.frame;
-    let m = nalgebra::Matrix3::from_row_slice(&f.mat);
-    let local: Vec<V3> = box_points(parent).map(|p| m.transpose() * (p - v(f.pos))).collect();
+    let local: Vec<V3> = box_points(parent).map(|p| v(f.to_local(p.into()))).collect();
     let size = v(region.size);
     // A roof covers most of a 4 × 4 grid over the region within 4 cm above its top.
-    let covered = |q: V3| parent.parts.iter().any(|part| contains(part, &(v(f.pos) + m * q)));
+    let covered = |q: V3| parent.parts.iter().any(|part| contains(part, &v(f.to_world(q.into()))));
     let cells = (0..16)
         .filter(|i| {
             let (a, b) = (-0.75 + 0.5 * (i % 4) as f64, -0.75 + 0.5 * (i / 4) as f64);
@@ -216,10 +220,9 @@ pub(super) fn enclosure(world: &World, target: &str) -> Option<V3> {
 pub(super) fn cavity(world: &World, region: &WorldRegion) -> Option<(f64, f64)> {
     let parent = world.objects.get(region.parent.as_ref()?)?;
     let f = &region.frame;
-    let m = nalgebra::Matrix3::from_row_slice(&f.mat);
     let middle: Vec<(f64, f64)> = box_points(parent)
         .filter_map(|p| {
-            let q = m.transpose() * (p - v(f.pos));
+            let q = v(f.to_local(p.into()));
             (q.x.abs() < region.size[0] * 0.5 && q.y.abs() < region.size[1] * 0.5).then_some((q.z, p.z))
         })
         .collect();
