@@ -13,7 +13,7 @@ fn solve(id: &str, embodiment: &str, temperature: f64, seed: u64) -> (bool, u32,
     let task = Registry::builtin().task(id).unwrap();
     let mut env = common::env_for(id, embodiment, &[]);
     let mut policy = Scripted::new(temperature, 0);
-    let info = TaskInfo { id: id.into(), instruction: String::new(), embodiment: embodiment.into(), max_steps: task.max_steps, cameras: vec![] };
+    let info = TaskInfo { id: id.into(), instruction: String::new(), embodiment: embodiment.into(), max_steps: task.max_steps, ..Default::default() };
     policy.reset(&info, seed).unwrap();
     let needs = policy.needs();
     assert!(needs.privileged && needs.cameras.is_empty());

@@ -142,7 +142,7 @@ impl libero_interface::Policy for StillPredictor {
         self.saw_tracks = true;
         let hold = |v: &libero_interface::ViewTracks| v.points().map(|p| vec![[p[0], p[1]]; 5]).collect::<Vec<_>>();
         let tracks = [("agentview".to_string(), hold(&t.agentview)), ("wrist".to_string(), hold(&t.wrist))].into();
-        Ok(libero_interface::ActionChunk { actions: vec![DUMMY_ACTION; 5], tracks: Some(tracks) })
+        Ok(libero_interface::ActionChunk { actions: vec![DUMMY_ACTION; 5], tracks: Some(tracks), ..Default::default() })
     }
 }
 
@@ -151,7 +151,7 @@ fn episodes_score_predicted_tracks() {
     let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     let mut policy = StillPredictor { saw_tracks: false };
     let needs = libero_interface::Policy::needs(&policy);
-    let task = libero_interface::TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 20, cameras: vec![] };
+    let task = libero_interface::TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 20, ..Default::default() };
     let protocol = libero_integral::episode::Protocol { wait_steps: 10, replan: 5, max_steps: 20 };
     let out = libero_integral::episode::run(&mut env, None, &mut policy, &needs, &task, &protocol, |_, _, _| {});
     assert!(policy.saw_tracks && out.error.is_none());

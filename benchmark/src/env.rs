@@ -270,6 +270,7 @@ impl CompiledScene {
 }
 
 /// Preallocated buffers for the controller, so the substep loop does not allocate per call.
+#[derive(Clone)]
 struct Work {
     jacp: Vec<f64>,
     jacr: Vec<f64>,
@@ -304,6 +305,18 @@ pub struct Env {
     /// variations change them on this copy of the model.
     pristine: Pristine,
     agentview_noise: Option<crate::noise::SensorNoise>,
+}
+
+/// Everything a control step changes, so an episode can be put back exactly where it was after
+/// an oracle has tried actions from it.
+pub struct Checkpoint {
+    data: MjData<Arc<MjModel>>,
+    osc: OscPose,
+    gripper: Gripper,
+    /// The stale controller's first substep reads the kinematics last loaded here.
+    work: Work,
+    controller_stale: bool,
+    proprio: Proprio,
 }
 
 #[derive(Debug, Clone)]
@@ -675,6 +688,22 @@ impl Env {
         self.osc.hold(&arm_state(&self.work));
         self.controller_stale = true;
         self.sample_proprio();
+    }
+
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint { data: self.data.clone(), osc: self.osc.clone(), gripper: self.gripper.clone(), work: self.work.clone(), controller_stale: self.controller_stale, proprio: self.proprio.clone() }
+    }
+
+    /// Back to `cp` bit for bit: MuJoCo's whole data (warm starts included), the controller and
+    /// the gripper, and the site colours that follow the state.
+    pub fn restore(&mut self, cp: &Checkpoint) {
+        cp.data.copy_to(&mut self.data);
+        self.osc.clone_from(&cp.osc);
+        self.gripper.clone_from(&cp.gripper);
+        self.work.clone_from(&cp.work);
+        self.controller_stale = cp.controller_stale;
+        self.proprio.clone_from(&cp.proprio);
+        self.update_visual_state();
     }
 
     pub fn forward(&mut self) {

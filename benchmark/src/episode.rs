@@ -3,11 +3,11 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use libero_interface::{Needs, Observation, Policy, TaskInfo};
+use libero_interface::{Decision, Needs, Observation, Policy, PolicyError, Simulator, TaskInfo, TrackSeries};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Renderer;
-use crate::env::{DUMMY_ACTION, Env};
+use crate::env::{Checkpoint, DUMMY_ACTION, Env};
 use crate::predicates;
 use crate::tracks::Tracker;
 
@@ -39,6 +39,9 @@ pub struct EpisodeResult {
     pub track_error: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub track_delta_avg: Option<f64>,
+    /// A selection policy's decisions: every candidate's score and the one executed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub decisions: Vec<Decision>,
 }
 
 /// Accumulates predicted-versus-true track errors over the visible true points.
@@ -57,7 +60,7 @@ impl TrackScore {
     }
 
     /// Compares step `k` of a prediction (per view, N × H × [u, v]) with the true tracks.
-    pub fn add(&mut self, predicted: &BTreeMap<String, Vec<Vec<[f64; 2]>>>, k: usize, truth: &libero_interface::Tracks) {
+    pub fn add(&mut self, predicted: &TrackSeries, k: usize, truth: &libero_interface::Tracks) {
         for (view, gt) in [("agentview", &truth.agentview), ("wrist", &truth.wrist)] {
             let Some(pred) = predicted.get(view) else { continue };
             for (p, g) in pred.iter().zip(gt.points()) {
@@ -109,6 +112,64 @@ pub struct Outcome {
     pub steps: u32,
     pub error: Option<String>,
     pub tracks: Option<(f64, f64)>,
+    pub decisions: Vec<Decision>,
+}
+
+/// The episode's simulator as an oracle sees it: steps taken from the decision's state, which
+/// [`Simulator::rewind`] (and the episode, once the policy has answered) restores bit for bit.
+struct Sandbox<'a> {
+    env: &'a mut Env,
+    start: Checkpoint,
+    tools: &'a mut SandboxTools,
+}
+
+/// Kept across decisions: a GL context is costly to create.
+struct SandboxTools {
+    renderer: Option<Renderer>,
+    tracker: Tracker,
+}
+
+impl Simulator for Sandbox<'_> {
+    fn step(&mut self, action: &[f64; 7], needs: &Needs) -> Result<Observation, PolicyError> {
+        let failed = |e: String| PolicyError::Failed(format!("simulator: {e}"));
+        if !needs.cameras.is_empty() && self.tools.renderer.as_ref().is_none_or(|r| r.size() != needs.image_size) {
+            self.tools.renderer = Some(Renderer::new(self.env, needs.image_size).map_err(|e| failed(e.to_string()))?);
+        }
+        let mut images = BTreeMap::new();
+        let mut render_err = None;
+        let renderer = &mut self.tools.renderer;
+        self.env
+            .step(action, |e| {
+                if let Some(r) = renderer.as_mut() {
+                    for c in &needs.cameras {
+                        match r.render(e, c) {
+                            Ok(img) => {
+                                images.insert(c.clone(), img);
+                            }
+                            Err(err) => render_err = Some(err.to_string()),
+                        }
+                    }
+                }
+            })
+            .map_err(|e| failed(e.to_string()))?;
+        if let Some(e) = render_err {
+            return Err(failed(e));
+        }
+        let tracks = needs.tracks.then(|| self.tools.tracker.observe(self.env)).transpose().map_err(|e| failed(e.to_string()))?;
+        Ok(Observation {
+            step: 0,
+            images,
+            state: self.env.proprio().clone(),
+            instruction: String::new(),
+            tracks,
+            world: needs.privileged.then(|| crate::world::snapshot(self.env)),
+        })
+    }
+
+    fn rewind(&mut self) -> Result<(), PolicyError> {
+        self.env.restore(&self.start);
+        Ok(())
+    }
 }
 
 /// Runs the protocol on an environment that has been reset. `on_step(env, step, action)` sees
@@ -122,16 +183,21 @@ pub fn run(
     protocol: &Protocol,
     mut on_step: impl FnMut(&mut Env, u32, &[f64; 7]),
 ) -> Outcome {
-    let fail = |steps, e: String| Outcome { success: false, steps, error: Some(e), tracks: None };
+    let mut decisions = Vec::new();
+    let fail = |steps, e: String, decisions: Vec<Decision>| Outcome { success: false, steps, error: Some(e), tracks: None, decisions };
     let mut tracker = match needs.tracks.then(|| Tracker::new(env, needs.image_size.max(1))).transpose() {
         Ok(t) => t,
-        Err(e) => return fail(0, e.to_string()),
+        Err(e) => return fail(0, e.to_string(), decisions),
+    };
+    let mut sandbox = match needs.simulator.then(|| Tracker::new(env, if needs.image_size > 0 { needs.image_size } else { 256 })).transpose() {
+        Ok(t) => t.map(|tracker| SandboxTools { renderer: None, tracker }),
+        Err(e) => return fail(0, e.to_string(), decisions),
     };
     let mut score = TrackScore::new(needs.image_size.max(1));
-    let mut predicted: Option<(BTreeMap<String, Vec<Vec<[f64; 2]>>>, usize)> = None;
+    let mut predicted: Option<(TrackSeries, usize)> = None;
     for _ in 0..protocol.wait_steps {
         if let Err(e) = env.step(&DUMMY_ACTION, |_| {}) {
-            return fail(0, e.to_string());
+            return fail(0, e.to_string(), decisions);
         }
     }
     let mut images = BTreeMap::new();
@@ -141,7 +207,7 @@ pub fn run(
                 Ok(img) => {
                     images.insert(c.clone(), img);
                 }
-                Err(e) => return fail(0, e.to_string()),
+                Err(e) => return fail(0, e.to_string(), decisions),
             }
         }
     }
@@ -151,7 +217,7 @@ pub fn run(
         if plan.is_empty() {
             let tracks = match tracker.as_mut().map(|t| t.anchor_grid(env).and_then(|_| t.observe(env))).transpose() {
                 Ok(t) => t,
-                Err(e) => return fail(step, e.to_string()),
+                Err(e) => return fail(step, e.to_string(), decisions),
             };
             let obs = Observation {
                 step,
@@ -161,10 +227,26 @@ pub fn run(
                 tracks,
                 world: needs.privileged.then(|| crate::world::snapshot(env)),
             };
-            let chunk = match policy.act(&obs) {
-                Ok(c) => c,
-                Err(e) => return fail(step, format!("policy failed: {e}")),
+            let answer = match sandbox.as_mut() {
+                Some(tools) => {
+                    if let Err(e) = tools.tracker.anchor_grid(env) {
+                        return fail(step, e.to_string(), decisions);
+                    }
+                    let start = env.checkpoint();
+                    let mut sim = Sandbox { env: &mut *env, start, tools };
+                    let answer = policy.act_with(&obs, &mut sim);
+                    let _ = sim.rewind();
+                    answer
+                }
+                None => policy.act(&obs),
             };
+            let chunk = match answer {
+                Ok(c) => c,
+                Err(e) => return fail(step, format!("policy failed: {e}"), decisions),
+            };
+            if let Some(d) = chunk.decision {
+                decisions.push(Decision { step, ..d });
+            }
             if chunk.actions.is_empty() {
                 break;
             }
@@ -186,26 +268,26 @@ pub fn run(
             }
         });
         if let Err(e) = stepped {
-            return fail(step, e.to_string());
+            return fail(step, e.to_string(), decisions);
         }
         if let Some(e) = render_err {
-            return fail(step, e);
+            return fail(step, e, decisions);
         }
         step += 1;
         if let (Some(t), Some((pred, k))) = (tracker.as_ref(), predicted.as_mut()) {
             match t.observe(env) {
                 Ok(truth) => score.add(pred, *k, &truth),
-                Err(e) => return fail(step, e.to_string()),
+                Err(e) => return fail(step, e.to_string(), decisions),
             }
             *k += 1;
         }
         on_step(env, step, &action);
         let cs = &env.compiled;
         if (predicates::State { cs, data: env.data() }).all(&cs.scene.problem.goal) {
-            return Outcome { success: true, steps: step, error: None, tracks: score.result() };
+            return Outcome { success: true, steps: step, error: None, tracks: score.result(), decisions };
         }
     }
-    Outcome { success: false, steps: step, error: None, tracks: score.result() }
+    Outcome { success: false, steps: step, error: None, tracks: score.result(), decisions }
 }
 
 #[cfg(test)]
@@ -218,7 +300,7 @@ mod tests {
             agentview: libero_interface::ViewTracks { gripper: vec![[10.0, 10.0, 1.0], [0.0, 0.0, 0.0]], grid: None },
             wrist: libero_interface::ViewTracks { gripper: vec![[50.0, 50.0, 1.0]], grid: Some(vec![[5.0, 5.0, 1.0]]) },
         };
-        let pred: BTreeMap<String, Vec<Vec<[f64; 2]>>> =
+        let pred: TrackSeries =
             [("agentview".to_string(), vec![vec![[13.0, 14.0]], vec![[100.0, 100.0]]]), ("wrist".to_string(), vec![vec![[50.0, 50.0]], vec![[5.0, 35.0]]])].into();
         let mut s = TrackScore::new(256);
         s.add(&pred, 0, &truth);

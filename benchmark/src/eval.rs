@@ -7,6 +7,7 @@ use std::collections::{BTreeMap, HashSet};
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock, Weak, mpsc};
 use std::time::Instant;
 
@@ -34,6 +35,8 @@ pub enum EvalError {
     Corrupt { path: PathBuf, line: usize, detail: String },
     #[error(transparent)]
     Policy(#[from] PolicyError),
+    #[error("stopped after an episode failed ({task}, seed {seed}, episode {episode}): {message}; the finished episodes are in {dir}, continue with --resume")]
+    Stopped { task: String, seed: u64, episode: usize, message: String, dir: PathBuf },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EvalError + '_ {
@@ -121,16 +124,20 @@ pub struct Options {
     pub videos: usize,
     /// Every episode as an `.npz` (actions, robot state, tracks) in `DIR/episodes/`.
     pub export: bool,
+    /// Stop handing out episodes after the first one that ends in an error (a dead policy
+    /// server); the episodes already finished stay recorded.
+    pub stop_on_error: bool,
 }
 
-/// Runs every missing episode of `spec` into `dir`. `make_policy` builds one policy per worker.
+/// Runs every missing episode of `spec` into `dir`. `make_policy(worker)` builds one policy per
+/// worker.
 pub fn run(
     data: &DataRoot,
     tasks: &[Task],
     spec: &RunSpec,
     dir: &Path,
     options: &Options,
-    make_policy: &(dyn Fn() -> Result<Box<dyn Policy>, PolicyError> + Sync),
+    make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy>, PolicyError> + Sync),
     progress: &mut dyn Progress,
 ) -> Result<(), EvalError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
@@ -141,7 +148,7 @@ pub fn run(
         fs::create_dir_all(&video_dir).map_err(io(&video_dir))?;
     }
     let export_dir = dir.join("episodes");
-    let needs = make_policy()?.needs();
+    let needs = make_policy(0)?.needs();
 
     let mut work = Vec::new();
     for task in tasks {
@@ -187,15 +194,20 @@ pub fn run(
     let path = dir.join(EPISODES_FILE);
     let mut file = OpenOptions::new().create(true).append(true).open(&path).map_err(io(&path))?;
     let (tx, rx) = mpsc::channel::<EpisodeResult>();
+    let stop = AtomicBool::new(false);
+    let mut stopped = None;
     std::thread::scope(|scope| -> Result<(), EvalError> {
-        for _ in 0..options.jobs.max(1) {
+        for worker in 0..options.jobs.max(1) {
             let tx = tx.clone();
-            let (queue, load, needs) = (&queue, &load, &needs);
+            let (queue, load, needs, stop) = (&queue, &load, &needs, &stop);
             let (video_dir, export_dir) = (&video_dir, &export_dir);
             scope.spawn(move || {
-                let mut policy = make_policy();
+                let mut policy = make_policy(worker);
                 let mut slot: Option<Slot> = None;
                 loop {
+                    if stop.load(Ordering::Relaxed) {
+                        break;
+                    }
                     let Some((task, seed, e)) = queue.lock().unwrap().next() else { break };
                     let name = format!("{}_s{seed}_e{e}", task.id.replace('/', "__"));
                     let video = (seed == spec.seeds[0] && e < options.videos).then(|| video_dir.join(format!("{name}.gif")));
@@ -218,11 +230,15 @@ pub fn run(
             finished += 1;
             successes += result.success as usize;
             progress.episode(&result, successes, finished);
+            if let (true, None, Some(message)) = (options.stop_on_error, &stopped, &result.error) {
+                stop.store(true, Ordering::Relaxed);
+                stopped = Some(EvalError::Stopped { task: result.task.clone(), seed: result.seed, episode: result.episode, message: message.clone(), dir: dir.to_path_buf() });
+            }
         }
         Ok(())
     })?;
     progress.finish();
-    Ok(())
+    stopped.map_or(Ok(()), Err)
 }
 
 /// Checks `dir` against the run and returns the episodes already done.
@@ -273,7 +289,7 @@ impl Recorder {
 }
 
 fn failed(task: &Task, seed: u64, episode: usize, init_index: usize, error: String) -> EpisodeResult {
-    EpisodeResult { task: task.id.clone(), seed, episode, init_index, success: false, steps: 0, seconds: 0.0, error: Some(error), track_error: None, track_delta_avg: None }
+    EpisodeResult { task: task.id.clone(), seed, episode, init_index, success: false, steps: 0, seconds: 0.0, error: Some(error), track_error: None, track_delta_avg: None, decisions: vec![] }
 }
 
 /// Files an episode writes besides its result line.
@@ -338,6 +354,7 @@ fn run_one(
     let info = TaskInfo {
         id: task.id.clone(),
         instruction: variations.iter().find_map(|v| v.instruction()).unwrap_or(&s.env.scene().problem.language).to_string(),
+        libero_language: task.libero_language(),
         embodiment: task.embodiment.clone(),
         max_steps: task.max_steps,
         cameras: crate::camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
@@ -384,5 +401,6 @@ fn run_one(
         error,
         track_error: out.tracks.map(|t| t.0),
         track_delta_avg: out.tracks.map(|t| t.1),
+        decisions: out.decisions,
     }
 }

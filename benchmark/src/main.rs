@@ -95,7 +95,9 @@ enum Command {
         /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}} applied after the init state.
         #[arg(long)]
         set: Option<PathBuf>,
-        /// scripted[:TEMPERATURE] (the privileged expert), zero, random[:SEED][:cameras], replay:FILE
+        /// scripted[:TEMPERATURE] (the privileged expert), zero, random[:SEED][:cameras], replay:FILE,
+        /// openpi:ws://HOST:PORT[+ws://...][?prompt=libero&timeout=S&connect_timeout=S], or
+        /// select:proposer=P,world_model=oracle|ws://...,critic=privileged|ws://...[,k=20][,horizon=5][,noise=1][,condition=tracks|actions]
         #[arg(long)]
         policy: String,
         /// Control steps to run (default: the task's step cap).
@@ -125,7 +127,9 @@ enum Command {
         /// Only these task ids (comma-separated).
         #[arg(long, value_delimiter = ',')]
         tasks: Vec<String>,
-        /// scripted[:TEMPERATURE] (the privileged expert), zero, random[:SEED][:cameras], replay:FILE
+        /// scripted[:TEMPERATURE] (the privileged expert), zero, random[:SEED][:cameras], replay:FILE,
+        /// openpi:ws://HOST:PORT[+ws://...][?prompt=libero&timeout=S&connect_timeout=S], or
+        /// select:proposer=P,world_model=oracle|ws://...,critic=privileged|ws://...[,k=20][,horizon=5][,noise=1][,condition=tracks|actions]
         #[arg(long)]
         policy: String,
         /// Episodes per task per seed (default: the suite's, else 10).
@@ -158,6 +162,13 @@ enum Command {
         /// Put every task on this embodiment instead of the suite's.
         #[arg(long)]
         embodiment: Option<String>,
+        /// Cap every task's policy steps at N (for smoke tests; the cap is part of the run).
+        #[arg(long)]
+        max_steps: Option<u32>,
+        /// Stop the run at the first episode that ends in an error (a dead policy server)
+        /// instead of recording it and going on; finished episodes stay on disk.
+        #[arg(long)]
+        stop_on_error: bool,
     },
     /// Rebuild summary.json, report.md and categories.svg of a run and print one format.
     Report {
@@ -229,8 +240,8 @@ fn main() -> ExitCode {
             rollout(&RolloutArgs { start, set, policy, steps, wait, replan, trace, tracks, video, size })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), embodiment.as_deref(), jobs),
-        Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment } => {
-            eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment })
+        Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment, max_steps, stop_on_error } => {
+            eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment, max_steps, stop_on_error })
         }
         Command::Report { dir, format } => report(&dir, &format),
         Command::Compare { dirs, format, svg } => compare(&dirs, &format, svg.as_deref()),
@@ -394,7 +405,7 @@ fn read_set_file(path: &Path) -> Result<Vec<(String, [f64; 3], [f64; 4])>, Error
 }
 
 fn rollout(args: &RolloutArgs) -> Result<(), Error> {
-    let mut policy = libero_policies::from_spec(&args.policy)?;
+    let mut policy = libero_world_models::from_spec(&args.policy, 0)?;
     let sets = args.set.as_deref().map(read_set_file).transpose()?;
     let needs = policy.needs();
     let size = if needs.cameras.is_empty() { args.size } else { needs.image_size.max(args.size) };
@@ -406,6 +417,7 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     let info = TaskInfo {
         id: loaded.task.id.clone(),
         instruction: variations.iter().find_map(|v| v.instruction()).unwrap_or(&scene.scene.problem.language).to_string(),
+        libero_language: loaded.task.libero_language(),
         embodiment: loaded.task.embodiment.clone(),
         max_steps: loaded.task.max_steps,
         cameras: camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
@@ -531,6 +543,8 @@ struct EvalArgs {
     videos: usize,
     export: bool,
     embodiment: Option<String>,
+    max_steps: Option<u32>,
+    stop_on_error: bool,
 }
 
 /// An indicatif bar on stderr; indicatif hides it when stderr is not a terminal.
@@ -555,7 +569,7 @@ impl libero_integral::eval::Progress for Bar {
 }
 
 fn eval(args: &EvalArgs) -> Result<(), Error> {
-    libero_policies::from_spec(&args.policy)?;
+    libero_world_models::from_spec(&args.policy, 0)?;
     let mut tasks: Vec<Task> = selected_tasks(&args.suite, args.embodiment.as_deref())?;
     if !args.tasks.is_empty() {
         for id in &args.tasks {
@@ -564,6 +578,14 @@ fn eval(args: &EvalArgs) -> Result<(), Error> {
             }
         }
         tasks.retain(|t| args.tasks.contains(&t.id));
+    }
+    if let Some(cap) = args.max_steps {
+        if cap == 0 {
+            return Err("--max-steps must be at least 1".into());
+        }
+        for t in &mut tasks {
+            t.max_steps = t.max_steps.min(cap);
+        }
     }
     let episodes = args.episodes.or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10);
     if episodes == 0 || args.seeds.is_empty() {
@@ -599,8 +621,8 @@ fn eval(args: &EvalArgs) -> Result<(), Error> {
         indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "),
     );
     let policy = args.policy.clone();
-    let make = move || libero_policies::from_spec(&policy);
-    let options = libero_integral::eval::Options { jobs, resume: args.resume, videos: args.videos, export: args.export };
+    let make = move |worker| libero_world_models::from_spec(&policy, worker);
+    let options = libero_integral::eval::Options { jobs, resume: args.resume, videos: args.videos, export: args.export, stop_on_error: args.stop_on_error };
     libero_integral::eval::run(&data, &tasks, &spec, &args.out, &options, &make, &mut Bar(bar, Instant::now()))?;
     let summary = libero_integral::report::write(&args.out)?;
     print!("{}", libero_integral::report::comparison(std::slice::from_ref(&summary), false));

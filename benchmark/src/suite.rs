@@ -50,6 +50,31 @@ pub struct Task {
     pub pool: Vec<Variation>,
 }
 
+impl Task {
+    /// LIBERO's `task.language`: `grab_language_from_filename` applied to the BDDL file name.
+    pub fn libero_language(&self) -> String {
+        let file = self.bddl.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+        libero_language(&file)
+    }
+}
+
+/// LIBERO's `grab_language_from_filename`, quirks included: LIBERO-100 names drop everything up
+/// to `SCENEn_` (two digits only for `SCENE10`), underscores become spaces.
+fn libero_language(file: &str) -> String {
+    let rest = if file.starts_with(|c: char| c.is_ascii_uppercase()) {
+        let skip = if file.contains("SCENE10") { 8 } else { 7 };
+        let at = file.find("SCENE").map_or(skip - 1, |i| i + skip);
+        file.get(at..).unwrap_or("")
+    } else {
+        file
+    };
+    let words = rest.replace('_', " ");
+    match words.find(".bddl") {
+        Some(end) => words[..end].to_string(),
+        None => words[..words.len().saturating_sub(1)].to_string(),
+    }
+}
+
 /// A suite file (`assets/suites/integral.toml` is one): tasks built on LIBERO or LIBERO-PRO base
 /// tasks, with variations.
 #[derive(Debug, Deserialize)]
@@ -212,5 +237,14 @@ mod tests {
         assert!(!cam.pool.is_empty() && cam.max_steps == 520 && cam.episodes == Some(10));
         assert_eq!(r.task("integral/task-plate-stove").unwrap().bddl, PathBuf::from("bddl_files/libero_goal_task/put_the_bowl_on_the_stove.bddl"));
         assert!(r.task("libero_10/nope").is_err());
+    }
+
+    #[test]
+    fn libero_language_comes_from_the_file_name() {
+        assert_eq!(libero_language("KITCHEN_SCENE3_turn_on_the_stove.bddl"), "turn on the stove");
+        assert_eq!(libero_language("KITCHEN_SCENE10_close_the_top_drawer.bddl"), "close the top drawer");
+        assert_eq!(libero_language("pick_up_the_black_bowl_on_the_plate.bddl"), "pick up the black bowl on the plate");
+        let task = Registry::builtin().task("integral/task-plate-stove").unwrap();
+        assert_eq!(task.libero_language(), "put the bowl on the stove");
     }
 }

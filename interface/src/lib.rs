@@ -5,12 +5,17 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+
 /// What the benchmark tells a policy when an episode starts.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct TaskInfo {
     pub id: String,
     /// The BDDL `(:language ...)` text.
     pub instruction: String,
+    /// LIBERO's `task.language`, derived from the BDDL file name ("pick up the black bowl ..."):
+    /// what openpi's LIBERO client sends and LIBERO-trained checkpoints saw. For variants that
+    /// rewrite the instruction (LIBERO-PRO's Task category) only `instruction` is right.
+    pub libero_language: String,
     pub embodiment: String,
     pub max_steps: u32,
     /// Cameras a policy may ask for in [`Needs`].
@@ -29,6 +34,8 @@ pub struct Needs {
     /// The simulator's state as a [`World`] in each observation: for scripted experts and
     /// oracles only, never for a policy being evaluated.
     pub privileged: bool,
+    /// A [`Simulator`] in [`Policy::act_with`]: for oracle world models only.
+    pub simulator: bool,
 }
 
 /// A track point in pixels of an upright image: `[u, v, visible]` (u right, v down, origin at the
@@ -48,6 +55,23 @@ pub struct ViewTracks {
 pub struct Tracks {
     pub agentview: ViewTracks,
     pub wrist: ViewTracks,
+}
+
+/// Per view (`agentview`, `wrist`), N points (in [`ViewTracks::points`] order) × T steps ×
+/// `[u, v]`: predicted, planned or observed tracks over a chunk.
+pub type TrackSeries = BTreeMap<String, Vec<Vec<[f64; 2]>>>;
+
+impl Tracks {
+    /// Appends this step's points to `series`.
+    pub fn append_to(&self, series: &mut TrackSeries) {
+        for (view, v) in [("agentview", &self.agentview), ("wrist", &self.wrist)] {
+            let points = series.entry(view.to_string()).or_default();
+            points.resize(v.points().count(), Vec::new());
+            for (track, p) in points.iter_mut().zip(v.points()) {
+                track.push([p[0], p[1]]);
+            }
+        }
+    }
 }
 
 impl ViewTracks {
@@ -222,9 +246,19 @@ pub struct WorldRegion {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ActionChunk {
     pub actions: Vec<[f64; 7]>,
-    /// Predicted tracks for the chunk's steps, per view (`agentview`, `wrist`): N points (in
-    /// [`ViewTracks::points`] order) × H steps × `[u, v]`, step 0 being after the first action.
-    pub tracks: Option<BTreeMap<String, Vec<Vec<[f64; 2]>>>>,
+    /// Predicted tracks for the chunk's steps, step 0 being after the first action.
+    pub tracks: Option<TrackSeries>,
+    /// Set by a selection policy: the candidates' scores and the one executed.
+    pub decision: Option<Decision>,
+}
+
+/// One decision of a selection loop, as the episode log records it.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct Decision {
+    /// Control step the decision was taken at.
+    pub step: u32,
+    pub scores: Vec<f64>,
+    pub chosen: usize,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -239,6 +273,94 @@ pub trait Policy: Send {
     fn needs(&self) -> Needs;
     fn reset(&mut self, task: &TaskInfo, seed: u64) -> Result<(), PolicyError>;
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError>;
+
+    /// Called instead of [`Policy::act`] when [`Needs::simulator`] is set.
+    fn act_with(&mut self, obs: &Observation, _sim: &mut dyn Simulator) -> Result<ActionChunk, PolicyError> {
+        self.act(obs)
+    }
+
+    /// `request.k` candidate chunks for a selection loop. The default asks [`Policy::act`] `k`
+    /// times, which gives distinct samples only for a stochastic policy.
+    fn sample(&mut self, obs: &Observation, request: &SampleRequest, _sim: Option<&mut dyn Simulator>) -> Result<Vec<ActionChunk>, PolicyError> {
+        (0..request.k).map(|_| self.act(obs)).collect()
+    }
+
+    /// Which of the last [`Policy::sample`]'s candidates is executed, for a proposer that plans
+    /// with internal state.
+    fn executed(&mut self, _candidate: usize) {}
+}
+
+/// What a selection loop asks its proposer for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleRequest {
+    pub k: usize,
+    /// Scales the proposer's sampling noise (1 is its own).
+    pub noise_scale: f64,
+    /// Actions per candidate, for proposers that plan to a horizon (a remote policy returns its
+    /// own chunk length).
+    pub horizon: usize,
+}
+
+/// The episode's simulator as an oracle may use it: actions are tried from the episode's
+/// current state, and [`Simulator::rewind`] returns to it. The episode rewinds after the policy
+/// returns, so nothing tried leaks into the episode.
+pub trait Simulator {
+    /// One control step, observed as the episode observes (images and proprioception at
+    /// LIBERO's sampling substep, tracks and world after the step). Tracks' wrist grid is the
+    /// one anchored where the simulator started.
+    fn step(&mut self, action: &[f64; 7], needs: &Needs) -> Result<Observation, PolicyError>;
+    fn rewind(&mut self) -> Result<(), PolicyError>;
+}
+
+/// What a world model predicts for one candidate.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Rollout {
+    /// Per view, the predicted upright frames after each step.
+    pub frames: BTreeMap<String, Vec<RgbImage>>,
+    /// When the model predicts tracks.
+    pub tracks: Option<TrackSeries>,
+    /// The true final state, from an oracle world model only.
+    pub world: Option<World>,
+}
+
+/// What a world model is conditioned on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Conditioning {
+    /// The candidates' planned tracks (TWM, TrAct).
+    Tracks,
+    /// The candidates' actions (AWM, VLAT+AWM).
+    Actions,
+}
+
+/// Predicts the outcome of candidate chunks from the current observation.
+pub trait WorldModel: Send {
+    /// Simulator access, for the oracle.
+    fn needs_simulator(&self) -> bool {
+        false
+    }
+    fn reset(&mut self, _task: &TaskInfo, _seed: u64) -> Result<(), PolicyError> {
+        Ok(())
+    }
+    /// One rollout per candidate; `want` says what the critic will read (cameras, size, world).
+    fn predict(
+        &mut self,
+        obs: &Observation,
+        candidates: &[ActionChunk],
+        conditioning: Conditioning,
+        want: &Needs,
+        sim: Option<&mut dyn Simulator>,
+    ) -> Result<Vec<Rollout>, PolicyError>;
+}
+
+/// Scores predicted rollouts against the instruction (higher is better).
+pub trait Critic: Send {
+    /// What the critic reads from a rollout: cameras and image size, or the privileged world.
+    fn needs(&self) -> Needs;
+    fn reset(&mut self, _task: &TaskInfo, _seed: u64) -> Result<(), PolicyError> {
+        Ok(())
+    }
+    fn score(&mut self, obs: &Observation, rollouts: &[Rollout]) -> Result<Vec<f64>, PolicyError>;
 }
 
 #[cfg(test)]

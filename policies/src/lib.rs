@@ -1,10 +1,11 @@
 //! Built-in policies, selected by name on the command line (`zero`, `random[:SEED]`,
-//! `replay:FILE`).
+//! `replay:FILE`, `scripted[:TEMPERATURE]`), and the openpi websocket client (`openpi:ws://...`).
 
 use std::path::Path;
 
 use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, TaskInfo};
 
+pub mod openpi;
 mod scripted;
 pub use scripted::Scripted;
 
@@ -21,7 +22,7 @@ impl Policy for Zero {
         Ok(())
     }
     fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
-        Ok(ActionChunk { actions: vec![DUMMY], tracks: None })
+        Ok(ActionChunk { actions: vec![DUMMY], ..Default::default() })
     }
 }
 
@@ -84,7 +85,7 @@ impl Policy for Random {
             *v = 2.0 * self.rng.uniform() - 1.0;
         }
         a[6] = if self.rng.uniform() < 0.5 { -1.0 } else { 1.0 };
-        Ok(ActionChunk { actions: vec![a], tracks: None })
+        Ok(ActionChunk { actions: vec![a], ..Default::default() })
     }
 }
 
@@ -121,12 +122,13 @@ impl Policy for Replay {
     fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
         let chunk = self.actions.get(self.next).map(|a| vec![*a]).unwrap_or_default();
         self.next += 1;
-        Ok(ActionChunk { actions: chunk, tracks: None })
+        Ok(ActionChunk { actions: chunk, ..Default::default() })
     }
 }
 
-/// Builds a policy from its command-line name.
-pub fn from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
+/// Builds a policy from its command-line name, for evaluation worker `worker` (which picks one
+/// of several servers).
+pub fn from_spec(spec: &str, worker: usize) -> Result<Box<dyn Policy>, PolicyError> {
     let (name, arg) = spec.split_once(':').map_or((spec, None), |(n, a)| (n, Some(a)));
     match (name, arg) {
         ("zero", None) => Ok(Box::new(Zero)),
@@ -148,9 +150,10 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn Policy>, PolicyError> {
             })?;
             Ok(Box::new(Scripted::new(t, 0)))
         }
+        ("openpi", Some(remote)) => Ok(Box::new(openpi::OpenPi::new(openpi::Remote::parse(remote)?, worker)?)),
         ("replay", Some(file)) => Ok(Box::new(Replay::from_file(Path::new(file))?)),
         ("replay", None) => Err(PolicyError::Spec("policy 'replay' needs a file: replay:FILE".into())),
-        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: scripted[:TEMPERATURE], zero, random[:SEED][:cameras], replay:FILE)"))),
+        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: scripted[:TEMPERATURE], zero, random[:SEED][:cameras], replay:FILE, openpi:ws://HOST:PORT)"))),
     }
 }
 
@@ -163,13 +166,13 @@ mod tests {
     }
 
     fn task() -> TaskInfo {
-        TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 10, cameras: vec![] }
+        TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 10, ..Default::default() }
     }
 
     #[test]
     fn random_is_reproducible_per_episode_seed() {
-        let mut a = from_spec("random:3").unwrap();
-        let mut b = from_spec("random:3").unwrap();
+        let mut a = from_spec("random:3", 0).unwrap();
+        let mut b = from_spec("random:3", 0).unwrap();
         a.reset(&task(), 7).unwrap();
         b.reset(&task(), 7).unwrap();
         let (x, y) = (a.act(&obs()).unwrap(), b.act(&obs()).unwrap());
@@ -181,14 +184,14 @@ mod tests {
 
     #[test]
     fn bad_specs_say_what_is_wrong() {
-        let err = |s: &str| from_spec(s).err().unwrap().to_string();
+        let err = |s: &str| from_spec(s, 0).err().unwrap().to_string();
         assert!(err("nope").contains("unknown policy 'nope'"));
         assert!(err("random:x").contains("non-negative integer"));
         assert!(err("random:1:fast").contains("random[:SEED][:cameras]"));
-        assert_eq!(from_spec("random:1:cameras").unwrap().needs().cameras, ["agentview", "wrist"]);
+        assert_eq!(from_spec("random:1:cameras", 0).unwrap().needs().cameras, ["agentview", "wrist"]);
         assert!(err("replay").contains("replay:FILE"));
         assert!(err("scripted:-1").contains("scripted[:TEMPERATURE]"));
-        assert!(from_spec("scripted:0.2").unwrap().needs().privileged);
+        assert!(from_spec("scripted:0.2", 0).unwrap().needs().privileged);
         let dir = std::env::temp_dir().join(format!("replay-test-{}", std::process::id()));
         std::fs::write(&dir, "[[0,0,0,0,0,0]]").unwrap();
         assert!(err(&format!("replay:{}", dir.display())).contains("action 0 has 6 values"));

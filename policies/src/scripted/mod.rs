@@ -12,7 +12,7 @@
 //! into is opened first. Every skill is a closed loop on the current state, re-checked each
 //! step, and started over when its atom does not hold at the end.
 
-use libero_interface::{ActionChunk, GoalAtom, Needs, Observation, Policy, PolicyError, TaskInfo, World, WorldObject};
+use libero_interface::{ActionChunk, GoalAtom, Needs, Observation, Policy, PolicyError, SampleRequest, Simulator, TaskInfo, TrackSeries, World, WorldObject};
 
 use crate::SplitMix;
 
@@ -97,7 +97,7 @@ struct Held {
     bottom: f64,
 }
 
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 struct Progress {
     atom: usize,
     skill: Skill,
@@ -126,13 +126,18 @@ pub struct Scripted {
     /// The hand's pose at the first step, where it returns after working a joint: pulling a
     /// drawer can leave the arm stretched far from its home posture.
     home: Option<(V3, V3)>,
+    /// The skill state at the end of each candidate of the last [`Policy::sample`].
+    plans: Vec<Plan>,
 }
+
+/// What the expert remembers between steps.
+type Plan = (Option<Progress>, Option<(V3, V3)>);
 
 impl Scripted {
     /// `temperature` is the standard deviation of Gaussian noise added to every action
     /// dimension (in action units) before clipping: 0 is the deterministic expert.
     pub fn new(temperature: f64, base_seed: u64) -> Self {
-        Scripted { temperature, base_seed, rng: SplitMix::new(base_seed), progress: None, home: None }
+        Scripted { temperature, base_seed, rng: SplitMix::new(base_seed), progress: None, home: None, plans: vec![] }
     }
 }
 
@@ -225,20 +230,71 @@ impl Policy for Scripted {
         self.rng = SplitMix::new(self.base_seed ^ seed.wrapping_mul(0xA24B_AED4_963E_E407));
         self.progress = None;
         self.home = None;
+        self.plans.clear();
         Ok(())
     }
 
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
-        let world = obs.world.as_ref().ok_or_else(|| PolicyError::Failed("the scripted expert needs privileged state (Needs::privileged)".into()))?;
+        let a = self.noisy_action(world_of(obs)?, 1.0)?;
+        Ok(ActionChunk { actions: vec![a], ..Default::default() })
+    }
+
+    /// The proposer of a selection loop: each candidate is the expert's own closed-loop plan
+    /// over `horizon` steps, with fresh noise, worked out in the episode's simulator (its
+    /// internal model, so its planned tracks are exactly where its actions take the gripper).
+    fn sample(&mut self, obs: &Observation, request: &SampleRequest, sim: Option<&mut dyn Simulator>) -> Result<Vec<ActionChunk>, PolicyError> {
+        let sim = sim.ok_or_else(|| PolicyError::Failed("the scripted proposer plans in the simulator; use it inside a selection policy".into()))?;
+        let start: Plan = (self.progress.clone(), self.home);
+        let needs = Needs { tracks: true, privileged: true, ..Needs::default() };
+        self.plans.clear();
+        let mut candidates = Vec::with_capacity(request.k);
+        for _ in 0..request.k {
+            sim.rewind()?;
+            (self.progress, self.home) = start.clone();
+            let mut world = world_of(obs)?.clone();
+            let mut chunk = ActionChunk::default();
+            let mut tracks = TrackSeries::new();
+            for _ in 0..request.horizon.max(1) {
+                let a = self.noisy_action(&world, request.noise_scale)?;
+                let seen = sim.step(&a, &needs)?;
+                chunk.actions.push(a);
+                if let Some(t) = &seen.tracks {
+                    t.append_to(&mut tracks);
+                }
+                world = seen.world.ok_or_else(|| PolicyError::Failed("the simulator returned no world state".into()))?;
+            }
+            chunk.tracks = Some(tracks);
+            candidates.push(chunk);
+            self.plans.push((self.progress.take(), self.home));
+        }
+        (self.progress, self.home) = start;
+        sim.rewind()?;
+        Ok(candidates)
+    }
+
+    fn executed(&mut self, candidate: usize) {
+        if let Some(plan) = self.plans.get(candidate) {
+            (self.progress, self.home) = plan.clone();
+        }
+    }
+}
+
+fn world_of(obs: &Observation) -> Result<&World, PolicyError> {
+    obs.world.as_ref().ok_or_else(|| PolicyError::Failed("the scripted expert needs privileged state (Needs::privileged)".into()))
+}
+
+impl Scripted {
+    /// The expert's action with its temperature's noise (times `scale`), clipped to [-1, 1].
+    fn noisy_action(&mut self, world: &World, scale: f64) -> Result<[f64; 7], PolicyError> {
         let mut a = self.act_in(world)?;
         if self.temperature > 0.0 {
             for x in a.iter_mut().take(6) {
-                *x += self.temperature * self.rng.gaussian();
+                *x += scale * self.temperature * self.rng.gaussian();
             }
         }
         for x in a.iter_mut() {
             *x = x.clamp(-1.0, 1.0);
         }
-        Ok(ActionChunk { actions: vec![a], tracks: None })
+        Ok(a)
     }
 }

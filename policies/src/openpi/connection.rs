@@ -1,0 +1,221 @@
+//! One websocket to an openpi-style server: the server speaks first (a metadata frame), then
+//! each binary request gets one binary response; a text frame is the server's traceback.
+//! A keeper thread answers the server's pings while no request is in flight (openpi's server
+//! drops a client that leaves a ping unanswered for 20 s, which a long reset or scene build
+//! would otherwise do). Connecting retries with back-off, as openpi's client waits for a server
+//! that is still loading its checkpoint.
+
+use std::io::ErrorKind;
+use std::net::TcpStream;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use rmpv::Value;
+use tungstenite::{Message, WebSocket};
+
+use super::wire;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// How long one request may wait for its response (the first includes the server's JIT).
+    pub request_timeout: Duration,
+    /// How long to keep retrying an unreachable server before giving up.
+    pub connect_timeout: Duration,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { request_timeout: Duration::from_secs(120), connect_timeout: Duration::from_secs(300) }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConnectionError {
+    #[error("{url}: cannot connect within {seconds:.0} s: {detail}")]
+    Connect { url: String, seconds: f64, detail: String },
+    #[error("{url}: the server failed:\n{traceback}")]
+    Server { url: String, traceback: String },
+    #[error("{url}: no response within {seconds:.0} s")]
+    Timeout { url: String, seconds: f64 },
+    #[error("{url}: the connection was lost: {detail}")]
+    Lost { url: String, detail: String },
+    #[error("{url}: {detail}")]
+    Protocol { url: String, detail: String },
+}
+
+type Socket = WebSocket<TcpStream>;
+
+struct Shared {
+    socket: Option<Socket>,
+    /// Set by the keeper when the connection died while idle.
+    idle_error: Option<String>,
+}
+
+pub struct Connection {
+    url: String,
+    settings: Settings,
+    shared: Arc<Mutex<Shared>>,
+    metadata: Value,
+}
+
+/// How often the keeper looks at an idle socket.
+const KEEPER_PERIOD: Duration = Duration::from_millis(500);
+
+impl Connection {
+    pub fn new(url: &str, settings: Settings) -> Result<Self, ConnectionError> {
+        if !url.starts_with("ws://") {
+            return Err(ConnectionError::Protocol {
+                url: url.into(),
+                detail: "only ws:// addresses are supported (for wss://, put a TLS-terminating proxy in front)".into(),
+            });
+        }
+        let shared = Arc::new(Mutex::new(Shared { socket: None, idle_error: None }));
+        let keeper = Arc::downgrade(&shared);
+        std::thread::spawn(move || {
+            while let Some(shared) = keeper.upgrade() {
+                keep_alive(&mut shared.lock().unwrap_or_else(|e| e.into_inner()));
+                drop(shared);
+                std::thread::sleep(KEEPER_PERIOD);
+            }
+        });
+        Ok(Connection { url: url.into(), settings, shared, metadata: Value::Map(vec![]) })
+    }
+
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    /// The metadata frame of the current connection (openpi's `get_server_metadata`).
+    pub fn metadata(&self) -> &Value {
+        &self.metadata
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Shared> {
+        self.shared.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Connects if not connected (a connection lost while idle is replaced), retrying with
+    /// back-off up to the connect timeout.
+    pub fn ensure_connected(&mut self) -> Result<(), ConnectionError> {
+        let mut shared = self.lock();
+        shared.idle_error = None;
+        if shared.socket.is_some() {
+            return Ok(());
+        }
+        let start = Instant::now();
+        let mut wait = Duration::from_millis(250);
+        loop {
+            match self.open() {
+                Ok((socket, metadata)) => {
+                    shared.socket = Some(socket);
+                    drop(shared);
+                    self.metadata = metadata;
+                    return Ok(());
+                }
+                Err(detail) => {
+                    let elapsed = start.elapsed();
+                    if elapsed + wait > self.settings.connect_timeout {
+                        return Err(ConnectionError::Connect { url: self.url.clone(), seconds: self.settings.connect_timeout.as_secs_f64(), detail });
+                    }
+                    std::thread::sleep(wait);
+                    wait = (wait * 2).min(Duration::from_secs(5));
+                }
+            }
+        }
+    }
+
+    fn open(&self) -> Result<(Socket, Value), String> {
+        let address = self.url.trim_start_matches("ws://");
+        let host = address.split('/').next().unwrap_or(address);
+        let stream = TcpStream::connect(host).map_err(|e| e.to_string())?;
+        stream.set_nodelay(true).map_err(|e| e.to_string())?;
+        stream.set_read_timeout(Some(self.settings.request_timeout)).map_err(|e| e.to_string())?;
+        let (mut socket, _) = tungstenite::client(self.url.as_str(), stream).map_err(|e| format!("websocket handshake failed: {e}"))?;
+        let metadata = loop {
+            match socket.read().map_err(|e| format!("no metadata frame: {e}"))? {
+                Message::Binary(bytes) => break wire::decode(&bytes).map_err(|e| format!("metadata frame: {e}"))?,
+                Message::Text(t) => return Err(format!("the server sent text instead of metadata:\n{t}")),
+                _ => continue,
+            }
+        };
+        Ok((socket, metadata))
+    }
+
+    /// Sends one request and waits for its response. Any failure drops the connection, so the
+    /// next request reconnects; a connection lost since the last request is an error here (an
+    /// episode must not silently continue on a restarted server).
+    pub fn request(&mut self, message: &Value) -> Result<Value, ConnectionError> {
+        if let Some(detail) = self.lock().idle_error.take() {
+            return Err(ConnectionError::Lost { url: self.url.clone(), detail });
+        }
+        self.ensure_connected()?;
+        let bytes = wire::encode(message);
+        let mut shared = self.lock();
+        let result = exchange(shared.socket.as_mut().expect("connected above"), bytes, self.settings.request_timeout);
+        if result.is_err() {
+            shared.socket = None;
+        }
+        drop(shared);
+        let url = self.url.clone();
+        match result {
+            Ok(bytes) => wire::decode(&bytes).map_err(|e| ConnectionError::Protocol { url, detail: format!("response: {e}") }),
+            Err(Failure::Server(traceback)) => Err(ConnectionError::Server { url, traceback }),
+            Err(Failure::Timeout) => Err(ConnectionError::Timeout { url, seconds: self.settings.request_timeout.as_secs_f64() }),
+            Err(Failure::Lost(detail)) => Err(ConnectionError::Lost { url, detail }),
+        }
+    }
+}
+
+enum Failure {
+    Server(String),
+    Timeout,
+    Lost(String),
+}
+
+fn exchange(socket: &mut Socket, bytes: Vec<u8>, timeout: Duration) -> Result<Vec<u8>, Failure> {
+    let lost = |e: tungstenite::Error| Failure::Lost(e.to_string());
+    socket.get_mut().set_read_timeout(Some(timeout)).map_err(|e| Failure::Lost(e.to_string()))?;
+    socket.send(Message::binary(bytes)).map_err(lost)?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        match socket.read() {
+            Ok(Message::Binary(b)) => return Ok(b.to_vec()),
+            Ok(Message::Text(t)) => return Err(Failure::Server(t.to_string())),
+            Ok(Message::Close(frame)) => {
+                return Err(Failure::Lost(frame.map_or_else(|| "closed by the server".into(), |f| format!("closed by the server ({}: {})", f.code, f.reason))));
+            }
+            Ok(_) => continue,
+            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                if Instant::now() >= deadline {
+                    return Err(Failure::Timeout);
+                }
+            }
+            Err(e) => return Err(lost(e)),
+        }
+    }
+}
+
+/// Reads whatever an idle socket holds (pings, which queue pongs) and flushes the pongs.
+fn keep_alive(shared: &mut Shared) {
+    let Some(socket) = shared.socket.as_mut() else { return };
+    if socket.get_mut().set_read_timeout(Some(Duration::from_millis(1))).is_err() {
+        return;
+    }
+    let outcome = loop {
+        match socket.read() {
+            Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_)) => continue,
+            Ok(Message::Close(_)) => break Err("closed by the server".to_string()),
+            Ok(other) => break Err(format!("unexpected {} message while idle", if other.is_text() { "text" } else { "binary" })),
+            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => break Ok(()),
+            Err(e) => break Err(e.to_string()),
+        }
+    };
+    let outcome = outcome.and_then(|_| match socket.flush() {
+        Err(tungstenite::Error::Io(e)) if e.kind() == ErrorKind::WouldBlock => Ok(()),
+        other => other.map_err(|e| e.to_string()),
+    });
+    if let Err(detail) = outcome {
+        shared.socket = None;
+        shared.idle_error = Some(detail);
+    }
+}

@@ -1,0 +1,215 @@
+//! The openpi client and the remote world model and critic against `tools/openpi_test_server.py`,
+//! a server that frames and encodes with the `openpi-client` package from PyPI (its own
+//! `msgpack_numpy` and `websockets`), so wire compatibility is checked against openpi's encoder.
+//! The first test to need it creates that Python environment in the user cache.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+
+use serde_json::Value;
+
+const TASK: &str = "integral/task-bowl-next-to-ramekin-plate";
+/// openpi-client's own pins (its pyproject and openpi's uv.lock).
+const PACKAGES: &[&str] = &["openpi-client==0.1.2", "websockets==15.0.1", "msgpack==1.1.0", "numpy==1.26.4"];
+
+fn python() -> &'static Path {
+    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
+    PYTHON.get_or_init(|| {
+        let venv = libero_integral::assets::cache_dir().join("openpi-client-venv");
+        let python = venv.join("bin").join("python");
+        let ready = |p: &Path| Command::new(p).args(["-c", "import openpi_client, websockets, msgpack"]).output().is_ok_and(|o| o.status.success());
+        if !ready(&python) {
+            let ok = Command::new("python3").arg("-m").arg("venv").arg(&venv).status().unwrap().success()
+                && Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(PACKAGES).status().unwrap().success();
+            assert!(ok && ready(&python), "cannot install {PACKAGES:?} into {}", venv.display());
+        }
+        python
+    })
+}
+
+struct Server {
+    child: Child,
+    url: String,
+    log: PathBuf,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Server {
+    fn start(dir: &Path, name: &str, args: &[&str]) -> Server {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let log = dir.join(format!("{name}.jsonl"));
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/openpi_test_server.py");
+        let mut child = Command::new(python())
+            .arg(script)
+            .args(["--port", &port.to_string(), "--log"])
+            .arg(&log)
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        assert!(line.starts_with("serving"), "the test server did not start: {line:?}");
+        Server { child, url: format!("ws://127.0.0.1:{port}"), log }
+    }
+
+    fn requests(&self) -> Vec<Value> {
+        std::fs::read_to_string(&self.log).unwrap_or_default().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    }
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("libero-integral-openpi-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn eval(policy: &str, out: &Path, episodes: usize, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_libero-integral"))
+        .args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes"])
+        .arg(episodes.to_string())
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn episodes(dir: &Path) -> Vec<Value> {
+    std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn an_eval_episode_sends_what_openpi_s_libero_client_sends() {
+    let dir = tmp("keys");
+    let server = Server::start(&dir, "policy", &["--dtype", "f4"]);
+    let out = dir.join("run");
+    let o = eval(&format!("openpi:{}", server.url), &out, 2, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let eps = episodes(&out);
+    assert_eq!(eps.len(), 2);
+    for e in &eps {
+        assert_eq!((e["error"].clone(), e["steps"].as_u64()), (Value::Null, Some(10)), "{e}");
+    }
+    let requests = server.requests();
+    // 10 steps, 5 actions of each 10-action chunk executed: two requests an episode.
+    assert_eq!(requests.len(), 4);
+    let instruction = "Pick the akita black bowl next to the ramekin and place it on the plate";
+    for r in &requests {
+        let k = &r["keys"];
+        assert_eq!(k.as_object().unwrap().len(), 4, "{k}");
+        for image in ["observation/image", "observation/wrist_image"] {
+            assert_eq!(k[image], serde_json::json!({"dtype": "|u1", "shape": [224, 224, 3]}));
+        }
+        assert_eq!(k["observation/state"], serde_json::json!({"dtype": "<f8", "shape": [8]}));
+        assert_eq!(k["prompt"], serde_json::json!({"type": "str", "value": instruction}));
+    }
+
+    // LIBERO's file-name instruction, as openpi's LIBERO example sends it. This task is a
+    // LIBERO-PRO Task variant: its file keeps the original task's name, so only the BDDL text
+    // names the right bowl.
+    let out = dir.join("libero-prompt");
+    let o = eval(&format!("openpi:{}?prompt=libero", server.url), &out, 1, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let last = server.requests().pop().unwrap();
+    assert_eq!(last["keys"]["prompt"]["value"], "pick up the black bowl next to the plate and place it on the plate");
+}
+
+#[test]
+fn a_server_that_dies_mid_episode_fails_that_episode_and_loses_nothing() {
+    let dir = tmp("dies");
+    // Request 3 is the first of episode 1: the server dies while handling it.
+    let server = Server::start(&dir, "policy", &["--die-after", "3"]);
+    let out = dir.join("run");
+    let o = eval(&format!("openpi:{}?connect_timeout=1", server.url), &out, 3, &[]);
+    assert!(o.status.success(), "the run goes on: {}", stderr(&o));
+    let eps = episodes(&out);
+    assert_eq!(eps.len(), 3);
+    assert!(eps[0]["error"].is_null() && eps[0]["steps"] == 10);
+    let lost = eps[1]["error"].as_str().unwrap();
+    assert!(lost.contains(&server.url) && lost.contains("connection was lost"), "{lost}");
+    let gone = eps[2]["error"].as_str().unwrap();
+    assert!(gone.contains("cannot connect within 1 s"), "{gone}");
+
+    // With --stop-on-error the run stops at the failed episode; what finished is kept.
+    let server = Server::start(&dir, "policy-stop", &["--die-after", "3"]);
+    let out = dir.join("stop");
+    let o = eval(&format!("openpi:{}?connect_timeout=1", server.url), &out, 3, &["--stop-on-error"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("stopped after an episode failed") && stderr(&o).contains("--resume"), "{}", stderr(&o));
+    let eps = episodes(&out);
+    assert_eq!(eps.len(), 2);
+    assert!(eps[0]["error"].is_null() && eps[1]["error"].is_string());
+}
+
+#[test]
+fn a_server_traceback_becomes_the_episode_error() {
+    let dir = tmp("traceback");
+    let server = Server::start(&dir, "policy", &["--fail-after", "2"]);
+    let out = dir.join("run");
+    let o = eval(&format!("openpi:{}", server.url), &out, 1, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let error = episodes(&out)[0]["error"].as_str().unwrap().to_string();
+    assert!(error.contains("the server failed") && error.contains("Traceback") && error.contains("inference failed on purpose"), "{error}");
+}
+
+#[test]
+fn images_are_resized_as_openpi_client_resizes_them() {
+    let dir = tmp("resize");
+    let mut state = 12345u64;
+    let data: Vec<u8> = (0..256 * 256 * 3)
+        .map(|i| {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((i / 3 % 256) as u64 ^ (state >> 59)) as u8
+        })
+        .collect();
+    let raw = dir.join("upright.bin");
+    std::fs::write(&raw, &data).unwrap();
+    let ours = libero_policies::openpi::to_model_image(&libero_interface::RgbImage { width: 256, height: 256, data });
+    // openpi's LIBERO example: obs[::-1, ::-1] on robosuite's bottom-up image, i.e. the upright
+    // image mirrored left–right; then image_tools.resize_with_pad.
+    let script = "import sys, numpy as np\nfrom openpi_client import image_tools\nimg = np.fromfile(sys.argv[1], dtype=np.uint8).reshape(256, 256, 3)\nout = image_tools.resize_with_pad(np.ascontiguousarray(img[:, ::-1]), 224, 224)\nsys.stdout.buffer.write(out.tobytes())";
+    let o = Command::new(python()).args(["-c", script]).arg(&raw).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(o.stdout.len(), ours.data.len());
+    let differing = o.stdout.iter().zip(&ours.data).filter(|(a, b)| a != b).count();
+    assert_eq!(differing, 0, "{differing} of {} bytes differ from PIL", ours.data.len());
+}
+
+#[test]
+fn remote_proposer_world_model_and_critic_compose_a_selection_loop() {
+    let dir = tmp("select");
+    let policy = Server::start(&dir, "proposer", &[]);
+    let world_model = Server::start(&dir, "world-model", &["--role", "world_model"]);
+    let critic = Server::start(&dir, "critic", &["--role", "critic"]);
+    let out = dir.join("run");
+    let spec = format!("select:proposer=openpi:{},world_model={},critic={},k=4,condition=tracks", policy.url, world_model.url, critic.url);
+    let o = eval(&spec, &out, 1, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = &episodes(&out)[0];
+    assert!(e["error"].is_null(), "{e}");
+    let decisions = e["decisions"].as_array().unwrap();
+    assert_eq!(decisions.len(), 2);
+    assert_eq!(decisions[0]["scores"].as_array().unwrap().len(), 4);
+    assert_eq!(policy.requests()[0]["keys"]["num_samples"]["value"], 4);
+    let wm = &world_model.requests()[0]["keys"];
+    assert_eq!(wm["conditioning"]["value"], "tracks");
+    assert_eq!(wm["candidates/tracks/agentview"], serde_json::json!({"dtype": "<f4", "shape": [4, 7, 10, 2]}));
+    assert_eq!(wm["observation/image"]["shape"], serde_json::json!([224, 224, 3]));
+    let c = &critic.requests()[0]["keys"];
+    assert_eq!(c["frames/agentview"], serde_json::json!({"dtype": "|u1", "shape": [4, 1, 224, 224, 3]}));
+}

@@ -1,0 +1,101 @@
+"""A policy, world-model or critic server speaking openpi's websocket protocol, for tests.
+
+It frames messages exactly as openpi's `WebsocketPolicyServer` does (metadata frame first, one
+msgpack response per request, the traceback as a text frame then close 1011 on an error) and
+encodes with the `openpi-client` package's own `msgpack_numpy`, so the Rust client is checked
+against openpi's encoder rather than against itself. Every request's keys, dtypes and shapes are
+appended to --log as one JSON line.
+
+    python tools/openpi_test_server.py --port 8765 --log requests.jsonl [--role policy|world_model|critic]
+        [--horizon 10] [--dtype f4|f8] [--die-after N] [--fail-after N]
+
+--die-after N kills the process while it handles request N (a server that dies mid-episode);
+--fail-after N answers request N with a traceback, as openpi does when inference raises.
+The policy answers a slow downward motion with the gripper open; with `num_samples` it answers
+K chunks (the VLAT extension) and their tracks.
+"""
+
+import argparse
+import asyncio
+import json
+import os
+import traceback
+
+import numpy as np
+import websockets
+import websockets.asyncio.server
+from websockets.frames import CloseCode
+from openpi_client import msgpack_numpy
+
+
+def describe(value):
+    if isinstance(value, np.ndarray):
+        return {"dtype": value.dtype.str, "shape": list(value.shape)}
+    if isinstance(value, dict):
+        return {k: describe(v) for k, v in value.items()}
+    return {"type": type(value).__name__, "value": value if isinstance(value, (int, float, str)) else None}
+
+
+def answer(args, obs):
+    dtype = np.float32 if args.dtype == "f4" else np.float64
+    if args.role == "policy":
+        chunk = np.zeros((args.horizon, 7), dtype=dtype)
+        chunk[:, 2] = -0.2
+        chunk[:, 6] = -1.0
+        k = obs.get("num_samples")
+        if k is None:
+            return {"actions": chunk}
+        actions = np.stack([chunk] * k)
+        actions[:, :, 0] = np.linspace(-0.3, 0.3, k, dtype=dtype)[:, None]
+        tracks = np.zeros((k, 7, args.horizon, 2), dtype=np.float32) + 112.0
+        return {"actions": actions, "tracks": {"agentview": tracks, "wrist": tracks}}
+    if args.role == "world_model":
+        k = (obs.get("candidates/actions") if obs.get("candidates/actions") is not None else obs["candidates/tracks/agentview"]).shape[0]
+        frames = np.repeat(obs["observation/image"][None, None], k, axis=0)
+        return {"frames/agentview": frames, "frames/wrist": np.repeat(obs["observation/wrist_image"][None, None], k, axis=0)}
+    # critic: prefers the candidate whose first agent-view frame is brightest, then the first.
+    frames = obs["frames/agentview"]
+    return {"scores": frames.reshape(frames.shape[0], -1).mean(axis=1).astype(np.float64)}
+
+
+async def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--port", type=int, required=True)
+    parser.add_argument("--log", required=True)
+    parser.add_argument("--role", default="policy", choices=["policy", "world_model", "critic"])
+    parser.add_argument("--horizon", type=int, default=10)
+    parser.add_argument("--dtype", default="f8", choices=["f4", "f8"])
+    parser.add_argument("--die-after", type=int, default=0)
+    parser.add_argument("--fail-after", type=int, default=0)
+    args = parser.parse_args()
+    served = 0
+
+    async def handler(websocket):
+        nonlocal served
+        packer = msgpack_numpy.Packer()
+        await websocket.send(packer.pack({"server": "libero-integral test server", "role": args.role}))
+        while True:
+            try:
+                obs = msgpack_numpy.unpackb(await websocket.recv())
+                served += 1
+                with open(args.log, "a") as log:
+                    log.write(json.dumps({"request": served, "keys": describe(obs)}) + "\n")
+                if served == args.die_after:
+                    os._exit(1)
+                if served == args.fail_after:
+                    raise RuntimeError("test server: inference failed on purpose")
+                await websocket.send(packer.pack(answer(args, obs)))
+            except websockets.ConnectionClosed:
+                break
+            except Exception:
+                await websocket.send(traceback.format_exc())
+                await websocket.close(code=CloseCode.INTERNAL_ERROR, reason="Internal server error. Traceback included in previous frame.")
+                raise
+
+    async with websockets.asyncio.server.serve(handler, "127.0.0.1", args.port, compression=None, max_size=None) as server:
+        print(f"serving on {args.port}", flush=True)
+        await server.serve_forever()
+
+
+if __name__ == "__main__":
+    asyncio.run(main())

@@ -1,0 +1,98 @@
+//! World models and critics for world-model-guided selection, and the selection loop that
+//! composes them with a proposer: the oracle world model (the episode's own simulator), the
+//! privileged critic (progress toward the BDDL goal), and remote ones over openpi's framing.
+//!
+//! `from_spec` is the one place command-line policy names are read: `select:...` here, every
+//! other name by [`libero_policies::from_spec`].
+
+pub mod oracle;
+pub mod privileged;
+pub mod remote;
+pub mod selection;
+
+use libero_interface::{Conditioning, Critic, Policy, PolicyError, SampleRequest, WorldModel};
+use libero_policies::openpi::Remote;
+
+pub use selection::Selection;
+
+/// The defaults of `select:`: the paper's K = 20, openpi's replanning interval as the horizon.
+pub const DEFAULT_K: usize = 20;
+pub const DEFAULT_HORIZON: usize = 5;
+
+const SELECT_SYNTAX: &str = "select:proposer=POLICY,world_model=oracle|ws://HOST:PORT,critic=privileged|ws://HOST:PORT[,k=20][,horizon=5][,noise=1][,condition=tracks|actions]";
+
+/// Builds a policy from its command-line name, for evaluation worker `worker`.
+pub fn from_spec(spec: &str, worker: usize) -> Result<Box<dyn Policy>, PolicyError> {
+    match spec.strip_prefix("select:") {
+        Some(args) => Ok(Box::new(selection(args, worker)?)),
+        None => libero_policies::from_spec(spec, worker),
+    }
+}
+
+fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
+    let bad = |why: String| PolicyError::Spec(format!("policy 'select:{args}': {why} (expected {SELECT_SYNTAX})"));
+    let (mut proposer, mut world_model, mut critic) = (None, None, None);
+    let mut request = SampleRequest { k: DEFAULT_K, noise_scale: 1.0, horizon: DEFAULT_HORIZON };
+    let mut conditioning = Conditioning::Tracks;
+    for field in args.split(',') {
+        let (key, value) = field.split_once('=').ok_or_else(|| bad(format!("'{field}' is not KEY=VALUE")))?;
+        let count = || value.parse::<usize>().ok().filter(|n| *n > 0).ok_or_else(|| bad(format!("{key} must be a positive integer")));
+        match key {
+            "proposer" => proposer = Some(libero_policies::from_spec(value, worker)?),
+            "world_model" => world_model = Some(world_model_from_spec(value, worker)?),
+            "critic" => critic = Some(critic_from_spec(value, worker)?),
+            "k" => request.k = count()?,
+            "horizon" => request.horizon = count()?,
+            "noise" => request.noise_scale = value.parse().ok().filter(|n: &f64| n.is_finite() && *n >= 0.0).ok_or_else(|| bad("noise must be a non-negative number".into()))?,
+            "condition" => {
+                conditioning = match value {
+                    "tracks" => Conditioning::Tracks,
+                    "actions" => Conditioning::Actions,
+                    _ => return Err(bad("condition is tracks or actions".into())),
+                }
+            }
+            _ => return Err(bad(format!("unknown key '{key}'"))),
+        }
+    }
+    Ok(Selection {
+        proposer: proposer.ok_or_else(|| bad("no proposer".into()))?,
+        world_model: world_model.ok_or_else(|| bad("no world_model".into()))?,
+        critic: critic.ok_or_else(|| bad("no critic".into()))?,
+        request,
+        conditioning,
+    })
+}
+
+pub fn world_model_from_spec(spec: &str, worker: usize) -> Result<Box<dyn WorldModel>, PolicyError> {
+    match spec {
+        "oracle" => Ok(Box::new(oracle::Oracle)),
+        remote if remote.starts_with("ws://") => Ok(Box::new(remote::RemoteWorldModel::new(Remote::parse(remote)?, worker)?)),
+        other => Err(PolicyError::Spec(format!("unknown world model '{other}' (oracle, or ws://HOST:PORT for a remote one)"))),
+    }
+}
+
+pub fn critic_from_spec(spec: &str, worker: usize) -> Result<Box<dyn Critic>, PolicyError> {
+    match spec {
+        "privileged" => Ok(Box::new(privileged::Privileged)),
+        remote if remote.starts_with("ws://") => Ok(Box::new(remote::RemoteCritic::new(Remote::parse(remote)?, worker)?)),
+        other => Err(PolicyError::Spec(format!("unknown critic '{other}' (privileged, or ws://HOST:PORT for a remote one)"))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn select_specs_compose_the_three_stages() {
+        let p = from_spec("select:proposer=scripted:0.3,world_model=oracle,critic=privileged,k=5", 0).unwrap();
+        let needs = p.needs();
+        assert!(needs.simulator && needs.privileged);
+        let err = |s: &str| from_spec(s, 0).err().unwrap().to_string();
+        assert!(err("select:proposer=scripted,world_model=oracle").contains("no critic"));
+        assert!(err("select:proposer=scripted,world_model=dream,critic=privileged").contains("unknown world model 'dream'"));
+        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=0").contains("k must be a positive integer"));
+        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,condition=vibes").contains("tracks or actions"));
+        assert!(from_spec("zero", 0).is_ok());
+    }
+}
