@@ -213,3 +213,25 @@ fn remote_proposer_world_model_and_critic_compose_a_selection_loop() {
     let c = &critic.requests()[0]["keys"];
     assert_eq!(c["frames/agentview"], serde_json::json!({"dtype": "|u1", "shape": [4, 1, 224, 224, 3]}));
 }
+
+/// The server pings every second and drops a client that leaves a ping unanswered for a second
+/// (openpi's: 20 s); a client idle for 4 s between requests (a long reset, a scene build) must
+/// still be connected.
+#[test]
+fn an_idle_client_answers_the_server_s_pings() {
+    use libero_policies::openpi::{Connection, Settings, wire};
+    let dir = tmp("pings");
+    let server = Server::start(&dir, "policy", &["--ping-interval", "1"]);
+    let mut c = Connection::new(&server.url, Settings::default()).unwrap();
+    c.ensure_connected().unwrap();
+    assert_eq!(wire::get(c.metadata(), "role").and_then(|v| v.as_str()), Some("policy"));
+    let obs = libero_interface::Observation {
+        images: ["agentview", "wrist"].iter().map(|n| (n.to_string(), libero_interface::RgbImage { width: 256, height: 256, data: vec![0; 256 * 256 * 3] })).collect(),
+        ..Default::default()
+    };
+    let request = wire::map(libero_policies::openpi::observation_entries(&obs, "pick").unwrap());
+    c.request(&request).unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    let response = c.request(&request).expect("still connected after idling through four pings");
+    assert_eq!(wire::array(&response, "actions").unwrap().shape, [10, 7]);
+}

@@ -198,3 +198,26 @@ fn unsupported_init_atoms_are_named() {
     let err = libero_integral::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
     assert!(err.to_string().contains("(on akita_black_bowl_1 cookies_1)"), "{err}");
 }
+
+/// Simplified render meshes reach only the GL upload: a renderer made with them leaves the
+/// model's faces exactly as compiled, draws fewer of them, and the image stays close.
+#[test]
+fn render_lod_changes_only_what_is_drawn() {
+    use libero_integral::camera::Renderer;
+    use libero_integral::render_lod::RenderLod;
+    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
+    let faces = |env: &Env| {
+        let m = env.model().ffi();
+        let n: usize = (0..m.nmesh as usize).map(|k| unsafe { *m.mesh_facenum.add(k) } as usize).sum();
+        unsafe { std::slice::from_raw_parts(m.mesh_face, 3 * n).to_vec() }
+    };
+    let before = faces(&env);
+    let lod = RenderLod::build(env.model().ffi(), 0.002);
+    let (drawn, all) = lod.face_counts(env.model().ffi());
+    assert!(drawn < all * 9 / 10, "{drawn} of {all} faces");
+    let exact = Renderer::new(&env, 64).unwrap().render(&mut env, "agentview").unwrap();
+    let simple = Renderer::with_mesh_error(&env, 64, 0.002).unwrap().render(&mut env, "agentview").unwrap();
+    assert_eq!(faces(&env), before);
+    let mse = exact.data.iter().zip(&simple.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>() / exact.data.len() as f64;
+    assert!(mse > 0.0 && 10.0 * (255.0f64.powi(2) / mse).log10() > 20.0, "PSNR of the simplified render: mse {mse}");
+}

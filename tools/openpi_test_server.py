@@ -7,10 +7,12 @@ against openpi's encoder rather than against itself. Every request's keys, dtype
 appended to --log as one JSON line.
 
     python tools/openpi_test_server.py --port 8765 --log requests.jsonl [--role policy|world_model|critic]
-        [--horizon 10] [--dtype f4|f8] [--die-after N] [--fail-after N]
+        [--horizon 10] [--dtype f4|f8] [--die-after N] [--fail-after N] [--ping-interval S]
 
 --die-after N kills the process while it handles request N (a server that dies mid-episode);
 --fail-after N answers request N with a traceback, as openpi does when inference raises.
+--ping-interval S pings every S seconds and drops a client that has not answered within S
+(openpi's server runs websockets' defaults, 20 s and 20 s).
 The policy answers a slow downward motion with the gripper open; with `num_samples` it answers
 K chunks (the VLAT extension) and their tracks.
 """
@@ -67,6 +69,7 @@ async def main():
     parser.add_argument("--dtype", default="f8", choices=["f4", "f8"])
     parser.add_argument("--die-after", type=int, default=0)
     parser.add_argument("--fail-after", type=int, default=0)
+    parser.add_argument("--ping-interval", type=float, default=20.0)
     args = parser.parse_args()
     served = 0
 
@@ -92,7 +95,9 @@ async def main():
                 await websocket.close(code=CloseCode.INTERNAL_ERROR, reason="Internal server error. Traceback included in previous frame.")
                 raise
 
-    async with websockets.asyncio.server.serve(handler, "127.0.0.1", args.port, compression=None, max_size=None) as server:
+    async with websockets.asyncio.server.serve(
+        handler, "127.0.0.1", args.port, compression=None, max_size=None, ping_interval=args.ping_interval, ping_timeout=args.ping_interval
+    ) as server:
         print(f"serving on {args.port}", flush=True)
         await server.serve_forever()
 

@@ -9,6 +9,7 @@ use mujoco_rs::renderer::MjRenderer;
 use serde::Serialize;
 
 use crate::env::Env;
+use crate::render_lod::RenderLod;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
@@ -67,16 +68,21 @@ pub struct Renderer {
 impl Renderer {
     /// `size` must not exceed the offscreen size the scene was compiled with.
     pub fn new(env: &Env, size: usize) -> Result<Self, CameraError> {
+        Self::with_mesh_error(env, size, 0.0)
+    }
+
+    /// Drawing meshes simplified to `error_m` metres ([`crate::render_lod`]; 0 draws LIBERO's
+    /// exact meshes, the default everywhere policies see images): the speed–fidelity trade that
+    /// `bench --mesh-error` and `render --mesh-error` measure.
+    pub fn with_mesh_error(env: &Env, size: usize, error_m: f32) -> Result<Self, CameraError> {
+        let lod = RenderLod::build(env.model().ffi(), error_m);
         let max = env.model().vis().global.offwidth as usize;
         if size == 0 || size > max {
             return Err(CameraError::Size(size, max));
         }
-        let mut inner = MjRenderer::builder()
-            .width(size as u32)
-            .height(size as u32)
-            .rgb(true)
-            .build(env.model().clone())
-            .map_err(|e| CameraError::Gl(e.to_string()))?;
+        let build = || MjRenderer::builder().width(size as u32).height(size as u32).rgb(true).build(env.model().clone());
+        // SAFETY: the Env's own model copy, which nothing else reads while the context is made.
+        let mut inner = unsafe { lod.with_simplified(env.model_ptr(), build) }.map_err(|e| CameraError::Gl(e.to_string()))?;
         // robosuite renders visual geoms only (group 1); collision geoms (group 0) stay hidden.
         inner.opts_mut().geomgroup[0] = 0;
         Ok(Renderer { inner, size })

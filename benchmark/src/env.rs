@@ -423,7 +423,7 @@ impl Env {
         &self.proprio
     }
 
-    fn model_ptr(&self) -> *mut mjModel {
+    pub(crate) fn model_ptr(&self) -> *mut mjModel {
         self.data.model().ffi() as *const mjModel as *mut mjModel
     }
 

@@ -13,6 +13,7 @@ pub mod noise;
 pub mod objects;
 pub mod placement;
 pub mod predicates;
+pub mod render_lod;
 pub mod report;
 pub mod scene;
 pub mod stats;

@@ -47,6 +47,10 @@ struct StartArgs {
     /// Episode seed (fixture placement, sampled layouts, policy noise).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}, "fixtures": {...}} applied
+    /// after the init state: objects' free-joint poses (velocities zeroed), fixtures' body poses.
+    #[arg(long)]
+    set: Option<PathBuf>,
 }
 
 /// Which variations an episode of `render` or `rollout` gets.
@@ -87,14 +91,15 @@ enum Command {
         size: usize,
         #[arg(long)]
         out: PathBuf,
+        /// Simplify render meshes to this error in millimetres (default 0: LIBERO's exact meshes,
+        /// what policies see), to measure the speed–fidelity trade.
+        #[arg(long, default_value_t = 0.0)]
+        mesh_error: f32,
     },
     /// Run one episode (or N steps) and write a JSONL trace, one line per control step.
     Rollout {
         #[command(flatten)]
         start: StartArgs,
-        /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}} applied after the init state.
-        #[arg(long)]
-        set: Option<PathBuf>,
         /// scripted[:TEMPERATURE] (the privileged expert), zero, random[:SEED][:cameras], replay:FILE,
         /// openpi:ws://HOST:PORT[+ws://...][?prompt=libero&timeout=S&connect_timeout=S], or
         /// select:proposer=P,world_model=oracle|ws://...,critic=privileged|ws://...[,k=20][,horizon=5][,noise=1][,condition=tracks|actions]
@@ -228,6 +233,10 @@ enum Command {
         jobs: usize,
         #[arg(long)]
         json: bool,
+        /// Simplify render meshes to this error in millimetres (default 0: LIBERO's exact meshes,
+        /// what policies see), to measure the speed–fidelity trade.
+        #[arg(long, default_value_t = 0.0)]
+        mesh_error: f32,
     },
 }
 
@@ -235,9 +244,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Tasks { suite, embodiment, json } => tasks(&suite, embodiment.as_deref(), json),
-        Command::Render { start, size, out } => render(&start, size, &out),
-        Command::Rollout { start, set, policy, steps, wait, replan, trace, tracks, video, size } => {
-            rollout(&RolloutArgs { start, set, policy, steps, wait, replan, trace, tracks, video, size })
+        Command::Render { start, size, out, mesh_error } => render(&start, size, &out, mesh_error),
+        Command::Rollout { start, policy, steps, wait, replan, trace, tracks, video, size } => {
+            rollout(&RolloutArgs { start, policy, steps, wait, replan, trace, tracks, video, size })
         }
         Command::Check { suite, filter, embodiment, jobs } => check(&suite, filter.as_deref(), embodiment.as_deref(), jobs),
         Command::Eval { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment, max_steps, stop_on_error } => {
@@ -245,7 +254,7 @@ fn main() -> ExitCode {
         }
         Command::Report { dir, format } => report(&dir, &format),
         Command::Compare { dirs, format, svg } => compare(&dirs, &format, svg.as_deref()),
-        Command::Bench { task, steps, size, cameras, jobs, json } => bench(&task, steps, size, &cameras, jobs, json),
+        Command::Bench { task, steps, size, cameras, jobs, json, mesh_error } => bench(&BenchArgs { id: task, steps, size, cameras, jobs, json, mesh_error }),
         Command::Calibrate { embodiment, task } => calibrate(&embodiment, &task),
     };
     match result {
@@ -356,12 +365,22 @@ fn start_episode(start: &StartArgs, offscreen: usize) -> Result<(Loaded, Env, Ve
     for v in &variations {
         v.apply(&mut env)?;
     }
+    if let Some(path) = &start.set {
+        apply_set_file(&mut env, path)?;
+    }
     Ok((loaded, env, variations))
 }
 
-fn render(start: &StartArgs, size: usize, out: &Path) -> Result<(), Error> {
+fn renderer(env: &Env, size: usize, mesh_error_mm: f32) -> Result<Renderer, Error> {
+    if !(mesh_error_mm >= 0.0 && mesh_error_mm.is_finite()) {
+        return Err(format!("--mesh-error must be a non-negative number of millimetres, not {mesh_error_mm}").into());
+    }
+    Ok(Renderer::with_mesh_error(env, size, mesh_error_mm / 1000.0)?)
+}
+
+fn render(start: &StartArgs, size: usize, out: &Path, mesh_error_mm: f32) -> Result<(), Error> {
     let (_, mut env, _) = start_episode(start, size)?;
-    let mut renderer = Renderer::new(&env, size)?;
+    let mut renderer = renderer(&env, size, mesh_error_mm)?;
     fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     for name in camera::CAMERAS {
         let image = renderer.render(&mut env, name)?;
@@ -377,7 +396,6 @@ fn episode_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 
 struct RolloutArgs {
     start: StartArgs,
-    set: Option<PathBuf>,
     policy: String,
     steps: Option<u32>,
     wait: u32,
@@ -388,32 +406,40 @@ struct RolloutArgs {
     size: usize,
 }
 
-fn read_set_file(path: &Path) -> Result<Vec<(String, [f64; 3], [f64; 4])>, Error> {
+#[derive(serde::Deserialize)]
+struct Pose {
+    pos: [f64; 3],
+    quat: [f64; 4],
+}
+
+/// The `--set` file: poses for named objects and fixtures.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SetFile {
+    #[serde(default)]
+    objects: BTreeMap<String, Pose>,
+    #[serde(default)]
+    fixtures: BTreeMap<String, Pose>,
+}
+
+fn apply_set_file(env: &mut Env, path: &Path) -> Result<(), Error> {
     let text = fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    #[derive(serde::Deserialize)]
-    struct Pose {
-        pos: [f64; 3],
-        quat: [f64; 4],
+    let set: SetFile = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    for (name, p) in &set.fixtures {
+        env.place_fixture(name, p.pos, p.quat).map_err(|e| format!("{}: {e}", path.display()))?;
     }
-    #[derive(serde::Deserialize)]
-    #[serde(deny_unknown_fields)]
-    struct SetFile {
-        objects: BTreeMap<String, Pose>,
+    for (name, p) in &set.objects {
+        env.set_object_pose(name, p.pos, p.quat).map_err(|e| format!("{}: {e}", path.display()))?;
     }
-    let parsed: SetFile = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(parsed.objects.into_iter().map(|(n, p)| (n, p.pos, p.quat)).collect())
+    Ok(())
 }
 
 fn rollout(args: &RolloutArgs) -> Result<(), Error> {
     let mut policy = libero_world_models::from_spec(&args.policy, 0)?;
-    let sets = args.set.as_deref().map(read_set_file).transpose()?;
     let needs = policy.needs();
     let size = if needs.cameras.is_empty() { args.size } else { needs.image_size.max(args.size) };
     let (loaded, mut env, variations) = start_episode(&args.start, size)?;
     let scene = &loaded.scene;
-    for (name, pos, quat) in sets.unwrap_or_default() {
-        env.set_object_pose(&name, pos, quat).map_err(|e| format!("{}: {e}", args.set.as_ref().unwrap().display()))?;
-    }
     let info = TaskInfo {
         id: loaded.task.id.clone(),
         instruction: variations.iter().find_map(|v| v.instruction()).unwrap_or(&scene.scene.problem.language).to_string(),
@@ -755,7 +781,19 @@ fn check(selector: &str, filter: Option<&str>, embodiment: Option<&str>, jobs: u
     }
 }
 
-fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json: bool) -> Result<(), Error> {
+struct BenchArgs {
+    id: String,
+    steps: u32,
+    size: usize,
+    cameras: String,
+    jobs: usize,
+    json: bool,
+    mesh_error: f32,
+}
+
+fn bench(args: &BenchArgs) -> Result<(), Error> {
+    let BenchArgs { steps, size, jobs, json: as_json, mesh_error, .. } = *args;
+    let (id, cameras) = (args.id.as_str(), args.cameras.as_str());
     let cams: Vec<String> = if cameras == "none" { vec![] } else { cameras.split(',').map(str::to_string).collect() };
     for c in &cams {
         if !camera::CAMERAS.contains(&c.as_str()) {
@@ -776,7 +814,7 @@ fn bench(id: &str, steps: u32, size: usize, cameras: &str, jobs: usize, as_json:
             std::thread::spawn(move || -> Result<(), String> {
                 let mut env = Env::new(scene);
                 env.reset_to_state(&states, j % states.rows, &mut episode_rng(j as u64)).map_err(|e| e.to_string())?;
-                let mut renderer = if cams.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(|e| e.to_string())?) };
+                let mut renderer = if cams.is_empty() { None } else { Some(renderer(&env, size, mesh_error).map_err(|e| e.to_string())?) };
                 let mut policy = libero_policies::Random::new(j as u64);
                 let obs = Observation::default();
                 start.wait();

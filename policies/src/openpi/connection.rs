@@ -59,7 +59,7 @@ pub struct Connection {
 }
 
 /// How often the keeper looks at an idle socket.
-const KEEPER_PERIOD: Duration = Duration::from_millis(500);
+const KEEPER_PERIOD: Duration = Duration::from_millis(200);
 
 impl Connection {
     pub fn new(url: &str, settings: Settings) -> Result<Self, ConnectionError> {
