@@ -3,7 +3,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use libero_interface::{Decision, Needs, Observation, Policy, PolicyError, Simulator, TaskInfo, TrackSeries};
+use libero_interface::{Decision, Needs, Observation, Policy, PolicyError, RgbImage, Simulator, TaskInfo, TrackSeries};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Renderer;
@@ -129,6 +129,19 @@ struct SandboxTools {
     tracker: Tracker,
 }
 
+/// Renders `cameras` into `images`; a failure is kept in `err`.
+fn render_cameras(renderer: Option<&mut Renderer>, env: &mut Env, cameras: &[String], images: &mut BTreeMap<String, RgbImage>, err: &mut Option<String>) {
+    let Some(r) = renderer else { return };
+    for c in cameras {
+        match r.render(env, c) {
+            Ok(img) => {
+                images.insert(c.clone(), img);
+            }
+            Err(e) => *err = Some(e.to_string()),
+        }
+    }
+}
+
 impl Simulator for Sandbox<'_> {
     fn step(&mut self, action: &[f64; 7], needs: &Needs) -> Result<Observation, PolicyError> {
         let failed = |e: String| PolicyError::Failed(format!("simulator: {e}"));
@@ -138,20 +151,7 @@ impl Simulator for Sandbox<'_> {
         let mut images = BTreeMap::new();
         let mut render_err = None;
         let renderer = &mut self.tools.renderer;
-        self.env
-            .step(action, |e| {
-                if let Some(r) = renderer.as_mut() {
-                    for c in &needs.cameras {
-                        match r.render(e, c) {
-                            Ok(img) => {
-                                images.insert(c.clone(), img);
-                            }
-                            Err(err) => render_err = Some(err.to_string()),
-                        }
-                    }
-                }
-            })
-            .map_err(|e| failed(e.to_string()))?;
+        self.env.step(action, |e| render_cameras(renderer.as_mut(), e, &needs.cameras, &mut images, &mut render_err)).map_err(|e| failed(e.to_string()))?;
         if let Some(e) = render_err {
             return Err(failed(e));
         }
@@ -201,15 +201,10 @@ pub fn run(
         }
     }
     let mut images = BTreeMap::new();
-    if let Some(r) = renderer.as_deref_mut() {
-        for c in &needs.cameras {
-            match r.render(env, c) {
-                Ok(img) => {
-                    images.insert(c.clone(), img);
-                }
-                Err(e) => return fail(0, e.to_string(), decisions),
-            }
-        }
+    let mut render_err = None;
+    render_cameras(renderer.as_deref_mut(), env, &needs.cameras, &mut images, &mut render_err);
+    if let Some(e) = render_err {
+        return fail(0, e, decisions);
     }
     let mut plan: VecDeque<[f64; 7]> = VecDeque::new();
     let mut step = 0u32;
@@ -255,18 +250,7 @@ pub fn run(
         }
         let action = plan.pop_front().expect("plan is not empty");
         let mut render_err = None;
-        let stepped = env.step(&action, |e| {
-            if let Some(r) = renderer.as_deref_mut() {
-                for c in &needs.cameras {
-                    match r.render(e, c) {
-                        Ok(img) => {
-                            images.insert(c.clone(), img);
-                        }
-                        Err(err) => render_err = Some(err.to_string()),
-                    }
-                }
-            }
-        });
+        let stepped = env.step(&action, |e| render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err));
         if let Err(e) = stepped {
             return fail(step, e.to_string(), decisions);
         }

@@ -217,6 +217,10 @@ pub fn run(
                         Ok(p) => run_one(&task, seed, e, spec, load, &mut slot, p.as_mut(), needs, outputs),
                         Err(err) => failed(&task, seed, e, 0, format!("cannot create the policy: {err}")),
                     };
+                    // Set here, not when the result is written, so no worker starts another episode.
+                    if options.stop_on_error && result.error.is_some() {
+                        stop.store(true, Ordering::Relaxed);
+                    }
                     if tx.send(result).is_err() {
                         break;
                     }
@@ -231,7 +235,6 @@ pub fn run(
             successes += result.success as usize;
             progress.episode(&result, successes, finished);
             if let (true, None, Some(message)) = (options.stop_on_error, &stopped, &result.error) {
-                stop.store(true, Ordering::Relaxed);
                 stopped = Some(EvalError::Stopped { task: result.task.clone(), seed: result.seed, episode: result.episode, message: message.clone(), dir: dir.to_path_buf() });
             }
         }

@@ -193,6 +193,9 @@ enum Command {
         /// Also write a bar chart of success by category.
         #[arg(long)]
         svg: Option<PathBuf>,
+        /// Row labels, one per run (comma-separated; default: each run's policy).
+        #[arg(long, value_delimiter = ',')]
+        names: Vec<String>,
     },
     /// Build every task of a suite: parse, assemble and compile its scene, load init state 0 and
     /// take one control step. Prints one line per task and fails if any task fails.
@@ -253,7 +256,7 @@ fn main() -> ExitCode {
             eval(&EvalArgs { suite, tasks, policy, episodes, seeds, out, jobs, resume, wait, replan, videos, export, embodiment, max_steps, stop_on_error })
         }
         Command::Report { dir, format } => report(&dir, &format),
-        Command::Compare { dirs, format, svg } => compare(&dirs, &format, svg.as_deref()),
+        Command::Compare { dirs, format, svg, names } => compare(&dirs, &format, svg.as_deref(), &names),
         Command::Bench { task, steps, size, cameras, jobs, json, mesh_error } => bench(&BenchArgs { id: task, steps, size, cameras, jobs, json, mesh_error }),
         Command::Calibrate { embodiment, task } => calibrate(&embodiment, &task),
     };
@@ -673,10 +676,13 @@ fn report(dir: &Path, format: &str) -> Result<(), Error> {
     Ok(())
 }
 
-fn compare(dirs: &[PathBuf], format: &str, svg: Option<&Path>) -> Result<(), Error> {
+fn compare(dirs: &[PathBuf], format: &str, svg: Option<&Path>, names: &[String]) -> Result<(), Error> {
     use libero_integral::{eval, report, stats};
     if !["md", "latex"].contains(&format) {
         return Err(format!("--format: unknown format '{format}' (md, latex)").into());
+    }
+    if !names.is_empty() && names.len() != dirs.len() {
+        return Err(format!("--names: {} names for {} runs", names.len(), dirs.len()).into());
     }
     let mut runs = Vec::new();
     let mut grids = Vec::new();
@@ -684,7 +690,11 @@ fn compare(dirs: &[PathBuf], format: &str, svg: Option<&Path>) -> Result<(), Err
         let spec = eval::read_run(d)?;
         let episodes = eval::read_episodes(d)?;
         grids.push((spec.tasks.iter().map(|t| t.id.clone()).collect::<Vec<_>>(), spec.seeds.clone(), spec.episodes_per_task, report::cells(&spec, &episodes)));
-        runs.push(report::summarize(&spec, &episodes));
+        let mut summary = report::summarize(&spec, &episodes);
+        if let Some(name) = names.get(runs.len()) {
+            summary.policy = name.clone();
+        }
+        runs.push(summary);
     }
     print!("{}", report::comparison(&runs, format == "latex"));
     let base = &grids[0];
