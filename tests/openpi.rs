@@ -46,6 +46,7 @@ impl Server {
     fn start(dir: &Path, name: &str, args: &[&str]) -> Server {
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let log = dir.join(format!("{name}.jsonl"));
+        let errors = dir.join(format!("{name}.stderr"));
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/openpi_test_server.py");
         let mut child = Command::new(python())
             .arg(script)
@@ -53,12 +54,12 @@ impl Server {
             .arg(&log)
             .args(args)
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(&errors).unwrap())
             .spawn()
             .unwrap();
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        assert!(line.starts_with("serving"), "the test server did not start: {line:?}");
+        assert!(line.starts_with("serving"), "the test server did not start: {}", std::fs::read_to_string(&errors).unwrap_or_default());
         Server { child, url: format!("ws://127.0.0.1:{port}"), log }
     }
 
