@@ -50,7 +50,8 @@ impl RenderLod {
     /// Runs `upload` (making a renderer, which copies the meshes to the GL context) with the
     /// simplified faces in `model`, then restores LIBERO's faces.
     ///
-    /// SAFETY: `model` is a model this `RenderLod` was built from (or a copy of it), not read or
+    /// # Safety
+    /// `model` is a model this `RenderLod` was built from (or a copy of it), not read or
     /// written by anything else meanwhile.
     pub unsafe fn with_simplified<R>(&self, model: *mut mjModel, upload: impl FnOnce() -> R) -> R {
         let m = unsafe { &mut *model };
