@@ -20,13 +20,17 @@ fn rollout(policy: &str, name: &str) -> String {
 }
 
 /// Everything tried in the simulator is undone before the episode goes on: with noise-free
-/// candidates, selection executes exactly what the expert alone does, bit for bit.
+/// candidates, selection executes exactly what the expert alone does, bit for bit; also when
+/// the candidates are planned 10 steps ahead and only 5 are executed (the expert goes on from
+/// the executed part of its plan).
 #[test]
 fn imagined_rollouts_leave_no_trace_in_the_episode() {
     let alone = rollout("scripted", "alone");
-    let selected = rollout("select:proposer=scripted,world_model=oracle,critic=privileged,k=3", "selected");
     assert_eq!(alone.lines().count(), 41);
-    assert!(alone == selected, "selection changed the trajectory");
+    for horizon in [5, 10] {
+        let selected = rollout(&format!("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,horizon={horizon}"), "selected");
+        assert!(alone == selected, "selection with horizon {horizon} changed the trajectory");
+    }
 }
 
 /// Noisy candidates differ, the critic's scores are recorded, and the same episode gives the

@@ -360,6 +360,7 @@ fn run_one(
         libero_language: task.libero_language(),
         embodiment: task.embodiment.clone(),
         max_steps: task.max_steps,
+        replan: spec.replan.max(1),
         cameras: crate::camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
     };
     if let Err(err) = policy.reset(&info, stream) {

@@ -449,6 +449,7 @@ fn rollout(args: &RolloutArgs) -> Result<(), Error> {
         libero_language: loaded.task.libero_language(),
         embodiment: loaded.task.embodiment.clone(),
         max_steps: loaded.task.max_steps,
+        replan: args.replan.max(1),
         cameras: camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
     };
     policy.reset(&info, args.start.seed)?;

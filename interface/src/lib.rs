@@ -18,6 +18,8 @@ pub struct TaskInfo {
     pub libero_language: String,
     pub embodiment: String,
     pub max_steps: u32,
+    /// Actions of each chunk executed before the policy is asked again (`--replan`).
+    pub replan: usize,
     /// Cameras a policy may ask for in [`Needs`].
     pub cameras: Vec<String>,
 }

@@ -126,8 +126,10 @@ pub struct Scripted {
     /// The hand's pose at the first step, where it returns after working a joint: pulling a
     /// drawer can leave the arm stretched far from its home posture.
     home: Option<(V3, V3)>,
-    /// The skill state at the end of each candidate of the last [`Policy::sample`].
+    /// The skill state after the executed part of each candidate of the last [`Policy::sample`].
     plans: Vec<Plan>,
+    /// Actions of a chunk the episode executes (`TaskInfo::replan`).
+    replan: usize,
 }
 
 /// What the expert remembers between steps.
@@ -137,7 +139,7 @@ impl Scripted {
     /// `temperature` is the standard deviation of Gaussian noise added to every action
     /// dimension (in action units) before clipping: 0 is the deterministic expert.
     pub fn new(temperature: f64, base_seed: u64) -> Self {
-        Scripted { temperature, base_seed, rng: SplitMix::new(base_seed), progress: None, home: None, plans: vec![] }
+        Scripted { temperature, base_seed, rng: SplitMix::new(base_seed), progress: None, home: None, plans: vec![], replan: 1 }
     }
 }
 
@@ -226,8 +228,9 @@ impl Policy for Scripted {
         Needs { privileged: true, ..Needs::default() }
     }
 
-    fn reset(&mut self, _: &TaskInfo, seed: u64) -> Result<(), PolicyError> {
+    fn reset(&mut self, task: &TaskInfo, seed: u64) -> Result<(), PolicyError> {
         self.rng = SplitMix::new(self.base_seed ^ seed.wrapping_mul(0xA24B_AED4_963E_E407));
+        self.replan = task.replan.max(1);
         self.progress = None;
         self.home = None;
         self.plans.clear();
@@ -254,7 +257,12 @@ impl Policy for Scripted {
             let mut world = world_of(obs)?.clone();
             let mut chunk = ActionChunk::default();
             let mut tracks = TrackSeries::new();
-            for _ in 0..request.horizon.max(1) {
+            let mut executed = None;
+            for h in 0..request.horizon.max(1) {
+                // The episode executes the first `replan` actions: the expert goes on from there.
+                if h == self.replan {
+                    executed = Some((self.progress.clone(), self.home));
+                }
                 let a = self.noisy_action(&world, request.noise_scale)?;
                 let seen = sim.step(&a, &needs)?;
                 chunk.actions.push(a);
@@ -265,7 +273,7 @@ impl Policy for Scripted {
             }
             chunk.tracks = Some(tracks);
             candidates.push(chunk);
-            self.plans.push((self.progress.take(), self.home));
+            self.plans.push(executed.unwrap_or_else(|| (self.progress.take(), self.home)));
         }
         (self.progress, self.home) = start;
         sim.rewind()?;
