@@ -374,16 +374,15 @@ fn start_episode(start: &StartArgs, offscreen: usize) -> Result<(Loaded, Env, Ve
     Ok((loaded, env, variations))
 }
 
-fn renderer(env: &Env, size: usize, mesh_error_mm: f32) -> Result<Renderer, Error> {
-    if !(mesh_error_mm >= 0.0 && mesh_error_mm.is_finite()) {
-        return Err(format!("--mesh-error must be a non-negative number of millimetres, not {mesh_error_mm}").into());
-    }
-    Ok(Renderer::with_mesh_error(env, size, mesh_error_mm / 1000.0)?)
+/// `--mesh-error` in metres, checked before anything is loaded.
+fn mesh_error_m(mm: f32) -> Result<f32, Error> {
+    if mm >= 0.0 && mm.is_finite() { Ok(mm / 1000.0) } else { Err(format!("--mesh-error must be a non-negative number of millimetres, not {mm}").into()) }
 }
 
 fn render(start: &StartArgs, size: usize, out: &Path, mesh_error_mm: f32) -> Result<(), Error> {
+    let error_m = mesh_error_m(mesh_error_mm)?;
     let (_, mut env, _) = start_episode(start, size)?;
-    let mut renderer = renderer(&env, size, mesh_error_mm)?;
+    let mut renderer = Renderer::with_mesh_error(&env, size, error_m)?;
     fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     for name in camera::CAMERAS {
         let image = renderer.render(&mut env, name)?;
@@ -803,8 +802,9 @@ struct BenchArgs {
 }
 
 fn bench(args: &BenchArgs) -> Result<(), Error> {
-    let BenchArgs { steps, size, jobs, json: as_json, mesh_error, .. } = *args;
+    let BenchArgs { steps, size, jobs, json: as_json, .. } = *args;
     let (id, cameras) = (args.id.as_str(), args.cameras.as_str());
+    let mesh_error = mesh_error_m(args.mesh_error)?;
     let cams: Vec<String> = if cameras == "none" { vec![] } else { cameras.split(',').map(str::to_string).collect() };
     for c in &cams {
         if !camera::CAMERAS.contains(&c.as_str()) {
@@ -825,7 +825,7 @@ fn bench(args: &BenchArgs) -> Result<(), Error> {
             std::thread::spawn(move || -> Result<(), String> {
                 let mut env = Env::new(scene);
                 env.reset_to_state(&states, j % states.rows, &mut episode_rng(j as u64)).map_err(|e| e.to_string())?;
-                let mut renderer = if cams.is_empty() { None } else { Some(renderer(&env, size, mesh_error).map_err(|e| e.to_string())?) };
+                let mut renderer = if cams.is_empty() { None } else { Some(Renderer::with_mesh_error(&env, size, mesh_error).map_err(|e| e.to_string())?) };
                 let mut policy = libero_policies::Random::new(j as u64);
                 let obs = Observation::default();
                 start.wait();

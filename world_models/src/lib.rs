@@ -34,8 +34,12 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
     let (mut proposer, mut world_model, mut critic) = (None, None, None);
     let mut request = SampleRequest { k: DEFAULT_K, noise_scale: 1.0, horizon: DEFAULT_HORIZON };
     let mut conditioning = Conditioning::Tracks;
+    let mut seen = std::collections::HashSet::new();
     for field in args.split(',') {
         let (key, value) = field.split_once('=').ok_or_else(|| bad(format!("'{field}' is not KEY=VALUE")))?;
+        if !seen.insert(key) {
+            return Err(bad(format!("'{key}' is given twice")));
+        }
         let count = || value.parse::<usize>().ok().filter(|n| *n > 0).ok_or_else(|| bad(format!("{key} must be a positive integer")));
         match key {
             "proposer" => proposer = Some(libero_policies::from_spec(value, worker)?),
@@ -93,6 +97,7 @@ mod tests {
         assert!(err("select:proposer=scripted,world_model=dream,critic=privileged").contains("unknown world model 'dream'"));
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=0").contains("k must be a positive integer"));
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,condition=vibes").contains("tracks or actions"));
+        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,k=5").contains("'k' is given twice"));
         assert!(from_spec("zero", 0).is_ok());
     }
 }
