@@ -221,3 +221,59 @@ fn render_lod_changes_only_what_is_drawn() {
     let mse = exact.data.iter().zip(&simple.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>() / exact.data.len() as f64;
     assert!(mse > 0.0 && 10.0 * (255.0f64.powi(2) / mse).log10() > 20.0, "PSNR of the simplified render: mse {mse}");
 }
+
+/// An image policy that executes part of each chunk is shown exactly the frames it would see if
+/// every step were rendered, though only the steps before its decisions are.
+#[test]
+fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
+    use libero_integral::camera::Renderer;
+    use libero_integral::episode::{Protocol, run};
+    use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, RgbImage, TaskInfo};
+    use std::collections::BTreeMap;
+
+    struct Watcher {
+        random: libero_policies::Random,
+        seen: Vec<(u32, BTreeMap<String, RgbImage>)>,
+        chunks: Vec<Vec<[f64; 7]>>,
+    }
+    impl Policy for Watcher {
+        fn needs(&self) -> Needs {
+            Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: 64, ..Needs::default() }
+        }
+        fn reset(&mut self, task: &TaskInfo, seed: u64) -> Result<(), PolicyError> {
+            self.random.reset(task, seed)
+        }
+        fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
+            self.seen.push((obs.step, obs.images.clone()));
+            let chunk = self.random.act(obs)?;
+            self.chunks.push(chunk.actions.clone());
+            Ok(chunk)
+        }
+    }
+
+    let id = "libero_goal/put_the_bowl_on_the_plate";
+    let protocol = Protocol { wait_steps: 0, replan: 3, max_steps: 9 };
+    let mut watcher = Watcher { random: libero_policies::Random::new(1), seen: vec![], chunks: vec![] };
+    let needs = watcher.needs();
+    let task = TaskInfo { id: id.into(), max_steps: protocol.max_steps, replan: protocol.replan, ..Default::default() };
+    watcher.reset(&task, 0).unwrap();
+    let mut env = common::env_for(id, "panda", &[]);
+    let mut renderer = Renderer::new(&env, 64).unwrap();
+    let outcome = run(&mut env, Some(&mut renderer), &mut watcher, &needs, &task, &protocol, |_, _, _| {});
+    assert_eq!((outcome.steps, outcome.error), (9, None));
+    assert_eq!(watcher.seen.iter().map(|(s, _)| *s).collect::<Vec<_>>(), [0, 3, 6]);
+
+    let mut env = common::env_for(id, "panda", &[]);
+    let mut renderer = Renderer::new(&env, 64).unwrap();
+    let frame = |r: &mut Renderer, e: &mut Env| ["agentview", "wrist"].map(|c| r.render(e, c).unwrap());
+    let mut frames = vec![frame(&mut renderer, &mut env)];
+    for action in watcher.chunks.iter().flat_map(|c| &c[..3]) {
+        let mut f = None;
+        env.step(action, |e| f = Some(frame(&mut renderer, e))).unwrap();
+        frames.push(f.unwrap());
+    }
+    for (step, images) in &watcher.seen {
+        let [agentview, wrist] = &frames[*step as usize];
+        assert!(images["agentview"] == *agentview && images["wrist"] == *wrist, "the frame of step {step} differs");
+    }
+}

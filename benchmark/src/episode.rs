@@ -249,8 +249,16 @@ pub fn run(
             plan.extend(chunk.actions.into_iter().take(protocol.replan.max(1)));
         }
         let action = plan.pop_front().expect("plan is not empty");
+        // The policy sees the cameras only when it next decides, after the last action it asked
+        // for: frames of the steps in between would never be looked at, and a frame costs far
+        // more than the physics of a step.
+        let observed = plan.is_empty();
         let mut render_err = None;
-        let stepped = env.step(&action, |e| render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err));
+        let stepped = env.step(&action, |e| {
+            if observed {
+                render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err)
+            }
+        });
         if let Err(e) = stepped {
             return fail(step, e.to_string(), decisions);
         }

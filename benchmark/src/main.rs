@@ -828,9 +828,13 @@ fn bench(args: &BenchArgs) -> Result<(), Error> {
                 let mut renderer = if cams.is_empty() { None } else { Some(Renderer::with_mesh_error(&env, size, mesh_error).map_err(|e| e.to_string())?) };
                 let mut policy = libero_policies::Random::new(j as u64);
                 let obs = Observation::default();
+                let mut chunk = std::collections::VecDeque::new();
                 start.wait();
                 for _ in 0..steps {
-                    let action = policy.act(&obs).map_err(|e| e.to_string())?.actions[0];
+                    if chunk.is_empty() {
+                        chunk.extend(policy.act(&obs).map_err(|e| e.to_string())?.actions);
+                    }
+                    let action = chunk.pop_front().expect("a random chunk is never empty");
                     env.step(&action, |e| {
                         if let Some(r) = renderer.as_mut() {
                             for c in &cams {

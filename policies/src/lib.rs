@@ -52,13 +52,17 @@ impl SplitMix {
 }
 
 /// Uniform actions in [-1, 1]⁶ with a random open/close command, from a seeded stream
-/// (`random:SEED` fixes the stream; the episode seed is mixed in). `random:SEED:cameras` also
-/// asks for both 256² cameras, which it ignores: a stand-in for an image policy's rendering cost.
+/// (`random:SEED` fixes the stream; the episode seed is mixed in), in chunks of
+/// [`RANDOM_CHUNK`] like π0.5's on LIBERO. `random:SEED:cameras` also asks for both 256²
+/// cameras, which it ignores: a stand-in for an image policy's rendering cost.
 pub struct Random {
     base_seed: u64,
     rng: SplitMix,
     needs: Needs,
 }
+
+/// Actions per chunk of [`Random`]; the episode executes `--replan` of them before it asks again.
+pub const RANDOM_CHUNK: usize = 10;
 
 impl Random {
     pub fn new(base_seed: u64) -> Self {
@@ -80,12 +84,17 @@ impl Policy for Random {
         Ok(())
     }
     fn act(&mut self, _: &Observation) -> Result<ActionChunk, PolicyError> {
-        let mut a = [0.0; 7];
-        for v in a.iter_mut().take(6) {
-            *v = 2.0 * self.rng.uniform() - 1.0;
-        }
-        a[6] = if self.rng.uniform() < 0.5 { -1.0 } else { 1.0 };
-        Ok(ActionChunk { actions: vec![a], ..Default::default() })
+        let actions = (0..RANDOM_CHUNK)
+            .map(|_| {
+                let mut a = [0.0; 7];
+                for v in a.iter_mut().take(6) {
+                    *v = 2.0 * self.rng.uniform() - 1.0;
+                }
+                a[6] = if self.rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+                a
+            })
+            .collect();
+        Ok(ActionChunk { actions, ..Default::default() })
     }
 }
 
