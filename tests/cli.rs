@@ -413,3 +413,15 @@ fn rollout_writes_a_video_with_one_frame_per_line() {
     }
     assert_eq!(frames, 7, "line 0 and six steps");
 }
+
+#[test]
+fn bench_prints_the_contracts_json_and_names_bad_cameras() {
+    let o = run(&["bench", "--task", BOWL_PLATE, "--steps", "3", "--cameras", "agentview,wrist", "--size", "64", "--jobs", "2", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+    assert_eq!((v["task"].as_str(), v["steps"].as_u64(), v["size"].as_u64(), v["jobs"].as_u64()), (Some(BOWL_PLATE), Some(3), Some(64), Some(2)));
+    assert_eq!(v["cameras"], serde_json::json!(["agentview", "wrist"]));
+    assert!(v["steps_per_second"].as_f64().is_some_and(|r| r > 0.0 && r.is_finite()), "{v}");
+    assert_one_line_error(&run(&["bench", "--task", BOWL_PLATE, "--cameras", "front"]), "unknown camera 'front'");
+    assert_one_line_error(&run(&["bench", "--task", BOWL_PLATE, "--jobs", "0"]), "--jobs must be at least 1");
+}

@@ -1,4 +1,5 @@
 pub mod assets;
+pub mod bench;
 pub mod bddl;
 pub mod camera;
 pub mod control;

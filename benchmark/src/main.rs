@@ -15,7 +15,7 @@ use libero_integral::env::{CompiledScene, Env};
 use libero_integral::init_states::InitStates;
 use libero_integral::predicates;
 use libero_integral::suite::{self, Task};
-use libero_interface::{Observation, Policy as _, TaskInfo};
+use libero_interface::TaskInfo;
 use rand::SeedableRng;
 use serde_json::{Value, json};
 
@@ -817,44 +817,8 @@ fn bench(args: &BenchArgs) -> Result<(), Error> {
     let t0 = Instant::now();
     let loaded = load(find_task(id, None, None)?, size, &[])?;
     let setup = t0.elapsed().as_secs_f64();
-    let states = Arc::new(loaded.states);
-    let start = Arc::new(std::sync::Barrier::new(jobs + 1));
-    let workers: Vec<_> = (0..jobs)
-        .map(|j| {
-            let (scene, states, cams, start) = (loaded.scene.clone(), states.clone(), cams.clone(), start.clone());
-            std::thread::spawn(move || -> Result<(), String> {
-                let mut env = Env::new(scene);
-                env.reset_to_state(&states, j % states.rows, &mut episode_rng(j as u64)).map_err(|e| e.to_string())?;
-                let mut renderer = if cams.is_empty() { None } else { Some(Renderer::with_mesh_error(&env, size, mesh_error).map_err(|e| e.to_string())?) };
-                let mut policy = libero_policies::Random::new(j as u64);
-                let obs = Observation::default();
-                let mut chunk = std::collections::VecDeque::new();
-                start.wait();
-                for _ in 0..steps {
-                    if chunk.is_empty() {
-                        chunk.extend(policy.act(&obs).map_err(|e| e.to_string())?.actions);
-                    }
-                    let action = chunk.pop_front().expect("a random chunk is never empty");
-                    env.step(&action, |e| {
-                        if let Some(r) = renderer.as_mut() {
-                            for c in &cams {
-                                let _ = r.render(e, c);
-                            }
-                        }
-                    })
-                    .map_err(|e| e.to_string())?;
-                }
-                Ok(())
-            })
-        })
-        .collect();
-    start.wait();
-    let t1 = Instant::now();
-    for w in workers {
-        w.join().map_err(|_| "a benchmark worker panicked")??;
-    }
-    let wall = t1.elapsed().as_secs_f64();
-    let rate = (steps as usize * jobs) as f64 / wall;
+    let bench = libero_integral::bench::StepBench { cameras: cams.clone(), size, steps, jobs, mesh_error_m: mesh_error };
+    let libero_integral::bench::StepRate { steps_per_second: rate, seconds: wall } = libero_integral::bench::steps_per_second(&loaded.scene, &Arc::new(loaded.states), &bench)?;
     if as_json {
         println!(
             "{}",
