@@ -31,6 +31,9 @@ pub struct StepRate {
 
 /// Job `j` starts from init state `j` (modulo the states there are) with its own random stream.
 pub fn steps_per_second(scene: &Arc<CompiledScene>, states: &Arc<InitStates>, bench: &StepBench) -> Result<StepRate, String> {
+    if bench.jobs == 0 || bench.steps == 0 {
+        return Err("a benchmark needs at least one job and one step".into());
+    }
     let start = Arc::new(Barrier::new(bench.jobs + 1));
     let workers: Vec<_> = (0..bench.jobs)
         .map(|j| {
