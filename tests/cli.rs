@@ -1,30 +1,18 @@
 //! The real `libero-integral` binary against the command-line contract (`shared/CONTRACT.md`).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use common::{bin, stderr, tmp};
 use serde_json::Value;
 
 const LIVING2: &str = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket";
 const BOWL_PLATE: &str = "libero_goal/put_the_bowl_on_the_plate";
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_libero-integral"))
-}
-
 fn run(args: &[&str]) -> Output {
     bin().args(args).output().unwrap()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("libero-integral-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// A user error: non-zero exit and exactly one line on stderr, with no Rust backtrace.
@@ -37,7 +25,7 @@ fn assert_one_line_error(o: &Output, needle: &str) {
 }
 
 fn data_root() -> PathBuf {
-    libero_integral::assets::DataRoot::locate().unwrap().root().to_path_buf()
+    libero_core::data::DataRoot::locate().unwrap().root().to_path_buf()
 }
 
 #[test]
@@ -424,4 +412,30 @@ fn bench_prints_the_contracts_json_and_names_bad_cameras() {
     assert!(v["steps_per_second"].as_f64().is_some_and(|r| r > 0.0 && r.is_finite()), "{v}");
     assert_one_line_error(&run(&["bench", "--task", BOWL_PLATE, "--cameras", "front"]), "unknown camera 'front'");
     assert_one_line_error(&run(&["bench", "--task", BOWL_PLATE, "--jobs", "0"]), "--jobs must be at least 1");
+}
+
+/// The README's policy list is the registry's: `libero-integral policies`, one entry a line.
+#[test]
+fn the_readme_lists_every_registered_policy() {
+    let o = run(&["policies"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let listed: Vec<String> = String::from_utf8(o.stdout).unwrap().lines().map(|l| {
+        let (syntax, help) = l.split_once('\t').unwrap();
+        format!("- `{syntax}`: {help}")
+    }).collect();
+    assert!(listed.iter().any(|l| l.starts_with("- `select:")) && listed.len() >= 6);
+    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md")).unwrap();
+    let block = readme.split("<!-- policies:begin -->\n").nth(1).and_then(|r| r.split("<!-- policies:end -->").next()).unwrap();
+    assert_eq!(block.lines().collect::<Vec<_>>(), listed, "update the README's list from `libero-integral policies`");
+}
+
+/// Exit codes by class: bad input 2, missing data 3 (docs/src/errors.md).
+#[test]
+fn exit_codes_say_what_kind_of_error_it_was() {
+    let t = tmp("exit");
+    let t = t.to_str().unwrap();
+    assert_eq!(run(&["render", "--task", "libero_10/nope", "--out", t]).status.code(), Some(2));
+    assert_eq!(run(&["eval", "--suite", "libero_10", "--policy", "magic", "--out", t]).status.code(), Some(2));
+    let o = bin().args(["tasks", "--suite", "libero_goal"]).env("LIBERO_INTEGRAL_DATA", t).output().unwrap();
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
 }

@@ -4,7 +4,7 @@
 mod common;
 
 
-use libero_integral::env::DUMMY_ACTION;
+use libero_core::sim::env::DUMMY_ACTION;
 
 
 const TASKS: [&str; 3] = [
@@ -68,7 +68,7 @@ fn the_same_action_moves_every_robot_the_same_way() {
 
 #[test]
 fn ur5e_reaches_above_every_object_and_region_of_the_ur5_tasks() {
-    let registry = libero_integral::suite::Registry::builtin();
+    let registry = libero_core::task::suite::Registry::builtin();
     let tasks: Vec<_> = registry.tasks("integral").unwrap().into_iter().filter(|t| t.category.as_deref() == Some("UR5")).collect();
     assert_eq!(tasks.len(), 10);
     let mut unreachable = Vec::new();
@@ -83,7 +83,8 @@ fn ur5e_reaches_above_every_object_and_region_of_the_ur5_tasks() {
         }
         for (name, p) in targets {
             // 8 cm above the target, gripper pointing down as at home.
-            let (q, e_pos, e_ori) = env.solve_arm_ik([p[0], p[1], p[2] + 0.08], down, &home);
+            let s = libero_core::calibrate::solve_arm_ik(&mut env, [p[0], p[1], p[2] + 0.08], down, &home);
+            let (q, e_pos, e_ori) = (s.joints, s.position_error, s.orientation_error);
             let ranges = env.model().jnt_range();
             let within = env.scene().robot.arm_joints.iter().zip(&q).all(|(j, v)| {
                 let id = env.model().name_to_id(mujoco_rs::prelude::MjtObj::mjOBJ_JOINT, j) as usize;

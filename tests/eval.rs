@@ -1,23 +1,17 @@
 //! `eval`, `report` and `compare` through the real binary on real LIBERO tasks.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+mod common;
+
+use std::path::Path;
+use std::process::{Output, Stdio};
+
+use common::{bin, tmp};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
 const SPATIAL: &str = "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
 const GOAL: &str = "libero_goal/put_the_bowl_on_the_plate";
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_libero-integral"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("libero-integral-eval-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 fn eval_args(out: &Path, policy: &str, jobs: &str) -> Vec<String> {
     ["eval", "--suite", "libero", "--tasks", &format!("{SPATIAL},{GOAL}"), "--policy", policy, "--episodes", "2", "--seeds", "0,1", "--jobs", jobs, "--out"]
@@ -189,7 +183,7 @@ fn report_formats_and_compare() {
     assert_eq!(csv.lines().count(), 3);
     let latex = String::from_utf8(run(&["report".into(), a.display().to_string(), "--format".into(), "latex".into()]).stdout).unwrap();
     assert!(latex.contains("\\begin{tabular}") && latex.contains("libero\\_goal"));
-    let svg = tmp("cmp.svg");
+    let svg = tmp("cmp").join("cmp.svg");
     let cmp = run(&["compare".into(), a.display().to_string(), b.display().to_string(), "--svg".into(), svg.display().to_string()]);
     let text = String::from_utf8(cmp.stdout).unwrap();
     assert!(text.contains("| random:1 |") && text.contains("| zero |"), "{text}");

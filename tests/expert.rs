@@ -3,23 +3,22 @@
 
 mod common;
 
-use libero_integral::episode::{self, Protocol};
-use libero_integral::suite::Registry;
-use libero_integral::world;
-use libero_interface::{Policy, TaskInfo};
+use libero_core::run::episode::{self, Protocol};
+use libero_core::task::suite::Registry;
+use libero_core::observe::world;
+use libero_interface::Policy;
 use libero_policies::Scripted;
 
 fn solve(id: &str, embodiment: &str, temperature: f64, seed: u64) -> (bool, u32, Vec<[f64; 7]>) {
     let task = Registry::builtin().task(id).unwrap();
-    let mut env = common::env_for(id, embodiment, &[]);
+    let (mut env, started) = common::episode_for(id, embodiment, &[]);
     let mut policy = Scripted::new(temperature, 0);
-    let info = TaskInfo { id: id.into(), instruction: String::new(), embodiment: embodiment.into(), max_steps: task.max_steps, ..Default::default() };
-    policy.reset(&info, seed).unwrap();
+    policy.reset(&started.info, seed).unwrap();
     let needs = policy.needs();
     assert!(needs.privileged && needs.cameras.is_empty());
     let protocol = Protocol { wait_steps: 10, replan: 5, max_steps: task.max_steps };
     let mut actions = Vec::new();
-    let outcome = episode::run(&mut env, None, &mut policy, &needs, &info, &protocol, |_, _, a| actions.push(*a));
+    let outcome = episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, |_, _, a| actions.push(*a));
     assert!(outcome.error.is_none(), "{id}: {:?}", outcome.error);
     (outcome.success, outcome.steps, actions)
 }

@@ -6,6 +6,10 @@
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
+
+mod common;
+
+use common::{bin, stderr, tmp};
 use std::sync::OnceLock;
 
 use serde_json::Value;
@@ -17,7 +21,7 @@ const PACKAGES: &[&str] = &["openpi-client==0.1.2", "websockets==15.0.1", "msgpa
 fn python() -> &'static Path {
     static PYTHON: OnceLock<PathBuf> = OnceLock::new();
     PYTHON.get_or_init(|| {
-        let venv = libero_integral::assets::cache_dir().join("openpi-client-venv");
+        let venv = libero_core::data::cache_dir().join("openpi-client-venv");
         let python = venv.join("bin").join("python");
         let ready = |p: &Path| Command::new(p).args(["-c", "import openpi_client, websockets, msgpack"]).output().is_ok_and(|o| o.status.success());
         if !ready(&python) {
@@ -68,15 +72,8 @@ impl Server {
     }
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("libero-integral-openpi-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn eval(policy: &str, out: &Path, episodes: usize, extra: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_libero-integral"))
+    bin()
         .args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes"])
         .arg(episodes.to_string())
         .arg("--out")
@@ -88,10 +85,6 @@ fn eval(policy: &str, out: &Path, episodes: usize, extra: &[&str]) -> Output {
 
 fn episodes(dir: &Path) -> Vec<Value> {
     std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 #[test]
@@ -145,6 +138,7 @@ fn a_server_that_dies_mid_episode_fails_that_episode_and_loses_nothing() {
     assert!(lost.contains(&server.url) && lost.contains("connection was lost"), "{lost}");
     let gone = eps[2]["error"].as_str().unwrap();
     assert!(gone.contains("cannot connect within 1 s"), "{gone}");
+    assert_eq!((eps[0]["error_kind"].clone(), &eps[1]["error_kind"], &eps[2]["error_kind"]), (Value::Null, &Value::from("connection"), &Value::from("connection")));
 
     // With --stop-on-error the run stops at the failed episode; what finished is kept.
     let server = Server::start(&dir, "policy-stop", &["--die-after", "3"]);
@@ -165,6 +159,7 @@ fn a_server_traceback_becomes_the_episode_error() {
     let o = eval(&format!("openpi:{}", server.url), &out, 1, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let error = episodes(&out)[0]["error"].as_str().unwrap().to_string();
+    assert_eq!(episodes(&out)[0]["error_kind"], "server");
     assert!(error.contains("the server failed") && error.contains("Traceback") && error.contains("inference failed on purpose"), "{error}");
 }
 

@@ -8,11 +8,11 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use libero_integral::assets::DataRoot;
-use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env};
-use libero_integral::init_states::InitStates;
-use libero_integral::predicates;
-use libero_integral::suite::Registry;
+use libero_core::data::DataRoot;
+use libero_core::sim::{CompiledScene, DUMMY_ACTION, Env};
+use libero_core::sim::init_states::InitStates;
+use libero_core::sim::predicates;
+use libero_core::task::suite::Registry;
 use rand::SeedableRng;
 use serde::Deserialize;
 
@@ -106,7 +106,7 @@ fn scenes_settle_and_move_like_python_libero() {
     let mut failures = Vec::new();
     for (file, r) in references() {
         let task = registry.task(&r.task).unwrap();
-        let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap());
+        let scene = Arc::new(libero_core::sim::build(&data, &task.bddl, "panda", 64, &[]).unwrap());
         let f = scene.model.ffi();
         let size = ModelSize { nq: f.nq, nv: f.nv, nbody: f.nbody, ngeom: f.ngeom };
         if size != r.model {

@@ -1,14 +1,15 @@
 //! World-model-guided selection with the offline stand-ins: the scripted proposer, the oracle
 //! world model (the episode's own simulator) and the privileged critic.
 
+mod common;
+
 use std::path::PathBuf;
-use std::process::Command;
 
 const TASK: &str = "integral/swap-alphabet-soup-basket";
 
 fn rollout(policy: &str, name: &str) -> String {
     let trace = std::env::temp_dir().join(format!("libero-integral-selection-{}-{name}.jsonl", std::process::id()));
-    let o = Command::new(env!("CARGO_BIN_EXE_libero-integral"))
+    let o = common::bin()
         .args(["rollout", "--task", TASK, "--policy", policy, "--steps", "40", "--trace"])
         .arg(&trace)
         .output()
@@ -41,7 +42,7 @@ fn decisions_are_recorded_and_reproducible() {
     let run = |out: &str| {
         let out = dir.join(out);
         let _ = std::fs::remove_dir_all(&out);
-        let o = Command::new(env!("CARGO_BIN_EXE_libero-integral"))
+        let o = common::bin()
             .args(["eval", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "0", "--max-steps", "20", "--jobs", "1"])
             .args(["--policy", "select:proposer=scripted:0.3,world_model=oracle,critic=privileged,k=4"])
             .arg("--out")

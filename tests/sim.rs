@@ -5,10 +5,10 @@ mod common;
 
 use std::sync::Arc;
 
-use libero_integral::assets::DataRoot;
-use libero_integral::env::{CompiledScene, DUMMY_ACTION, Env, EnvError};
-use libero_integral::predicates::State;
-use libero_integral::suite::Registry;
+use libero_core::data::DataRoot;
+use libero_core::sim::{DUMMY_ACTION, Env, EnvError};
+use libero_core::sim::predicates::State;
+use libero_core::task::suite::Registry;
 use rand::SeedableRng;
 
 
@@ -47,7 +47,7 @@ fn every_libero_and_pro_bddl_parses() {
             if path.is_dir() {
                 stack.push(path);
             } else if path.extension().is_some_and(|e| e == "bddl") {
-                let p = libero_integral::bddl::parse_file(&path).unwrap_or_else(|e| panic!("{e}"));
+                let p = libero_core::task::bddl::parse_file(&path).unwrap_or_else(|e| panic!("{e}"));
                 assert!(!p.goal.is_empty(), "{}: empty goal", path.display());
                 count += 1;
             }
@@ -100,7 +100,7 @@ fn on_stove_region_and_stove_knob() {
     env.set_joint("flat_stove_1_button", 0.0).unwrap();
     assert!(!holds(&env, "(turnon flat_stove_1)"));
     env.set_joint("flat_stove_1_button", -0.003).unwrap();
-    let off = libero_integral::bddl::Atom { predicate: "turnoff".into(), args: vec!["flat_stove_1".into()] };
+    let off = libero_core::task::bddl::Atom { predicate: "turnoff".into(), args: vec!["flat_stove_1".into()] };
     assert!(State { cs: &env.compiled, data: env.data() }.holds(&off));
 
     let atom = "(on moka_pot_1 flat_stove_1_cook_region)";
@@ -117,7 +117,7 @@ fn microwave_open_and_close_follow_the_door_joint() {
     let close = "(close microwave_1)";
     // The door starts open (q = -1.579).
     assert!(!holds(&env, close));
-    let open = libero_integral::bddl::Atom { predicate: "open".into(), args: vec!["microwave_1".into()] };
+    let open = libero_core::task::bddl::Atom { predicate: "open".into(), args: vec!["microwave_1".into()] };
     assert!(State { cs: &env.compiled, data: env.data() }.holds(&open));
     env.set_joint("microwave_1_microjoint", 0.0).unwrap();
     assert!(holds(&env, close));
@@ -155,10 +155,10 @@ fn bad_actions_are_rejected_before_touching_the_simulation() {
 fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task("libero_goal/put_the_bowl_on_the_plate").unwrap();
-    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
-    let draw = |seed| libero_integral::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    let scene = libero_core::sim::build(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
+    let draw = |seed| libero_core::sim::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed)).unwrap();
     let (a, b, c) = (draw(3), draw(3), draw(4));
-    let poses = |l: &libero_integral::placement::Layout| l.objects.iter().chain(&l.fixtures).map(|p| (p.object, p.pos, p.quat)).collect::<Vec<_>>();
+    let poses = |l: &libero_core::sim::placement::Layout| l.objects.iter().chain(&l.fixtures).map(|p| (p.object, p.pos, p.quat)).collect::<Vec<_>>();
     assert_eq!(poses(&a), poses(&b));
     assert_ne!(poses(&a), poses(&c));
     assert_eq!(a.objects.len(), scene.objects.iter().filter(|o| !o.is_fixture).count());
@@ -181,7 +181,7 @@ fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
             assert!(d > obj.horizontal_radius + other.horizontal_radius - 1e-9, "{} overlaps {}", obj.name, other.name);
         }
     }
-    let mut env = Env::new(Arc::new(CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap()));
+    let mut env = Env::new(Arc::new(libero_core::sim::build(&data, &task.bddl, "panda", 64, &[]).unwrap()));
     env.reset_sampled(&mut rand_chacha::ChaCha8Rng::seed_from_u64(3)).unwrap();
     settle(&mut env, 20);
     for (obj, ix) in env.scene().objects.iter().zip(&env.compiled.index.objects) {
@@ -194,8 +194,8 @@ fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
 fn unsupported_init_atoms_are_named() {
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task("libero_spatial/pick_up_the_black_bowl_on_the_cookie_box_and_place_it_on_the_plate").unwrap();
-    let scene = CompiledScene::for_task(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
-    let err = libero_integral::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
+    let scene = libero_core::sim::build(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
+    let err = libero_core::sim::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
     assert!(err.to_string().contains("(on akita_black_bowl_1 cookies_1)"), "{err}");
 }
 
@@ -203,8 +203,8 @@ fn unsupported_init_atoms_are_named() {
 /// model's faces exactly as compiled, draws fewer of them, and the image stays close.
 #[test]
 fn render_lod_changes_only_what_is_drawn() {
-    use libero_integral::camera::Renderer;
-    use libero_integral::render_lod::RenderLod;
+    use libero_core::observe::camera::Renderer;
+    use libero_core::observe::render_lod::RenderLod;
     let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     let faces = |env: &Env| {
         let m = env.model().ffi();
@@ -226,8 +226,8 @@ fn render_lod_changes_only_what_is_drawn() {
 /// every step were rendered, though only the steps before its decisions are.
 #[test]
 fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
-    use libero_integral::camera::Renderer;
-    use libero_integral::episode::{Protocol, run};
+    use libero_core::observe::camera::Renderer;
+    use libero_core::run::episode::{Protocol, run};
     use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, RgbImage, TaskInfo};
     use std::collections::BTreeMap;
 
@@ -255,11 +255,10 @@ fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
     let protocol = Protocol { wait_steps: 0, replan: 3, max_steps: 9 };
     let mut watcher = Watcher { random: libero_policies::Random::new(1), seen: vec![], chunks: vec![] };
     let needs = watcher.needs();
-    let task = TaskInfo { id: id.into(), max_steps: protocol.max_steps, replan: protocol.replan, ..Default::default() };
-    watcher.reset(&task, 0).unwrap();
-    let mut env = common::env_for(id, "panda", &[]);
+    let (mut env, started) = common::episode_for(id, "panda", &[]);
+    watcher.reset(&started.info, 0).unwrap();
     let mut renderer = Renderer::new(&env, 64).unwrap();
-    let outcome = run(&mut env, Some(&mut renderer), &mut watcher, &needs, &task, &protocol, |_, _, _| {});
+    let outcome = run(&mut env, Some(&mut renderer), &mut watcher, &needs, &started, &protocol, |_, _, _| {});
     assert_eq!((outcome.steps, outcome.error), (9, None));
     assert_eq!(watcher.seen.iter().map(|(s, _)| *s).collect::<Vec<_>>(), [0, 3, 6]);
 

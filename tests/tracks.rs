@@ -3,9 +3,9 @@
 mod common;
 
 
-use libero_integral::camera::mujoco_camera;
-use libero_integral::env::{DUMMY_ACTION, Env};
-use libero_integral::tracks::{CameraModel, Tracker, pixel_hit};
+use libero_core::observe::camera::mujoco_camera;
+use libero_core::sim::env::{DUMMY_ACTION, Env};
+use libero_core::observe::tracks::{CameraModel, Tracker, pixel_hit};
 
 const SIZE: usize = 256;
 
@@ -36,7 +36,7 @@ fn projection_round_trips_and_lands_on_the_gripper() {
                     // A visible keypoint (the TCP, between the fingers, excepted) sits on the
                     // gripper's pixels: the ray through its pixel first hits the hand or gripper.
                     let (body, _) = pixel_hit(&env, &cam, t[0], t[1]).unwrap_or_else(|| panic!("{embodiment} {name} keypoint {k}: ray hits nothing"));
-                    assert!(libero_integral::env::in_subtree(env.model(), body, hand), "{embodiment} {name} keypoint {k} at ({:.1}, {:.1}) shows body {body}", t[0], t[1]);
+                    assert!(libero_core::sim::compiled::in_subtree(env.model(), body, hand), "{embodiment} {name} keypoint {k} at ({:.1}, {:.1}) shows body {body}", t[0], t[1]);
                 }
             }
             assert!(view.gripper.iter().filter(|t| t[2] == 1.0).count() >= 2, "{embodiment} {name}: most keypoints hidden: {:?}", view.gripper);
@@ -148,12 +148,11 @@ impl libero_interface::Policy for StillPredictor {
 
 #[test]
 fn episodes_score_predicted_tracks() {
-    let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
+    let (mut env, started) = common::episode_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     let mut policy = StillPredictor { saw_tracks: false };
     let needs = libero_interface::Policy::needs(&policy);
-    let task = libero_interface::TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 20, ..Default::default() };
-    let protocol = libero_integral::episode::Protocol { wait_steps: 10, replan: 5, max_steps: 20 };
-    let out = libero_integral::episode::run(&mut env, None, &mut policy, &needs, &task, &protocol, |_, _, _| {});
+    let protocol = libero_core::run::episode::Protocol { wait_steps: 10, replan: 5, max_steps: 20 };
+    let out = libero_core::run::episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, |_, _, _| {});
     assert!(policy.saw_tracks && out.error.is_none());
     let (err, delta) = out.tracks.expect("tracks were scored");
     // Holding still, the points barely move: small error, most within TAP-Vid's thresholds.

@@ -263,12 +263,34 @@ pub struct Decision {
     pub chosen: usize,
 }
 
+/// Why a policy, world model or critic could not answer, by kind, so the benchmark can tell a
+/// policy's failure from an infrastructure failure (`error_kind` in `episodes.jsonl`).
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
+    /// The policy's name or arguments are wrong (a usage error, found before anything runs).
     #[error("{0}")]
     Spec(String),
+    /// The server cannot be reached, or the connection was lost.
+    #[error("{0}")]
+    Connection(String),
+    /// The server did not answer in time.
+    #[error("{0}")]
+    Timeout(String),
+    /// The server raised an error; `traceback` is what it sent.
+    #[error("{url}: the server failed:\n{traceback}")]
+    Server { url: String, traceback: String },
+    /// A reply that is not what the protocol says (missing keys, wrong shapes).
+    #[error("{0}")]
+    BadReply(String),
+    /// An action that is not 7 finite numbers.
+    #[error("{0}")]
+    InvalidAction(String),
+    /// The policy could not act (the scripted expert on a goal it cannot plan, say).
     #[error("{0}")]
     Failed(String),
+    /// The simulator a policy borrowed failed (rendering or tracks in an oracle's rollout).
+    #[error("{0}")]
+    Simulator(String),
 }
 
 pub trait Policy: Send {

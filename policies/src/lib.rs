@@ -1,12 +1,15 @@
-//! Built-in policies, selected by name on the command line (`zero`, `random[:SEED]`,
-//! `replay:FILE`, `scripted[:TEMPERATURE]`), and the openpi websocket client (`openpi:ws://...`).
+//! Built-in policies, selected by name on the command line through [`registry`] (`zero`,
+//! `random[:SEED]`, `replay:FILE`, `scripted[:TEMPERATURE]`), and the openpi websocket client
+//! (`openpi:ws://...`).
 
 use std::path::Path;
 
 use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, TaskInfo};
 
 pub mod openpi;
+mod registry;
 mod scripted;
+pub use registry::{Constructor, Entry, Registry};
 pub use scripted::Scripted;
 
 /// LIBERO's dummy action: hold still, gripper open.
@@ -135,34 +138,60 @@ impl Policy for Replay {
     }
 }
 
-/// Builds a policy from its command-line name, for evaluation worker `worker` (which picks one
-/// of several servers).
-pub fn from_spec(spec: &str, worker: usize) -> Result<Box<dyn Policy>, PolicyError> {
-    let (name, arg) = spec.split_once(':').map_or((spec, None), |(n, a)| (n, Some(a)));
-    match (name, arg) {
-        ("zero", None) => Ok(Box::new(Zero)),
-        ("random", None) => Ok(Box::new(Random::new(0))),
-        ("random", Some(arg)) => {
-            let (seed, cameras) = match arg.split_once(':') {
-                Some((seed, "cameras")) => (seed, true),
-                Some(_) => return Err(PolicyError::Spec(format!("policy '{spec}': expected random[:SEED][:cameras]"))),
-                None => (arg, false),
-            };
-            let seed = seed.parse().map_err(|_| PolicyError::Spec(format!("policy '{spec}': the seed must be a non-negative integer")))?;
-            let policy = Random::new(seed);
-            Ok(Box::new(if cameras { policy.with_cameras() } else { policy }))
-        }
-        ("scripted", None) => Ok(Box::new(Scripted::new(0.0, 0))),
-        ("scripted", Some(arg)) => {
-            let t: f64 = arg.parse().ok().filter(|t: &f64| t.is_finite() && *t >= 0.0).ok_or_else(|| {
-                PolicyError::Spec(format!("policy '{spec}': expected scripted[:TEMPERATURE], a non-negative noise scale"))
-            })?;
-            Ok(Box::new(Scripted::new(t, 0)))
-        }
-        ("openpi", Some(remote)) => Ok(Box::new(openpi::OpenPi::new(openpi::Remote::parse(remote)?, worker)?)),
-        ("replay", Some(file)) => Ok(Box::new(Replay::from_file(Path::new(file))?)),
-        ("replay", None) => Err(PolicyError::Spec("policy 'replay' needs a file: replay:FILE".into())),
-        _ => Err(PolicyError::Spec(format!("unknown policy '{spec}' (built in: scripted[:TEMPERATURE], zero, random[:SEED][:cameras], replay:FILE, openpi:ws://HOST:PORT)"))),
+/// The built-in policies. `libero_world_models::registry()` adds `select`.
+pub fn registry() -> Registry {
+    Registry::new(vec![
+        Entry { name: "scripted", syntax: "scripted[:TEMPERATURE]", help: "the privileged scripted expert; TEMPERATURE scales seeded action noise", build: scripted },
+        Entry { name: "zero", syntax: "zero", help: "holds still with the gripper open (LIBERO's dummy action)", build: |spec, arg, _| no_arg(spec, arg, || Box::new(Zero)) },
+        Entry { name: "random", syntax: "random[:SEED][:cameras]", help: "uniform random actions in chunks of 10; `cameras` also asks for both 256² images", build: random },
+        Entry { name: "replay", syntax: "replay:FILE", help: "plays a JSON array of 7-D actions, then ends the episode", build: replay },
+        Entry {
+            name: "openpi",
+            syntax: "openpi:ws://HOST:PORT[+ws://...][?prompt=libero&timeout=S&connect_timeout=S]",
+            help: "an openpi policy server (π0, π0.5), as openpi's LIBERO client talks to it",
+            build: |spec, arg, worker| match arg {
+                Some(remote) => Ok(Box::new(openpi::OpenPi::new(openpi::Remote::parse(remote)?, worker)?)),
+                None => Err(PolicyError::Spec(format!("policy '{spec}' needs a server: openpi:ws://HOST:PORT"))),
+            },
+        },
+    ])
+}
+
+fn no_arg(spec: &str, arg: Option<&str>, build: impl FnOnce() -> Box<dyn Policy>) -> Result<Box<dyn Policy>, PolicyError> {
+    match arg {
+        None => Ok(build()),
+        Some(_) => Err(PolicyError::Spec(format!("policy '{spec}' takes no arguments"))),
+    }
+}
+
+fn scripted(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
+    let t = match arg {
+        None => 0.0,
+        Some(a) => a
+            .parse()
+            .ok()
+            .filter(|t: &f64| t.is_finite() && *t >= 0.0)
+            .ok_or_else(|| PolicyError::Spec(format!("policy '{spec}': expected scripted[:TEMPERATURE], a non-negative noise scale")))?,
+    };
+    Ok(Box::new(Scripted::new(t, 0)))
+}
+
+fn random(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
+    let Some(arg) = arg else { return Ok(Box::new(Random::new(0))) };
+    let (seed, cameras) = match arg.split_once(':') {
+        Some((seed, "cameras")) => (seed, true),
+        Some(_) => return Err(PolicyError::Spec(format!("policy '{spec}': expected random[:SEED][:cameras]"))),
+        None => (arg, false),
+    };
+    let seed = seed.parse().map_err(|_| PolicyError::Spec(format!("policy '{spec}': the seed must be a non-negative integer")))?;
+    let policy = Random::new(seed);
+    Ok(Box::new(if cameras { policy.with_cameras() } else { policy }))
+}
+
+fn replay(_: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
+    match arg {
+        Some(file) => Ok(Box::new(Replay::from_file(Path::new(file))?)),
+        None => Err(PolicyError::Spec("policy 'replay' needs a file: replay:FILE".into())),
     }
 }
 
@@ -180,8 +209,8 @@ mod tests {
 
     #[test]
     fn random_is_reproducible_per_episode_seed() {
-        let mut a = from_spec("random:3", 0).unwrap();
-        let mut b = from_spec("random:3", 0).unwrap();
+        let mut a = registry().build("random:3", 0).unwrap();
+        let mut b = registry().build("random:3", 0).unwrap();
         a.reset(&task(), 7).unwrap();
         b.reset(&task(), 7).unwrap();
         let (x, y) = (a.act(&obs()).unwrap(), b.act(&obs()).unwrap());
@@ -193,14 +222,14 @@ mod tests {
 
     #[test]
     fn bad_specs_say_what_is_wrong() {
-        let err = |s: &str| from_spec(s, 0).err().unwrap().to_string();
+        let err = |s: &str| registry().build(s, 0).err().unwrap().to_string();
         assert!(err("nope").contains("unknown policy 'nope'"));
         assert!(err("random:x").contains("non-negative integer"));
         assert!(err("random:1:fast").contains("random[:SEED][:cameras]"));
-        assert_eq!(from_spec("random:1:cameras", 0).unwrap().needs().cameras, ["agentview", "wrist"]);
+        assert_eq!(registry().build("random:1:cameras", 0).unwrap().needs().cameras, ["agentview", "wrist"]);
         assert!(err("replay").contains("replay:FILE"));
         assert!(err("scripted:-1").contains("scripted[:TEMPERATURE]"));
-        assert!(from_spec("scripted:0.2", 0).unwrap().needs().privileged);
+        assert!(registry().build("scripted:0.2", 0).unwrap().needs().privileged);
         let dir = std::env::temp_dir().join(format!("replay-test-{}", std::process::id()));
         std::fs::write(&dir, "[[0,0,0,0,0,0]]").unwrap();
         assert!(err(&format!("replay:{}", dir.display())).contains("action 0 has 6 values"));

@@ -1,30 +1,52 @@
-//! Shared by the integration tests: a real LIBERO task loaded and reset.
+//! Shared by the integration tests: the real binary, temporary folders, and a real LIBERO task
+//! loaded and started through the library's one episode start.
+#![allow(dead_code)]
 
+use std::path::PathBuf;
+use std::process::{Command, Output};
 use std::sync::Arc;
 
-use libero_integral::assets::DataRoot;
-use libero_integral::env::{CompiledScene, Env};
-use libero_integral::init_states::InitStates;
-use libero_integral::suite::Registry;
-use libero_integral::variation::Variation;
-use rand::SeedableRng;
+use libero_core::data::DataRoot;
+use libero_core::run::{Start, Started};
+use libero_core::sim::Env;
+use libero_core::task::{Registry, Variation};
 
-/// Task `id` on `embodiment`, started from init state 0 (or a sampled layout for a Layout
-/// variation) with seed 0, `variations` applied.
-pub fn env_for(id: &str, embodiment: &str, variations: &[Variation]) -> Env {
+/// The `libero-integral` binary cargo built for these tests.
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_libero-integral"))
+}
+
+/// An empty folder for one test, unique to this test process.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("libero-integral-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Task `id` on `embodiment` with `variations` added (scene ones to its scene), started from init
+/// state 0 with seed 0 as `rollout` starts it.
+pub fn episode_for(id: &str, embodiment: &str, variations: &[Variation]) -> (Env, Started) {
     let data = DataRoot::locate().unwrap();
-    let task = Registry::builtin().task(id).unwrap();
-    let scene = Arc::new(CompiledScene::for_task(&data, &task.bddl, embodiment, 64, variations).unwrap());
-    let states = InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
-    let mut env = Env::new(scene);
-    let rng = &mut rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    if variations.contains(&Variation::Layout) {
-        env.reset_sampled(rng).unwrap();
-    } else {
-        env.reset_to_state(&states, 0, rng).unwrap();
-    }
+    let mut task = Registry::builtin().task(id).unwrap();
+    task.embodiment = embodiment.to_string();
+    let mut extra = Vec::new();
     for v in variations {
-        v.apply(&mut env).unwrap();
+        match v.clone() {
+            Variation::Scene(v) => task.scene_variations.push(v),
+            Variation::Episode(v) => extra.push(v),
+        }
     }
-    env
+    let (scene, states) = libero_core::run::load(&data, &task, 64).unwrap();
+    let mut env = Env::new(Arc::new(scene));
+    let started = libero_core::run::start(&mut env, &states, &task, &Start { extra, ..Start::default() }).unwrap();
+    (env, started)
+}
+
+pub fn env_for(id: &str, embodiment: &str, variations: &[Variation]) -> Env {
+    episode_for(id, embodiment, variations).0
 }

@@ -2,16 +2,17 @@
 //! composes them with a proposer: the oracle world model (the episode's own simulator), the
 //! privileged critic (progress toward the BDDL goal), and remote ones over openpi's framing.
 //!
-//! `from_spec` is the one place command-line policy names are read: `select:...` here, every
-//! other name by [`libero_policies::from_spec`].
+//! [`registry`] is the built-in policies' registry with `select:...` added: the one table the
+//! command line reads policy names from.
 
 pub mod oracle;
 pub mod privileged;
 pub mod remote;
 pub mod selection;
 
-use libero_interface::{Conditioning, Critic, Policy, PolicyError, SampleRequest, WorldModel};
+use libero_interface::{Conditioning, Critic, PolicyError, SampleRequest, WorldModel};
 use libero_policies::openpi::Remote;
+use libero_policies::{Entry, Registry};
 
 pub use selection::Selection;
 
@@ -21,12 +22,17 @@ pub const DEFAULT_HORIZON: usize = 5;
 
 const SELECT_SYNTAX: &str = "select:proposer=POLICY,world_model=oracle|ws://HOST:PORT,critic=privileged|ws://HOST:PORT[,k=20][,horizon=5][,noise=1][,condition=tracks|actions]";
 
-/// Builds a policy from its command-line name, for evaluation worker `worker`.
-pub fn from_spec(spec: &str, worker: usize) -> Result<Box<dyn Policy>, PolicyError> {
-    match spec.strip_prefix("select:") {
-        Some(args) => Ok(Box::new(selection(args, worker)?)),
-        None => libero_policies::from_spec(spec, worker),
-    }
+/// Every policy the command line knows: the built-in ones and world-model-guided selection.
+pub fn registry() -> Registry {
+    libero_policies::registry().with(Entry {
+        name: "select",
+        syntax: SELECT_SYNTAX,
+        help: "world-model-guided selection: K candidates from the proposer, imagined by the world model, scored by the critic",
+        build: |spec, arg, worker| match arg {
+            Some(args) => Ok(Box::new(selection(args, worker)?)),
+            None => Err(PolicyError::Spec(format!("policy '{spec}': expected {SELECT_SYNTAX}"))),
+        },
+    })
 }
 
 fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
@@ -42,7 +48,7 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
         }
         let count = || value.parse::<usize>().ok().filter(|n| *n > 0).ok_or_else(|| bad(format!("{key} must be a positive integer")));
         match key {
-            "proposer" => proposer = Some(libero_policies::from_spec(value, worker)?),
+            "proposer" => proposer = Some(libero_policies::registry().build(value, worker)?),
             "world_model" => world_model = Some(world_model_from_spec(value, worker)?),
             "critic" => critic = Some(critic_from_spec(value, worker)?),
             "k" => request.k = count()?,
@@ -89,15 +95,16 @@ mod tests {
 
     #[test]
     fn select_specs_compose_the_three_stages() {
-        let p = from_spec("select:proposer=scripted:0.3,world_model=oracle,critic=privileged,k=5", 0).unwrap();
+        let p = registry().build("select:proposer=scripted:0.3,world_model=oracle,critic=privileged,k=5", 0).unwrap();
         let needs = p.needs();
         assert!(needs.simulator && needs.privileged);
-        let err = |s: &str| from_spec(s, 0).err().unwrap().to_string();
+        let err = |s: &str| registry().build(s, 0).err().unwrap().to_string();
         assert!(err("select:proposer=scripted,world_model=oracle").contains("no critic"));
         assert!(err("select:proposer=scripted,world_model=dream,critic=privileged").contains("unknown world model 'dream'"));
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=0").contains("k must be a positive integer"));
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,condition=vibes").contains("tracks or actions"));
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,k=5").contains("'k' is given twice"));
-        assert!(from_spec("zero", 0).is_ok());
+        assert!(registry().build("zero", 0).is_ok());
+        assert!(registry().help().lines().any(|l| l.starts_with("select:proposer=")));
     }
 }

@@ -30,17 +30,18 @@ impl Client {
 
     fn reset(&mut self, task: &TaskInfo) -> Result<(), PolicyError> {
         self.prompt = self.remote.prompt_for(task);
-        self.connection.ensure_connected().map_err(failed)
+        Ok(self.connection.ensure_connected()?)
     }
 
     fn call(&mut self, obs: &Observation, extra: Vec<(&'static str, Value)>) -> Result<Value, PolicyError> {
         let mut entries = openpi::observation_entries(obs, &self.prompt)?;
         entries.extend(extra);
-        self.connection.request(&wire::map(entries)).map_err(failed)
+        Ok(self.connection.request(&wire::map(entries))?)
     }
 
+    /// A reply that does not have what the protocol asks for.
     fn error(&self, what: impl std::fmt::Display) -> PolicyError {
-        failed(format!("{}: {what}", self.connection.url()))
+        PolicyError::BadReply(format!("{}: {what}", self.connection.url()))
     }
 }
 

@@ -6,6 +6,8 @@
 //! that is still loading its checkpoint.
 
 use std::io::ErrorKind;
+
+use libero_interface::PolicyError;
 use std::net::TcpStream;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -41,6 +43,17 @@ pub enum ConnectionError {
     Lost { url: String, detail: String },
     #[error("{url}: {detail}")]
     Protocol { url: String, detail: String },
+}
+
+impl From<ConnectionError> for PolicyError {
+    fn from(e: ConnectionError) -> Self {
+        match e {
+            ConnectionError::Server { url, traceback } => PolicyError::Server { url, traceback },
+            ConnectionError::Timeout { .. } => PolicyError::Timeout(e.to_string()),
+            ConnectionError::Connect { .. } | ConnectionError::Lost { .. } => PolicyError::Connection(e.to_string()),
+            ConnectionError::Protocol { .. } => PolicyError::BadReply(e.to_string()),
+        }
+    }
 }
 
 type Socket = WebSocket<TcpStream>;

@@ -69,7 +69,7 @@ impl Remote {
 
     /// A connection to the server worker `worker` uses.
     pub fn connect(&self, worker: usize) -> Result<Connection, PolicyError> {
-        Connection::new(&self.urls[worker % self.urls.len()], self.settings.clone()).map_err(|e| PolicyError::Spec(e.to_string()))
+        Ok(Connection::new(&self.urls[worker % self.urls.len()], self.settings.clone())?)
     }
 
     pub fn prompt_for(&self, task: &TaskInfo) -> String {
@@ -101,7 +101,7 @@ impl OpenPi {
             entries.push(("num_samples", Value::from(r.k as u64)));
             entries.push(("noise_scale", Value::from(r.noise_scale)));
         }
-        self.connection.request(&wire::map(entries)).map_err(failed)
+        Ok(self.connection.request(&wire::map(entries))?)
     }
 }
 
@@ -125,18 +125,18 @@ impl Policy for OpenPi {
 
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {
         self.prompt = self.remote.prompt_for(task);
-        self.connection.ensure_connected().map_err(failed)
+        Ok(self.connection.ensure_connected()?)
     }
 
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
         let response = self.query(obs, None)?;
-        let mut chunks = chunks(&response, None).map_err(|e| failed(format!("{}: {e}", self.connection.url())))?;
+        let mut chunks = chunks(&response, None).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))?;
         Ok(chunks.remove(0))
     }
 
     fn sample(&mut self, obs: &Observation, request: &SampleRequest, _: Option<&mut dyn Simulator>) -> Result<Vec<ActionChunk>, PolicyError> {
         let response = self.query(obs, Some(request))?;
-        chunks(&response, Some(request.k)).map_err(|e| failed(format!("{}: {e}", self.connection.url())))
+        chunks(&response, Some(request.k)).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))
     }
 }
 

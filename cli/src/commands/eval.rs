@@ -1,0 +1,139 @@
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use libero_core::data::DataRoot;
+use libero_core::results::{EpisodeResult, RunSpec, TaskEntry, report};
+use libero_core::run::eval::{self, Options, Progress};
+use libero_core::scene::EmbodimentSpec;
+use libero_core::task::Task;
+
+use crate::common::{policy_help, selected_tasks};
+use crate::error::{CliError, Result};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "integral")]
+    suite: String,
+    /// Only these task ids (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    tasks: Vec<String>,
+    #[arg(long, long_help = policy_help())]
+    policy: String,
+    /// Episodes per task per seed (default: the suite's, else 10).
+    #[arg(long)]
+    episodes: Option<usize>,
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    seeds: Vec<u64>,
+    #[arg(long)]
+    out: PathBuf,
+    /// Parallel workers (default: all cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Continue an interrupted run in --out, skipping finished episodes.
+    #[arg(long)]
+    resume: bool,
+    /// Dummy actions before the policy starts.
+    #[arg(long, default_value_t = 10)]
+    wait: u32,
+    /// Actions of each chunk executed before asking the policy again.
+    #[arg(long, default_value_t = 5)]
+    replan: usize,
+    /// Write agentview videos (GIF, with gripper tracks) of the first K episodes of the first
+    /// seed of every task into DIR/videos/.
+    #[arg(long, default_value_t = 0)]
+    videos: usize,
+    /// Also write every episode as DIR/episodes/TASK_sSEED_eEPISODE.npz: actions, robot state
+    /// and ground-truth tracks after each step.
+    #[arg(long)]
+    export: bool,
+    /// Put every task on this embodiment instead of the suite's.
+    #[arg(long)]
+    embodiment: Option<String>,
+    /// Cap every task's policy steps at N (for smoke tests; the cap is part of the run).
+    #[arg(long)]
+    max_steps: Option<u32>,
+    /// Stop the run at the first episode that ends in an error (a dead policy server)
+    /// instead of recording it and going on; finished episodes stay on disk.
+    #[arg(long)]
+    stop_on_error: bool,
+}
+
+/// An indicatif bar on stderr; indicatif hides it when stderr is not a terminal.
+struct Bar(indicatif::ProgressBar, Instant);
+
+impl Progress for Bar {
+    fn start(&mut self, total: usize, already_done: usize) {
+        self.0.set_length(total as u64);
+        self.0.set_position(already_done as u64);
+        self.1 = Instant::now();
+    }
+    fn episode(&mut self, r: &EpisodeResult, successes: usize, finished: usize) {
+        let minutes = self.1.elapsed().as_secs_f64() / 60.0;
+        let rate = (finished as f64 - self.0.position() as f64 + 1.0).max(1.0) / minutes.max(1e-9);
+        self.0.inc(1);
+        let task = r.task.rsplit('/').next().unwrap_or(&r.task);
+        self.0.set_message(format!("success {successes}/{finished} | {rate:.1} episodes/min | {}", &task[..task.len().min(48)]));
+    }
+    fn finish(&mut self) {
+        self.0.finish_and_clear();
+    }
+}
+
+pub fn exec(args: Args) -> Result<()> {
+    let registry = libero_world_models::registry();
+    registry.build(&args.policy, 0)?;
+    let mut tasks: Vec<Task> = selected_tasks(&args.suite, args.embodiment.as_deref())?;
+    if !args.tasks.is_empty() {
+        for id in &args.tasks {
+            if !tasks.iter().any(|t| &t.id == id) {
+                return Err(CliError::usage(format!("--tasks: '{id}' is not a task of suite '{}'", args.suite)));
+            }
+        }
+        tasks.retain(|t| args.tasks.contains(&t.id));
+    }
+    if let Some(cap) = args.max_steps {
+        if cap == 0 {
+            return Err(CliError::usage("--max-steps must be at least 1"));
+        }
+        for t in &mut tasks {
+            t.max_steps = t.max_steps.min(cap);
+        }
+    }
+    let episodes = args.episodes.or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10);
+    if episodes == 0 || args.seeds.is_empty() {
+        return Err(CliError::usage("--episodes must be at least 1 and --seeds must name at least one seed"));
+    }
+    if let Some(s) = args.seeds.iter().enumerate().find_map(|(i, s)| args.seeds[..i].contains(s).then_some(s)) {
+        return Err(CliError::usage(format!("--seeds: seed {s} is given twice")));
+    }
+    let mut missing: BTreeMap<&str, usize> = BTreeMap::new();
+    for t in &tasks {
+        if EmbodimentSpec::builtin(&t.embodiment).is_err() {
+            *missing.entry(t.embodiment.as_str()).or_default() += 1;
+        }
+    }
+    for (e, n) in &missing {
+        eprintln!("warning: {n} task(s) need embodiment '{e}', which is not available yet; their episodes are recorded as errors");
+    }
+    let spec = RunSpec {
+        policy: args.policy.clone(),
+        suite: args.suite.clone(),
+        tasks: tasks.iter().map(|t| TaskEntry { id: t.id.clone(), category: t.category.clone(), embodiment: t.embodiment.clone(), max_steps: t.max_steps }).collect(),
+        seeds: args.seeds.clone(),
+        episodes_per_task: episodes,
+        wait_steps: args.wait,
+        replan: args.replan,
+    };
+    let data = DataRoot::locate()?;
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let bar = indicatif::ProgressBar::new(0)
+        .with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "));
+    let make = |worker| registry.build(&args.policy, worker);
+    let options = Options { jobs, resume: args.resume, videos: args.videos, export: args.export, stop_on_error: args.stop_on_error };
+    eval::run(&data, &tasks, &spec, &args.out, &options, &make, &mut Bar(bar, Instant::now()))?;
+    let summary = report::write(&args.out)?;
+    print!("{}", report::comparison(std::slice::from_ref(&summary), false));
+    eprintln!("wrote {}/episodes.jsonl, summary.json, report.md, categories.svg", args.out.display());
+    Ok(())
+}

@@ -1,0 +1,12 @@
+//! One module per command: its clap `Args` and its `exec`.
+
+pub mod bench;
+pub mod calibrate;
+pub mod check;
+pub mod compare;
+pub mod eval;
+pub mod policies;
+pub mod render;
+pub mod report;
+pub mod rollout;
+pub mod tasks;

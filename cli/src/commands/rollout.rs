@@ -1,0 +1,131 @@
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+
+use libero_core::observe::camera::{self, Renderer};
+use libero_core::observe::trace::trace_line;
+use libero_core::observe::tracks::{self, Tracker};
+use libero_core::observe::video::{self, Gif, Trail};
+use libero_core::run::{Protocol, episode};
+use libero_core::sim::Env;
+
+use crate::common::{StartArgs, policy_help, start_episode};
+use crate::error::{CliError, Class, Result};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    start: StartArgs,
+    #[arg(long, long_help = policy_help())]
+    policy: String,
+    /// Control steps to run (default: the task's step cap).
+    #[arg(long)]
+    steps: Option<u32>,
+    /// Dummy actions before the policy starts (LIBERO evaluations wait 10).
+    #[arg(long, default_value_t = 0)]
+    wait: u32,
+    /// Actions of each chunk executed before asking the policy again.
+    #[arg(long, default_value_t = 5)]
+    replan: usize,
+    #[arg(long)]
+    trace: PathBuf,
+    /// Add ground-truth visual tracks to every line.
+    #[arg(long)]
+    tracks: bool,
+    /// Also write an agentview video (GIF, 20 fps) with the tracks drawn on it.
+    #[arg(long)]
+    video: Option<PathBuf>,
+    #[arg(long, default_value_t = 256)]
+    size: usize,
+}
+
+/// An agentview video with the tracks drawn.
+struct Video {
+    gif: Gif,
+    renderer: Renderer,
+    trail: Trail,
+}
+
+impl Video {
+    fn frame(&mut self, env: &mut Env, tracks: Option<&tracks::Tracks>) -> Result<()> {
+        self.gif.frame(&video::agentview_frame(env, &mut self.renderer, &mut self.trail, tracks)?)?;
+        Ok(())
+    }
+}
+
+pub fn exec(args: Args) -> Result<()> {
+    let mut policy = libero_world_models::registry().build(&args.policy, 0)?;
+    let needs = policy.needs();
+    let size = if needs.cameras.is_empty() { args.size } else { needs.image_size.max(args.size) };
+    let (loaded, mut env, started) = start_episode(&args.start, size, args.replan)?;
+    policy.reset(&started.info, started.stream)?;
+    let mut renderer = if needs.cameras.is_empty() { None } else { Some(Renderer::new(&env, needs.image_size)?) };
+
+    let cannot_write = |e: &dyn std::fmt::Display| CliError::new(Class::Infrastructure, format!("cannot write {}: {e}", args.trace.display()));
+    let file = std::fs::File::create(&args.trace).map_err(|e| cannot_write(&e))?;
+    let mut out = BufWriter::new(file);
+    let mut tracker = if args.tracks { Some(Tracker::new(&env, args.size)?) } else { None };
+    let mut video = match &args.video {
+        Some(path) => {
+            let mut renderer = Renderer::new(&env, args.size)?;
+            renderer.set_agentview_noise(started.agentview_noise);
+            Some(Video { gif: Gif::create(path, args.size, args.size)?, renderer, trail: Trail::default() })
+        }
+        None => None,
+    };
+    let mut line0 = trace_line(&env, 0, None);
+    let mut tracks0 = None;
+    if let Some(t) = tracker.as_mut() {
+        t.anchor_grid(&env)?;
+        let tr = t.observe(&env)?;
+        line0["tracks"] = serde_json::to_value(&tr)?;
+        tracks0 = Some(tr);
+    }
+    if let Some(v) = video.as_mut() {
+        v.frame(&mut env, tracks0.as_ref())?;
+    }
+    let cams: BTreeMap<&str, camera::CameraInfo> = camera::CAMERAS.iter().map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i))).collect::<std::result::Result<_, _>>()?;
+    line0["cameras"] = serde_json::to_value(cams)?;
+    writeln!(out, "{line0}").map_err(|e| cannot_write(&e))?;
+
+    let protocol = Protocol { wait_steps: args.wait, replan: args.replan, max_steps: args.steps.unwrap_or(loaded.task.max_steps) };
+    let mut write_err: Option<String> = None;
+    let outcome = episode::run(&mut env, renderer.as_mut(), policy.as_mut(), &needs, &started, &protocol, |e, step, action| {
+        let mut line = trace_line(e, step, Some(action));
+        let mut observed_tracks = None;
+        if let Some(t) = tracker.as_mut() {
+            match t.observe(e) {
+                Ok(tr) => {
+                    line["tracks"] = serde_json::to_value(&tr).expect("tracks serialize");
+                    observed_tracks = Some(tr);
+                }
+                Err(err) => {
+                    write_err.get_or_insert(err.to_string());
+                }
+            }
+            // The wrist grid starts afresh at every horizon, like a policy's chunk.
+            if step % tracks::HORIZON == 0
+                && let Err(err) = t.anchor_grid(e)
+            {
+                write_err.get_or_insert(err.to_string());
+            }
+        }
+        if let Some(v) = video.as_mut()
+            && let Err(err) = v.frame(e, observed_tracks.as_ref())
+        {
+            write_err.get_or_insert(err.to_string());
+        }
+        if let Err(err) = writeln!(out, "{line}") {
+            write_err.get_or_insert(err.to_string());
+        }
+    });
+    if let Some(err) = write_err {
+        return Err(cannot_write(&err));
+    }
+    out.flush().map_err(|e| cannot_write(&e))?;
+    if let Some(err) = outcome.error {
+        let class = if err.kind.is_policy_fault() { Class::Usage } else { Class::Infrastructure };
+        return Err(CliError::new(class, err));
+    }
+    Ok(())
+}

@@ -1,0 +1,150 @@
+//! What several commands share: finding tasks, and starting the one episode of `render` and
+//! `rollout` through the library's episode start.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use libero_core::data::DataRoot;
+use libero_core::run::{Start, Started};
+use libero_core::scene::EmbodimentSpec;
+use libero_core::sim::{CompiledScene, Env, InitStates};
+use libero_core::task::{Registry, Task, Variation};
+
+use crate::error::{CliError, Result};
+
+/// How `render` and `rollout` start their episode.
+#[derive(clap::Args, Clone)]
+pub struct StartArgs {
+    #[arg(long)]
+    pub task: String,
+    /// Init state index.
+    #[arg(long, default_value_t = 0)]
+    pub init: usize,
+    #[arg(long)]
+    pub embodiment: Option<String>,
+    /// Task suite to look the task up in (a built-in name or a suite file).
+    #[arg(long)]
+    pub suite: Option<String>,
+    /// Which entry of the task's variant pool to use.
+    #[arg(long, default_value_t = 0)]
+    pub variant: usize,
+    /// TOML file with `variations = [...]` applied on top of the task's own.
+    #[arg(long)]
+    pub variation: Option<PathBuf>,
+    /// Place objects with LIBERO's placement samplers (seeded by --seed) instead of loading a
+    /// stored init state.
+    #[arg(long)]
+    pub sample_layout: bool,
+    /// Episode seed (fixture placement, sampled layouts, policy noise).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}, "fixtures": {...}} applied
+    /// after the init state: objects' free-joint poses (velocities zeroed), fixtures' body poses.
+    #[arg(long)]
+    pub set: Option<PathBuf>,
+}
+
+/// Looks a task up (in `suite`, or any built-in suite) and puts it on `embodiment` if given.
+pub fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> Result<Task> {
+    let registry = Registry::builtin();
+    let task = match suite {
+        Some(s) => registry.tasks(s)?.into_iter().find(|t| t.id == id).ok_or_else(|| CliError::usage(format!("unknown task '{id}' in suite '{s}'")))?,
+        None => registry.task(id)?,
+    };
+    let task = with_embodiment(task, embodiment);
+    EmbodimentSpec::builtin(&task.embodiment)?;
+    Ok(task)
+}
+
+fn with_embodiment(task: Task, embodiment: Option<&str>) -> Task {
+    match embodiment {
+        Some(e) => Task { embodiment: e.to_string(), ..task },
+        None => task,
+    }
+}
+
+/// The tasks of a suite selector, on `embodiment` if given.
+pub fn selected_tasks(selector: &str, embodiment: Option<&str>) -> Result<Vec<Task>> {
+    if let Some(e) = embodiment {
+        EmbodimentSpec::builtin(e)?;
+    }
+    Ok(Registry::builtin().tasks(selector)?.into_iter().map(|t| with_embodiment(t, embodiment)).collect())
+}
+
+/// A task loaded: its compiled scene and init states.
+pub struct Loaded {
+    pub task: Task,
+    pub scene: Arc<CompiledScene>,
+    pub states: InitStates,
+}
+
+pub fn load(task: Task, offscreen: usize) -> Result<Loaded> {
+    let data = DataRoot::locate()?;
+    let (scene, states) = libero_core::run::load(&data, &task, offscreen)?;
+    Ok(Loaded { task, scene: Arc::new(scene), states })
+}
+
+/// The task of `start` loaded and its episode started: `--variation`'s scene variations join the
+/// task's, its episode variations come after the pool entry; then `--set` poses.
+pub fn start_episode(start: &StartArgs, offscreen: usize, replan: usize) -> Result<(Loaded, Env, Started)> {
+    let mut task = find_task(&start.task, start.suite.as_deref(), start.embodiment.as_deref())?;
+    let mut extra = Vec::new();
+    if let Some(file) = &start.variation {
+        for v in libero_core::run::start::read_variations(file).map_err(CliError::usage)? {
+            match v {
+                Variation::Scene(v) => task.scene_variations.push(v),
+                Variation::Episode(v) => extra.push(v),
+            }
+        }
+    }
+    if !task.pool.is_empty() && start.variant >= task.pool.len() {
+        return Err(CliError::usage(format!("--variant {}: task '{}' has {} variants", start.variant, task.id, task.pool.len())));
+    }
+    let loaded = load(task, offscreen)?;
+    let mut env = Env::new(loaded.scene.clone());
+    let how = Start { init: start.init, variant: start.variant, extra, sample_layout: start.sample_layout, stream: start.seed, replan };
+    let started = libero_core::run::start(&mut env, &loaded.states, &loaded.task, &how)?;
+    if let Some(path) = &start.set {
+        apply_set_file(&mut env, path)?;
+    }
+    Ok((loaded, env, started))
+}
+
+#[derive(serde::Deserialize)]
+struct Pose {
+    pos: [f64; 3],
+    quat: [f64; 4],
+}
+
+/// The `--set` file: poses for named objects and fixtures.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SetFile {
+    #[serde(default)]
+    objects: BTreeMap<String, Pose>,
+    #[serde(default)]
+    fixtures: BTreeMap<String, Pose>,
+}
+
+fn apply_set_file(env: &mut Env, path: &Path) -> Result<()> {
+    let text = std::fs::read_to_string(path).map_err(|e| CliError::usage(format!("cannot read {}: {e}", path.display())))?;
+    let set: SetFile = serde_json::from_str(&text).map_err(|e| CliError::usage(format!("{}: {e}", path.display())))?;
+    for (name, p) in &set.fixtures {
+        env.place_fixture(name, p.pos, p.quat).map_err(|e| CliError::usage(format!("{}: {e}", path.display())))?;
+    }
+    for (name, p) in &set.objects {
+        env.set_object_pose(name, p.pos, p.quat).map_err(|e| CliError::usage(format!("{}: {e}", path.display())))?;
+    }
+    Ok(())
+}
+
+/// `--mesh-error` in metres, checked before anything is loaded.
+pub fn mesh_error_m(mm: f32) -> Result<f32> {
+    if mm >= 0.0 && mm.is_finite() { Ok(mm / 1000.0) } else { Err(CliError::usage(format!("--mesh-error must be a non-negative number of millimetres, not {mm}"))) }
+}
+
+/// The policy registry's help, for `--policy`.
+pub fn policy_help() -> String {
+    format!("The policy, one of:\n{}", libero_world_models::registry().help())
+}

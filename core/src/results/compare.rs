@@ -1,0 +1,56 @@
+//! Several runs side by side: their category tables, and paired comparisons against the first
+//! run where the task × seed × episode grids match.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use crate::results::report::{self, BOOTSTRAP_REPS, Summary};
+use crate::results::run_dir::{RunDir, RunDirError};
+use crate::results::stats::{self, Cells};
+
+/// One run read for comparison.
+struct Run {
+    summary: Summary,
+    tasks: Vec<String>,
+    seeds: Vec<u64>,
+    episodes: usize,
+    cells: Cells,
+}
+
+/// The category table (Markdown or LaTeX) and, for every run after the first, a line with its
+/// paired difference to the first. `names` relabels the runs (default: each run's policy).
+pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool) -> Result<(String, Vec<Summary>), RunDirError> {
+    let mut runs = Vec::new();
+    for (i, d) in dirs.iter().enumerate() {
+        let run = RunDir::new(d);
+        let (spec, episodes) = (run.spec()?, run.episodes()?);
+        let mut summary = report::summarize(&spec, &episodes);
+        if let Some(name) = names.get(i) {
+            summary.policy = name.clone();
+        }
+        let cells = report::cells(&spec, &episodes);
+        runs.push(Run { summary, tasks: spec.tasks.iter().map(|t| t.id.clone()).collect(), seeds: spec.seeds, episodes: spec.episodes_per_task, cells });
+    }
+    let summaries: Vec<Summary> = runs.iter().map(|r| r.summary.clone()).collect();
+    let mut out = report::comparison(&summaries, latex);
+    let base = &runs[0];
+    for run in &runs[1..] {
+        let same_shape = run.cells.iter().flatten().map(Vec::len).eq(base.cells.iter().flatten().map(Vec::len));
+        if run.tasks != base.tasks || run.seeds != base.seeds || run.episodes != base.episodes || !same_shape {
+            let _ = writeln!(out, "\n{} vs {}: different tasks, seeds or episodes; no paired comparison", run.summary.policy, base.summary.policy);
+            continue;
+        }
+        let p = stats::paired(&run.cells, &base.cells, BOOTSTRAP_REPS, 0);
+        let _ = writeln!(
+            out,
+            "\n{} − {}: {:+.1} points, paired bootstrap 95% [{:+.1}, {:+.1}], probability of improvement {:.2}",
+            run.summary.policy,
+            base.summary.policy,
+            100.0 * p.difference,
+            100.0 * p.ci95[0],
+            100.0 * p.ci95[1],
+            p.probability_of_improvement
+        );
+    }
+    Ok((out, summaries))
+}

@@ -1,0 +1,244 @@
+//! LIBERO's episode protocol: wait with the dummy action, then query the policy, execute `replan`
+//! actions of each chunk, and stop at the first step where the goal holds or at the step cap.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use libero_interface::{Decision, Needs, Observation, Policy, Simulator, TrackSeries};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EpisodeError, ErrorKind};
+use crate::observe::camera::Renderer;
+use crate::observe::tracks::Tracker;
+use crate::run::sandbox::{Sandbox, SandboxTools, render_cameras};
+use crate::run::start::Started;
+use crate::sim::predicates;
+use crate::sim::{DUMMY_ACTION, Env, EnvError};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Protocol {
+    /// Dummy actions before the policy starts (openpi and LeRobot wait 10).
+    pub wait_steps: u32,
+    /// Actions of each chunk executed before the policy is asked again (openpi: 5).
+    pub replan: usize,
+    /// Policy steps allowed after the wait (the task's cap).
+    pub max_steps: u32,
+}
+
+/// Accumulates predicted-versus-true track errors over the visible true points.
+#[derive(Debug, Default, Clone)]
+pub struct TrackScore {
+    error_sum: f64,
+    points: usize,
+    within: [usize; 5],
+    /// TAP-Vid's thresholds (1, 2, 4, 8, 16 px) are for 256² images; scaled to the image size.
+    scale: f64,
+}
+
+impl TrackScore {
+    pub fn new(image_size: usize) -> Self {
+        TrackScore { scale: image_size as f64 / 256.0, ..Default::default() }
+    }
+
+    /// Compares step `k` of a prediction (per view, N × H × [u, v]) with the true tracks.
+    pub fn add(&mut self, predicted: &TrackSeries, k: usize, truth: &libero_interface::Tracks) {
+        for (view, gt) in [("agentview", &truth.agentview), ("wrist", &truth.wrist)] {
+            let Some(pred) = predicted.get(view) else { continue };
+            for (p, g) in pred.iter().zip(gt.points()) {
+                let Some(uv) = p.get(k) else { continue };
+                if g[2] != 1.0 {
+                    continue;
+                }
+                let e = ((uv[0] - g[0]).powi(2) + (uv[1] - g[1]).powi(2)).sqrt();
+                self.error_sum += e;
+                self.points += 1;
+                for (i, t) in [1.0, 2.0, 4.0, 8.0, 16.0].iter().enumerate() {
+                    if e < t * self.scale {
+                        self.within[i] += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// `(mean pixel error, δ_avg)`, if any point was scored.
+    pub fn result(&self) -> Option<(f64, f64)> {
+        (self.points > 0).then(|| {
+            let n = self.points as f64;
+            (self.error_sum / n, self.within.iter().map(|w| *w as f64 / n).sum::<f64>() / 5.0)
+        })
+    }
+}
+
+/// Which stored init state episode `episode` of seed `seed` uses, with `per_seed` episodes per
+/// seed and `n_states` states in the file: seeds take consecutive blocks, wrapping around.
+pub fn init_index(seed: u64, episode: usize, per_seed: usize, n_states: usize) -> usize {
+    ((seed as usize).wrapping_mul(per_seed).wrapping_add(episode)) % n_states.max(1)
+}
+
+/// The random stream of an episode (fixtures, policy noise), from its identity alone (FNV-1a),
+/// so it does not depend on worker threads or order.
+pub fn episode_seed(task: &str, seed: u64, episode: usize) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in format!("{task}/{seed}/{episode}").bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// How an episode ended, before it is labelled with its identity.
+pub struct Outcome {
+    pub success: bool,
+    pub steps: u32,
+    pub error: Option<EpisodeError>,
+    pub tracks: Option<(f64, f64)>,
+    pub decisions: Vec<Decision>,
+}
+
+/// Runs the protocol on an environment that has been reset. `on_step(env, step, action)` sees
+/// every policy step (after the action was applied); it may render.
+pub fn run(
+    env: &mut Env,
+    mut renderer: Option<&mut Renderer>,
+    policy: &mut dyn Policy,
+    needs: &Needs,
+    started: &Started,
+    protocol: &Protocol,
+    mut on_step: impl FnMut(&mut Env, u32, &[f64; 7]),
+) -> Outcome {
+    let task = &started.info;
+    let mut decisions = Vec::new();
+    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>| Outcome { success: false, steps, error: Some(e), tracks: None, decisions };
+    let internal = |e: &dyn std::fmt::Display| EpisodeError::new(ErrorKind::Internal, e);
+    if let Some(r) = renderer.as_deref_mut() {
+        r.set_agentview_noise(started.agentview_noise);
+    }
+    let mut tracker = match needs.tracks.then(|| Tracker::new(env, needs.image_size.max(1))).transpose() {
+        Ok(t) => t,
+        Err(e) => return fail(0, internal(&e), decisions),
+    };
+    let mut sandbox = match needs.simulator.then(|| Tracker::new(env, if needs.image_size > 0 { needs.image_size } else { 256 })).transpose() {
+        Ok(t) => t.map(|tracker| SandboxTools { renderer: None, tracker, agentview_noise: started.agentview_noise }),
+        Err(e) => return fail(0, internal(&e), decisions),
+    };
+    let mut score = TrackScore::new(needs.image_size.max(1));
+    let mut predicted: Option<(TrackSeries, usize)> = None;
+    for _ in 0..protocol.wait_steps {
+        if let Err(e) = env.step(&DUMMY_ACTION, |_| {}) {
+            return fail(0, internal(&e), decisions);
+        }
+    }
+    let mut images = BTreeMap::new();
+    let mut render_err = None;
+    render_cameras(renderer.as_deref_mut(), env, &needs.cameras, &mut images, &mut render_err);
+    if let Some(e) = render_err {
+        return fail(0, internal(&e), decisions);
+    }
+    let mut plan: VecDeque<[f64; 7]> = VecDeque::new();
+    let mut step = 0u32;
+    while step < protocol.max_steps {
+        if plan.is_empty() {
+            let tracks = match tracker.as_mut().map(|t| t.anchor_grid(env).and_then(|_| t.observe(env))).transpose() {
+                Ok(t) => t,
+                Err(e) => return fail(step, internal(&e), decisions),
+            };
+            let obs = Observation {
+                step,
+                images: std::mem::take(&mut images),
+                state: env.proprio().clone(),
+                instruction: task.instruction.clone(),
+                tracks,
+                world: needs.privileged.then(|| crate::observe::world::snapshot(env)),
+            };
+            let answer = match sandbox.as_mut() {
+                Some(tools) => {
+                    if let Err(e) = tools.tracker.anchor_grid(env) {
+                        return fail(step, internal(&e), decisions);
+                    }
+                    let start = env.checkpoint();
+                    let mut sim = Sandbox { env: &mut *env, start, tools };
+                    let answer = policy.act_with(&obs, &mut sim);
+                    let _ = sim.rewind();
+                    answer
+                }
+                None => policy.act(&obs),
+            };
+            let chunk = match answer {
+                Ok(c) => c,
+                Err(e) => return fail(step, EpisodeError::policy("policy failed", &e), decisions),
+            };
+            if let Some(d) = chunk.decision {
+                decisions.push(Decision { step, ..d });
+            }
+            if chunk.actions.is_empty() {
+                break;
+            }
+            predicted = chunk.tracks.map(|p| (p, 0));
+            plan.extend(chunk.actions.into_iter().take(protocol.replan.max(1)));
+        }
+        let action = plan.pop_front().expect("plan is not empty");
+        // The policy sees the cameras only when it next decides, after the last action it asked
+        // for: frames of the steps in between would never be looked at, and a frame costs far
+        // more than the physics of a step.
+        let observed = plan.is_empty();
+        let mut render_err = None;
+        let stepped = env.step(&action, |e| {
+            if observed {
+                render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err)
+            }
+        });
+        if let Err(e) = stepped {
+            let kind = if matches!(e, EnvError::ActionDim(_) | EnvError::ActionNotFinite(_)) { ErrorKind::InvalidAction } else { ErrorKind::Internal };
+            return fail(step, EpisodeError::new(kind, e), decisions);
+        }
+        if let Some(e) = render_err {
+            return fail(step, internal(&e), decisions);
+        }
+        step += 1;
+        if let (Some(t), Some((pred, k))) = (tracker.as_ref(), predicted.as_mut()) {
+            match t.observe(env) {
+                Ok(truth) => score.add(pred, *k, &truth),
+                Err(e) => return fail(step, internal(&e), decisions),
+            }
+            *k += 1;
+        }
+        on_step(env, step, &action);
+        let cs = &env.compiled;
+        if (predicates::State { cs, data: env.data() }).all(&cs.scene.problem.goal) {
+            return Outcome { success: true, steps: step, error: None, tracks: score.result(), decisions };
+        }
+    }
+    Outcome { success: false, steps: step, error: None, tracks: score.result(), decisions }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn track_score_is_the_mean_error_and_tap_vid_delta() {
+        let truth = libero_interface::Tracks {
+            agentview: libero_interface::ViewTracks { gripper: vec![[10.0, 10.0, 1.0], [0.0, 0.0, 0.0]], grid: None },
+            wrist: libero_interface::ViewTracks { gripper: vec![[50.0, 50.0, 1.0]], grid: Some(vec![[5.0, 5.0, 1.0]]) },
+        };
+        let pred: TrackSeries =
+            [("agentview".to_string(), vec![vec![[13.0, 14.0]], vec![[100.0, 100.0]]]), ("wrist".to_string(), vec![vec![[50.0, 50.0]], vec![[5.0, 35.0]]])].into();
+        let mut s = TrackScore::new(256);
+        s.add(&pred, 0, &truth);
+        // Errors 5, 0 and 30 px on the three visible points (the hidden one is not scored).
+        let (err, delta) = s.result().unwrap();
+        assert!((err - 35.0 / 3.0).abs() < 1e-12);
+        // Within 1, 2, 4 px: 1 of 3; within 8 and 16 px: 2 of 3.
+        assert!((delta - (1.0 + 1.0 + 1.0 + 2.0 + 2.0) / 15.0).abs() < 1e-12);
+        assert!(TrackScore::new(256).result().is_none());
+    }
+
+    #[test]
+    fn seeds_take_consecutive_blocks_of_init_states() {
+        assert_eq!(init_index(0, 0, 10, 50), 0);
+        assert_eq!(init_index(1, 3, 10, 50), 13);
+        assert_eq!(init_index(5, 2, 10, 50), 2);
+        assert_ne!(episode_seed("a", 0, 1), episode_seed("a", 1, 0));
+        assert_eq!(episode_seed("libero_10/x", 2, 3), episode_seed("libero_10/x", 2, 3));
+    }
+}

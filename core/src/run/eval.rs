@@ -1,0 +1,274 @@
+//! The evaluation runner: every (task, seed, episode) of a run on the worker pool, each worker
+//! owning its MuJoCo data, renderer and policy, each scene compiled once and shared while a
+//! worker is on its task. Finished episodes are appended to `episodes.jsonl` and flushed before
+//! the next is reported, so an interrupted run loses nothing and `--resume` skips what is done.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock, Weak};
+use std::time::Instant;
+
+use libero_interface::{Needs, Policy, PolicyError};
+
+use crate::data::DataRoot;
+use crate::error::{EpisodeError, ErrorKind};
+use crate::observe::camera::Renderer;
+use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec};
+use crate::run::episode::{self, Protocol};
+use crate::run::export::EpisodeLog;
+use crate::run::start::{self, Start};
+use crate::sim::{CompiledScene, Env, InitStates};
+use crate::task::Task;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    RunDir(#[from] RunDirError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    #[error("stopped after an episode failed ({task}, seed {seed}, episode {episode}): {message}; the finished episodes are in {dir}, continue with --resume")]
+    Stopped { task: String, seed: u64, episode: usize, message: String, dir: PathBuf },
+}
+
+/// Progress as the runner reports it.
+pub trait Progress: Send {
+    fn start(&mut self, total: usize, already_done: usize);
+    fn episode(&mut self, result: &EpisodeResult, successes: usize, finished: usize);
+    fn finish(&mut self);
+}
+
+/// How a run is carried out (none of it changes its results).
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub jobs: usize,
+    pub resume: bool,
+    /// Videos of the first `videos` episodes of the first seed of every task.
+    pub videos: usize,
+    /// Every episode as an `.npz` (actions, robot state, tracks) in `DIR/episodes/`.
+    pub export: bool,
+    /// Stop handing out episodes after the first one that ends in an error (a dead policy
+    /// server); the episodes already finished stay recorded.
+    pub stop_on_error: bool,
+}
+
+/// A policy for evaluation worker `worker` (which may pick one of several servers).
+pub type MakePolicy<'a> = dyn Fn(usize) -> Result<Box<dyn Policy>, PolicyError> + Sync + 'a;
+
+type Loaded = Result<(Arc<CompiledScene>, Arc<InitStates>), EpisodeError>;
+
+/// A worker's environment for its current task.
+struct Slot {
+    task: String,
+    env: Env,
+    renderer: Option<Renderer>,
+    states: Arc<InitStates>,
+    /// Keeps the task's compiled scene in the shared cache while this worker is on it.
+    _scene: Arc<OnceLock<Loaded>>,
+}
+
+/// What a worker keeps across episodes.
+struct Worker {
+    policy: Result<Box<dyn Policy>, PolicyError>,
+    slot: Option<Slot>,
+}
+
+/// Compiled scenes shared by the workers on the same task; a scene is kept only as long as a
+/// worker holds it, so a run over many tasks keeps no more scenes than it has workers.
+struct SceneCache<'a> {
+    data: &'a DataRoot,
+    offscreen: usize,
+    scenes: Mutex<BTreeMap<String, Weak<OnceLock<Loaded>>>>,
+}
+
+impl SceneCache<'_> {
+    fn get(&self, task: &Task) -> Arc<OnceLock<Loaded>> {
+        let cell = {
+            let mut scenes = self.scenes.lock().unwrap();
+            scenes.retain(|_, w| w.strong_count() > 0);
+            match scenes.get(&task.id).and_then(Weak::upgrade) {
+                Some(cell) => cell,
+                None => {
+                    let cell = Arc::new(OnceLock::new());
+                    scenes.insert(task.id.clone(), Arc::downgrade(&cell));
+                    cell
+                }
+            }
+        };
+        cell.get_or_init(|| {
+            let (scene, states) = start::load(self.data, task, self.offscreen).map_err(|e| EpisodeError::new(e.kind(), format!("cannot load the task: {e}")))?;
+            Ok((Arc::new(scene), Arc::new(states)))
+        });
+        cell
+    }
+}
+
+/// Runs every missing episode of `spec` into `dir`, with one policy per worker from `make_policy`.
+pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options: &Options, make_policy: &MakePolicy, progress: &mut dyn Progress) -> Result<(), EvalError> {
+    let run_dir = RunDir::new(dir);
+    let existing = run_dir.prepare(spec, options.resume)?;
+    let done: HashSet<(&str, u64, usize)> = existing.iter().map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
+    let video_dir = if options.videos > 0 { Some(run_dir.subdir("videos")?) } else { None };
+    let export_dir = if options.export { Some(run_dir.subdir("episodes")?) } else { None };
+    let needs = make_policy(0)?.needs();
+
+    let mut work = Vec::new();
+    for task in tasks {
+        for &seed in &spec.seeds {
+            for e in 0..spec.episodes_per_task {
+                if !done.contains(&(task.id.as_str(), seed, e)) {
+                    work.push((task, seed, e));
+                }
+            }
+        }
+    }
+    let total = tasks.len() * spec.seeds.len() * spec.episodes_per_task;
+    progress.start(total, total - work.len());
+    let mut successes = existing.iter().filter(|r| r.success).count();
+    let mut finished = total - work.len();
+
+    let cache = SceneCache { data, offscreen: needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 }), scenes: Mutex::new(BTreeMap::new()) };
+    let mut appender = run_dir.appender()?;
+    let mut stopped = None;
+    crate::run::pool::run(
+        options.jobs,
+        work,
+        |worker| Worker { policy: make_policy(worker), slot: None },
+        |w: &mut Worker, (task, seed, e)| {
+            let name = format!("{}_s{seed}_e{e}", task.id.replace('/', "__"));
+            let outputs = Outputs {
+                video: video_dir.as_ref().filter(|_| seed == spec.seeds[0] && e < options.videos).map(|d| d.join(format!("{name}.gif"))),
+                export: export_dir.as_ref().map(|d| d.join(format!("{name}.npz"))),
+            };
+            match w.policy.as_mut() {
+                Ok(p) => run_one(task, seed, e, spec, &cache, &mut w.slot, p.as_mut(), &needs, &outputs),
+                Err(err) => EpisodeResult::failed(&task.id, seed, e, 0, EpisodeError::policy("cannot create the policy", err)),
+            }
+        },
+        |result| options.stop_on_error && result.error.is_some(),
+        |result| -> Result<(), EvalError> {
+            appender.append(&result)?;
+            finished += 1;
+            successes += result.success as usize;
+            progress.episode(&result, successes, finished);
+            if let (true, None, Some(message)) = (options.stop_on_error, &stopped, &result.error) {
+                stopped = Some(EvalError::Stopped { task: result.task.clone(), seed: result.seed, episode: result.episode, message: message.clone(), dir: dir.to_path_buf() });
+            }
+            Ok(())
+        },
+    )?;
+    progress.finish();
+    stopped.map_or(Ok(()), Err)
+}
+
+/// An episode's agentview video with its gripper tracks drawn.
+struct Recorder {
+    gif: crate::observe::video::Gif,
+    renderer: Renderer,
+    tracker: crate::observe::tracks::Tracker,
+    trail: crate::observe::video::Trail,
+}
+
+const VIDEO_SIZE: usize = 256;
+
+impl Recorder {
+    fn new(env: &Env, path: &Path) -> Result<Self, String> {
+        Ok(Recorder {
+            gif: crate::observe::video::Gif::create(path, VIDEO_SIZE, VIDEO_SIZE).map_err(|e| e.to_string())?,
+            renderer: Renderer::new(env, VIDEO_SIZE).map_err(|e| e.to_string())?,
+            tracker: crate::observe::tracks::Tracker::new(env, VIDEO_SIZE).map_err(|e| e.to_string())?,
+            trail: crate::observe::video::Trail::default(),
+        })
+    }
+
+    fn frame(&mut self, env: &mut Env) -> Result<(), String> {
+        let tracks = self.tracker.observe(env).map_err(|e| e.to_string())?;
+        let img = crate::observe::video::agentview_frame(env, &mut self.renderer, &mut self.trail, Some(&tracks)).map_err(|e| e.to_string())?;
+        self.gif.frame(&img).map_err(|e| e.to_string())
+    }
+}
+
+/// Files an episode writes besides its result line.
+struct Outputs {
+    video: Option<PathBuf>,
+    export: Option<PathBuf>,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, needs: &Needs, outputs: &Outputs) -> EpisodeResult {
+    let t0 = Instant::now();
+    let failed = |init, error| EpisodeResult::failed(&task.id, seed, e, init, error);
+    let internal = |e: String| EpisodeError::new(ErrorKind::Internal, e);
+    if slot.as_ref().is_none_or(|s| s.task != task.id) {
+        *slot = None;
+        let cell = cache.get(task);
+        let (scene, states) = match cell.get().expect("the cache initializes the cell") {
+            Ok(l) => l.clone(),
+            Err(err) => return failed(0, err.clone()),
+        };
+        let env = Env::new(scene);
+        let renderer = if needs.cameras.is_empty() {
+            None
+        } else {
+            match Renderer::new(&env, needs.image_size) {
+                Ok(r) => Some(r),
+                Err(err) => return failed(0, internal(err.to_string())),
+            }
+        };
+        *slot = Some(Slot { task: task.id.clone(), env, renderer, states, _scene: cell });
+    }
+    let s = slot.as_mut().expect("slot was just filled");
+    let how = Start::for_eval(task, seed, e, spec.episodes_per_task, s.states.rows, spec.replan);
+    let init = how.init;
+    let started = match start::start(&mut s.env, &s.states, task, &how) {
+        Ok(st) => st,
+        Err(err) => return failed(init, (&err).into()),
+    };
+    if let Err(err) = policy.reset(&started.info, started.stream) {
+        return failed(init, EpisodeError::policy("policy failed at reset", &err));
+    }
+    let protocol = Protocol { wait_steps: spec.wait_steps, replan: spec.replan, max_steps: task.max_steps };
+    let mut recorder = match outputs.video.as_deref().map(|path| Recorder::new(&s.env, path)).transpose() {
+        Ok(r) => r,
+        Err(err) => return failed(init, internal(err)),
+    };
+    if let Some(r) = recorder.as_mut() {
+        r.renderer.set_agentview_noise(started.agentview_noise);
+    }
+    let mut log = match outputs.export.as_ref().map(|_| EpisodeLog::new(&s.env, crate::run::export::IMAGE_SIZE)).transpose() {
+        Ok(l) => l,
+        Err(err) => return failed(init, internal(err.to_string())),
+    };
+    let mut output_err = None;
+    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &started, &protocol, |env, step, action| {
+        if let Some(r) = recorder.as_mut()
+            && let Err(err) = r.frame(env)
+        {
+            output_err.get_or_insert(err);
+        }
+        if let Some(l) = log.as_mut()
+            && let Err(err) = l.record(env, step, action)
+        {
+            output_err.get_or_insert(err.to_string());
+        }
+    });
+    if let (Some(l), Some(path)) = (log, outputs.export.as_ref())
+        && let Err(err) = l.write(path, out.success)
+    {
+        output_err.get_or_insert(format!("cannot write {}: {err}", path.display()));
+    }
+    let error = out.error.or(output_err.map(internal));
+    EpisodeResult {
+        task: task.id.clone(),
+        seed,
+        episode: e,
+        init_index: init,
+        success: out.success,
+        steps: out.steps,
+        seconds: t0.elapsed().as_secs_f64(),
+        error_kind: error.as_ref().map(|e| e.kind),
+        error: error.map(|e| e.message),
+        track_error: out.tracks.map(|t| t.0),
+        track_delta_avg: out.tracks.map(|t| t.1),
+        decisions: out.decisions,
+    }
+}

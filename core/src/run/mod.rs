@@ -1,0 +1,13 @@
+//! Running episodes: the one episode start ([`start`]), LIBERO's protocol ([`episode`]), the
+//! simulator lent to oracles ([`sandbox`]), the worker pool ([`pool`]), the evaluation runner
+//! ([`eval`]) and per-episode exports ([`export`]).
+
+pub mod episode;
+pub mod eval;
+pub mod export;
+pub mod pool;
+pub mod sandbox;
+pub mod start;
+
+pub use episode::{Outcome, Protocol};
+pub use start::{Start, Started, load, start};

@@ -1,0 +1,94 @@
+//! The one worker pool, shared by `eval`, `check` and `bench`: scoped threads pulling items from
+//! one queue in order, each worker keeping its own state across items (its environment, GL
+//! context and policy), results handed to the calling thread as they finish. Plain threads rather
+//! than rayon: a worker must keep its GL context and environment across the episodes of a task,
+//! which work stealing would not guarantee.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+
+/// Runs `work(state, item)` for every item on `jobs` threads (at least one), where each worker's
+/// `state` is made by `init(worker)`. `sink` sees every result on the calling thread; an error
+/// from it stops the pool and is returned. Once `stop(result)` is true for a result, no worker
+/// takes another item (the items already taken still finish and reach `sink`).
+pub fn run<I, S, R, E>(
+    jobs: usize,
+    items: impl IntoIterator<Item = I, IntoIter: Send>,
+    init: impl Fn(usize) -> S + Sync,
+    work: impl Fn(&mut S, I) -> R + Sync,
+    stop: impl Fn(&R) -> bool + Sync,
+    mut sink: impl FnMut(R) -> Result<(), E>,
+) -> Result<(), E>
+where
+    I: Send,
+    R: Send,
+{
+    let queue = Mutex::new(items.into_iter());
+    let stopped = AtomicBool::new(false);
+    let (tx, rx) = mpsc::channel::<R>();
+    std::thread::scope(|scope| {
+        for worker in 0..jobs.max(1) {
+            let tx = tx.clone();
+            let (queue, stopped, init, work, stop) = (&queue, &stopped, &init, &work, &stop);
+            scope.spawn(move || {
+                let mut state = init(worker);
+                loop {
+                    if stopped.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    // A worker that panicked while holding the queue leaves the rest to the others.
+                    let Some(item) = queue.lock().map_or(None, |mut q| q.next()) else { break };
+                    let result = work(&mut state, item);
+                    // Set here, not when the result is consumed, so no worker starts another item.
+                    if stop(&result) {
+                        stopped.store(true, Ordering::Relaxed);
+                    }
+                    if tx.send(result).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for result in rx {
+            if let Err(e) = sink(result) {
+                stopped.store(true, Ordering::Relaxed);
+                return Err(e);
+            }
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_item_is_done_once_with_per_worker_state() {
+        let mut seen = Vec::new();
+        run(3, 0..100, |w| (w, 0usize), |s, i| {
+            s.1 += 1;
+            (i, s.0)
+        }, |_| false, |(i, _)| -> Result<(), ()> {
+            seen.push(i);
+            Ok(())
+        })
+        .unwrap();
+        seen.sort();
+        assert_eq!(seen, (0..100).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_stop_result_ends_the_queue_and_a_sink_error_is_returned() {
+        let mut n = 0;
+        run(1, 0..100, |_| (), |_, i| i, |i| *i == 4, |_| -> Result<(), ()> {
+            n += 1;
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(n, 5);
+        assert_eq!(run(2, 0..10, |_| (), |_, i| i, |_| false, |i| if i == 3 { Err(i) } else { Ok(()) }), Err(3));
+    }
+}

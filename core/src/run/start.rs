@@ -1,0 +1,163 @@
+//! The one way an episode starts, for `eval`, `rollout`, `render`, `bench` and the tests: the
+//! task's scene and init states loaded, the episode's variations chosen (the task's own, its pool
+//! entry, any extra), the environment reset to a stored init state or a sampled layout, the
+//! variations applied, and what the policy is told about the task.
+
+use std::path::Path;
+
+use libero_interface::TaskInfo;
+use rand::SeedableRng;
+
+use crate::data::DataRoot;
+use crate::error::{EpisodeError, ErrorKind};
+use crate::observe::noise::SensorNoise;
+use crate::sim::{BuildError, CompiledScene, Env, EnvError, InitStates};
+use crate::task::{EpisodeVariation, Task};
+
+/// Why a task could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    #[error(transparent)]
+    Scene(#[from] BuildError),
+    #[error(transparent)]
+    Data(#[from] crate::data::AssetError),
+    #[error(transparent)]
+    InitStates(#[from] crate::sim::init_states::InitStateError),
+}
+
+impl LoadError {
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            LoadError::Scene(BuildError::Data(_)) | LoadError::Data(_) | LoadError::InitStates(_) => ErrorKind::Data,
+            LoadError::Scene(_) => ErrorKind::Scene,
+        }
+    }
+}
+
+/// Why an episode could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error("--variant {variant}: task '{task}' has {count} variants")]
+    NoVariant { variant: usize, task: String, count: usize },
+    #[error(transparent)]
+    Reset(EnvError),
+    #[error("{variation} variation: {source}")]
+    Variation { variation: &'static str, source: EnvError },
+}
+
+impl StartError {
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            StartError::Reset(EnvError::InitState(crate::sim::init_states::InitStateError::Read { .. }) | EnvError::InitLayout { .. }) => ErrorKind::Data,
+            _ => ErrorKind::Scene,
+        }
+    }
+}
+
+impl From<&StartError> for EpisodeError {
+    fn from(e: &StartError) -> Self {
+        EpisodeError::new(e.kind(), e)
+    }
+}
+
+/// A task's compiled scene and stored init states; `offscreen` is the largest image size that
+/// renderers of the scene may use.
+pub fn load(data: &DataRoot, task: &Task, offscreen: usize) -> Result<(CompiledScene, InitStates), LoadError> {
+    let scene = crate::sim::build(data, &task.bddl, &task.embodiment, offscreen, &task.scene_variations)?;
+    let states = InitStates::load(&data.file(&task.init_states)?)?;
+    Ok((scene, states))
+}
+
+/// Which start of a task's episode.
+#[derive(Debug, Clone, Default)]
+pub struct Start {
+    /// The stored init state.
+    pub init: usize,
+    /// The entry of the task's variant pool, if it has one.
+    pub variant: usize,
+    /// Applied after the task's own and the pool entry (`--variation` files).
+    pub extra: Vec<EpisodeVariation>,
+    /// Place objects with LIBERO's samplers instead of loading the init state (as a Layout
+    /// variation does).
+    pub sample_layout: bool,
+    /// The episode's random stream: fixture placement, sampled layouts, policy noise.
+    pub stream: u64,
+    /// Actions of each chunk executed before the policy is asked again.
+    pub replan: usize,
+}
+
+impl Start {
+    /// Episode `episode` of seed `seed` as an evaluation runs it, with `per_seed` episodes per
+    /// seed: init state and pool entry by [`crate::run::episode::init_index`], the random stream by
+    /// [`crate::run::episode::episode_seed`].
+    pub fn for_eval(task: &Task, seed: u64, episode: usize, per_seed: usize, n_states: usize, replan: usize) -> Start {
+        use crate::run::episode::{episode_seed, init_index};
+        Start {
+            init: init_index(seed, episode, per_seed, n_states),
+            variant: init_index(seed, episode, per_seed, task.pool.len()),
+            stream: episode_seed(&task.id, seed, episode),
+            replan,
+            ..Start::default()
+        }
+    }
+}
+
+/// An episode that has started.
+#[derive(Debug, Clone)]
+pub struct Started {
+    /// The init state it was reset to (also when the layout was sampled).
+    pub init_index: usize,
+    /// What the policy is told (pass it, with `stream`, to `Policy::reset`).
+    pub info: TaskInfo,
+    pub stream: u64,
+    /// LIBERO-Plus's sensor noise on agentview images, if the episode has it.
+    pub agentview_noise: Option<SensorNoise>,
+}
+
+/// Resets `env` (on `task`'s scene, whose init states are `states`) and applies the episode's
+/// variations.
+pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Result<Started, StartError> {
+    let mut variations: Vec<&EpisodeVariation> = task.variations.iter().collect();
+    if !task.pool.is_empty() {
+        let entry = task.pool.get(how.variant).ok_or_else(|| StartError::NoVariant { variant: how.variant, task: task.id.clone(), count: task.pool.len() })?;
+        variations.push(entry);
+    }
+    variations.extend(&how.extra);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(how.stream);
+    let reset = if how.sample_layout || variations.contains(&&EpisodeVariation::Layout) {
+        env.reset_sampled(&mut rng)
+    } else {
+        env.reset_to_state(states, how.init, &mut rng)
+    };
+    reset.map_err(StartError::Reset)?;
+    for v in &variations {
+        env.apply(v).map_err(|source| StartError::Variation { variation: v.name(), source })?;
+    }
+    let instruction = variations.iter().find_map(|v| v.instruction()).unwrap_or(&env.scene().problem.language).to_string();
+    let info = TaskInfo {
+        id: task.id.clone(),
+        instruction,
+        libero_language: task.libero_language(),
+        embodiment: task.embodiment.clone(),
+        max_steps: task.max_steps,
+        replan: how.replan.max(1),
+        cameras: crate::observe::camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
+    };
+    let agentview_noise = variations.iter().find_map(|v| match v {
+        EpisodeVariation::SensorNoise(n) => Some(*n),
+        _ => None,
+    });
+    Ok(Started { init_index: how.init, info, stream: how.stream, agentview_noise })
+}
+
+/// A variations file (`--variation FILE`): `variations = [...]`.
+pub fn read_variations(file: &Path) -> Result<Vec<crate::task::Variation>, String> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct VariationFile {
+        variations: Vec<crate::task::Variation>,
+    }
+    let text = std::fs::read_to_string(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?;
+    let parsed: VariationFile = toml::from_str(&text).map_err(|e| format!("{}: {}", file.display(), e.message()))?;
+    Ok(parsed.variations)
+}

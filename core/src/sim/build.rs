@@ -1,0 +1,43 @@
+//! A task's scene built from its files: parse the BDDL, apply the scene variations, assemble the
+//! MJCF on the embodiment, compile, resolve names and check that every goal atom can be
+//! evaluated, so a defect fails here, before any episode runs.
+
+use std::path::Path;
+
+use crate::data::{AssetError, DataRoot};
+use crate::scene::{EmbodimentSpec, SceneError, Styles};
+use crate::sim::compiled::CompiledScene;
+use crate::task::SceneVariation;
+
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Data(#[from] AssetError),
+    #[error(transparent)]
+    Bddl(#[from] crate::task::bddl::BddlError),
+    #[error(transparent)]
+    Variation(#[from] crate::task::variation::VariationError),
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Goal(#[from] crate::sim::predicates::PredicateError),
+}
+
+/// Builds the scene of `bddl` (relative to the data root) on `embodiment`; `offscreen` is the
+/// largest image size renderers of this scene may use.
+pub fn build(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize, variations: &[SceneVariation]) -> Result<CompiledScene, BuildError> {
+    let file = data.file(bddl)?;
+    let mut problem = crate::task::bddl::parse_file(&file)?;
+    let mut styles = Styles::default();
+    for v in variations {
+        v.edit_problem(&mut problem)?;
+        let (floor, wall) = v.styles();
+        styles.floor = floor.or(styles.floor);
+        styles.wall = wall.or(styles.wall);
+    }
+    let spec = EmbodimentSpec::builtin(embodiment).map_err(SceneError::from)?;
+    let scene = crate::scene::assemble(data, &file, &problem, &spec, &crate::scene::objects::Registry::builtin(), styles)?;
+    let compiled = CompiledScene::new(scene, offscreen)?;
+    crate::sim::predicates::validate(&compiled, &compiled.scene.problem.goal)?;
+    Ok(compiled)
+}

@@ -1,0 +1,534 @@
+//! One simulated episode: MuJoCo state, the OSC_POSE controller and the gripper, stepped the way
+//! robosuite steps LIBERO (20 Hz control, 25 substeps of 2 ms).
+
+use std::sync::Arc;
+
+use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_resetData, mj_step};
+use mujoco_rs::prelude::*;
+use nalgebra::{DMatrix, Matrix3, Vector3};
+use rand::Rng;
+
+use libero_interface::Proprio;
+
+use crate::scene::Scene;
+use crate::sim::compiled::{CompiledScene, id_of};
+use crate::sim::control::{ArmState, Gripper, OscPose};
+use crate::sim::edit::Pristine;
+use crate::sim::init_states::InitStates;
+
+pub const SUBSTEPS: usize = 25;
+/// robosuite samples observations on substep 24 of 25 (its observable timer).
+pub const OBSERVATION_SUBSTEP: usize = SUBSTEPS - 2;
+pub const DUMMY_ACTION: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error(transparent)]
+    InitState(#[from] crate::sim::init_states::InitStateError),
+    #[error(transparent)]
+    Placement(#[from] crate::sim::placement::PlacementError),
+    #[error("{file}: init states have {found} values per row, but this scene needs {expected} (time + {nq} qpos + {nv} qvel); the file does not belong to this task")]
+    InitLayout { file: String, found: usize, expected: usize, nq: usize, nv: usize },
+    #[error("action has {0} values; LIBERO's OSC_POSE actions have 7 (dx dy dz rx ry rz gripper)")]
+    ActionDim(usize),
+    #[error("action {0:?} contains NaN or infinity")]
+    ActionNotFinite(Vec<f64>),
+    #[error("unknown object '{0}' (this scene has: {1})")]
+    UnknownObject(String, String),
+    #[error("'{0}' has no free joint, so its pose cannot be set")]
+    NotMovable(String),
+    #[error("a robot-init variation has {0} joint values; this arm has {1}")]
+    ArmDim(usize, usize),
+    #[error("unknown camera '{0}'")]
+    UnknownCamera(String),
+}
+
+/// Buffers MuJoCo fills on every controller refresh; nothing in them outlives the call, so they
+/// are not part of the episode's state.
+struct Scratch {
+    jacp: Vec<f64>,
+    jacr: Vec<f64>,
+    full_m: Vec<f64>,
+    gripper_ctrl: Vec<f64>,
+}
+
+/// The controller's last reading of the arm (robosuite's controller `update()`), in the arm's
+/// joints. Part of the state: the first substep after a reset reuses the reading taken at the
+/// reset pose (see [`EnvState::controller_stale`]).
+#[derive(Clone)]
+struct ArmReading {
+    jac_pos: DMatrix<f64>,
+    jac_ori: DMatrix<f64>,
+    mass: DMatrix<f64>,
+    joint_pos: Vec<f64>,
+    joint_vel: Vec<f64>,
+    bias: Vec<f64>,
+    ee_pos: Vector3<f64>,
+    ee_ori: Matrix3<f64>,
+    ee_lin_vel: Vector3<f64>,
+    ee_ang_vel: Vector3<f64>,
+}
+
+/// Everything a control step changes: MuJoCo's whole data (warm starts included), the
+/// controller, the gripper command and the proprioception last sampled. A [`Checkpoint`] is a
+/// copy of it, so an episode can be put back exactly where it was after an oracle has tried
+/// actions from it.
+#[derive(Clone)]
+struct EnvState {
+    data: MjData<Arc<MjModel>>,
+    osc: OscPose,
+    gripper: Gripper,
+    arm: ArmReading,
+    /// robosuite's controller computes its state once when it is created at reset and is only
+    /// refreshed after it has run, so the first substep after `set_init_state` still sees the
+    /// reset pose: that substep's goal and torques come from it. Reproduced on purpose.
+    controller_stale: bool,
+    proprio: Proprio,
+}
+
+impl EnvState {
+    fn copy_from(&mut self, other: &EnvState) {
+        other.data.copy_to(&mut self.data);
+        self.osc.clone_from(&other.osc);
+        self.gripper.clone_from(&other.gripper);
+        self.arm.clone_from(&other.arm);
+        self.controller_stale = other.controller_stale;
+        self.proprio.clone_from(&other.proprio);
+    }
+}
+
+/// An episode's state saved by [`Env::checkpoint`].
+pub struct Checkpoint(EnvState);
+
+/// One episode's simulation: its own copy of the compiled model (fixture placement and episode
+/// variations write into it), the state, and the controller's scratch buffers.
+pub struct Env {
+    pub compiled: Arc<CompiledScene>,
+    model: Arc<MjModel>,
+    state: EnvState,
+    scratch: Scratch,
+    home_qpos: Vec<f64>,
+    /// Camera and light poses and colours as compiled, restored at every reset because
+    /// variations change them on this copy of the model.
+    pristine: Pristine,
+}
+
+impl Env {
+    pub fn new(compiled: Arc<CompiledScene>) -> Self {
+        // Each environment owns a copy of the model: fixture placement writes body poses into it.
+        let model = Arc::new(compiled.model.clone().expect("mj_copyModel succeeds"));
+        let data = MjData::new(model.clone());
+        let pristine = Pristine::read(model.ffi());
+        let ix = &compiled.index;
+        let n = ix.arm_dof.len();
+        let nv = compiled.model.ffi().nv as usize;
+        let spec = &compiled.scene.embodiment;
+        let scratch = Scratch { jacp: vec![0.0; 3 * nv], jacr: vec![0.0; 3 * nv], full_m: vec![0.0; nv * nv], gripper_ctrl: vec![0.0; ix.gripper_act.len()] };
+        let arm = ArmReading {
+            jac_pos: DMatrix::zeros(3, n),
+            jac_ori: DMatrix::zeros(3, n),
+            mass: DMatrix::zeros(n, n),
+            joint_pos: vec![0.0; n],
+            joint_vel: vec![0.0; n],
+            bias: vec![0.0; n],
+            ee_pos: Vector3::zeros(),
+            ee_ori: Matrix3::identity(),
+            ee_lin_vel: Vector3::zeros(),
+            ee_ang_vel: Vector3::zeros(),
+        };
+        let state = EnvState {
+            data,
+            osc: OscPose::new(spec.arm.home_qpos.clone(), ix.torque_low.clone(), ix.torque_high.clone()),
+            gripper: Gripper::new(spec.gripper.direction.clone(), spec.gripper.speed),
+            arm,
+            controller_stale: false,
+            proprio: Proprio::default(),
+        };
+        Env { home_qpos: spec.arm.home_qpos.clone(), model, state, scratch, compiled, pristine }
+    }
+
+    pub fn model(&self) -> &Arc<MjModel> {
+        &self.model
+    }
+
+    /// The arm pose later resets start from (and the controller's posture target). LIBERO adds
+    /// N(0, 0.02²) noise to the robot's home pose at every reset; we use the noise-free pose,
+    /// and the parity tests set the noisy pose Python LIBERO drew.
+    pub fn set_home(&mut self, q: &[f64]) {
+        self.home_qpos.copy_from_slice(q);
+    }
+
+    pub fn data(&self) -> &MjData<Arc<MjModel>> {
+        &self.state.data
+    }
+
+    pub fn data_mut(&mut self) -> &mut MjData<Arc<MjModel>> {
+        &mut self.state.data
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.compiled.scene
+    }
+
+    pub fn proprio(&self) -> &Proprio {
+        &self.state.proprio
+    }
+
+    pub(crate) fn model_ptr(&self) -> *mut mjModel {
+        self.state.data.model().ffi() as *const mjModel as *mut mjModel
+    }
+
+    /// Starts an episode from LIBERO's stored state `row` of `states`, as `env.reset()` followed
+    /// by `env.set_init_state(state)` does: the robot is put at its home pose (where the
+    /// controller takes its posture and initial goal), fixtures are placed from `rng`, then
+    /// time, qpos and qvel are overwritten from the state.
+    pub fn reset_to_state(&mut self, states: &InitStates, row: usize, rng: &mut impl Rng) -> Result<(), EnvError> {
+        let ix = &self.compiled.index;
+        let expected = 1 + ix.libero_nq + ix.libero_nv;
+        if states.cols != expected {
+            return Err(EnvError::InitLayout {
+                file: states.file.display().to_string(),
+                found: states.cols,
+                expected,
+                nq: ix.libero_nq,
+                nv: ix.libero_nv,
+            });
+        }
+        let state = states.row(row)?;
+        let fixtures = crate::sim::placement::sample_fixtures(&self.compiled.scene, rng);
+        self.reset_home(&fixtures);
+        let ix = &self.compiled.index;
+        let (qpos_l, qvel_l) = (&state[1..1 + ix.libero_nq], &state[1 + ix.libero_nq..]);
+        self.state.data.set_time(state[0]);
+        let qpos = self.state.data.qpos_mut();
+        for &(ours, theirs, w) in &ix.qpos_map {
+            qpos[ours..ours + w].copy_from_slice(&qpos_l[theirs..theirs + w]);
+        }
+        let qvel = self.state.data.qvel_mut();
+        for &(ours, theirs, w) in &ix.qvel_map {
+            qvel[ours..ours + w].copy_from_slice(&qvel_l[theirs..theirs + w]);
+        }
+        self.forward();
+        self.update_visual_state();
+        self.sample_proprio();
+        Ok(())
+    }
+
+    /// Starts an episode from a layout drawn by LIBERO's placement samplers instead of a stored
+    /// init state (for scenes that have none).
+    pub fn reset_sampled(&mut self, rng: &mut impl Rng) -> Result<(), EnvError> {
+        let layout = crate::sim::placement::sample_layout(&self.compiled.scene, rng)?;
+        self.reset_home(&layout.fixtures);
+        for setting in &layout.joints {
+            for j in &setting.joints {
+                let id = id_of(&self.model, MjtObj::mjOBJ_JOINT, j).expect("scene joints exist in the model");
+                let qa = self.model.jnt_qposadr()[id] as usize;
+                self.state.data.qpos_mut()[qa] = setting.value;
+            }
+        }
+        for p in &layout.objects {
+            let (qa, _) = self.compiled.index.objects[p.object].free.expect("sampled objects are movable");
+            let qpos = self.state.data.qpos_mut();
+            qpos[qa..qa + 3].copy_from_slice(&p.pos);
+            qpos[qa + 3..qa + 7].copy_from_slice(&p.quat);
+        }
+        self.forward();
+        self.update_visual_state();
+        self.sample_proprio();
+        Ok(())
+    }
+
+    /// robosuite's `reset()`: zeroed state, robot at its home configuration, controller goal and
+    /// posture at that pose, gripper command at zero, fixtures placed.
+    fn reset_home(&mut self, fixtures: &[crate::sim::placement::Placement]) {
+        let model = self.model_ptr();
+        // SAFETY: plain MuJoCo calls on this Env's own model and data.
+        unsafe { mj_resetData(model, self.state.data.ffi_mut()) };
+        // SAFETY: see `Pristine`.
+        self.pristine.restore(unsafe { &*model });
+        let compiled = self.compiled.clone();
+        let (spec, ix) = (&compiled.scene.embodiment, &compiled.index);
+        let qpos = self.state.data.qpos_mut();
+        for (a, q) in ix.arm_qpos.iter().zip(&self.home_qpos) {
+            qpos[*a] = *q;
+        }
+        for (a, q) in ix.gripper_qpos.iter().zip(&spec.gripper.home_qpos) {
+            qpos[*a] = *q;
+        }
+        for f in fixtures {
+            self.set_fixture_pose(f.object, f.pos, f.quat);
+        }
+        self.forward();
+        self.state.gripper.reset();
+        let home = self.home_qpos.clone();
+        self.state.osc.set_posture(&home);
+        self.load_arm_state();
+        self.state.osc.hold(&arm_state(&self.state.arm));
+        self.state.controller_stale = true;
+        self.sample_proprio();
+    }
+
+    /// A movable object's free-joint pose `(pos, quat [w, x, y, z])`.
+    pub fn object_pose(&self, name: &str) -> Result<([f64; 3], [f64; 4]), EnvError> {
+        let scene = &self.compiled.scene;
+        let k = scene.objects.iter().position(|o| o.name == name).ok_or_else(|| {
+            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+        })?;
+        let (qa, _) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
+        let q = &self.state.data.qpos()[qa..qa + 7];
+        Ok(([q[0], q[1], q[2]], [q[3], q[4], q[5], q[6]]))
+    }
+
+    /// Overwrites a movable object's free-joint pose and zeroes its velocity (`rollout --set`).
+    pub fn set_object_pose(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
+        let scene = &self.compiled.scene;
+        let k = scene.objects.iter().position(|o| o.name == name).ok_or_else(|| {
+            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+        })?;
+        let (qa, da) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
+        let qpos = self.state.data.qpos_mut();
+        qpos[qa..qa + 3].copy_from_slice(&pos);
+        qpos[qa + 3..qa + 7].copy_from_slice(&quat);
+        self.state.data.qvel_mut()[da..da + 6].fill(0.0);
+        self.forward();
+        self.update_visual_state();
+        self.sample_proprio();
+        Ok(())
+    }
+
+    /// Sets one hinge or slide joint by name (a door, drawer or knob) and zeroes its velocity.
+    pub fn set_joint(&mut self, name: &str, q: f64) -> Result<(), EnvError> {
+        let id = id_of(&self.model, MjtObj::mjOBJ_JOINT, name).ok_or_else(|| EnvError::UnknownObject(name.to_string(), "joints of the scene".into()))?;
+        let (qa, da) = (self.model.jnt_qposadr()[id] as usize, self.model.jnt_dofadr()[id] as usize);
+        self.state.data.qpos_mut()[qa] = q;
+        self.state.data.qvel_mut()[da] = 0.0;
+        self.forward();
+        self.update_visual_state();
+        Ok(())
+    }
+
+    /// The grip site's world pose `(position, row-major rotation)`.
+    pub fn grip_pose(&self) -> ([f64; 3], [f64; 9]) {
+        let s = self.compiled.index.grip_site;
+        (self.state.data.site_xpos()[s], self.state.data.site_xmat()[s])
+    }
+
+    /// Sets the arm joints (LIBERO-Plus robot-init variants) with zero velocity and makes them
+    /// the controller's posture target.
+    pub fn set_arm_joints(&mut self, q: &[f64]) {
+        let ix = &self.compiled.index;
+        for (a, v) in ix.arm_qpos.iter().zip(q) {
+            self.state.data.qpos_mut()[*a] = *v;
+        }
+        for d in &ix.arm_dof {
+            self.state.data.qvel_mut()[*d] = 0.0;
+        }
+        self.forward();
+        self.state.osc.set_posture(q);
+        self.load_arm_state();
+        self.state.osc.hold(&arm_state(&self.state.arm));
+        self.state.controller_stale = true;
+        self.sample_proprio();
+    }
+
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint(self.state.clone())
+    }
+
+    /// Back to `cp` bit for bit: MuJoCo's whole data (warm starts included), the controller and
+    /// the gripper, and the site colours that follow the state.
+    pub fn restore(&mut self, cp: &Checkpoint) {
+        self.state.copy_from(&cp.0);
+        self.update_visual_state();
+    }
+
+    pub fn forward(&mut self) {
+        let model = self.model_ptr();
+        // SAFETY: this Env's own model and data.
+        unsafe { mj_forward(model, self.state.data.ffi_mut()) };
+    }
+
+    /// One control step: the action is checked, then 25 substeps each recompute the OSC torques
+    /// from freshly forwarded kinematics and integrate. `observe` runs at substep 24 (after
+    /// its integration), where LIBERO samples observations and renders cameras.
+    pub fn step(&mut self, action: &[f64], mut observe: impl FnMut(&mut Self)) -> Result<(), EnvError> {
+        if action.len() != 7 {
+            return Err(EnvError::ActionDim(action.len()));
+        }
+        if action.iter().any(|v| !v.is_finite()) {
+            return Err(EnvError::ActionNotFinite(action.to_vec()));
+        }
+        let delta: [f64; 6] = std::array::from_fn(|i| action[i]);
+        let model = self.model_ptr();
+        for sub in 0..SUBSTEPS {
+            self.forward();
+            if !self.state.controller_stale {
+                self.load_arm_state();
+            }
+            self.state.controller_stale = false;
+            let state = arm_state(&self.state.arm);
+            if sub == 0 {
+                self.state.osc.set_goal(&delta, &state);
+            }
+            let mut tau = [0.0; crate::sim::control::MAX_DOF];
+            self.state.osc.torques(&state, &mut tau);
+            let ix = &self.compiled.index;
+            let ctrl = self.state.data.ctrl_mut();
+            for (a, t) in ix.arm_act.iter().zip(&tau) {
+                ctrl[*a] = *t;
+            }
+            let grip = &mut self.scratch.gripper_ctrl;
+            self.state.gripper.step(action[6], &ix.gripper_ranges, grip);
+            for (a, g) in ix.gripper_act.iter().zip(grip.iter()) {
+                ctrl[*a] = *g;
+            }
+            // SAFETY: this Env's own model and data.
+            unsafe { mj_step(model, self.state.data.ffi_mut()) };
+            if sub == OBSERVATION_SUBSTEP {
+                self.sample_proprio();
+                observe(self);
+            }
+        }
+        self.update_visual_state();
+        Ok(())
+    }
+
+    pub(crate) fn load_arm_state(&mut self) {
+        let ix = &self.compiled.index;
+        let model = self.state.data.model().ffi() as *const mjModel;
+        let nv = self.state.data.model().ffi().nv as usize;
+        let (s, w) = (&mut self.scratch, &mut self.state.arm);
+        // SAFETY: buffers are 3 × nv and nv × nv as MuJoCo requires.
+        unsafe {
+            mj_jacSite(model, self.state.data.ffi(), s.jacp.as_mut_ptr(), s.jacr.as_mut_ptr(), ix.grip_site as i32);
+            mj_fullM(model, s.full_m.as_mut_ptr(), self.state.data.ffi().qM);
+        }
+        let qpos = self.state.data.qpos();
+        let qvel = self.state.data.qvel();
+        let bias = self.state.data.qfrc_bias();
+        for (c, &d) in ix.arm_dof.iter().enumerate() {
+            for r in 0..3 {
+                w.jac_pos[(r, c)] = s.jacp[r * nv + d];
+                w.jac_ori[(r, c)] = s.jacr[r * nv + d];
+            }
+            for (c2, &d2) in ix.arm_dof.iter().enumerate() {
+                w.mass[(c, c2)] = s.full_m[d * nv + d2];
+            }
+            w.joint_vel[c] = qvel[d];
+            w.bias[c] = bias[d];
+        }
+        for (c, &a) in ix.arm_qpos.iter().enumerate() {
+            w.joint_pos[c] = qpos[a];
+        }
+        for r in 0..3 {
+            w.ee_lin_vel[r] = (0..nv).map(|d| s.jacp[r * nv + d] * qvel[d]).sum();
+            w.ee_ang_vel[r] = (0..nv).map(|d| s.jacr[r * nv + d] * qvel[d]).sum();
+        }
+        w.ee_pos = Vector3::from(self.state.data.site_xpos()[ix.grip_site]);
+        w.ee_ori = Matrix3::from_row_slice(&self.state.data.site_xmat()[ix.grip_site]);
+    }
+
+}
+
+impl Env {
+    /// The arm's Jacobians, mass matrix and grip-site pose from the current kinematics (after
+    /// [`Env::forward`]), as the controller reads them.
+    pub(crate) fn read_arm(&mut self) -> ArmState<'_> {
+        self.load_arm_state();
+        arm_state(&self.state.arm)
+    }
+}
+
+/// The controller's view of the arm, from the reading `load_arm_state` took.
+fn arm_state(w: &ArmReading) -> ArmState<'_> {
+    ArmState {
+        ee_pos: w.ee_pos,
+        ee_ori: w.ee_ori,
+        ee_lin_vel: w.ee_lin_vel,
+        ee_ang_vel: w.ee_ang_vel,
+        jac_pos: &w.jac_pos,
+        jac_ori: &w.jac_ori,
+        mass: &w.mass,
+        joint_pos: &w.joint_pos,
+        joint_vel: &w.joint_vel,
+        bias: &w.bias,
+    }
+}
+
+impl Env {
+    pub(crate) fn sample_proprio(&mut self) {
+        let ix = &self.compiled.index;
+        let qpos = self.state.data.qpos();
+        let qvel = self.state.data.qvel();
+        let p = &mut self.state.proprio;
+        p.joint_pos = ix.arm_qpos.iter().map(|&a| qpos[a]).collect();
+        p.joint_vel = ix.arm_dof.iter().map(|&a| qvel[a]).collect();
+        p.gripper_qpos = ix.gripper_qpos.iter().map(|&a| qpos[a]).collect();
+        p.gripper_qvel = ix.gripper_dof.iter().map(|&a| qvel[a]).collect();
+        p.eef_pos = self.state.data.site_xpos()[ix.grip_site];
+        p.eef_quat = self.state.data.xquat()[ix.hand_body];
+    }
+
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::fixture;
+
+    const PUSH: [f64; 7] = [0.3, -0.2, 0.1, 0.0, 0.0, 0.2, 1.0];
+
+    fn qpos(env: &Env) -> Vec<f64> {
+        env.data().qpos().to_vec()
+    }
+
+    #[test]
+    fn restore_puts_the_episode_back_bit_for_bit() {
+        let mut env = fixture::env(0.0);
+        for _ in 0..3 {
+            env.step(&PUSH, |_| {}).unwrap();
+        }
+        let cp = env.checkpoint();
+        let mut first = Vec::new();
+        for _ in 0..5 {
+            env.step(&PUSH, |_| {}).unwrap();
+            first.push((qpos(&env), env.proprio().clone()));
+        }
+        // Something else happens in between (an oracle tries other actions) ...
+        for _ in 0..4 {
+            env.step(&[-0.5, 0.5, 0.0, 0.1, 0.0, 0.0, -1.0], |_| {}).unwrap();
+        }
+        env.restore(&cp);
+        // ... and the same actions from the checkpoint give the same states.
+        for (q, p) in &first {
+            env.step(&PUSH, |_| {}).unwrap();
+            assert_eq!((&qpos(&env), env.proprio()), (q, p));
+        }
+    }
+
+    #[test]
+    fn the_first_step_after_a_reset_uses_the_reset_pose() {
+        // A reset right after a checkpoint restore must not keep the restored controller state:
+        // two resets then one step each give the same state.
+        let mut a = fixture::env(0.0);
+        a.step(&PUSH, |_| {}).unwrap();
+        let mut b = fixture::env(0.0);
+        a.reset_to_state(&fixture::states(0.0), 0, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0)).unwrap();
+        a.step(&PUSH, |_| {}).unwrap();
+        b.step(&PUSH, |_| {}).unwrap();
+        assert_eq!(qpos(&a), qpos(&b));
+    }
+
+    #[test]
+    fn stored_states_load_by_joint_name_and_bad_actions_are_refused() {
+        let mut env = fixture::env(0.1);
+        let (bowl, _) = env.object_pose("bowl_1").unwrap();
+        assert_eq!(bowl, [0.6, 0.25, 0.835]);
+        assert_eq!(env.proprio().joint_pos, [0.0, 0.6, -0.9], "the arm starts at its home pose");
+        assert!(matches!(env.step(&[0.0; 6], |_| {}), Err(EnvError::ActionDim(6))));
+        assert!(matches!(env.step(&[f64::NAN; 7], |_| {}), Err(EnvError::ActionNotFinite(_))));
+        let wrong = InitStates::from_rows(std::path::Path::new("short.npz"), &[vec![0.0; 10]]);
+        let err = env.reset_to_state(&wrong, 0, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0)).unwrap_err().to_string();
+        assert!(err.contains("init states have 10 values per row, but this scene needs 47"), "{err}");
+    }
+}

@@ -1,0 +1,9 @@
+//! The task side, with no simulator: LIBERO's BDDL dialect, the suite registry and the values of
+//! variations.
+
+pub mod bddl;
+pub mod suite;
+pub mod variation;
+
+pub use suite::{Registry, Task};
+pub use variation::{EpisodeVariation, SceneVariation, Variation};

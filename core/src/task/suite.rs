@@ -1,0 +1,271 @@
+//! Task registry: LIBERO's suites (`assets/suites.toml`) with stable task ids.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::task::variation::{EpisodeVariation, SceneVariation, Variation};
+
+const SUITES_TOML: &str = include_str!("../../../assets/suites.toml");
+const INTEGRAL_TOML: &str = include_str!("../../../assets/suites/integral.toml");
+
+#[derive(Debug, thiserror::Error)]
+pub enum SuiteError {
+    #[error("unknown suite '{0}' (expected one of: {1})")]
+    UnknownSuite(String, String),
+    #[error("unknown task '{0}'; `libero-integral tasks --suite all` lists the task ids")]
+    UnknownTask(String),
+    #[error("suite file {file}: {message}")]
+    File { file: PathBuf, message: String },
+}
+
+#[derive(Debug, Deserialize)]
+struct SuiteFile {
+    kind: String,
+    tasks: Vec<String>,
+}
+
+/// One task: where its scene and init states come from and how long an episode may run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Task {
+    pub id: String,
+    pub suite: String,
+    pub category: Option<String>,
+    pub language: String,
+    pub embodiment: String,
+    /// Relative to the data root.
+    pub bddl: PathBuf,
+    #[serde(skip)]
+    pub init_states: PathBuf,
+    pub max_steps: u32,
+    /// Episodes per task and seed the suite asks for.
+    #[serde(skip)]
+    pub episodes: Option<usize>,
+    /// Applied when the scene is built.
+    #[serde(skip)]
+    pub scene_variations: Vec<SceneVariation>,
+    /// Applied to every episode.
+    #[serde(skip)]
+    pub variations: Vec<EpisodeVariation>,
+    /// Variants of which each episode draws one (entry `(seed × episodes + episode) mod len`, as
+    /// for init states).
+    #[serde(skip)]
+    pub pool: Vec<EpisodeVariation>,
+}
+
+impl Task {
+    /// The instruction a variation gives instead of the BDDL's `:language`, if any: a
+    /// paraphrase (Language), else a new goal's (Task).
+    pub fn paraphrase(&self) -> Option<&str> {
+        self.variations.iter().find_map(|v| v.instruction()).or_else(|| {
+            self.scene_variations.iter().find_map(|v| match v {
+                SceneVariation::Task { instruction, .. } => Some(instruction.as_str()),
+                _ => None,
+            })
+        })
+    }
+
+    /// LIBERO's `task.language`: `grab_language_from_filename` applied to the BDDL file name.
+    pub fn libero_language(&self) -> String {
+        let file = self.bddl.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+        libero_language(&file)
+    }
+}
+
+/// LIBERO's `grab_language_from_filename`, quirks included: LIBERO-100 names drop everything up
+/// to `SCENEn_` (two digits only for `SCENE10`), underscores become spaces.
+fn libero_language(file: &str) -> String {
+    let rest = if file.starts_with(|c: char| c.is_ascii_uppercase()) {
+        let skip = if file.contains("SCENE10") { 8 } else { 7 };
+        let at = file.find("SCENE").map_or(skip - 1, |i| i + skip);
+        file.get(at..).unwrap_or("")
+    } else {
+        file
+    };
+    let words = rest.replace('_', " ");
+    match words.find(".bddl") {
+        Some(end) => words[..end].to_string(),
+        None => words[..words.len().saturating_sub(1)].to_string(),
+    }
+}
+
+/// A suite file (`assets/suites/integral.toml` is one): tasks built on LIBERO or LIBERO-PRO base
+/// tasks, with variations.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SuiteSpec {
+    name: String,
+    episodes: Option<usize>,
+    task: Vec<TaskSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TaskSpec {
+    id: String,
+    category: Option<String>,
+    base: String,
+    embodiment: Option<String>,
+    episodes: Option<usize>,
+    max_steps: Option<u32>,
+    /// The instruction policies receive, when it differs from the base BDDL's `:language`.
+    instruction: Option<String>,
+    #[serde(default)]
+    variations: Vec<Variation>,
+    #[serde(default)]
+    pool: Vec<Variation>,
+}
+
+/// The episode step cap of a LIBERO suite (the OpenVLA/openpi convention); variant suites
+/// inherit their base suite's cap.
+pub fn max_steps(suite: &str) -> u32 {
+    for (base, cap) in [("libero_spatial", 220), ("libero_object", 280), ("libero_goal", 300), ("libero_10", 520), ("libero_90", 400)] {
+        if suite == base || suite.starts_with(&format!("{base}_")) {
+            return cap;
+        }
+    }
+    520
+}
+
+pub const SUITE_NAMES: &[&str] = &["integral", "libero_10", "libero_goal", "libero_object", "libero_spatial", "libero_90", "libero", "pro", "all", "a suite file (.toml)"];
+
+#[derive(Debug)]
+pub struct Registry {
+    suites: BTreeMap<String, SuiteFile>,
+    order: Vec<String>,
+}
+
+impl Registry {
+    pub fn builtin() -> Self {
+        let suites: BTreeMap<String, SuiteFile> = toml::from_str(SUITES_TOML).expect("assets/suites.toml is valid");
+        // TOML tables come back sorted; keep the file's order, which is LIBERO's.
+        let order = SUITES_TOML
+            .lines()
+            .filter_map(|l| l.strip_prefix('[').and_then(|r| r.strip_suffix(']')))
+            .map(|s| s.trim_matches('"').to_string())
+            .collect();
+        Registry { suites, order }
+    }
+
+    /// Task ids and their data for a suite selector (see [`SUITE_NAMES`]).
+    pub fn tasks(&self, selector: &str) -> Result<Vec<Task>, SuiteError> {
+        if selector == "integral" {
+            return self.suite_file(INTEGRAL_TOML, Path::new("assets/suites/integral.toml"));
+        }
+        if selector.ends_with(".toml") {
+            let file = Path::new(selector);
+            let text = std::fs::read_to_string(file).map_err(|e| SuiteError::File { file: file.to_path_buf(), message: e.to_string() })?;
+            return self.suite_file(&text, file);
+        }
+        let wanted: Vec<&String> = match selector {
+            "all" => self.order.iter().collect(),
+            "libero" => self.order.iter().filter(|s| self.suites[*s].kind == "libero").collect(),
+            "pro" => self.order.iter().filter(|s| self.suites[*s].kind == "pro").collect(),
+            s if self.suites.contains_key(s) => self.order.iter().filter(|o| *o == s).collect(),
+            other => return Err(SuiteError::UnknownSuite(other.to_string(), SUITE_NAMES.join(", "))),
+        };
+        Ok(wanted.into_iter().flat_map(|s| self.suite_tasks(s)).collect())
+    }
+
+    fn suite_file(&self, text: &str, file: &Path) -> Result<Vec<Task>, SuiteError> {
+        let err = |message: String| SuiteError::File { file: file.to_path_buf(), message };
+        let spec: SuiteSpec = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let mut seen = std::collections::HashSet::new();
+        spec.task
+            .into_iter()
+            .map(|t| {
+                if !seen.insert(t.id.clone()) {
+                    return Err(err(format!("task id '{}' appears twice", t.id)));
+                }
+                let base = self.task(&t.base).map_err(|_| err(format!("task '{}': unknown base task '{}'", t.id, t.base)))?;
+                let pool = t.pool.into_iter().map(Variation::into_episode).collect::<Result<Vec<_>, _>>().map_err(|e| err(format!("task '{}': {e}", t.id)))?;
+                let (mut scene_variations, mut variations) = (vec![], vec![]);
+                for v in t.variations {
+                    match v {
+                        Variation::Scene(v) => scene_variations.push(v),
+                        Variation::Episode(v) => variations.push(v),
+                    }
+                }
+                variations.extend(t.instruction.map(|instruction| EpisodeVariation::Language { instruction }));
+                Ok(Task {
+                    id: t.id,
+                    suite: spec.name.clone(),
+                    category: t.category,
+                    embodiment: t.embodiment.unwrap_or(base.embodiment),
+                    max_steps: t.max_steps.unwrap_or(base.max_steps),
+                    episodes: t.episodes.or(spec.episodes),
+                    scene_variations,
+                    variations,
+                    pool,
+                    ..base
+                })
+            })
+            .collect()
+    }
+
+    fn suite_tasks(&self, suite: &str) -> Vec<Task> {
+        self.suites[suite]
+            .tasks
+            .iter()
+            .map(|name| Task {
+                id: format!("{suite}/{name}"),
+                suite: suite.to_string(),
+                category: None,
+                language: String::new(),
+                embodiment: "panda".to_string(),
+                bddl: PathBuf::from("bddl_files").join(suite).join(format!("{name}.bddl")),
+                init_states: PathBuf::from("init_files").join(suite).join(format!("{name}.pruned_init.npz")),
+                max_steps: max_steps(suite),
+                episodes: None,
+                scene_variations: vec![],
+                variations: vec![],
+                pool: vec![],
+            })
+            .collect()
+    }
+
+    pub fn task(&self, id: &str) -> Result<Task, SuiteError> {
+        let (suite, _) = id.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
+        if suite == "integral" {
+            return self.tasks("integral")?.into_iter().find(|t| t.id == id).ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
+        }
+        if !self.suites.contains_key(suite) {
+            return Err(SuiteError::UnknownTask(id.to_string()));
+        }
+        self.suite_tasks(suite).into_iter().find(|t| t.id == id).ok_or_else(|| SuiteError::UnknownTask(id.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn libero_has_130_tasks_in_five_suites() {
+        let r = Registry::builtin();
+        assert_eq!(r.tasks("libero").unwrap().len(), 130);
+        assert_eq!(r.tasks("libero_90").unwrap().len(), 90);
+        let t = &r.tasks("libero_10").unwrap()[0];
+        assert_eq!(t.max_steps, 520);
+        assert!(t.id.starts_with("libero_10/"));
+        assert_eq!(max_steps("libero_goal_swap"), 300);
+        assert!(r.tasks("nope").is_err());
+        let integral = r.tasks("integral").unwrap();
+        assert_eq!(integral.len(), 20);
+        assert_eq!(integral.iter().filter(|t| t.embodiment == "ur5e").count(), 10);
+        let cam = integral.iter().find(|t| t.category.as_deref() == Some("Camera")).unwrap();
+        assert!(!cam.pool.is_empty() && cam.max_steps == 520 && cam.episodes == Some(10));
+        assert_eq!(r.task("integral/task-plate-stove").unwrap().bddl, PathBuf::from("bddl_files/libero_goal_task/put_the_bowl_on_the_stove.bddl"));
+        assert!(r.task("libero_10/nope").is_err());
+    }
+
+    #[test]
+    fn libero_language_comes_from_the_file_name() {
+        assert_eq!(libero_language("KITCHEN_SCENE3_turn_on_the_stove.bddl"), "turn on the stove");
+        assert_eq!(libero_language("KITCHEN_SCENE10_close_the_top_drawer.bddl"), "close the top drawer");
+        assert_eq!(libero_language("pick_up_the_black_bowl_on_the_plate.bddl"), "pick up the black bowl on the plate");
+        let task = Registry::builtin().task("integral/task-plate-stove").unwrap();
+        assert_eq!(task.libero_language(), "put the bowl on the stove");
+    }
+}

@@ -1,0 +1,392 @@
+//! Variations of a base task, as data: the LIBERO-PRO perturbations (swap, object, task,
+//! language, position) and the LIBERO-Plus dimensions (camera, robot init, light, background,
+//! sensor noise, layout).
+//!
+//! Scene variations (object, task, background) change what is compiled, so a task fixes them;
+//! episode variations are applied when an episode starts (`sim::apply`), on the environment's
+//! own model copy, so one compiled scene serves every variant and they may be drawn per episode.
+//! The two are different types, so a pool of per-episode variants cannot hold a scene variation.
+
+use serde::{Deserialize, Serialize};
+
+use crate::task::bddl::{Atom, Problem};
+
+/// A variation that changes what is compiled, so a task fixes it and every episode of the task
+/// shares the one compiled scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum SceneVariation {
+    /// LIBERO-PRO's Object: every instance of category `from` becomes category `to` (a
+    /// recoloured or resized asset), at the same pose; the instruction is unchanged.
+    Object { from: String, to: String },
+    /// LIBERO-PRO's Task: a new goal (a BDDL goal such as `(And (On a b) (Close c))`) and
+    /// instruction on the same scene.
+    Task { instruction: String, goal: String },
+    /// LIBERO-Plus's Background: LIBERO's floor and wall style names (`light-gray`, `wood-plank`,
+    /// `gray-ceramic`, ... / `light-gray-plaster`, `yellow-linen`, ...).
+    Background { floor: Option<String>, wall: Option<String> },
+}
+
+/// A variation applied when an episode starts, on the episode's own copy of the model or to what
+/// it observes, so one compiled scene serves every variant and a pool may draw one per episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum EpisodeVariation {
+    /// LIBERO-Plus's agentview perturbation (`view_H_V_S_R_P`), in degrees and a distance scale.
+    Camera(CameraView),
+    /// LIBERO-Plus's perturbed arm start (`initstate_K`): the arm joints, set after the init state
+    /// is loaded, with the controller's posture target moved there too.
+    RobotInit(RobotInit),
+    /// A paraphrased instruction (LIBERO-PRO's Language perturbation).
+    Language { instruction: String },
+    /// LIBERO-PRO's Swap: two objects exchange their starting places (their horizontal
+    /// positions in the loaded state; each keeps its own height and orientation).
+    Swap { a: String, b: String },
+    /// LIBERO-PRO's Position: an object starts moved by (dx, dy) metres.
+    Position { object: String, dx: f64, dy: f64 },
+    /// LIBERO-Plus's Light: every light's diffuse and specular colour scaled by `intensity` and
+    /// multiplied by `color`, its position moved by `offset`.
+    Light(Light),
+    /// LIBERO-Plus's Sensor noise on the agentview image.
+    SensorNoise(SensorNoise),
+    /// LIBERO-Plus's Layout: objects placed by LIBERO's samplers from the episode's stream
+    /// instead of a stored init state.
+    Layout,
+}
+
+/// Either kind, as a suite file or `--variation` file lists them (`{ camera = {...} }`,
+/// `{ object = {...} }`, `"layout"`): the name says which kind it is.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Variation {
+    Scene(SceneVariation),
+    Episode(EpisodeVariation),
+}
+
+const SCENE_VARIATIONS: [&str; 3] = ["object", "task", "background"];
+
+impl<'de> Deserialize<'de> for Variation {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        // The variant's name picks the enum, so an error names the fields of the right one.
+        let value = serde_json::Value::deserialize(d)?;
+        let scene = value.as_object().and_then(|m| m.keys().next()).is_some_and(|k| SCENE_VARIATIONS.contains(&k.as_str()));
+        if scene {
+            SceneVariation::deserialize(value).map(Variation::Scene).map_err(D::Error::custom)
+        } else {
+            EpisodeVariation::deserialize(value).map(Variation::Episode).map_err(D::Error::custom)
+        }
+    }
+}
+
+impl From<SceneVariation> for Variation {
+    fn from(v: SceneVariation) -> Self {
+        Variation::Scene(v)
+    }
+}
+
+impl From<EpisodeVariation> for Variation {
+    fn from(v: EpisodeVariation) -> Self {
+        Variation::Episode(v)
+    }
+}
+
+impl Variation {
+    /// The episode variation, or the error a pool entry that changes the scene gets.
+    pub fn into_episode(self) -> Result<EpisodeVariation, VariationError> {
+        match self {
+            Variation::Episode(v) => Ok(v),
+            Variation::Scene(v) => Err(VariationError::NotPerEpisode(v.name())),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Light {
+    #[serde(default = "one")]
+    pub intensity: f64,
+    #[serde(default = "white")]
+    pub color: [f64; 3],
+    #[serde(default)]
+    pub offset: [f64; 3],
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn white() -> [f64; 3] {
+    [1.0; 3]
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum VariationError {
+    #[error("{what}: '{name}' is not in this scene")]
+    Unknown { what: &'static str, name: String },
+    #[error("goal '{goal}': {message}")]
+    Goal { goal: String, message: String },
+    #[error("a {0} variation changes the compiled scene, so it cannot be drawn per episode; put it in the task's `variations`")]
+    NotPerEpisode(&'static str),
+}
+
+/// LIBERO-Plus's five image corruptions (applied by `observe::noise`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseKind {
+    MotionBlur,
+    GaussianBlur,
+    ZoomBlur,
+    Fog,
+    GlassBlur,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorNoise {
+    pub kind: NoiseKind,
+    /// 1 (mild) to 5 (strong).
+    pub severity: u8,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraView {
+    /// Orbit about the world z axis through the origin (H).
+    pub horizontal: f64,
+    /// Orbit about the axis parallel to y through (0, 0, 0.8) (V).
+    pub vertical: f64,
+    /// Distance to (0, 0, 0.8), as a factor (S / 100).
+    pub scale: f64,
+    /// In-place yaw of the camera orientation about world z (R).
+    pub yaw: f64,
+    /// In-place pitch of the camera orientation about world y (P).
+    pub pitch: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotInit {
+    /// LIBERO-Plus's `initstate_K` index, for reference.
+    pub index: Option<u32>,
+    pub joints: Vec<f64>,
+}
+
+fn round4(v: f64) -> f64 {
+    (v * 1e4).round() / 1e4
+}
+
+/// Quaternion product `a ⊗ b`, `[w, x, y, z]`.
+fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+fn axis_quat(axis: usize, deg: f64) -> [f64; 4] {
+    let h = deg.to_radians() / 2.0;
+    let mut q = [h.cos(), 0.0, 0.0, 0.0];
+    q[1 + axis] = h.sin();
+    q
+}
+
+fn rotate(v: [f64; 3], axis: usize, deg: f64) -> [f64; 3] {
+    let (s, c) = deg.to_radians().sin_cos();
+    match axis {
+        1 => [c * v[0] + s * v[2], v[1], -s * v[0] + c * v[2]],
+        _ => [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]],
+    }
+}
+
+fn round_pose(pos: [f64; 3], quat: [f64; 4]) -> ([f64; 3], [f64; 4]) {
+    (pos.map(round4), quat.map(round4))
+}
+
+impl CameraView {
+    const PIVOT: [f64; 3] = [0.0, 0.0, 0.8];
+
+    /// LIBERO-Plus's `_setup_camera`: orbit (V about the pivot line, then H about world z),
+    /// scale the distance to the pivot, then turn the orientation in place; every intermediate
+    /// result rounded to 4 decimals as LIBERO-Plus does.
+    pub fn apply(&self, pos: [f64; 3], quat: [f64; 4]) -> ([f64; 3], [f64; 4]) {
+        let (mut pos, mut quat) = (pos, quat);
+        if self.vertical != 0.0 {
+            let rel = [pos[0] - Self::PIVOT[0], pos[1] - Self::PIVOT[1], pos[2] - Self::PIVOT[2]];
+            let r = rotate(rel, 1, -self.vertical);
+            (pos, quat) = round_pose([r[0] + Self::PIVOT[0], r[1] + Self::PIVOT[1], r[2] + Self::PIVOT[2]], qmul(axis_quat(1, -self.vertical), quat));
+        }
+        (pos, quat) = round_pose(rotate(pos, 2, self.horizontal), qmul(axis_quat(2, self.horizontal), quat));
+        if self.scale != 1.0 {
+            let p: [f64; 3] = std::array::from_fn(|i| Self::PIVOT[i] + self.scale * (pos[i] - Self::PIVOT[i]));
+            (pos, quat) = round_pose(p, quat);
+        }
+        if self.yaw != 0.0 {
+            (pos, quat) = round_pose(pos, qmul(axis_quat(2, self.yaw), quat));
+        }
+        if self.pitch != 0.0 {
+            (pos, quat) = round_pose(pos, qmul(axis_quat(1, -self.pitch), quat));
+        }
+        (pos, quat)
+    }
+}
+
+impl SceneVariation {
+    pub fn name(&self) -> &'static str {
+        match self {
+            SceneVariation::Object { .. } => "object",
+            SceneVariation::Task { .. } => "task",
+            SceneVariation::Background { .. } => "background",
+        }
+    }
+
+    /// Edits the parsed problem before the scene is assembled.
+    pub fn edit_problem(&self, problem: &mut Problem) -> Result<(), VariationError> {
+        match self {
+            SceneVariation::Object { from, to } => {
+                let mut found = false;
+                for inst in problem.objects.iter_mut().chain(problem.fixtures.iter_mut()).filter(|i| &i.category == from) {
+                    inst.category = to.clone();
+                    found = true;
+                }
+                if !found {
+                    return Err(VariationError::Unknown { what: "object category", name: from.clone() });
+                }
+            }
+            SceneVariation::Task { instruction, goal } => {
+                problem.goal = parse_goal(goal)?;
+                problem.language = instruction.clone();
+            }
+            SceneVariation::Background { .. } => {}
+        }
+        Ok(())
+    }
+
+    /// Floor and wall style overrides of a Background variation.
+    pub fn styles(&self) -> (Option<&str>, Option<&str>) {
+        match self {
+            SceneVariation::Background { floor, wall } => (floor.as_deref(), wall.as_deref()),
+            _ => (None, None),
+        }
+    }
+}
+
+impl EpisodeVariation {
+    pub fn name(&self) -> &'static str {
+        match self {
+            EpisodeVariation::Camera(_) => "camera",
+            EpisodeVariation::RobotInit(_) => "robot_init",
+            EpisodeVariation::Language { .. } => "language",
+            EpisodeVariation::Swap { .. } => "swap",
+            EpisodeVariation::Position { .. } => "position",
+            EpisodeVariation::Light(_) => "light",
+            EpisodeVariation::SensorNoise(_) => "sensor_noise",
+            EpisodeVariation::Layout => "layout",
+        }
+    }
+
+    /// The instruction a policy receives under this variation, if it changes it.
+    pub fn instruction(&self) -> Option<&str> {
+        match self {
+            EpisodeVariation::Language { instruction } => Some(instruction),
+            _ => None,
+        }
+    }
+}
+
+/// Parses a goal written in BDDL, `(And (On a b) ...)` or a single atom.
+pub fn parse_goal(goal: &str) -> Result<Vec<Atom>, VariationError> {
+    let text = format!("(define (problem x) (:goal {goal}))");
+    crate::task::bddl::parse_str(&text, std::path::Path::new("goal"))
+        .map(|p| p.goal)
+        .map_err(|e| VariationError::Goal { goal: goal.to_string(), message: e.to_string() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const KITCHEN: ([f64; 3], [f64; 4]) = ([0.6586131746834771, 0.0, 1.6103500240372423], [0.6380177736282349, 0.3048497438430786, 0.30484986305236816, 0.6380177736282349]);
+    const LIVING: ([f64; 3], [f64; 4]) = ([0.6065773716836134, 0.0, 0.96], [0.6182166934013367, 0.3432307541370392, 0.3432314395904541, 0.6182177066802979]);
+
+    fn view(h: f64, v: f64, s: f64, r: f64, p: f64) -> CameraView {
+        CameraView { horizontal: h, vertical: v, scale: s, yaw: r, pitch: p }
+    }
+
+    #[test]
+    fn camera_matches_libero_plus_examples() {
+        // shared/research: view_0_0_141 moves the living-room agentview to (0.8553, 0, 1.0256).
+        let (p, q) = view(0.0, 0.0, 1.41, 0.0, 0.0).apply(LIVING.0, LIVING.1);
+        assert_eq!(p, [0.8553, 0.0, 1.0256]);
+        assert_eq!(q, LIVING.1.map(round4));
+        // Kitchen: H = 60 → (0.329, 0.570, 1.610); S = 2 → (1.317, 0, 2.421); V = 15, H = 42 → (0.317, 0.285, 1.753).
+        let close = |a: [f64; 3], b: [f64; 3]| (0..3).all(|i| (a[i] - b[i]).abs() < 6e-4);
+        assert!(close(view(60.0, 0.0, 1.0, 0.0, 0.0).apply(KITCHEN.0, KITCHEN.1).0, [0.329, 0.570, 1.610]));
+        assert!(close(view(0.0, 0.0, 2.0, 0.0, 0.0).apply(KITCHEN.0, KITCHEN.1).0, [1.317, 0.0, 2.421]));
+        let (p, q) = view(42.0, 15.0, 1.0, 0.0, 0.0).apply(KITCHEN.0, KITCHEN.1);
+        assert!(close(p, [0.317, 0.285, 1.753]), "{p:?}");
+        // The look direction (camera -z) steepens from z ≈ -0.63 to ≈ -0.81.
+        let look_z = |q: [f64; 4]| -(1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]));
+        assert!((look_z(KITCHEN.1) + 0.63).abs() < 0.01 && (look_z(q) + 0.81).abs() < 0.01, "{}", look_z(q));
+    }
+
+    #[test]
+    fn in_place_turns_keep_the_position() {
+        let (p, q) = view(0.0, 0.0, 1.0, 10.0, -6.0).apply(LIVING.0, LIVING.1);
+        assert_eq!(p, LIVING.0.map(round4));
+        assert_ne!(q, LIVING.1.map(round4));
+        let norm: f64 = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!((norm - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn variations_read_from_toml() {
+        #[derive(Deserialize)]
+        struct F {
+            v: Vec<Variation>,
+        }
+        let f: F = toml::from_str(
+            r#"v = [{ camera = { horizontal = 61.0, vertical = 15.0, scale = 1.0, yaw = 0.0, pitch = 0.0 } },
+                    { robot_init = { index = 312, joints = [0, 0, 0, 0, 0, 0, 0] } },
+                    { language = { instruction = "Put it there" } }]"#,
+        )
+        .unwrap();
+        assert!(matches!(f.v[0], Variation::Episode(EpisodeVariation::Camera(CameraView { horizontal: 61.0, .. }))));
+        assert!(matches!(&f.v[2], Variation::Episode(v) if v.instruction() == Some("Put it there")));
+        assert!(toml::from_str::<F>("v = [{ zoom = { x = 1 } }]").is_err());
+        let f: F = toml::from_str(
+            r#"v = [{ swap = { a = "x_1", b = "y_1" } }, { object = { from = "plate", to = "yellow_plate" } },
+                    { task = { instruction = "Open it", goal = "(And (Open c_1) (On a_1 b_1))" } },
+                    { position = { object = "x_1", dx = 0.07, dy = 0.0 } }, { light = { intensity = 0.5 } },
+                    { background = { floor = "wood-plank" } }, { sensor_noise = { kind = "fog", severity = 3 } }, "layout"]"#,
+        )
+        .unwrap();
+        assert_eq!(f.v.len(), 8);
+        assert!(matches!(f.v[1], Variation::Scene(_)) && matches!(f.v[0], Variation::Episode(_)) && matches!(f.v[5], Variation::Scene(_)));
+        assert!(f.v[1].clone().into_episode().unwrap_err().to_string().contains("cannot be drawn per episode"));
+        assert!(matches!(f.v[4], Variation::Episode(EpisodeVariation::Light(Light { intensity: 0.5, color: [1.0, 1.0, 1.0], .. }))));
+        assert_eq!(f.v[7], Variation::Episode(EpisodeVariation::Layout));
+        let bad = toml::from_str::<F>("v = [{ camera = { horizontal = 1.0 } }]").err().unwrap().to_string();
+        assert!(bad.contains("missing field `vertical`"), "{bad}");
+    }
+
+    #[test]
+    fn problem_edits() {
+        let text = "(define (problem LIBERO_Tabletop_Manipulation) (:language Put the bowl on the plate)
+            (:fixtures main_table - table) (:objects bowl_1 - akita_black_bowl plate_1 - plate)
+            (:goal (And (On bowl_1 plate_1))))";
+        let mut p = crate::task::bddl::parse_str(text, std::path::Path::new("t.bddl")).unwrap();
+        SceneVariation::Object { from: "plate".into(), to: "yellow_plate".into() }.edit_problem(&mut p).unwrap();
+        assert_eq!(p.objects[1].category, "yellow_plate");
+        assert_eq!(p.objects[1].name, "plate_1");
+        assert_eq!(p.language, "Put the bowl on the plate");
+        let task = SceneVariation::Task { instruction: "Put the plate on the bowl".into(), goal: "(And (On plate_1 bowl_1))".into() };
+        task.edit_problem(&mut p).unwrap();
+        assert_eq!(p.goal[0].args, ["plate_1", "bowl_1"]);
+        assert_eq!(p.language, "Put the plate on the bowl");
+        assert!(SceneVariation::Object { from: "cup".into(), to: "mug".into() }.edit_problem(&mut p).is_err());
+        assert!(SceneVariation::Task { instruction: String::new(), goal: "(And (On a b)".into() }.edit_problem(&mut p).is_err());
+    }
+}
