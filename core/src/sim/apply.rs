@@ -4,6 +4,7 @@
 //! instruction, so both are left to the episode start (`run::start`); a Layout decides how the
 //! episode resets.
 
+use crate::sim::edit;
 use crate::sim::env::{Env, EnvError};
 use crate::task::EpisodeVariation;
 
@@ -14,7 +15,10 @@ impl Env {
                 let class = self.scene().class;
                 let (_, pos, quat) = class.cameras.iter().find(|(n, _, _)| *n == "agentview").expect("every problem class sets agentview");
                 let (p, q) = view.apply(*pos, *quat);
-                self.set_camera_pose("agentview", p, q)
+                // SAFETY: this Env's own model copy (see `edit`).
+                unsafe { edit::set_camera_pose(self.model_ptr(), self.compiled.index.agentview_camera, p, q) };
+                self.forward();
+                Ok(())
             }
             EpisodeVariation::RobotInit(r) => {
                 let n = self.compiled.index.arm_qpos.len();
@@ -34,7 +38,9 @@ impl Env {
                 self.set_object_pose(object, [p[0] + dx, p[1] + dy, p[2]], q)
             }
             EpisodeVariation::Light(light) => {
-                self.scale_lights(light.intensity, light.color, light.offset);
+                // SAFETY: this Env's own model copy (see `edit`).
+                unsafe { edit::scale_lights(self.model_ptr(), light.intensity, light.color, light.offset) };
+                self.forward();
                 Ok(())
             }
             EpisodeVariation::SensorNoise(_) | EpisodeVariation::Language { .. } | EpisodeVariation::Layout => Ok(()),

@@ -13,7 +13,7 @@ use libero_interface::Proprio;
 use crate::scene::Scene;
 use crate::sim::compiled::{CompiledScene, id_of};
 use crate::sim::control::{ArmState, Gripper, OscPose};
-use crate::sim::edit::Pristine;
+use crate::sim::edit::{self, Pristine};
 use crate::sim::init_states::InitStates;
 
 pub const SUBSTEPS: usize = 25;
@@ -39,8 +39,6 @@ pub enum EnvError {
     NotMovable(String),
     #[error("a robot-init variation has {0} joint values; this arm has {1}")]
     ArmDim(usize, usize),
-    #[error("unknown camera '{0}'")]
-    UnknownCamera(String),
 }
 
 /// Buffers MuJoCo fills on every controller refresh; nothing in them outlives the call, so they
@@ -266,6 +264,43 @@ impl Env {
         self.state.osc.hold(&arm_state(&self.state.arm));
         self.state.controller_stale = true;
         self.sample_proprio();
+    }
+
+    /// Moves a fixture (parity tests replay the poses Python LIBERO sampled).
+    pub fn place_fixture(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
+        let scene = &self.compiled.scene;
+        let k = scene.objects.iter().position(|o| o.name == name && o.is_fixture).ok_or_else(|| {
+            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+        })?;
+        self.set_fixture_pose(k, pos, quat);
+        self.forward();
+        self.sample_proprio();
+        Ok(())
+    }
+
+    /// Puts fixture `k` (an index into the scene's objects) at a pose, as LIBERO writes
+    /// `model.body_pos/body_quat` at reset.
+    fn set_fixture_pose(&mut self, k: usize, pos: [f64; 3], quat: [f64; 4]) {
+        let body = self.compiled.index.objects[k].body;
+        // SAFETY: this Env's own model copy (see `edit`).
+        unsafe { edit::set_body_pose(self.model_ptr(), body, pos, quat) };
+    }
+
+    /// LIBERO's `_post_process`: a stove's burner site shows while the stove is on.
+    fn update_visual_state(&mut self) {
+        let scene = &self.compiled.scene;
+        let qpos = self.state.data.qpos();
+        let mut updates = Vec::new();
+        for (obj, ix) in scene.objects.iter().zip(&self.compiled.index.objects) {
+            if ix.visual_sites.is_empty() {
+                continue;
+            }
+            let Some(on) = &obj.info.turnon else { continue };
+            let lit = ix.joint_qpos.iter().any(|&a| on.holds(qpos[a]));
+            updates.extend(ix.visual_sites.iter().map(|&s| (s, lit)));
+        }
+        // SAFETY: this Env's own model copy (see `edit`).
+        unsafe { edit::show_sites(self.model_ptr(), &updates) };
     }
 
     /// A movable object's free-joint pose `(pos, quat [w, x, y, z])`.
