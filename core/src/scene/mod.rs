@@ -169,11 +169,10 @@ pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &Em
                 .ok_or_else(|| problem_err(format!("arena has no body '{}' for region '{key}'", class.zone_body)))?;
             body.children.push(zone.site);
             regions.push(zone.region);
-        } else if let Some(idx) = objects.iter().position(|o| o.name == region.target) {
-            if let Some(r) = object_site_region(key, &object_trees[idx].0, &region.target) {
+        } else if let Some(idx) = objects.iter().position(|o| o.name == region.target)
+            && let Some(r) = object_site_region(key, &object_trees[idx].0, &region.target) {
                 regions.push(r);
             }
-        }
     }
 
     let mut model = base_model(data);
@@ -430,11 +429,10 @@ fn load_object(data: &DataRoot, name: &str, category_name: &str, category: &Cate
 
     let mut joints = Vec::new();
     body.walk(&mut |e| {
-        if e.tag == "joint" {
-            if let Some(n) = e.get("name") {
+        if e.tag == "joint"
+            && let Some(n) = e.get("name") {
                 joints.push(n.to_string());
             }
-        }
     });
     let site_pos = |site: &str| -> [f64; 3] {
         let v = file

@@ -49,12 +49,8 @@ impl Pristine {
 pub(crate) unsafe fn set_body_pose(m: *mut mjModel, body: usize, pos: [f64; 3], quat: [f64; 4]) {
     unsafe {
         let m = &*m;
-        for i in 0..3 {
-            *m.body_pos.add(3 * body + i) = pos[i];
-        }
-        for i in 0..4 {
-            *m.body_quat.add(4 * body + i) = quat[i];
-        }
+        std::slice::from_raw_parts_mut(m.body_pos.add(3 * body), 3).copy_from_slice(&pos);
+        std::slice::from_raw_parts_mut(m.body_quat.add(4 * body), 4).copy_from_slice(&quat);
     }
 }
 
@@ -62,12 +58,8 @@ pub(crate) unsafe fn set_body_pose(m: *mut mjModel, body: usize, pos: [f64; 3], 
 pub(crate) unsafe fn set_camera_pose(m: *mut mjModel, id: usize, pos: [f64; 3], quat: [f64; 4]) {
     unsafe {
         let m = &*m;
-        for i in 0..3 {
-            *m.cam_pos.add(3 * id + i) = pos[i];
-        }
-        for i in 0..4 {
-            *m.cam_quat.add(4 * id + i) = quat[i];
-        }
+        std::slice::from_raw_parts_mut(m.cam_pos.add(3 * id), 3).copy_from_slice(&pos);
+        std::slice::from_raw_parts_mut(m.cam_quat.add(4 * id), 4).copy_from_slice(&quat);
     }
 }
 

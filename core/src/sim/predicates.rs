@@ -43,11 +43,10 @@ pub fn validate(cs: &CompiledScene, atoms: &[Atom]) -> Result<(), PredicateError
             "open" | "close" | "turnon" | "turnoff" | "up" | "printjointstate" => Some(1),
             other => return Err(err(format!("unknown predicate '{other}' (LIBERO has On, In, Open, Close, TurnOn, TurnOff, Up)"))),
         };
-        if let Some(n) = arity {
-            if atom.args.len() != n {
+        if let Some(n) = arity
+            && atom.args.len() != n {
                 return Err(err(format!("expects {n} argument(s), found {}", atom.args.len())));
             }
-        }
         for a in &atom.args {
             if resolve(cs, a).is_none() {
                 return Err(err(format!("'{a}' is neither an object nor a region of this scene")));
