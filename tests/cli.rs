@@ -2,10 +2,10 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
-use common::{bin, stderr, tmp};
+use common::{bin, data_root, patched_root, stderr, tmp};
 use serde_json::Value;
 
 const LIVING2: &str = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket";
@@ -22,10 +22,6 @@ fn assert_one_line_error(o: &Output, needle: &str) {
     assert_eq!(err.trim_end().lines().count(), 1, "expected one line, got: {err}");
     assert!(err.contains(needle), "expected '{needle}' in: {err}");
     assert!(!err.contains("panicked"), "{err}");
-}
-
-fn data_root() -> PathBuf {
-    libero_core::data::DataRoot::locate().unwrap().root().to_path_buf()
 }
 
 #[test]
@@ -186,20 +182,6 @@ fn a_six_dimensional_action_is_a_one_line_error() {
     let spec = format!("replay:{}", actions.display());
     let o = run(&["rollout", "--task", BOWL_PLATE, "--policy", &spec, "--trace", dir.join("t.jsonl").to_str().unwrap()]);
     assert_one_line_error(&o, "action 0 has 6 values, expected 7");
-}
-
-/// A data root whose entries link to the real one, except those the test replaces.
-fn patched_root(name: &str, replace: &[&str]) -> PathBuf {
-    let real = data_root();
-    let root = tmp(name);
-    for entry in std::fs::read_dir(&real).unwrap() {
-        let entry = entry.unwrap();
-        let file_name = entry.file_name();
-        if !replace.contains(&file_name.to_str().unwrap()) {
-            std::os::unix::fs::symlink(entry.path(), root.join(&file_name)).unwrap();
-        }
-    }
-    root
 }
 
 #[test]
@@ -438,4 +420,16 @@ fn exit_codes_say_what_kind_of_error_it_was() {
     assert_eq!(run(&["eval", "--suite", "libero_10", "--policy", "magic", "--out", t]).status.code(), Some(2));
     let o = bin().args(["tasks", "--suite", "libero_goal"]).env("LIBERO_INTEGRAL_DATA", t).output().unwrap();
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+}
+
+#[test]
+fn a_nan_robot_joint_is_one_error_line_within_a_second() {
+    let dir = tmp("nan");
+    let file = dir.join("v.toml");
+    std::fs::write(&file, "variations = [{ robot_init = { joints = [nan, 0, 0, -2, 0, 2, 0.8] } }]").unwrap();
+    let t0 = std::time::Instant::now();
+    let o = run(&["render", "--task", BOWL_PLATE, "--variation", file.to_str().unwrap(), "--out", dir.join("out").to_str().unwrap()]);
+    assert!(t0.elapsed().as_secs_f64() < 1.0, "took {:?}", t0.elapsed());
+    assert_one_line_error(&o, "robot_init variation: joints must be finite numbers");
+    assert_eq!(o.status.code(), Some(2));
 }

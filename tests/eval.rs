@@ -5,7 +5,7 @@ mod common;
 use std::path::Path;
 use std::process::{Output, Stdio};
 
-use common::{bin, tmp};
+use common::{bin, data_root, patched_root, stderr, tmp};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -179,7 +179,7 @@ fn report_formats_and_compare() {
     run(&eval_args(&b, "zero", "2"));
     let csv = run(&["report".into(), a.display().to_string(), "--format".into(), "csv".into()]);
     let csv = String::from_utf8(csv.stdout).unwrap();
-    assert!(csv.starts_with("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors\n"));
+    assert!(csv.starts_with("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run\n"));
     assert_eq!(csv.lines().count(), 3);
     let latex = String::from_utf8(run(&["report".into(), a.display().to_string(), "--format".into(), "latex".into()]).stdout).unwrap();
     assert!(latex.contains("\\begin{tabular}") && latex.contains("libero\\_goal"));
@@ -189,4 +189,93 @@ fn report_formats_and_compare() {
     assert!(text.contains("| random:1 |") && text.contains("| zero |"), "{text}");
     assert!(text.contains("probability of improvement"), "{text}");
     assert!(std::fs::read_to_string(svg).unwrap().contains("</svg>"));
+}
+
+/// One task, seed 0, `episodes` short episodes of the zero policy into `out`.
+fn small_eval(out: &Path, episodes: usize, extra: &[&str]) -> Output {
+    bin()
+        .args(["eval", "--suite", "libero", "--tasks", GOAL, "--policy", "zero", "--seeds", "0", "--max-steps", "5", "--jobs", "1", "--episodes", &episodes.to_string(), "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn lines(out: &Path) -> Vec<String> {
+    std::fs::read_to_string(out.join("episodes.jsonl")).unwrap().lines().map(str::to_string).collect()
+}
+
+#[test]
+fn a_torn_last_line_is_set_aside_and_resume_redoes_that_episode() {
+    let out = tmp("torn").join("run");
+    assert!(small_eval(&out, 2, &[]).status.success());
+    let before = outcomes(&out);
+    // A crash in the middle of writing the second record.
+    let l = lines(&out);
+    std::fs::write(out.join("episodes.jsonl"), format!("{}\n{}", l[0], &l[1][..l[1].len() / 2])).unwrap();
+    assert!(run(&["report".into(), out.display().to_string()]).status.success(), "a reader leaves the torn line out");
+    let o = small_eval(&out, 2, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("torn") && stderr(&o).contains("episodes.jsonl.torn"), "{}", stderr(&o));
+    assert_eq!(outcomes(&out), before, "the redone episode is the same");
+    assert_eq!(std::fs::read_to_string(out.join("episodes.jsonl.torn")).unwrap().trim_end(), &l[1][..l[1].len() / 2]);
+}
+
+#[test]
+fn a_second_eval_on_the_same_out_is_refused() {
+    let out = tmp("lock").join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("lock"), std::process::id().to_string()).unwrap();
+    let o = small_eval(&out, 1, &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("in use by another eval"), "{}", stderr(&o));
+    assert!(!out.join("episodes.jsonl").exists());
+}
+
+#[test]
+fn report_refuses_conflicting_records_and_counts_agreeing_ones_once() {
+    let out = tmp("conflict").join("run");
+    assert!(small_eval(&out, 2, &[]).status.success());
+    let l = lines(&out);
+    std::fs::write(out.join("episodes.jsonl"), format!("{}\n{}\n{}\n", l[0], l[1], l[0])).unwrap();
+    let s: Value = serde_json::from_slice(&run(&["report".into(), out.display().to_string(), "--format".into(), "json".into()]).stdout).unwrap();
+    assert_eq!(s["tasks"][0]["episodes"], 2);
+    let flipped = l[0].replace("\"success\":false", "\"success\":true").replace("\"steps\":5", "\"steps\":3");
+    std::fs::write(out.join("episodes.jsonl"), format!("{}\n{}\n{flipped}\n", l[0], l[1])).unwrap();
+    let o = bin().args(["report"]).arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("lines 1 and 3 record different outcomes"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_truncated_init_file_is_not_run_and_resume_runs_it_once_repaired() {
+    let root = patched_root("truncated", &["init_files"]);
+    let (suite, name) = GOAL.split_once('/').unwrap();
+    let file = root.join("init_files").join(suite).join(format!("{name}.pruned_init.npz"));
+    std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+    let real = data_root().join("init_files").join(suite).join(format!("{name}.pruned_init.npz"));
+    let bytes = std::fs::read(&real).unwrap();
+    std::fs::write(&file, &bytes[..bytes.len() / 3]).unwrap();
+    let out = root.join("run");
+    let eval = |extra: &[&str]| {
+        bin()
+            .args(["eval", "--suite", "libero", "--tasks", GOAL, "--policy", "zero", "--seeds", "0", "--max-steps", "5", "--jobs", "1", "--episodes", "2", "--out"])
+            .arg(&out)
+            .args(extra)
+            .env("LIBERO_INTEGRAL_DATA", &root)
+            .output()
+            .unwrap()
+    };
+    let o = eval(&[]);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("2 episodes were not run (data 2)"), "{}", stderr(&o));
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((s["tasks"][0]["episodes"].as_u64(), s["tasks"][0]["not_run"].as_u64()), (Some(0), Some(2)));
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("2 episodes were not run"));
+    // The data is repaired: --resume runs the two episodes.
+    std::fs::copy(&real, &file).unwrap();
+    let o = eval(&["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((s["tasks"][0]["episodes"].as_u64(), s["tasks"][0]["not_run"].as_u64()), (Some(2), Some(0)));
 }

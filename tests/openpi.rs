@@ -46,9 +46,17 @@ impl Drop for Server {
     }
 }
 
+/// A port nothing listens on (yet).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
 impl Server {
     fn start(dir: &Path, name: &str, args: &[&str]) -> Server {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        Server::start_on(dir, name, free_port(), args)
+    }
+
+    fn start_on(dir: &Path, name: &str, port: u16, args: &[&str]) -> Server {
         let log = dir.join(format!("{name}.jsonl"));
         let errors = dir.join(format!("{name}.stderr"));
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/openpi_test_server.py");
@@ -124,13 +132,17 @@ fn an_eval_episode_sends_what_openpi_s_libero_client_sends() {
 }
 
 #[test]
-fn a_server_that_dies_mid_episode_fails_that_episode_and_loses_nothing() {
+fn a_server_that_dies_mid_run_leaves_not_run_episodes_that_resume_runs() {
     let dir = tmp("dies");
     // Request 3 is the first of episode 1: the server dies while handling it.
-    let server = Server::start(&dir, "policy", &["--die-after", "3"]);
+    let port = free_port();
+    let server = Server::start_on(&dir, "policy", port, &["--die-after", "3"]);
+    let policy = format!("openpi:{}?connect_timeout=1", server.url);
     let out = dir.join("run");
-    let o = eval(&format!("openpi:{}?connect_timeout=1", server.url), &out, 3, &[]);
-    assert!(o.status.success(), "the run goes on: {}", stderr(&o));
+    let o = eval(&policy, &out, 3, &[]);
+    // The run goes on, records every episode, and ends with a summary and a non-zero exit.
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("2 episodes were not run (connection 2)") && stderr(&o).contains("--resume"), "{}", stderr(&o));
     let eps = episodes(&out);
     assert_eq!(eps.len(), 3);
     assert!(eps[0]["error"].is_null() && eps[0]["steps"] == 10);
@@ -139,16 +151,43 @@ fn a_server_that_dies_mid_episode_fails_that_episode_and_loses_nothing() {
     let gone = eps[2]["error"].as_str().unwrap();
     assert!(gone.contains("cannot connect within 1 s"), "{gone}");
     assert_eq!((eps[0]["error_kind"].clone(), &eps[1]["error_kind"], &eps[2]["error_kind"]), (Value::Null, &Value::from("connection"), &Value::from("connection")));
+    // Not-run episodes are out of the rates: 1 finished episode, not 3.
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((summary["tasks"][0]["episodes"].as_u64(), summary["tasks"][0]["not_run"].as_u64()), (Some(1), Some(2)));
 
-    // With --stop-on-error the run stops at the failed episode; what finished is kept.
+    // The server is back: --resume runs the two episodes that were not run, and only those.
+    drop(server);
+    let _back = Server::start_on(&dir, "policy-back", port, &[]);
+    let o = eval(&policy, &out, 3, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let eps = episodes(&out);
+    assert_eq!(eps.len(), 5);
+    assert!(eps[3..].iter().all(|e| e["error"].is_null() && e["steps"] == 10), "{eps:?}");
+
+    // With --stop-on-error the run stops at the episode that could not be run, records nothing
+    // for it, and keeps what finished.
     let server = Server::start(&dir, "policy-stop", &["--die-after", "3"]);
     let out = dir.join("stop");
     let o = eval(&format!("openpi:{}?connect_timeout=1", server.url), &out, 3, &["--stop-on-error"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("stopped after an episode failed") && stderr(&o).contains("--resume"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("could not be run") && stderr(&o).contains("--resume"), "{}", stderr(&o));
     let eps = episodes(&out);
-    assert_eq!(eps.len(), 2);
-    assert!(eps[0]["error"].is_null() && eps[1]["error"].is_string());
+    assert_eq!(eps.len(), 1);
+    assert!(eps[0]["error"].is_null());
+}
+
+#[test]
+fn an_unreachable_server_fails_fast_with_nothing_recorded() {
+    let dir = tmp("unreachable");
+    let out = dir.join("run");
+    let t0 = std::time::Instant::now();
+    let o = eval(&format!("openpi:ws://127.0.0.1:{}?connect_timeout=1", free_port()), &out, 3, &[]);
+    assert!(t0.elapsed().as_secs() < 30, "took {:?}", t0.elapsed());
+    assert_eq!(o.status.code(), Some(4));
+    let err = stderr(&o);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("cannot connect within 1 s"), "{err}");
+    assert!(std::fs::read_to_string(out.join("episodes.jsonl")).unwrap_or_default().is_empty());
 }
 
 #[test]
@@ -157,7 +196,9 @@ fn a_server_traceback_becomes_the_episode_error() {
     let server = Server::start(&dir, "policy", &["--fail-after", "2"]);
     let out = dir.join("run");
     let o = eval(&format!("openpi:{}", server.url), &out, 1, &[]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    // A server error is not the policy's failure: the episode was not run.
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("1 episode was not run (server 1)"), "{}", stderr(&o));
     let error = episodes(&out)[0]["error"].as_str().unwrap().to_string();
     assert_eq!(episodes(&out)[0]["error_kind"], "server");
     assert!(error.contains("the server failed") && error.contains("Traceback") && error.contains("inference failed on purpose"), "{error}");

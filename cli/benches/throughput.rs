@@ -21,6 +21,7 @@ const EVAL_TASK: &str = "libero_spatial/pick_up_the_black_bowl_between_the_plate
 struct Quiet;
 
 impl Progress for Quiet {
+    fn warn(&mut self, _: &str) {}
     fn start(&mut self, _: usize, _: usize) {}
     fn episode(&mut self, _: &EpisodeResult, _: usize, _: usize) {}
     fn finish(&mut self) {}

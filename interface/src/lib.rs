@@ -295,6 +295,12 @@ pub enum PolicyError {
 
 pub trait Policy: Send {
     fn needs(&self) -> Needs;
+    /// Opens whatever the policy talks to (a server's websocket and its metadata frame) and
+    /// fails if it cannot, so a run can refuse to start rather than fail every episode. Local
+    /// policies are always ready.
+    fn connect(&mut self) -> Result<(), PolicyError> {
+        Ok(())
+    }
     fn reset(&mut self, task: &TaskInfo, seed: u64) -> Result<(), PolicyError>;
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError>;
 
@@ -359,6 +365,12 @@ pub enum Conditioning {
 
 /// Predicts the outcome of candidate chunks from the current observation.
 pub trait WorldModel: Send {
+    /// Opens whatever the world model talks to (a server's websocket and its metadata frame) and
+    /// fails if it cannot, so a run can refuse to start rather than fail every episode. Local
+    /// world models are always ready.
+    fn connect(&mut self) -> Result<(), PolicyError> {
+        Ok(())
+    }
     /// Simulator access, for the oracle.
     fn needs_simulator(&self) -> bool {
         false
@@ -381,6 +393,12 @@ pub trait WorldModel: Send {
 pub trait Critic: Send {
     /// What the critic reads from a rollout: cameras and image size, or the privileged world.
     fn needs(&self) -> Needs;
+    /// Opens whatever the critic talks to (a server's websocket and its metadata frame) and
+    /// fails if it cannot, so a run can refuse to start rather than fail every episode. Local
+    /// critics are always ready.
+    fn connect(&mut self) -> Result<(), PolicyError> {
+        Ok(())
+    }
     fn reset(&mut self, _task: &TaskInfo, _seed: u64) -> Result<(), PolicyError> {
         Ok(())
     }

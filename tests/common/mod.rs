@@ -24,6 +24,25 @@ pub fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// The real data root (downloaded on first use).
+pub fn data_root() -> PathBuf {
+    DataRoot::locate().unwrap().root().to_path_buf()
+}
+
+/// A data root whose entries link to the real one, except those the test replaces.
+pub fn patched_root(name: &str, replace: &[&str]) -> PathBuf {
+    let real = data_root();
+    let root = tmp(name);
+    for entry in std::fs::read_dir(&real).unwrap() {
+        let entry = entry.unwrap();
+        let file_name = entry.file_name();
+        if !replace.contains(&file_name.to_str().unwrap()) {
+            std::os::unix::fs::symlink(entry.path(), root.join(&file_name)).unwrap();
+        }
+    }
+    root
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }

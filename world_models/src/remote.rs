@@ -54,6 +54,10 @@ impl RemoteWorldModel {
 }
 
 impl WorldModel for RemoteWorldModel {
+    fn connect(&mut self) -> Result<(), PolicyError> {
+        Ok(self.0.connection.ensure_connected()?)
+    }
+
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {
         self.0.reset(task)
     }
@@ -121,6 +125,10 @@ impl RemoteCritic {
 }
 
 impl Critic for RemoteCritic {
+    fn connect(&mut self) -> Result<(), PolicyError> {
+        Ok(self.0.connection.ensure_connected()?)
+    }
+
     fn needs(&self) -> Needs {
         Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: openpi::RENDER_SIZE, ..Needs::default() }
     }

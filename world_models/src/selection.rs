@@ -50,6 +50,12 @@ impl Policy for Selection {
         Needs { simulator: true, ..self.proposer.needs() }
     }
 
+    fn connect(&mut self) -> Result<(), PolicyError> {
+        self.proposer.connect()?;
+        self.world_model.connect()?;
+        self.critic.connect()
+    }
+
     fn reset(&mut self, task: &TaskInfo, seed: u64) -> Result<(), PolicyError> {
         self.proposer.reset(task, seed)?;
         self.world_model.reset(task, seed)?;

@@ -9,7 +9,7 @@ use libero_core::scene::EmbodimentSpec;
 use libero_core::task::Task;
 
 use crate::common::{policy_help, selected_tasks};
-use crate::error::{CliError, Result};
+use crate::error::{CliError, Class, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -53,16 +53,23 @@ pub struct Args {
     /// Cap every task's policy steps at N (for smoke tests; the cap is part of the run).
     #[arg(long)]
     max_steps: Option<u32>,
-    /// Stop the run at the first episode that ends in an error (a dead policy server)
-    /// instead of recording it and going on; finished episodes stay on disk.
+    /// Stop the run at the first episode that could not be run (a dead policy server), recording
+    /// nothing for it, instead of going on; finished episodes stay on disk.
     #[arg(long)]
     stop_on_error: bool,
 }
+
+/// A bound on episodes per task and seed, far above any benchmark's, so a typo cannot ask for
+/// a grid that never ends.
+const MAX_EPISODES: usize = 100_000;
 
 /// An indicatif bar on stderr; indicatif hides it when stderr is not a terminal.
 struct Bar(indicatif::ProgressBar, Instant);
 
 impl Progress for Bar {
+    fn warn(&mut self, message: &str) {
+        self.0.suspend(|| eprintln!("warning: {message}"));
+    }
     fn start(&mut self, total: usize, already_done: usize) {
         self.0.set_length(total as u64);
         self.0.set_position(already_done as u64);
@@ -104,6 +111,12 @@ pub fn exec(args: Args) -> Result<()> {
     if episodes == 0 || args.seeds.is_empty() {
         return Err(CliError::usage("--episodes must be at least 1 and --seeds must name at least one seed"));
     }
+    if episodes > MAX_EPISODES {
+        return Err(CliError::usage(format!("--episodes {episodes}: at most {MAX_EPISODES} per task and seed")));
+    }
+    if args.jobs == Some(0) || args.replan == 0 {
+        return Err(CliError::usage("--jobs and --replan must be at least 1"));
+    }
     if let Some(s) = args.seeds.iter().enumerate().find_map(|(i, s)| args.seeds[..i].contains(s).then_some(s)) {
         return Err(CliError::usage(format!("--seeds: seed {s} is given twice")));
     }
@@ -131,9 +144,17 @@ pub fn exec(args: Args) -> Result<()> {
         .with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "));
     let make = |worker| registry.build(&args.policy, worker);
     let options = Options { jobs, resume: args.resume, videos: args.videos, export: args.export, stop_on_error: args.stop_on_error };
-    eval::run(&data, &tasks, &spec, &args.out, &options, &make, &mut Bar(bar, Instant::now()))?;
+    let outcome = eval::run(&data, &tasks, &spec, &args.out, &options, &make, &mut Bar(bar, Instant::now()))?;
     let summary = report::write(&args.out)?;
     print!("{}", report::comparison(std::slice::from_ref(&summary), false));
     eprintln!("wrote {}/episodes.jsonl, summary.json, report.md, categories.svg", args.out.display());
+    if !outcome.not_run.is_empty() {
+        let n: usize = outcome.not_run.values().sum();
+        let kinds: Vec<String> = outcome.not_run.iter().map(|(k, n)| format!("{} {n}", k.name())).collect();
+        return Err(CliError::new(
+            Class::Infrastructure,
+            format!("{} not run ({}), left out of the rates; their errors are in episodes.jsonl; fix the cause and continue with --resume", if n == 1 { "1 episode was".to_string() } else { format!("{n} episodes were") }, kinds.join(", ")),
+        ));
+    }
     Ok(())
 }

@@ -23,7 +23,8 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool) -> Result<(Strin
     let mut runs = Vec::new();
     for (i, d) in dirs.iter().enumerate() {
         let run = RunDir::new(d);
-        let (spec, episodes) = (run.spec()?, run.episodes()?);
+        let spec = run.spec()?;
+        let episodes = run.records(&spec)?;
         let mut summary = report::summarize(&spec, &episodes);
         if let Some(name) = names.get(i) {
             summary.policy = name.clone();

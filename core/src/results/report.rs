@@ -22,7 +22,11 @@ pub struct TaskSummary {
     pub rate: f64,
     pub wilson95: [f64; 2],
     pub per_seed: Vec<f64>,
+    /// Episodes that ended in an error, of either kind.
     pub errors: usize,
+    /// Episodes that were not run (an infrastructure error), excluded from the rates.
+    #[serde(default)]
+    pub not_run: usize,
     /// Mean over episodes of the track metrics, for policies that predict tracks.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub track_error: Option<f64>,
@@ -79,11 +83,11 @@ fn rate(k: usize, n: usize) -> f64 {
     if n == 0 { 0.0 } else { k as f64 / n as f64 }
 }
 
-/// The outcomes of one run on its grid: `cells[task][seed][episode]`; missing episodes are
-/// left out.
+/// The outcomes of one run on its grid: `cells[task][seed][episode]`; missing episodes and
+/// episodes that were not run (an infrastructure error) are left out.
 pub fn cells(spec: &RunSpec, episodes: &[EpisodeResult]) -> Cells {
     let mut by_key: HashMap<(&str, u64, usize), bool> = HashMap::new();
-    for r in episodes {
+    for r in episodes.iter().filter(|r| r.finished()) {
         by_key.insert((r.task.as_str(), r.seed, r.episode), r.success);
     }
     spec.tasks
@@ -99,10 +103,14 @@ pub fn cells(spec: &RunSpec, episodes: &[EpisodeResult]) -> Cells {
 
 pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
     let grid = cells(spec, episodes);
-    let errors: HashMap<&str, usize> = episodes.iter().filter(|r| r.error.is_some()).fold(HashMap::new(), |mut m, r| {
-        *m.entry(r.task.as_str()).or_default() += 1;
-        m
-    });
+    let count = |keep: &dyn Fn(&EpisodeResult) -> bool| {
+        episodes.iter().filter(|r| keep(r)).fold(HashMap::<&str, usize>::new(), |mut m, r| {
+            *m.entry(r.task.as_str()).or_default() += 1;
+            m
+        })
+    };
+    let errors = count(&|r| r.error.is_some());
+    let not_run = count(&|r| !r.finished());
     let category_of = |t: &TaskEntry| t.category.clone().unwrap_or_else(|| t.id.split('/').next().unwrap_or("").to_string());
     let mut tasks = Vec::new();
     for (t, seeds) in spec.tasks.iter().zip(&grid) {
@@ -118,6 +126,7 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             wilson95: stats::wilson(k, all.len()),
             per_seed: seeds.iter().map(|c| rate(c.iter().filter(|s| **s).count(), c.len())).collect(),
             errors: errors.get(t.id.as_str()).copied().unwrap_or(0),
+            not_run: not_run.get(t.id.as_str()).copied().unwrap_or(0),
             track_error: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_error)),
             track_delta_avg: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_delta_avg)),
         });
@@ -197,13 +206,18 @@ pub fn markdown(s: &Summary) -> String {
         let kinds: Vec<String> = s.errors_by_kind.iter().map(|(k, n)| format!("{k} {n}")).collect();
         let _ = writeln!(out, "Episodes that ended in an error, by kind: {}.\n", kinds.join(", "));
     }
+    let not_run: usize = s.tasks.iter().map(|t| t.not_run).sum();
+    if not_run > 0 {
+        let what = if not_run == 1 { "1 episode was".to_string() } else { format!("{not_run} episodes were") };
+        let _ = writeln!(out, "**{what} not run** (the infrastructure failed: see the kinds above); left out of every rate; `eval --resume` runs them.\n");
+    }
     let _ = writeln!(out, "## By task\n");
-    let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors | Not run |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
     for t in &s.tasks {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {}/{} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {}/{} | {} | {} | {} | {} | {} |",
             t.id,
             t.category,
             t.embodiment,
@@ -212,16 +226,17 @@ pub fn markdown(s: &Summary) -> String {
             pct(t.rate),
             interval(t.wilson95),
             t.per_seed.iter().map(|v| pct(*v)).collect::<Vec<_>>().join(" / "),
-            t.errors
+            t.errors,
+            t.not_run
         );
     }
     out
 }
 
 pub fn csv(s: &Summary) -> String {
-    let mut out = String::from("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors\n");
+    let mut out = String::from("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run\n");
     for t in &s.tasks {
-        let _ = writeln!(out, "{},{},{},{},{},{:.6},{:.6},{:.6},{}", t.id, t.category, t.embodiment, t.successes, t.episodes, t.rate, t.wilson95[0], t.wilson95[1], t.errors);
+        let _ = writeln!(out, "{},{},{},{},{},{:.6},{:.6},{:.6},{},{}", t.id, t.category, t.embodiment, t.successes, t.episodes, t.rate, t.wilson95[0], t.wilson95[1], t.errors, t.not_run);
     }
     out
 }
@@ -320,8 +335,8 @@ pub fn svg_chart(runs: &[Summary]) -> String {
 /// Rebuilds `summary.json`, `report.md` and `categories.svg` in a run directory.
 pub fn write(dir: &Path) -> Result<Summary, RunDirError> {
     let run = RunDir::new(dir);
-    let (spec, episodes) = (run.spec()?, run.episodes()?);
-    let summary = summarize(&spec, &episodes);
+    let spec = run.spec()?;
+    let summary = summarize(&spec, &run.records(&spec)?);
     let files = [
         ("summary.json", serde_json::to_string_pretty(&summary).expect("summary serializes")),
         ("report.md", markdown(&summary)),

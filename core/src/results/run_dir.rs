@@ -3,7 +3,7 @@
 //! appended and flushed before the next is reported, so an interrupted run loses nothing).
 
 use std::fs::{self, File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use libero_interface::Decision;
@@ -13,6 +13,9 @@ use crate::error::{EpisodeError, ErrorKind};
 
 pub const EPISODES_FILE: &str = "episodes.jsonl";
 pub const RUN_FILE: &str = "run.json";
+pub const LOCK_FILE: &str = "lock";
+/// Where a torn last line of `episodes.jsonl` (a crash or a full disk mid-write) is kept.
+pub const TORN_FILE: &str = "episodes.jsonl.torn";
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunDirError {
@@ -24,6 +27,12 @@ pub enum RunDirError {
     Exists(PathBuf),
     #[error("{path}:{line}: not an episode record: {detail}")]
     Corrupt { path: PathBuf, line: usize, detail: String },
+    #[error("{path}:{line}: {detail}, which is not in this run's grid (run.json)")]
+    OutOfGrid { path: PathBuf, line: usize, detail: String },
+    #[error("{path}: lines {first} and {second} record different outcomes of {task}, seed {seed}, episode {episode}; remove the wrong one")]
+    Conflict { path: PathBuf, first: usize, second: usize, task: String, seed: u64, episode: usize },
+    #[error("{dir} is in use by another eval (process {pid}, see {dir}/{LOCK_FILE}); wait for it, or delete the file if that process is gone")]
+    Locked { dir: PathBuf, pid: String },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunDirError + '_ {
@@ -78,6 +87,17 @@ pub struct EpisodeResult {
 }
 
 impl EpisodeResult {
+    /// Whether the episode ran to a verdict: a success, or a failure that is the policy's (the
+    /// step cap, or an error of a policy-fault kind). Other errors mean it was not run.
+    pub fn finished(&self) -> bool {
+        self.error_kind.is_none_or(|k| k.is_policy_fault())
+    }
+
+    /// Whether two records of one episode tell the same outcome.
+    fn agrees(&self, other: &EpisodeResult) -> bool {
+        (self.success, self.steps, self.init_index, self.error_kind) == (other.success, other.steps, other.init_index, other.error_kind)
+    }
+
     /// An episode that ended before it ran (or with nothing but an error).
     pub fn failed(task: &str, seed: u64, episode: usize, init_index: usize, error: EpisodeError) -> Self {
         EpisodeResult {
@@ -113,49 +133,135 @@ impl RunDir {
         serde_json::from_str(&text).map_err(|e| RunDirError::Io { path, detail: e.to_string() })
     }
 
-    /// Every finished episode recorded; a torn last line (a crash mid-write) is ignored.
-    pub fn episodes(&self) -> Result<Vec<EpisodeResult>, RunDirError> {
+    /// The records of `episodes.jsonl` with their line numbers, and whether its last line is
+    /// torn (no newline: a crash or a full disk mid-write), which is left out.
+    fn lines(&self) -> Result<(Vec<(usize, EpisodeResult)>, bool), RunDirError> {
         let path = self.dir.join(EPISODES_FILE);
-        let file = match File::open(&path) {
-            Ok(f) => f,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        let text = match fs::read(&path) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((vec![], false)),
             Err(e) => return Err(io(&path)(e)),
         };
-        let lines: Vec<String> = BufReader::new(file).lines().collect::<Result<_, _>>().map_err(io(&path))?;
+        let torn = !text.is_empty() && !text.ends_with(b"\n");
+        let complete = &text[..text.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1)];
         let mut out = Vec::new();
-        for (i, line) in lines.iter().enumerate() {
-            if line.trim().is_empty() {
+        for (i, line) in complete.split(|b| *b == b'\n').enumerate() {
+            if line.iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-            match serde_json::from_str(line) {
-                Ok(r) => out.push(r),
-                Err(_) if i + 1 == lines.len() => {}
-                Err(e) => return Err(RunDirError::Corrupt { path: path.clone(), line: i + 1, detail: e.to_string() }),
-            }
+            let record = serde_json::from_slice(line).map_err(|e| RunDirError::Corrupt { path: path.clone(), line: i + 1, detail: e.to_string() })?;
+            out.push((i + 1, record));
         }
-        Ok(out)
+        Ok((out, torn))
     }
 
-    /// Checks the directory against `spec`, writes `run.json`, and returns the episodes already
-    /// done (only with `resume`; results of any other run are refused).
-    pub fn prepare(&self, spec: &RunSpec, resume: bool) -> Result<Vec<EpisodeResult>, RunDirError> {
+    /// Every record, as written (duplicates included); a torn last line is left out.
+    pub fn episodes(&self) -> Result<Vec<EpisodeResult>, RunDirError> {
+        Ok(self.lines()?.0.into_iter().map(|(_, r)| r).collect())
+    }
+
+    /// One record per episode of `spec`'s grid, in first-recorded order: a later record
+    /// supersedes an earlier one of an episode that was not run; finished records that agree
+    /// count once, ones that disagree are an error naming both lines, as is a record outside
+    /// the grid.
+    pub fn records(&self, spec: &RunSpec) -> Result<Vec<EpisodeResult>, RunDirError> {
+        let path = self.dir.join(EPISODES_FILE);
+        let mut index: std::collections::HashMap<(String, u64, usize), usize> = std::collections::HashMap::new();
+        let mut kept: Vec<(usize, EpisodeResult)> = Vec::new();
+        for (line, r) in self.lines()?.0 {
+            let outside = if !spec.tasks.iter().any(|t| t.id == r.task) {
+                Some(format!("task {}", r.task))
+            } else if !spec.seeds.contains(&r.seed) {
+                Some(format!("seed {}", r.seed))
+            } else if r.episode >= spec.episodes_per_task {
+                Some(format!("episode {}", r.episode))
+            } else {
+                None
+            };
+            if let Some(detail) = outside {
+                return Err(RunDirError::OutOfGrid { path, line, detail });
+            }
+            let key = (r.task.clone(), r.seed, r.episode);
+            match index.get(&key) {
+                None => {
+                    index.insert(key, kept.len());
+                    kept.push((line, r));
+                }
+                Some(&k) => {
+                    let (first, old) = &kept[k];
+                    if !old.finished() {
+                        kept[k] = (line, r);
+                    } else if r.finished() && !old.agrees(&r) {
+                        return Err(RunDirError::Conflict { path, first: *first, second: line, task: r.task, seed: r.seed, episode: r.episode });
+                    }
+                }
+            }
+        }
+        Ok(kept.into_iter().map(|(_, r)| r).collect())
+    }
+
+    /// Checks the directory against `spec`, writes `run.json`, moves a torn last line of
+    /// `episodes.jsonl` aside (to [`TORN_FILE`], so nothing is ever appended to a fragment) and
+    /// returns the episodes recorded so far (only with `resume`; results of any other run are
+    /// refused) and whether a torn line was moved.
+    pub fn prepare(&self, spec: &RunSpec, resume: bool) -> Result<(Vec<EpisodeResult>, bool), RunDirError> {
         fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
         let run_path = self.dir.join(RUN_FILE);
-        let existing = self.episodes()?;
+        let (lines, torn) = self.lines()?;
         if run_path.exists() {
             let old = self.spec()?;
             if &old != spec {
-                return Err(RunDirError::Mismatch(self.dir.clone(), format!("policy {}, suite {}, seeds {:?}, {} episodes", old.policy, old.suite, old.seeds, old.episodes_per_task)));
+                return Err(RunDirError::Mismatch(self.dir.clone(), differences(&old, spec)));
             }
-            if !existing.is_empty() && !resume {
+            if !(lines.is_empty() && !torn) && !resume {
                 return Err(RunDirError::Exists(self.dir.clone()));
             }
-        } else if !existing.is_empty() {
+        } else if !lines.is_empty() || torn {
             return Err(RunDirError::Exists(self.dir.clone()));
         }
+        if torn {
+            self.set_torn_aside()?;
+        }
+        let existing = self.records(spec)?;
         let text = serde_json::to_string_pretty(spec).expect("run spec serializes");
-        fs::write(&run_path, text).map_err(io(&run_path))?;
-        Ok(existing)
+        write_synced(&run_path, text.as_bytes()).map_err(io(&run_path))?;
+        Ok((existing, torn))
+    }
+
+    fn set_torn_aside(&self) -> Result<(), RunDirError> {
+        let path = self.dir.join(EPISODES_FILE);
+        let bytes = fs::read(&path).map_err(io(&path))?;
+        let cut = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+        let torn_path = self.dir.join(TORN_FILE);
+        let mut torn = OpenOptions::new().create(true).append(true).open(&torn_path).map_err(io(&torn_path))?;
+        torn.write_all(&bytes[cut..]).and_then(|_| torn.write_all(b"\n")).and_then(|_| torn.sync_data()).map_err(io(&torn_path))?;
+        let file = OpenOptions::new().write(true).open(&path).map_err(io(&path))?;
+        file.set_len(cut as u64).and_then(|_| file.sync_data()).map_err(io(&path))
+    }
+
+    /// Takes the directory for one writer: a second `eval` on it is refused while this guard
+    /// lives. A lock left by a process that no longer exists is taken over.
+    pub fn lock(&self) -> Result<RunLock, RunDirError> {
+        fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
+        let path = self.dir.join(LOCK_FILE);
+        for _ in 0..2 {
+            match OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    f.write_all(std::process::id().to_string().as_bytes()).map_err(io(&path))?;
+                    return Ok(RunLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid = fs::read_to_string(&path).unwrap_or_default().trim().to_string();
+                    let alive = !pid.is_empty() && Path::new("/proc").join(&pid).exists();
+                    if alive {
+                        return Err(RunDirError::Locked { dir: self.dir.clone(), pid });
+                    }
+                    fs::remove_file(&path).map_err(io(&path))?;
+                }
+                Err(e) => return Err(io(&path)(e)),
+            }
+        }
+        Err(RunDirError::Locked { dir: self.dir.clone(), pid: "unknown".into() })
     }
 
     /// Opens `episodes.jsonl` for appending records.
@@ -180,10 +286,55 @@ pub struct Appender {
 }
 
 impl Appender {
+    /// Writes the record as one line with a single `write` and syncs it to disk before
+    /// returning, so a finished episode is on disk before the next is reported. A failed write
+    /// (a full disk) leaves at most a torn last line, which the next `prepare` moves aside.
     pub fn append(&mut self, result: &EpisodeResult) -> Result<(), RunDirError> {
-        let line = serde_json::to_string(result).expect("episode results serialize");
-        writeln!(self.file, "{line}").and_then(|_| self.file.flush()).map_err(io(&self.path))
+        let mut line = serde_json::to_vec(result).expect("episode results serialize");
+        line.push(b'\n');
+        self.file.write_all(&line).and_then(|_| self.file.sync_data()).map_err(io(&self.path))
     }
+}
+
+/// The directory's lock, released when dropped.
+pub struct RunLock {
+    path: PathBuf,
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.path);
+    }
+}
+
+/// Writes a whole file and syncs it.
+fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut f = File::create(path)?;
+    f.write_all(bytes)?;
+    f.sync_data()
+}
+
+/// What differs between two run specs, field by field.
+fn differences(old: &RunSpec, new: &RunSpec) -> String {
+    let mut d = Vec::new();
+    let mut field = |name: &str, a: String, b: String| {
+        if a != b {
+            d.push(format!("{name} {a} there, {b} now"));
+        }
+    };
+    field("policy", old.policy.clone(), new.policy.clone());
+    field("suite", old.suite.clone(), new.suite.clone());
+    field("seeds", format!("{:?}", old.seeds), format!("{:?}", new.seeds));
+    field("episodes", old.episodes_per_task.to_string(), new.episodes_per_task.to_string());
+    field("wait", old.wait_steps.to_string(), new.wait_steps.to_string());
+    field("replan", old.replan.to_string(), new.replan.to_string());
+    let ids = |s: &RunSpec| s.tasks.iter().map(|t| t.id.as_str()).collect::<Vec<_>>().join(",");
+    if ids(old) != ids(new) {
+        d.push(format!("tasks {} there, {} now", old.tasks.len(), new.tasks.len()));
+    } else if old.tasks != new.tasks {
+        d.push("task settings (embodiment or step cap) differ".into());
+    }
+    d.join("; ")
 }
 
 #[cfg(test)]
@@ -191,24 +342,90 @@ mod tests {
     use super::*;
 
     fn spec() -> RunSpec {
-        RunSpec { policy: "zero".into(), suite: "s".into(), tasks: vec![], seeds: vec![0], episodes_per_task: 1, wait_steps: 10, replan: 5 }
+        let task = TaskEntry { id: "t".into(), category: None, embodiment: "panda".into(), max_steps: 10 };
+        RunSpec { policy: "zero".into(), suite: "s".into(), tasks: vec![task], seeds: vec![0], episodes_per_task: 2, wait_steps: 10, replan: 5 }
+    }
+
+    fn dir(name: &str) -> RunDir {
+        let d = std::env::temp_dir().join(format!("run-dir-{}-{name}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        RunDir::new(&d)
+    }
+
+    fn done(episode: usize, success: bool) -> EpisodeResult {
+        EpisodeResult { success, steps: 7, error: None, error_kind: None, ..EpisodeResult::failed("t", 0, episode, 0, EpisodeError::new(ErrorKind::Internal, "")) }
+    }
+
+    fn append_raw(run: &RunDir, bytes: &[u8]) {
+        OpenOptions::new().append(true).open(run.dir.join(EPISODES_FILE)).unwrap().write_all(bytes).unwrap();
     }
 
     #[test]
-    fn records_round_trip_and_a_torn_last_line_is_ignored() {
-        let dir = std::env::temp_dir().join(format!("run-dir-{}", std::process::id()));
-        let _ = fs::remove_dir_all(&dir);
-        let run = RunDir::new(&dir);
-        assert!(run.prepare(&spec(), false).unwrap().is_empty());
+    fn a_torn_last_line_is_moved_aside_and_never_appended_to() {
+        let run = dir("torn");
+        assert!(run.prepare(&spec(), false).unwrap().0.is_empty());
         let r = EpisodeResult::failed("t", 0, 0, 3, EpisodeError::new(ErrorKind::Connection, "down"));
         run.appender().unwrap().append(&r).unwrap();
-        fs::OpenOptions::new().append(true).open(dir.join(EPISODES_FILE)).unwrap().write_all(b"{\"task\": \"t\", \"se").unwrap();
-        let back = run.episodes().unwrap();
-        assert_eq!(back, vec![r]);
-        assert!(serde_json::to_string(&back[0]).unwrap().contains("\"error_kind\":\"connection\""));
+        append_raw(&run, b"{\"task\": \"t\", \"se");
+        // Readers leave the torn line out; the kind is in the record.
+        assert_eq!(run.episodes().unwrap(), vec![r.clone()]);
+        assert!(serde_json::to_string(&r).unwrap().contains("\"error_kind\":\"connection\""));
         assert!(matches!(run.prepare(&spec(), false), Err(RunDirError::Exists(_))));
-        assert!(matches!(run.prepare(&RunSpec { seeds: vec![1], ..spec() }, true), Err(RunDirError::Mismatch(..))));
-        assert_eq!(run.prepare(&spec(), true).unwrap().len(), 1);
-        fs::remove_dir_all(dir).unwrap();
+        let err = run.prepare(&RunSpec { seeds: vec![1], ..spec() }, true).err().unwrap().to_string();
+        assert!(err.contains("seeds [0] there, [1] now"), "{err}");
+        // Resuming moves the fragment aside, so the next record starts on a line of its own.
+        let (existing, torn) = run.prepare(&spec(), true).unwrap();
+        assert!(torn && existing == vec![r]);
+        assert_eq!(fs::read_to_string(run.dir.join(TORN_FILE)).unwrap(), "{\"task\": \"t\", \"se\n");
+        run.appender().unwrap().append(&done(1, true)).unwrap();
+        assert_eq!(run.episodes().unwrap().len(), 2);
+        fs::remove_dir_all(&run.dir).unwrap();
+    }
+
+    #[test]
+    fn later_records_supersede_not_run_ones_and_conflicts_are_refused() {
+        let run = dir("dups");
+        run.prepare(&spec(), false).unwrap();
+        let mut a = run.appender().unwrap();
+        a.append(&EpisodeResult::failed("t", 0, 0, 0, EpisodeError::new(ErrorKind::Timeout, "slow"))).unwrap();
+        a.append(&done(0, true)).unwrap();
+        a.append(&done(1, false)).unwrap();
+        a.append(&done(1, false)).unwrap();
+        let records = run.records(&spec()).unwrap();
+        assert_eq!(records.iter().map(|r| (r.episode, r.success, r.finished())).collect::<Vec<_>>(), [(0, true, true), (1, false, true)]);
+        a.append(&done(1, true)).unwrap();
+        let err = run.records(&spec()).unwrap_err().to_string();
+        assert!(err.contains("lines 3 and 5 record different outcomes of t, seed 0, episode 1"), "{err}");
+        a.append(&EpisodeResult { seed: 9, ..done(0, true) }).unwrap();
+        fs::write(run.dir.join(EPISODES_FILE), serde_json::to_string(&EpisodeResult { seed: 9, ..done(0, true) }).unwrap() + "\n").unwrap();
+        let err = run.records(&spec()).unwrap_err().to_string();
+        assert!(err.contains(":1: seed 9, which is not in this run's grid"), "{err}");
+        fs::remove_dir_all(&run.dir).unwrap();
+    }
+
+    #[test]
+    fn a_full_disk_is_an_error_that_loses_nothing_written_before() {
+        let run = dir("full");
+        run.prepare(&spec(), false).unwrap();
+        run.appender().unwrap().append(&done(0, true)).unwrap();
+        // /dev/full fails every write with ENOSPC, as a full disk does.
+        let mut full = Appender { path: PathBuf::from("/dev/full"), file: OpenOptions::new().append(true).open("/dev/full").unwrap() };
+        let err = full.append(&done(1, true)).unwrap_err().to_string();
+        assert!(err.starts_with("/dev/full: ") && err.contains("No space left"), "{err}");
+        let (existing, torn) = run.prepare(&spec(), true).unwrap();
+        assert_eq!((existing, torn), (vec![done(0, true)], false));
+        fs::remove_dir_all(&run.dir).unwrap();
+    }
+
+    #[test]
+    fn a_second_writer_is_refused_and_a_stale_lock_taken_over() {
+        let run = dir("lock");
+        let lock = run.lock().unwrap();
+        let err = run.lock().err().unwrap().to_string();
+        assert!(err.contains("in use by another eval") && err.contains(&std::process::id().to_string()), "{err}");
+        drop(lock);
+        fs::write(run.dir.join(LOCK_FILE), "4294967295").unwrap();
+        assert!(run.lock().is_ok(), "a lock of a process that is gone is taken over");
+        fs::remove_dir_all(&run.dir).unwrap();
     }
 }

@@ -26,12 +26,14 @@ pub enum EvalError {
     RunDir(#[from] RunDirError),
     #[error(transparent)]
     Policy(#[from] PolicyError),
-    #[error("stopped after an episode failed ({task}, seed {seed}, episode {episode}): {message}; the finished episodes are in {dir}, continue with --resume")]
+    #[error("stopped: {task}, seed {seed}, episode {episode} could not be run: {message}; the finished episodes are in {dir}, continue with --resume")]
     Stopped { task: String, seed: u64, episode: usize, message: String, dir: PathBuf },
 }
 
 /// Progress as the runner reports it.
 pub trait Progress: Send {
+    /// Something the user should know that does not stop the run.
+    fn warn(&mut self, message: &str);
     fn start(&mut self, total: usize, already_done: usize);
     fn episode(&mut self, result: &EpisodeResult, successes: usize, finished: usize);
     fn finish(&mut self);
@@ -46,8 +48,8 @@ pub struct Options {
     pub videos: usize,
     /// Every episode as an `.npz` (actions, robot state, tracks) in `DIR/episodes/`.
     pub export: bool,
-    /// Stop handing out episodes after the first one that ends in an error (a dead policy
-    /// server); the episodes already finished stay recorded.
+    /// Stop at the first episode that could not be run (a dead policy server), recording
+    /// nothing for it; the episodes already finished stay recorded.
     pub stop_on_error: bool,
 }
 
@@ -68,7 +70,7 @@ struct Slot {
 
 /// What a worker keeps across episodes.
 struct Worker {
-    policy: Result<Box<dyn Policy>, PolicyError>,
+    policy: Box<dyn Policy>,
     slot: Option<Slot>,
 }
 
@@ -102,62 +104,92 @@ impl SceneCache<'_> {
     }
 }
 
+/// What a finished run leaves: the episodes that were not run, by kind (they are excluded from
+/// success rates, and `--resume` runs them again).
+#[derive(Debug, Default)]
+pub struct RunOutcome {
+    pub not_run: BTreeMap<ErrorKind, usize>,
+}
+
 /// Runs every missing episode of `spec` into `dir`, with one policy per worker from `make_policy`.
-pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options: &Options, make_policy: &MakePolicy, progress: &mut dyn Progress) -> Result<(), EvalError> {
+/// Every worker's policy is built and connected before the first episode, so a server that is
+/// not there stops the run with nothing recorded.
+pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options: &Options, make_policy: &MakePolicy, progress: &mut dyn Progress) -> Result<RunOutcome, EvalError> {
     let run_dir = RunDir::new(dir);
-    let existing = run_dir.prepare(spec, options.resume)?;
-    let done: HashSet<(&str, u64, usize)> = existing.iter().map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
+    let _lock = run_dir.lock()?;
+    let (existing, torn) = run_dir.prepare(spec, options.resume)?;
+    if torn {
+        progress.warn(&format!("{}: its last line was torn (a crash or a full disk mid-write); moved it to {}", dir.join(crate::results::run_dir::EPISODES_FILE).display(), crate::results::run_dir::TORN_FILE));
+    }
+    let jobs = options.jobs.max(1);
+    let mut policies = Vec::with_capacity(jobs);
+    for worker in 0..jobs {
+        let mut p = make_policy(worker)?;
+        p.connect()?;
+        policies.push(Mutex::new(Some(p)));
+    }
+    let needs = policies[0].lock().unwrap().as_ref().expect("just built").needs();
     let video_dir = if options.videos > 0 { Some(run_dir.subdir("videos")?) } else { None };
     let export_dir = if options.export { Some(run_dir.subdir("episodes")?) } else { None };
-    let needs = make_policy(0)?.needs();
 
-    let mut work = Vec::new();
-    for task in tasks {
-        for &seed in &spec.seeds {
-            for e in 0..spec.episodes_per_task {
-                if !done.contains(&(task.id.as_str(), seed, e)) {
-                    work.push((task, seed, e));
-                }
-            }
-        }
-    }
+    let finished: HashSet<(&str, u64, usize)> = existing.iter().filter(|r| r.finished()).map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
     let total = tasks.len() * spec.seeds.len() * spec.episodes_per_task;
-    progress.start(total, total - work.len());
+    let already = finished.len();
+    progress.start(total, already);
     let mut successes = existing.iter().filter(|r| r.success).count();
-    let mut finished = total - work.len();
+    let mut done = already;
+    // The grid is walked lazily: nothing proportional to its size is held but what is recorded.
+    let work = tasks
+        .iter()
+        .flat_map(|task| spec.seeds.iter().flat_map(move |&seed| (0..spec.episodes_per_task).map(move |e| (task, seed, e))))
+        .filter(|(task, seed, e)| !finished.contains(&(task.id.as_str(), *seed, *e)));
 
     let cache = SceneCache { data, offscreen: needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 }), scenes: Mutex::new(BTreeMap::new()) };
     let mut appender = run_dir.appender()?;
     let mut stopped = None;
+    let stops = |r: &EpisodeResult| options.stop_on_error && !r.finished();
     crate::run::pool::run(
-        options.jobs,
+        jobs,
         work,
-        |worker| Worker { policy: make_policy(worker), slot: None },
+        |worker| Worker { policy: policies[worker].lock().unwrap().take().expect("one policy per worker"), slot: None },
         |w: &mut Worker, (task, seed, e)| {
             let name = format!("{}_s{seed}_e{e}", task.id.replace('/', "__"));
             let outputs = Outputs {
                 video: video_dir.as_ref().filter(|_| seed == spec.seeds[0] && e < options.videos).map(|d| d.join(format!("{name}.gif"))),
                 export: export_dir.as_ref().map(|d| d.join(format!("{name}.npz"))),
             };
-            match w.policy.as_mut() {
-                Ok(p) => run_one(task, seed, e, spec, &cache, &mut w.slot, p.as_mut(), &needs, &outputs),
-                Err(err) => EpisodeResult::failed(&task.id, seed, e, 0, EpisodeError::policy("cannot create the policy", err)),
-            }
+            run_one(task, seed, e, spec, &cache, &mut w.slot, w.policy.as_mut(), &needs, &outputs)
         },
-        |result| options.stop_on_error && result.error.is_some(),
+        stops,
         |result| -> Result<(), EvalError> {
-            appender.append(&result)?;
-            finished += 1;
-            successes += result.success as usize;
-            progress.episode(&result, successes, finished);
-            if let (true, None, Some(message)) = (options.stop_on_error, &stopped, &result.error) {
-                stopped = Some(EvalError::Stopped { task: result.task.clone(), seed: result.seed, episode: result.episode, message: message.clone(), dir: dir.to_path_buf() });
+            // With --stop-on-error the episode that was not run is not recorded: `--resume` runs it.
+            if stops(&result) {
+                if stopped.is_none() {
+                    let message = result.error.clone().unwrap_or_default();
+                    stopped = Some(EvalError::Stopped { task: result.task, seed: result.seed, episode: result.episode, message, dir: dir.to_path_buf() });
+                }
+                return Ok(());
             }
+            appender.append(&result)?;
+            if result.finished() {
+                done += 1;
+            }
+            successes += result.success as usize;
+            progress.episode(&result, successes, done);
             Ok(())
         },
     )?;
     progress.finish();
-    stopped.map_or(Ok(()), Err)
+    if let Some(e) = stopped {
+        return Err(e);
+    }
+    let mut outcome = RunOutcome::default();
+    for r in run_dir.records(spec)? {
+        if let (false, Some(kind)) = (r.finished(), r.error_kind) {
+            *outcome.not_run.entry(kind).or_default() += 1;
+        }
+    }
+    Ok(outcome)
 }
 
 /// An episode's agentview video with its gripper tracks drawn.

@@ -69,12 +69,15 @@ impl<'de> Deserialize<'de> for Variation {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         use serde::de::Error;
         // The variant's name picks the enum, so an error names the fields of the right one.
-        let value = serde_json::Value::deserialize(d)?;
-        let scene = value.as_object().and_then(|m| m.keys().next()).is_some_and(|k| SCENE_VARIATIONS.contains(&k.as_str()));
+        // (A TOML value, not a JSON one, holds what suite files hold: NaN and infinities too.)
+        let value = toml::Value::deserialize(d)?;
+        let scene = value.as_table().and_then(|m| m.keys().next()).is_some_and(|k| SCENE_VARIATIONS.contains(&k.as_str()));
         if scene {
             SceneVariation::deserialize(value).map(Variation::Scene).map_err(D::Error::custom)
         } else {
-            EpisodeVariation::deserialize(value).map(Variation::Episode).map_err(D::Error::custom)
+            let v = EpisodeVariation::deserialize(value).map_err(D::Error::custom)?;
+            v.validate().map_err(D::Error::custom)?;
+            Ok(Variation::Episode(v))
         }
     }
 }
@@ -128,7 +131,12 @@ pub enum VariationError {
     Goal { goal: String, message: String },
     #[error("a {0} variation changes the compiled scene, so it cannot be drawn per episode; put it in the task's `variations`")]
     NotPerEpisode(&'static str),
+    #[error("{variation} variation: {message}")]
+    Value { variation: &'static str, message: String },
 }
+
+/// The highest sensor-noise severity `observe::noise` implements.
+pub const MAX_NOISE_SEVERITY: u8 = 5;
 
 /// LIBERO-Plus's five image corruptions (applied by `observe::noise`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -287,6 +295,30 @@ impl EpisodeVariation {
         }
     }
 
+    /// Checks the values before anything is built: finite numbers in the ranges documented on
+    /// each field (a NaN joint would hang the controller's SVD; a NaN angle draws black images).
+    pub fn validate(&self) -> Result<(), VariationError> {
+        let bad = |message: String| Err(VariationError::Value { variation: self.name(), message });
+        let finite = |name: &str, values: &[f64]| values.iter().all(|v| v.is_finite()).then_some(()).ok_or(format!("{name} must be finite numbers, not {values:?}"));
+        let check = match self {
+            EpisodeVariation::Camera(c) => finite("angles and scale", &[c.horizontal, c.vertical, c.scale, c.yaw, c.pitch]).and_then(|_| {
+                if c.scale > 0.0 { Ok(()) } else { Err(format!("scale must be positive, not {}", c.scale)) }
+            }),
+            EpisodeVariation::RobotInit(r) => finite("joints", &r.joints),
+            EpisodeVariation::Position { dx, dy, .. } => finite("dx and dy", &[*dx, *dy]).and_then(|_| {
+                if dx.hypot(*dy) <= 1.0 { Ok(()) } else { Err(format!("an offset of ({dx}, {dy}) m leaves the table (at most 1 m)")) }
+            }),
+            EpisodeVariation::Light(l) => finite("intensity, color and offset", &[[l.intensity].as_slice(), &l.color, &l.offset].concat()).and_then(|_| {
+                if l.intensity >= 0.0 && l.color.iter().all(|c| *c >= 0.0) { Ok(()) } else { Err("intensity and color must not be negative".into()) }
+            }),
+            EpisodeVariation::SensorNoise(n) => {
+                if (1..=MAX_NOISE_SEVERITY).contains(&n.severity) { Ok(()) } else { Err(format!("severity {} is outside 1..={MAX_NOISE_SEVERITY}", n.severity)) }
+            }
+            EpisodeVariation::Language { .. } | EpisodeVariation::Swap { .. } | EpisodeVariation::Layout => Ok(()),
+        };
+        check.or_else(bad)
+    }
+
     /// The instruction a policy receives under this variation, if it changes it.
     pub fn instruction(&self) -> Option<&str> {
         match self {
@@ -368,8 +400,15 @@ mod tests {
         assert!(f.v[1].clone().into_episode().unwrap_err().to_string().contains("cannot be drawn per episode"));
         assert!(matches!(f.v[4], Variation::Episode(EpisodeVariation::Light(Light { intensity: 0.5, color: [1.0, 1.0, 1.0], .. }))));
         assert_eq!(f.v[7], Variation::Episode(EpisodeVariation::Layout));
-        let bad = toml::from_str::<F>("v = [{ camera = { horizontal = 1.0 } }]").err().unwrap().to_string();
-        assert!(bad.contains("missing field `vertical`"), "{bad}");
+        let bad = |v: &str| toml::from_str::<F>(&format!("v = [{v}]")).err().unwrap().to_string();
+        assert!(bad("{ camera = { horizontal = 1.0 } }").contains("missing field `vertical`"));
+        // Values are checked when the file is read, before anything is built.
+        assert!(bad("{ robot_init = { joints = [0, nan, 0] } }").contains("robot_init variation: joints must be finite numbers"));
+        assert!(bad("{ camera = { horizontal = inf, vertical = 0.0, scale = 1.0, yaw = 0.0, pitch = 0.0 } }").contains("must be finite"));
+        assert!(bad("{ camera = { horizontal = 0.0, vertical = 0.0, scale = -1.0, yaw = 0.0, pitch = 0.0 } }").contains("scale must be positive"));
+        assert!(bad("{ sensor_noise = { kind = \"fog\", severity = 9 } }").contains("severity 9 is outside 1..=5"));
+        assert!(bad("{ position = { object = \"x\", dx = 40.0, dy = 0.0 } }").contains("leaves the table"));
+        assert!(bad("{ light = { intensity = -1.0 } }").contains("must not be negative"));
     }
 
     #[test]

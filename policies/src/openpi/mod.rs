@@ -123,6 +123,10 @@ impl Policy for OpenPi {
         Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: RENDER_SIZE, ..Needs::default() }
     }
 
+    fn connect(&mut self) -> Result<(), PolicyError> {
+        Ok(self.connection.ensure_connected()?)
+    }
+
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {
         self.prompt = self.remote.prompt_for(task);
         Ok(self.connection.ensure_connected()?)
