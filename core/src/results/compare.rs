@@ -1,11 +1,13 @@
 //! Several runs side by side: their category tables, and paired comparisons against the first
-//! run where the task × seed × episode grids match.
+//! run where the task × seed × episode grids match, over the episodes both finished.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use crate::results::report::{self, BOOTSTRAP_REPS, Summary};
-use crate::results::run_dir::{RunDir, RunDirError};
+use std::collections::HashSet;
+
+use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec};
 use crate::results::stats::{self, Cells};
 
 /// One run read for comparison.
@@ -14,7 +16,18 @@ struct Run {
     tasks: Vec<String>,
     seeds: Vec<u64>,
     episodes: usize,
-    cells: Cells,
+    spec: RunSpec,
+    records: Vec<EpisodeResult>,
+}
+
+impl Run {
+    /// The run's outcomes on the episodes (task, seed, episode) that `other` finished too, so
+    /// a paired comparison pairs each episode with itself.
+    fn cells_shared_with(&self, other: &Run) -> Cells {
+        let theirs: HashSet<(&str, u64, usize)> = other.records.iter().filter(|r| r.finished()).map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
+        let shared: Vec<EpisodeResult> = self.records.iter().filter(|r| theirs.contains(&(r.task.as_str(), r.seed, r.episode))).cloned().collect();
+        report::cells(&self.spec, &shared)
+    }
 }
 
 /// The category table (Markdown or LaTeX) and, for every run after the first, a line with its
@@ -29,19 +42,18 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool) -> Result<(Strin
         if let Some(name) = names.get(i) {
             summary.policy = name.clone();
         }
-        let cells = report::cells(&spec, &episodes);
-        runs.push(Run { summary, tasks: spec.tasks.iter().map(|t| t.id.clone()).collect(), seeds: spec.seeds, episodes: spec.episodes_per_task, cells });
+        runs.push(Run { summary, tasks: spec.tasks.iter().map(|t| t.id.clone()).collect(), seeds: spec.seeds.clone(), episodes: spec.episodes_per_task, spec, records: episodes });
     }
     let summaries: Vec<Summary> = runs.iter().map(|r| r.summary.clone()).collect();
     let mut out = report::comparison(&summaries, latex);
     let base = &runs[0];
     for run in &runs[1..] {
-        let same_shape = run.cells.iter().flatten().map(Vec::len).eq(base.cells.iter().flatten().map(Vec::len));
-        if run.tasks != base.tasks || run.seeds != base.seeds || run.episodes != base.episodes || !same_shape {
+        let (a, b) = (run.cells_shared_with(base), base.cells_shared_with(run));
+        if run.tasks != base.tasks || run.seeds != base.seeds || run.episodes != base.episodes || a.iter().flatten().all(Vec::is_empty) {
             let _ = writeln!(out, "\n{} vs {}: different tasks, seeds or episodes; no paired comparison", run.summary.policy, base.summary.policy);
             continue;
         }
-        let p = stats::paired(&run.cells, &base.cells, BOOTSTRAP_REPS, 0);
+        let p = stats::paired(&a, &b, BOOTSTRAP_REPS, 0);
         let _ = writeln!(
             out,
             "\n{} − {}: {:+.1} points, paired bootstrap 95% [{:+.1}, {:+.1}], probability of improvement {:.2}",

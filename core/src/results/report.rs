@@ -57,8 +57,13 @@ pub struct Overall {
     pub se: f64,
     /// t-based 95% interval across seeds.
     pub ci95: [f64; 2],
-    /// Stratified bootstrap (episodes resampled within task × seed) of the suite mean.
+    /// Episode bootstrap of the suite mean, stratified by task × seed (episodes resampled within
+    /// each cell): the default, since with 3 seeds a run-level bootstrap has only 27 distinct
+    /// resamples per task.
     pub bootstrap95: [f64; 2],
+    /// rliable's run-level stratified bootstrap (seeds resampled within each task).
+    #[serde(default)]
+    pub run_bootstrap95: [f64; 2],
     pub iqm: f64,
     pub iqm_bootstrap95: [f64; 2],
 }
@@ -124,7 +129,8 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             episodes: all.len(),
             rate: rate(k, all.len()),
             wilson95: stats::wilson(k, all.len()),
-            per_seed: seeds.iter().map(|c| rate(c.iter().filter(|s| **s).count(), c.len())).collect(),
+            // A seed with no episode of the task (an incomplete run) has no rate: NaN, `null` in JSON.
+            per_seed: seeds.iter().map(|c| if c.is_empty() { f64::NAN } else { rate(c.iter().filter(|s| **s).count(), c.len()) }).collect(),
             errors: errors.get(t.id.as_str()).copied().unwrap_or(0),
             not_run: not_run.get(t.id.as_str()).copied().unwrap_or(0),
             track_error: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_error)),
@@ -135,8 +141,14 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
     for t in &tasks {
         categories.entry(t.category.clone()).or_insert_with(Vec::new).push(t);
     }
+    // Each seed's mean over the tasks that have episodes of it (not counting missing ones as 0).
     let per_seed_mean = |members: &[&TaskSummary]| -> Vec<f64> {
-        (0..spec.seeds.len()).map(|s| members.iter().map(|t| t.per_seed[s]).sum::<f64>() / members.len().max(1) as f64).collect()
+        (0..spec.seeds.len())
+            .map(|s| {
+                let rates: Vec<f64> = members.iter().map(|t| t.per_seed[s]).filter(|r| r.is_finite()).collect();
+                if rates.is_empty() { f64::NAN } else { rates.iter().sum::<f64>() / rates.len() as f64 }
+            })
+            .collect()
     };
     let categories = categories
         .into_iter()
@@ -160,7 +172,16 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
         complete: grid.iter().flatten().map(Vec::len).sum::<usize>() == expected,
         tasks,
         categories,
-        overall: Overall { rate: s.mean, per_seed, se: s.se, ci95: s.ci95, bootstrap95: boot_mean, iqm: stats::suite_iqm(&grid), iqm_bootstrap95: boot_iqm },
+        overall: Overall {
+            rate: s.mean,
+            per_seed,
+            se: s.se,
+            ci95: s.ci95,
+            bootstrap95: boot_mean,
+            run_bootstrap95: stats::bootstrap_runs(&grid, BOOTSTRAP_REPS, 0),
+            iqm: stats::suite_iqm(&grid),
+            iqm_bootstrap95: boot_iqm,
+        },
         errors_by_kind: episodes.iter().filter(|r| r.error.is_some()).fold(BTreeMap::new(), |mut m, r| {
             *m.entry(r.error_kind.map_or("unknown", |k| k.name()).to_string()).or_default() += 1;
             m
@@ -196,7 +217,18 @@ pub fn markdown(s: &Summary) -> String {
     let overall = if s.seeds.len() > 1 { format!("{} ± {}", pct(s.overall.rate), pct(s.overall.se)) } else { pct(s.overall.rate) };
     let _ = writeln!(out, "| {} | {} | {} |\n", s.policy, cells.join(" | "), overall);
     let _ = writeln!(out, "Success rate in %, mean ± standard error across seeds.\n");
-    let _ = writeln!(out, "Overall: t 95% interval {} across seeds; stratified bootstrap 95% interval {}; IQM {} {}.\n", interval(s.overall.ci95), interval(s.overall.bootstrap95), pct(s.overall.iqm), interval(s.overall.iqm_bootstrap95));
+    let _ = writeln!(
+        out,
+        "Overall: t 95% interval {} across seeds; episode bootstrap 95% interval {} (episodes resampled within task × seed); rliable's run bootstrap {} (seeds resampled within tasks); IQM {} {}.\n",
+        interval(s.overall.ci95),
+        interval(s.overall.bootstrap95),
+        interval(s.overall.run_bootstrap95),
+        pct(s.overall.iqm),
+        interval(s.overall.iqm_bootstrap95)
+    );
+    if !s.complete {
+        let _ = writeln!(out, "Seeds and tasks with no episodes are left out of the means, not counted as 0.\n");
+    }
     if s.tasks.iter().any(|t| t.track_error.is_some()) {
         let e = mean_of(s.tasks.iter().filter_map(|t| t.track_error)).unwrap_or(f64::NAN);
         let d = mean_of(s.tasks.iter().filter_map(|t| t.track_delta_avg)).unwrap_or(f64::NAN);

@@ -1,5 +1,6 @@
 //! Statistics for success rates: Wilson intervals, seed-level t-intervals, stratified bootstrap
-//! (rliable-style) for the suite mean and the interquartile mean, and paired comparisons.
+//! (episodes resampled within each task × seed cell) and rliable's run-level stratified
+//! bootstrap for the suite mean, the interquartile mean, and paired comparisons.
 
 use rand::Rng;
 use rand::SeedableRng;
@@ -28,7 +29,16 @@ pub fn t95(df: usize) -> f64 {
     match df {
         0 => f64::INFINITY,
         1..=30 => TABLE[df - 1],
-        _ => Z95,
+        // The Cornish–Fisher expansion of the t quantile in 1/ν (Abramowitz & Stegun 26.7.5),
+        // within 1e-5 of the exact value beyond 30 degrees of freedom.
+        _ => {
+            let (z, v) = (Z95, df as f64);
+            let g1 = (z.powi(3) + z) / 4.0;
+            let g2 = (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / 96.0;
+            let g3 = (3.0 * z.powi(7) + 19.0 * z.powi(5) + 17.0 * z.powi(3) - 15.0 * z) / 384.0;
+            let g4 = (79.0 * z.powi(9) + 776.0 * z.powi(7) + 1482.0 * z.powi(5) - 1920.0 * z.powi(3) - 945.0 * z) / 92160.0;
+            z + g1 / v + g2 / v.powi(2) + g3 / v.powi(3) + g4 / v.powi(4)
+        }
     }
 }
 
@@ -41,6 +51,8 @@ pub struct SeedSummary {
 }
 
 pub fn seed_summary(values: &[f64]) -> SeedSummary {
+    // Seeds without any episode (NaN) are left out; a rate's interval stays within [0, 1].
+    let values: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
     let n = values.len();
     let mean = values.iter().sum::<f64>() / n.max(1) as f64;
     if n < 2 {
@@ -49,7 +61,7 @@ pub fn seed_summary(values: &[f64]) -> SeedSummary {
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     let se = (var / n as f64).sqrt();
     let h = t95(n - 1) * se;
-    SeedSummary { mean, se, ci95: [mean - h, mean + h] }
+    SeedSummary { mean, se, ci95: [(mean - h).max(0.0), (mean + h).min(1.0)] }
 }
 
 /// 25% trimmed mean (scipy's `trim_mean(x, 0.25)`): drop `floor(n/4)` values at each end.
@@ -70,13 +82,14 @@ fn cell_rate(c: &[bool]) -> f64 {
 
 /// Suite mean: the mean over tasks of each task's success rate (all seeds pooled).
 pub fn suite_mean(cells: &Cells) -> f64 {
-    let rates: Vec<f64> = cells.iter().map(|t| cell_rate(&t.concat())).collect();
+    // Tasks without any episode are left out rather than counted as 0.
+    let rates: Vec<f64> = cells.iter().map(|t| t.concat()).filter(|e| !e.is_empty()).map(|e| cell_rate(&e)).collect();
     rates.iter().sum::<f64>() / rates.len().max(1) as f64
 }
 
 /// IQM over all task × seed scores, as rliable computes it over runs × tasks.
 pub fn suite_iqm(cells: &Cells) -> f64 {
-    iqm(&cells.iter().flat_map(|t| t.iter().map(|c| cell_rate(c))).collect::<Vec<_>>())
+    iqm(&cells.iter().flat_map(|t| t.iter().filter(|c| !c.is_empty()).map(|c| cell_rate(c))).collect::<Vec<_>>())
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -108,6 +121,27 @@ pub fn bootstrap(cells: &Cells, reps: usize, seed: u64) -> ([f64; 2], [f64; 2]) 
 }
 
 /// Paired comparison of run A against run B on the same task × seed × episode grid.
+/// rliable's stratified bootstrap of the suite mean: runs (seeds) resampled with replacement
+/// within each task, a task's score the pooled rate of the chosen runs. A 95% percentile
+/// interval; with few seeds it is narrow and coarse, which is why the report shows it beside the
+/// episode bootstrap rather than instead of it.
+pub fn bootstrap_runs(cells: &Cells, reps: usize, seed: u64) -> [f64; 2] {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut means = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let s: Cells = cells
+            .iter()
+            .map(|t| {
+                let runs: Vec<&Vec<bool>> = t.iter().filter(|c| !c.is_empty()).collect();
+                (0..runs.len()).map(|_| runs[rng.gen_range(0..runs.len())].clone()).collect()
+            })
+            .collect();
+        means.push(suite_mean(&s));
+    }
+    means.sort_by(f64::total_cmp);
+    [percentile(&means, 0.025), percentile(&means, 0.975)]
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Paired {
     /// mean(A) − mean(B).
@@ -137,17 +171,19 @@ pub fn paired(a: &Cells, b: &Cells, reps: usize, seed: u64) -> Paired {
         diffs.push(suite_mean(&ra) - suite_mean(&rb));
     }
     diffs.sort_by(f64::total_cmp);
-    let poi = a
+    // Per task, the Mann–Whitney probability that a run of `a` beats a run of `b`, over the
+    // cells with episodes; tasks without any are left out.
+    let per_task: Vec<f64> = a
         .iter()
         .zip(b)
-        .map(|(ta, tb)| {
-            let xa: Vec<f64> = ta.iter().map(|c| cell_rate(c)).collect();
-            let xb: Vec<f64> = tb.iter().map(|c| cell_rate(c)).collect();
+        .filter_map(|(ta, tb)| {
+            let xa: Vec<f64> = ta.iter().filter(|c| !c.is_empty()).map(|c| cell_rate(c)).collect();
+            let xb: Vec<f64> = tb.iter().filter(|c| !c.is_empty()).map(|c| cell_rate(c)).collect();
             let u: f64 = xa.iter().map(|x| xb.iter().map(|y| if x > y { 1.0 } else if x == y { 0.5 } else { 0.0 }).sum::<f64>()).sum();
-            u / (xa.len() * xb.len()) as f64
+            (!xa.is_empty() && !xb.is_empty()).then(|| u / (xa.len() * xb.len()) as f64)
         })
-        .sum::<f64>()
-        / a.len().max(1) as f64;
+        .collect();
+    let poi = per_task.iter().sum::<f64>() / per_task.len().max(1) as f64;
     Paired { difference: suite_mean(a) - suite_mean(b), ci95: [percentile(&diffs, 0.025), percentile(&diffs, 0.975)], probability_of_improvement: poi }
 }
 
@@ -157,6 +193,27 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn t_quantiles_are_exact_beyond_the_table() {
+        // scipy.stats.t.ppf(0.975, df)
+        for (df, q) in [(30, 2.042), (40, 2.021075), (60, 2.000298), (120, 1.979930), (1000, 1.962339)] {
+            assert!(close(t95(df), q, 2e-5), "{df}: {}", t95(df));
+        }
+    }
+
+    #[test]
+    fn missing_cells_are_left_out_not_counted_as_zero() {
+        // Task 0 has both seeds; task 1 only seed 0 (all successes).
+        let cells: Cells = vec![vec![vec![true, false], vec![true, true]], vec![vec![true, true], vec![]]];
+        assert!(close(suite_mean(&cells), (0.75 + 1.0) / 2.0, 1e-12));
+        assert!(close(suite_iqm(&cells), iqm(&[0.5, 1.0, 1.0]), 1e-12));
+        let s = seed_summary(&[0.5, f64::NAN, 0.7]);
+        assert!(close(s.mean, 0.6, 1e-12));
+        assert!(seed_summary(&[0.98, 1.0, 0.9]).ci95[1] <= 1.0, "intervals are clipped to [0, 1]");
+        let [lo, hi] = bootstrap_runs(&cells, 200, 0);
+        assert!(lo <= hi && (0.0..=1.0).contains(&lo) && (0.0..=1.0).contains(&hi));
     }
 
     #[test]
@@ -175,7 +232,8 @@ mod tests {
         assert!(close(s.mean, 0.8, 1e-12));
         assert!(close(s.se, 0.1 / 3f64.sqrt(), 1e-12));
         assert!(close(s.ci95[0], 0.8 - 4.303 * 0.1 / 3f64.sqrt(), 1e-12));
-        assert!(close(s.ci95[1], 0.8 + 4.303 * 0.1 / 3f64.sqrt(), 1e-12));
+        // 0.8 + 4.303 × 0.058 = 1.048, clipped to the rate's range.
+        assert_eq!(s.ci95[1], 1.0);
     }
 
     #[test]
