@@ -433,3 +433,14 @@ fn a_nan_robot_joint_is_one_error_line_within_a_second() {
     assert_one_line_error(&o, "robot_init variation: joints must be finite numbers");
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn sizes_are_checked_before_anything_loads() {
+    let t = tmp("size");
+    for size in ["0", "16384"] {
+        let t0 = std::time::Instant::now();
+        let o = run(&["render", "--task", BOWL_PLATE, "--size", size, "--out", t.to_str().unwrap()]);
+        assert_one_line_error(&o, &format!("--size {size}: images are 1 to 2048 pixels wide"));
+        assert!(t0.elapsed().as_secs_f64() < 1.0);
+    }
+}

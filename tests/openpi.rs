@@ -272,3 +272,16 @@ fn an_idle_client_answers_the_server_s_pings() {
     let response = c.request(&request).expect("still connected after idling through four pings");
     assert_eq!(wire::array(&response, "actions").unwrap().shape, [10, 7]);
 }
+
+#[test]
+fn a_chunk_shorter_than_the_replanning_interval_is_the_policy_s_bad_reply() {
+    let dir = tmp("short");
+    let server = Server::start(&dir, "policy", &["--horizon", "3"]);
+    let out = dir.join("run");
+    let o = eval(&format!("openpi:{}", server.url), &out, 1, &[]);
+    // A policy failure is a result: recorded, counted, and the run succeeds.
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = &episodes(&out)[0];
+    assert_eq!(e["error_kind"], "bad_reply");
+    assert!(e["error"].as_str().unwrap().contains("a chunk of 3 actions, shorter than --replan 5"), "{e}");
+}

@@ -148,3 +148,11 @@ pub fn mesh_error_m(mm: f32) -> Result<f32> {
 pub fn policy_help() -> String {
     format!("The policy, one of:\n{}", libero_world_models::registry().help())
 }
+
+/// The largest image side the cameras render (MuJoCo's offscreen buffer is allocated at it).
+pub const MAX_IMAGE_SIZE: usize = 2048;
+
+/// `--size`, checked before anything is loaded.
+pub fn check_size(size: usize) -> Result<()> {
+    if (1..=MAX_IMAGE_SIZE).contains(&size) { Ok(()) } else { Err(CliError::usage(format!("--size {size}: images are 1 to {MAX_IMAGE_SIZE} pixels wide"))) }
+}

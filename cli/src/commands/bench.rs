@@ -34,6 +34,7 @@ pub struct Args {
 }
 
 pub fn exec(args: Args) -> Result<()> {
+    crate::common::check_size(args.size)?;
     let mesh_error = mesh_error_m(args.mesh_error)?;
     let cams: Vec<String> = if args.cameras == "none" { vec![] } else { args.cameras.split(',').map(str::to_string).collect() };
     for c in &cams {

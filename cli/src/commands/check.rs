@@ -35,11 +35,15 @@ pub fn exec(args: Args) -> Result<()> {
         |_| (),
         |_, (i, task)| {
             let t0 = Instant::now();
-            // Build, start from init state 0 with the task's variations, and take one step.
+            // Build, start from init state 0 with the task's variations and each entry of its
+            // variant pool in turn, and take one step.
             let outcome = (|| -> Result<(i32, i32)> {
                 let loaded = load(task.clone(), 64)?;
                 let mut env = Env::new(loaded.scene.clone());
-                libero_core::run::start(&mut env, &loaded.states, &task, &Start::default())?;
+                for variant in 0..task.pool.len().max(1) {
+                    libero_core::run::start(&mut env, &loaded.states, &task, &Start { variant, ..Start::default() })
+                        .map_err(|e| crate::error::CliError::new(crate::error::Class::Failed, format!("variant {variant}: {e}")))?;
+                }
                 env.step(&DUMMY_ACTION, |_| {})?;
                 let f = loaded.scene.model.ffi();
                 Ok((f.nq, f.nbody))

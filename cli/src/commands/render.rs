@@ -21,6 +21,7 @@ pub struct Args {
 }
 
 pub fn exec(args: Args) -> Result<()> {
+    crate::common::check_size(args.size)?;
     let error_m = mesh_error_m(args.mesh_error)?;
     let (_, mut env, started) = start_episode(&args.start, args.size, 1)?;
     let mut renderer = Renderer::with_mesh_error(&env, args.size, error_m)?;

@@ -54,6 +54,7 @@ impl Video {
 }
 
 pub fn exec(args: Args) -> Result<()> {
+    crate::common::check_size(args.size)?;
     if args.replan == 0 {
         return Err(CliError::usage("--replan must be at least 1"));
     }

@@ -75,6 +75,11 @@ pub use libero_interface::{TrackPoint, Tracks, ViewTracks};
 /// finger's surface is).
 fn visible_point(env: &Env, cam: &CameraModel, p: Vector3<f64>, hand: Option<usize>) -> TrackPoint {
     let (u, v, depth) = cam.project(p);
+    // A point in the camera's plane or behind it has no pixel (the wrist camera sits on the
+    // flange keypoint); its projection would be ±1e17 px or mirrored.
+    if depth <= 1e-6 {
+        return [f64::NAN, f64::NAN, 0.0];
+    }
     let inside = depth > 0.0 && (0.0..cam.size as f64).contains(&u) && (0.0..cam.size as f64).contains(&v);
     let dist = (p - cam.pos).norm();
     let seen = inside
@@ -208,6 +213,16 @@ mod tests {
         let (u, v, d) = cam.project(p);
         assert!((cam.unproject(u, v, d) - p).norm() < 1e-12);
         assert!(cam.project(ahead + cam.rot.column(1).into_owned() * 0.1).1 < 64.0);
+    }
+
+    #[test]
+    fn a_point_at_or_behind_the_camera_has_no_pixel() {
+        let env = fixture::env(0.0);
+        // The fixture's hand camera sits at the hand body's origin, where the flange keypoint is.
+        let tracks = Tracker::new(&env, 64).unwrap().observe(&env).unwrap();
+        let flange = tracks.wrist.gripper[0];
+        assert!(flange[0].is_nan() && flange[1].is_nan() && flange[2] == 0.0, "{flange:?}");
+        assert!(tracks.agentview.gripper[0][0].is_finite());
     }
 
     #[test]

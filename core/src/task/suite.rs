@@ -179,6 +179,9 @@ impl Registry {
                     return Err(err(format!("task id '{}' appears twice", t.id)));
                 }
                 let base = self.task(&t.base).map_err(|_| err(format!("task '{}': unknown base task '{}'", t.id, t.base)))?;
+                if t.max_steps == Some(0) || t.episodes == Some(0) {
+                    return Err(err(format!("task '{}': max_steps and episodes must be at least 1", t.id)));
+                }
                 let pool = t.pool.into_iter().map(Variation::into_episode).collect::<Result<Vec<_>, _>>().map_err(|e| err(format!("task '{}': {e}", t.id)))?;
                 let (mut scene_variations, mut variations) = (vec![], vec![]);
                 for v in t.variations {
@@ -258,6 +261,16 @@ mod tests {
         assert!(!cam.pool.is_empty() && cam.max_steps == 520 && cam.episodes == Some(10));
         assert_eq!(r.task("integral/task-plate-stove").unwrap().bddl, PathBuf::from("bddl_files/libero_goal_task/put_the_bowl_on_the_stove.bddl"));
         assert!(r.task("libero_10/nope").is_err());
+    }
+
+    #[test]
+    fn a_suite_file_with_a_zero_step_cap_is_refused() {
+        let text = "name = \"x\"\n[[task]]\nid = \"x/a\"\nbase = \"libero_goal/put_the_bowl_on_the_plate\"\nmax_steps = 0\n";
+        let err = Registry::builtin().suite_file(text, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(err.contains("task 'x/a': max_steps and episodes must be at least 1"), "{err}");
+        let bad_pool = "name = \"x\"\n[[task]]\nid = \"x/a\"\nbase = \"libero_goal/put_the_bowl_on_the_plate\"\npool = [{ object = { from = \"plate\", to = \"bowl\" } }]\n";
+        let err = Registry::builtin().suite_file(bad_pool, Path::new("x.toml")).unwrap_err().to_string();
+        assert!(err.contains("cannot be drawn per episode"), "{err}");
     }
 
     #[test]

@@ -88,11 +88,13 @@ pub struct OpenPi {
     remote: Remote,
     connection: Connection,
     prompt: String,
+    /// Actions the episode executes of each chunk (`TaskInfo::replan`).
+    replan: usize,
 }
 
 impl OpenPi {
     pub fn new(remote: Remote, worker: usize) -> Result<Self, PolicyError> {
-        Ok(OpenPi { connection: remote.connect(worker)?, remote, prompt: String::new() })
+        Ok(OpenPi { connection: remote.connect(worker)?, remote, prompt: String::new(), replan: 1 })
     }
 
     fn query(&mut self, obs: &Observation, sampling: Option<&SampleRequest>) -> Result<Value, PolicyError> {
@@ -129,13 +131,18 @@ impl Policy for OpenPi {
 
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {
         self.prompt = self.remote.prompt_for(task);
+        self.replan = task.replan.max(1);
         Ok(self.connection.ensure_connected()?)
     }
 
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
         let response = self.query(obs, None)?;
-        let mut chunks = chunks(&response, None).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))?;
-        Ok(chunks.remove(0))
+        let chunk = chunks(&response, None).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))?.remove(0);
+        // openpi's LIBERO client asserts `len(action_chunk) >= replan_steps`.
+        if chunk.actions.len() < self.replan {
+            return Err(PolicyError::BadReply(format!("{}: a chunk of {} actions, shorter than --replan {}", self.connection.url(), chunk.actions.len(), self.replan)));
+        }
+        Ok(chunk)
     }
 
     fn sample(&mut self, obs: &Observation, request: &SampleRequest, _: Option<&mut dyn Simulator>) -> Result<Vec<ActionChunk>, PolicyError> {
