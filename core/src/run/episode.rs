@@ -188,7 +188,11 @@ pub fn run(
             }
         });
         if let Err(e) = stepped {
-            let kind = if matches!(e, EnvError::ActionDim(_) | EnvError::ActionNotFinite(_)) { ErrorKind::InvalidAction } else { ErrorKind::Internal };
+            let kind = match e {
+                EnvError::ActionDim(_) | EnvError::ActionNotFinite(_) => ErrorKind::InvalidAction,
+                EnvError::Unstable(_) => ErrorKind::Unstable,
+                _ => ErrorKind::Internal,
+            };
             return fail(step, EpisodeError::new(kind, e), decisions);
         }
         if let Some(e) = render_err {

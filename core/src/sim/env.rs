@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_resetData, mj_step};
+use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_resetData, mj_step, mjtWarning};
 use mujoco_rs::prelude::*;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use rand::Rng;
@@ -33,6 +33,8 @@ pub enum EnvError {
     ActionDim(usize),
     #[error("action {0:?} contains NaN or infinity")]
     ActionNotFinite(Vec<f64>),
+    #[error("the simulation became unstable (MuJoCo found bad {0} and reset its state); the policy's actions blew it up")]
+    Unstable(&'static str),
     #[error("unknown object '{0}' (this scene has: {1})")]
     UnknownObject(String, String),
     #[error("'{0}' has no free joint, so its pose cannot be set")]
@@ -395,6 +397,7 @@ impl Env {
         }
         let delta: [f64; 6] = std::array::from_fn(|i| action[i]);
         let model = self.model_ptr();
+        let warnings_before = self.instability_warnings();
         for sub in 0..SUBSTEPS {
             self.forward();
             if !self.state.controller_stale {
@@ -425,7 +428,20 @@ impl Env {
             }
         }
         self.update_visual_state();
+        // MuJoCo's mj_checkPos/Vel/Acc reset the data when a value is NaN or beyond 1e10 and
+        // only count a warning: without this check an exploded episode would go on from qpos0.
+        let warnings = self.instability_warnings();
+        if let Some(i) = (0..3).find(|&i| warnings[i] > warnings_before[i]) {
+            return Err(EnvError::Unstable(["positions", "velocities", "accelerations"][i]));
+        }
         Ok(())
+    }
+
+    /// MuJoCo's counts of bad positions, velocities and accelerations (`mjWARN_BADQPOS`,
+    /// `BADQVEL`, `BADQACC`).
+    fn instability_warnings(&self) -> [i32; 3] {
+        let w = &self.state.data.ffi().warning;
+        [w[mjtWarning::mjWARN_BADQPOS as usize].number, w[mjtWarning::mjWARN_BADQVEL as usize].number, w[mjtWarning::mjWARN_BADQACC as usize].number]
     }
 
     pub(crate) fn load_arm_state(&mut self) {
@@ -552,6 +568,20 @@ mod tests {
         a.step(&PUSH, |_| {}).unwrap();
         b.step(&PUSH, |_| {}).unwrap();
         assert_eq!(qpos(&a), qpos(&b));
+    }
+
+    #[test]
+    fn a_simulation_that_blows_up_is_an_error() {
+        let mut env = fixture::env(0.0);
+        let (_, dof) = env.compiled.index.objects[0].free.unwrap();
+        env.data_mut().qvel_mut()[dof] = 1e12;
+        let err = env.step(&PUSH, |_| {}).unwrap_err();
+        assert!(matches!(err, EnvError::Unstable(_)), "{err}");
+        // A sane episode never warns.
+        let mut fine = fixture::env(0.0);
+        for _ in 0..20 {
+            fine.step(&PUSH, |_| {}).unwrap();
+        }
     }
 
     #[test]
