@@ -48,6 +48,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    libero_core::sim::messages::route_mujoco_messages_to_stderr();
     let result = match cli.command {
         Command::Tasks(a) => tasks::exec(a),
         Command::Render(a) => render::exec(a),

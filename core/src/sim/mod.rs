@@ -13,6 +13,7 @@ pub mod env;
 #[cfg(test)]
 pub(crate) mod fixture;
 pub mod init_states;
+pub mod messages;
 pub mod placement;
 pub mod predicates;
 
