@@ -285,3 +285,32 @@ fn a_chunk_shorter_than_the_replanning_interval_is_the_policy_s_bad_reply() {
     assert_eq!(e["error_kind"], "bad_reply");
     assert!(e["error"].as_str().unwrap().contains("a chunk of 3 actions, shorter than --replan 5"), "{e}");
 }
+
+#[test]
+fn an_api_key_is_sent_as_openpi_client_sends_it_and_server_timing_is_recorded() {
+    let dir = tmp("api-key");
+    let server = Server::start(&dir, "policy", &["--api-key", "sekret"]);
+    let policy = format!("openpi:{}?connect_timeout=1", server.url);
+    // Without the key the server refuses the handshake: the run does not start.
+    let o = bin()
+        .args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", &policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes", "1", "--out"])
+        .arg(dir.join("refused"))
+        .env_remove("OPENPI_API_KEY")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("refused the handshake (401 Unauthorized); set OPENPI_API_KEY"), "{}", stderr(&o));
+    let out = dir.join("run");
+    let o = bin()
+        .args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", &policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes", "1", "--out"])
+        .arg(&out)
+        .env("OPENPI_API_KEY", "sekret")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = &episodes(&out)[0];
+    // Two decisions of 12.5 ms each; the key is in no file of the run.
+    assert!((e["server_seconds"].as_f64().unwrap() - 0.025).abs() < 1e-9, "{e}");
+    assert!(!std::fs::read_to_string(out.join("run.json")).unwrap().contains("sekret"));
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("of which the policy server inferred"));
+}

@@ -7,18 +7,22 @@ against openpi's encoder rather than against itself. Every request's keys, dtype
 appended to --log as one JSON line.
 
     python tools/openpi_test_server.py --port 8765 --log requests.jsonl [--role policy|world_model|critic]
-        [--horizon 10] [--dtype f4|f8] [--die-after N] [--fail-after N] [--ping-interval S]
+        [--horizon 10] [--dtype f4|f8] [--die-after N] [--fail-after N] [--ping-interval S] [--api-key KEY]
 
 --die-after N kills the process while it handles request N (a server that dies mid-episode);
 --fail-after N answers request N with a traceback, as openpi does when inference raises.
 --ping-interval S pings every S seconds and drops a client that has not answered within S
 (openpi's server runs websockets' defaults, 20 s and 20 s).
+--api-key KEY refuses a handshake without `Authorization: Api-Key KEY` (HTTP 401), as an
+openpi server behind an API key does.
+Policy answers carry openpi's `server_timing` (`infer_ms`, fixed at 12.5 here).
 The policy answers a slow downward motion with the gripper open; with `num_samples` it answers
 K chunks (the VLAT extension) and their tracks.
 """
 
 import argparse
 import asyncio
+import http
 import json
 import os
 import traceback
@@ -46,7 +50,7 @@ def answer(args, obs):
         chunk[:, 6] = -1.0
         k = obs.get("num_samples")
         if k is None:
-            return {"actions": chunk}
+            return {"actions": chunk, "server_timing": {"infer_ms": 12.5}}
         actions = np.stack([chunk] * k)
         actions[:, :, 0] = np.linspace(-0.3, 0.3, k, dtype=dtype)[:, None]
         tracks = np.zeros((k, 7, args.horizon, 2), dtype=np.float32) + 112.0
@@ -70,6 +74,7 @@ async def main():
     parser.add_argument("--die-after", type=int, default=0)
     parser.add_argument("--fail-after", type=int, default=0)
     parser.add_argument("--ping-interval", type=float, default=20.0)
+    parser.add_argument("--api-key", default=None)
     args = parser.parse_args()
     served = 0
 
@@ -95,8 +100,20 @@ async def main():
                 await websocket.close(code=CloseCode.INTERNAL_ERROR, reason="Internal server error. Traceback included in previous frame.")
                 raise
 
+    def check_key(connection, request):
+        if args.api_key is not None and request.headers.get("Authorization") != f"Api-Key {args.api_key}":
+            return connection.respond(http.HTTPStatus.UNAUTHORIZED, "Unauthorized\n")
+        return None
+
     async with websockets.asyncio.server.serve(
-        handler, "127.0.0.1", args.port, compression=None, max_size=None, ping_interval=args.ping_interval, ping_timeout=args.ping_interval
+        handler,
+        "127.0.0.1",
+        args.port,
+        compression=None,
+        max_size=None,
+        ping_interval=args.ping_interval,
+        ping_timeout=args.ping_interval,
+        process_request=check_key,
     ) as server:
         print(f"serving on {args.port}", flush=True)
         await server.serve_forever()

@@ -252,6 +252,8 @@ pub struct ActionChunk {
     pub tracks: Option<TrackSeries>,
     /// Set by a selection policy: the candidates' scores and the one executed.
     pub decision: Option<Decision>,
+    /// The server's own inference time for this chunk, in seconds (openpi's `server_timing`).
+    pub server_seconds: Option<f64>,
 }
 
 /// One decision of a selection loop, as the episode log records it.

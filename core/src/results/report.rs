@@ -82,6 +82,12 @@ pub struct Summary {
     /// error kinds were written).
     #[serde(default)]
     pub errors_by_kind: BTreeMap<String, usize>,
+    /// Mean wall time of an episode, and of it the policy server's inference time where the
+    /// server reports it (openpi's `server_timing`).
+    #[serde(default)]
+    pub seconds_per_episode: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub server_seconds_per_episode: Option<f64>,
 }
 
 fn rate(k: usize, n: usize) -> f64 {
@@ -182,6 +188,8 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             iqm: stats::suite_iqm(&grid),
             iqm_bootstrap95: boot_iqm,
         },
+        seconds_per_episode: mean_of(episodes.iter().filter(|r| r.finished()).map(|r| r.seconds)),
+        server_seconds_per_episode: mean_of(episodes.iter().filter_map(|r| r.server_seconds)),
         errors_by_kind: episodes.iter().filter(|r| r.error.is_some()).fold(BTreeMap::new(), |mut m, r| {
             *m.entry(r.error_kind.map_or("unknown", |k| k.name()).to_string()).or_default() += 1;
             m
@@ -237,6 +245,9 @@ pub fn markdown(s: &Summary) -> String {
     if !s.errors_by_kind.is_empty() {
         let kinds: Vec<String> = s.errors_by_kind.iter().map(|(k, n)| format!("{k} {n}")).collect();
         let _ = writeln!(out, "Episodes that ended in an error, by kind: {}.\n", kinds.join(", "));
+    }
+    if let (Some(all), Some(server)) = (s.seconds_per_episode, s.server_seconds_per_episode) {
+        let _ = writeln!(out, "Time per episode: {all:.1} s, of which the policy server inferred {server:.1} s (its `server_timing`).\n");
     }
     let not_run: usize = s.tasks.iter().map(|t| t.not_run).sum();
     if not_run > 0 {

@@ -84,6 +84,10 @@ pub struct EpisodeResult {
     /// A selection policy's decisions: every candidate's score and the one executed.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub decisions: Vec<Decision>,
+    /// Of `seconds`, the time the policy server spent inferring (openpi's `server_timing`),
+    /// where the server reports it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub server_seconds: Option<f64>,
 }
 
 impl EpisodeResult {
@@ -113,6 +117,7 @@ impl EpisodeResult {
             track_error: None,
             track_delta_avg: None,
             decisions: vec![],
+            server_seconds: None,
         }
     }
 }

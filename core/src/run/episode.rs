@@ -93,6 +93,8 @@ pub struct Outcome {
     pub error: Option<EpisodeError>,
     pub tracks: Option<(f64, f64)>,
     pub decisions: Vec<Decision>,
+    /// The policy server's own inference time over the episode, where it reports it.
+    pub server_seconds: Option<f64>,
 }
 
 /// Runs the protocol on an environment that has been reset. `on_step(env, step, action)` sees
@@ -108,7 +110,8 @@ pub fn run(
 ) -> Outcome {
     let task = &started.info;
     let mut decisions = Vec::new();
-    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>| Outcome { success: false, steps, error: Some(e), tracks: None, decisions };
+    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>| Outcome { success: false, steps, error: Some(e), tracks: None, decisions, server_seconds: None };
+    let mut server_seconds: Option<f64> = None;
     let internal = |e: &dyn std::fmt::Display| EpisodeError::new(ErrorKind::Internal, e);
     if let Some(r) = renderer.as_deref_mut() {
         r.set_agentview_noise(started.agentview_noise);
@@ -170,6 +173,9 @@ pub fn run(
             if let Some(d) = chunk.decision {
                 decisions.push(Decision { step, ..d });
             }
+            if let Some(s) = chunk.server_seconds {
+                *server_seconds.get_or_insert(0.0) += s;
+            }
             if chunk.actions.is_empty() {
                 break;
             }
@@ -209,10 +215,10 @@ pub fn run(
         on_step(env, step, &action);
         let cs = &env.compiled;
         if (predicates::State { cs, data: env.data() }).all(&cs.scene.problem.goal) {
-            return Outcome { success: true, steps: step, error: None, tracks: score.result(), decisions };
+            return Outcome { success: true, steps: step, error: None, tracks: score.result(), decisions, server_seconds };
         }
     }
-    Outcome { success: false, steps: step, error: None, tracks: score.result(), decisions }
+    Outcome { success: false, steps: step, error: None, tracks: score.result(), decisions, server_seconds }
 }
 
 #[cfg(test)]

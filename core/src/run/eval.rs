@@ -302,5 +302,6 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         track_error: out.tracks.map(|t| t.0),
         track_delta_avg: out.tracks.map(|t| t.1),
         decisions: out.decisions,
+        server_seconds: out.server_seconds,
     }
 }

@@ -8,6 +8,7 @@
 use std::io::ErrorKind;
 
 use libero_interface::PolicyError;
+use tungstenite::client::IntoClientRequest;
 use std::net::TcpStream;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -23,11 +24,17 @@ pub struct Settings {
     pub request_timeout: Duration,
     /// How long to keep retrying an unreachable server before giving up.
     pub connect_timeout: Duration,
+    /// Sent as `Authorization: Api-Key KEY` in the handshake, as openpi-client sends its
+    /// `api_key`; read from the environment ([`API_KEY_ENV`]), so no key lands in `run.json`.
+    pub api_key: Option<String>,
 }
+
+/// The environment variable an openpi API key is read from.
+pub const API_KEY_ENV: &str = "OPENPI_API_KEY";
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { request_timeout: Duration::from_secs(120), connect_timeout: Duration::from_secs(300) }
+        Settings { request_timeout: Duration::from_secs(120), connect_timeout: Duration::from_secs(300), api_key: std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty()) }
     }
 }
 
@@ -143,7 +150,17 @@ impl Connection {
         let stream = TcpStream::connect(host).map_err(|e| e.to_string())?;
         stream.set_nodelay(true).map_err(|e| e.to_string())?;
         stream.set_read_timeout(Some(self.settings.request_timeout)).map_err(|e| e.to_string())?;
-        let (mut socket, _) = tungstenite::client(self.url.as_str(), stream).map_err(|e| format!("websocket handshake failed: {e}"))?;
+        let mut request = self.url.as_str().into_client_request().map_err(|e| e.to_string())?;
+        if let Some(key) = &self.settings.api_key {
+            let value = format!("Api-Key {key}").parse().map_err(|_| format!("{API_KEY_ENV} is not a valid header value"))?;
+            request.headers_mut().insert("Authorization", value);
+        }
+        let (mut socket, _) = tungstenite::client(request, stream).map_err(|e| match e {
+            tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r)) if matches!(r.status().as_u16(), 401 | 403) => {
+                format!("the server refused the handshake ({}); set {API_KEY_ENV} to its API key", r.status())
+            }
+            e => format!("websocket handshake failed: {e}"),
+        })?;
         let metadata = loop {
             match socket.read().map_err(|e| format!("no metadata frame: {e}"))? {
                 Message::Binary(bytes) => break wire::decode(&bytes).map_err(|e| format!("metadata frame: {e}"))?,

@@ -137,7 +137,8 @@ impl Policy for OpenPi {
 
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
         let response = self.query(obs, None)?;
-        let chunk = chunks(&response, None).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))?.remove(0);
+        let mut chunk = chunks(&response, None).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))?.remove(0);
+        chunk.server_seconds = server_seconds(&response);
         // openpi's LIBERO client asserts `len(action_chunk) >= replan_steps`.
         if chunk.actions.len() < self.replan {
             return Err(PolicyError::BadReply(format!("{}: a chunk of {} actions, shorter than --replan {}", self.connection.url(), chunk.actions.len(), self.replan)));
@@ -153,6 +154,14 @@ impl Policy for OpenPi {
 
 /// The action chunks (and tracks) of a response: `actions` H×7, or K×H×7 when `k` samples were
 /// asked for.
+/// `server_timing["infer_ms"]` of an openpi response (its `WebsocketPolicyServer` adds it), in
+/// seconds.
+fn server_seconds(response: &Value) -> Option<f64> {
+    let timing = wire::get(response, "server_timing")?;
+    let infer = wire::get(timing, "infer_ms")?;
+    infer.as_f64().or_else(|| infer.as_i64().map(|v| v as f64)).map(|ms| ms / 1000.0)
+}
+
 fn chunks(response: &Value, k: Option<usize>) -> Result<Vec<ActionChunk>, String> {
     let actions = wire::array(response, "actions").map_err(|e| e.to_string())?;
     let values = actions.to_f64().map_err(|e| e.to_string())?;
