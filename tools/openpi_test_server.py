@@ -13,6 +13,7 @@ appended to --log as one JSON line.
 --fail-after N answers request N with a traceback, as openpi does when inference raises.
 --ping-interval S pings every S seconds and drops a client that has not answered within S
 (openpi's server runs websockets' defaults, 20 s and 20 s).
+--action-dim D answers chunks of D-dimensional actions (a misconfigured server sends 6).
 --api-key KEY refuses a handshake without `Authorization: Api-Key KEY` (HTTP 401), as an
 openpi server behind an API key does.
 Policy answers carry openpi's `server_timing` (`infer_ms`, fixed at 12.5 here).
@@ -45,9 +46,9 @@ def describe(value):
 def answer(args, obs):
     dtype = np.float32 if args.dtype == "f4" else np.float64
     if args.role == "policy":
-        chunk = np.zeros((args.horizon, 7), dtype=dtype)
+        chunk = np.zeros((args.horizon, args.action_dim), dtype=dtype)
         chunk[:, 2] = -0.2
-        chunk[:, 6] = -1.0
+        chunk[:, -1] = -1.0
         k = obs.get("num_samples")
         if k is None:
             return {"actions": chunk, "server_timing": {"infer_ms": 12.5}}
@@ -75,6 +76,7 @@ async def main():
     parser.add_argument("--fail-after", type=int, default=0)
     parser.add_argument("--ping-interval", type=float, default=20.0)
     parser.add_argument("--api-key", default=None)
+    parser.add_argument("--action-dim", type=int, default=7)
     args = parser.parse_args()
     served = 0
 
