@@ -22,6 +22,9 @@ pub struct Args {
 }
 
 pub fn exec(args: Args) -> Result<()> {
+    if args.jobs == 0 {
+        return Err(CliError::usage("--jobs must be at least 1"));
+    }
     let tasks: Vec<_> = selected_tasks(&args.suite, args.embodiment.as_deref())?.into_iter().filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f))).collect();
     if tasks.is_empty() {
         return Err(CliError::usage(format!("no task of suite '{}' matches the filter", args.suite)));
