@@ -80,15 +80,18 @@ impl Server {
     }
 }
 
-fn eval(policy: &str, out: &Path, episodes: usize, extra: &[&str]) -> Output {
-    bin()
-        .args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes"])
+/// `eval` of `episodes` short episodes of the one test task, seed 0, one worker.
+fn eval_command(policy: &str, out: &Path, episodes: usize) -> Command {
+    let mut c = bin();
+    c.args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes"])
         .arg(episodes.to_string())
         .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .unwrap()
+        .arg(out);
+    c
+}
+
+fn eval(policy: &str, out: &Path, episodes: usize, extra: &[&str]) -> Output {
+    eval_command(policy, out, episodes).args(extra).output().unwrap()
 }
 
 fn episodes(dir: &Path) -> Vec<Value> {
@@ -292,21 +295,11 @@ fn an_api_key_is_sent_as_openpi_client_sends_it_and_server_timing_is_recorded() 
     let server = Server::start(&dir, "policy", &["--api-key", "sekret"]);
     let policy = format!("openpi:{}?connect_timeout=1", server.url);
     // Without the key the server refuses the handshake: the run does not start.
-    let o = bin()
-        .args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", &policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes", "1", "--out"])
-        .arg(dir.join("refused"))
-        .env_remove("OPENPI_API_KEY")
-        .output()
-        .unwrap();
+    let o = eval_command(&policy, &dir.join("refused"), 1).env_remove("OPENPI_API_KEY").output().unwrap();
     assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
     assert!(stderr(&o).contains("refused the handshake (401 Unauthorized); set OPENPI_API_KEY"), "{}", stderr(&o));
     let out = dir.join("run");
-    let o = bin()
-        .args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", &policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes", "1", "--out"])
-        .arg(&out)
-        .env("OPENPI_API_KEY", "sekret")
-        .output()
-        .unwrap();
+    let o = eval_command(&policy, &out, 1).env("OPENPI_API_KEY", "sekret").output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let e = &episodes(&out)[0];
     // Two decisions of 12.5 ms each; the key is in no file of the run.

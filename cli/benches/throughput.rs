@@ -13,7 +13,6 @@ use libero_core::bench::{StepBench, steps_per_second};
 use libero_core::results::{EpisodeResult, RunDir, RunSpec, TaskEntry};
 use libero_core::run::eval::{self, Options, Progress};
 use libero_core::task::Registry;
-use libero_interface::Policy;
 
 const STEP_TASK: &str = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket";
 const EVAL_TASK: &str = "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
@@ -71,13 +70,9 @@ fn main() {
     let task = Registry::builtin().task(&step_task).unwrap();
     let (scene, states) = libero_core::run::load(&data, &task, 256).unwrap();
     let scene = Arc::new(scene);
-    // As the `bench` command does: job J's random policy reset with stream J.
+    // As the `bench` command does: job J's `random` policy.
     let registry = libero_world_models::registry();
-    let make = |j: usize| -> Result<Box<dyn Policy>, String> {
-        let mut p = registry.build("random", j).map_err(|e| e.to_string())?;
-        p.reset(&Default::default(), j as u64).map_err(|e| e.to_string())?;
-        Ok(p)
-    };
+    let make = |j: usize| registry.build("random", j).map_err(|e| e.to_string());
 
     println!("{step_task}: control steps per second ({runs} runs)\n");
     println!("| cameras, jobs | runs | median |\n|---|---|---|");

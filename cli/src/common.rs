@@ -98,9 +98,8 @@ pub fn start_episode(start: &StartArgs, offscreen: usize, replan: usize) -> Resu
             }
         }
     }
-    if !task.pool.is_empty() && start.variant >= task.pool.len() {
-        return Err(CliError::usage(format!("--variant {}: task '{}' has {} variants", start.variant, task.id, task.pool.len())));
-    }
+    // Checked before the scene is compiled.
+    libero_core::run::start::pool_entry(&task, start.variant)?;
     let loaded = load(task, offscreen)?;
     let mut env = Env::new(loaded.scene.clone());
     let how = Start { init: start.init, variant: start.variant, extra, sample_layout: start.sample_layout, stream: start.seed, replan };
@@ -139,9 +138,25 @@ fn apply_set_file(env: &mut Env, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// `--mesh-error` in metres, checked before anything is loaded.
-pub fn mesh_error_m(mm: f32) -> Result<f32> {
-    if mm >= 0.0 && mm.is_finite() { Ok(mm / 1000.0) } else { Err(CliError::usage(format!("--mesh-error must be a non-negative number of millimetres, not {mm}"))) }
+/// How `render` and `bench` draw their images.
+#[derive(clap::Args, Clone)]
+pub struct ImageArgs {
+    /// Image width and height in pixels.
+    #[arg(long, default_value_t = 256)]
+    pub size: usize,
+    /// Simplify render meshes to this error in millimetres (default 0: LIBERO's exact meshes,
+    /// what policies see), to measure the speed–fidelity trade.
+    #[arg(long, default_value_t = 0.0)]
+    pub mesh_error: f32,
+}
+
+impl ImageArgs {
+    /// The size, and the mesh error in metres, checked before anything is loaded.
+    pub fn checked(&self) -> Result<(usize, f32)> {
+        check_size(self.size)?;
+        let mm = self.mesh_error;
+        if mm >= 0.0 && mm.is_finite() { Ok((self.size, mm / 1000.0)) } else { Err(CliError::usage(format!("--mesh-error must be a non-negative number of millimetres, not {mm}"))) }
+    }
 }
 
 /// The policy registry's help, for `--policy`.

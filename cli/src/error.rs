@@ -90,6 +90,7 @@ classify! {
     libero_core::observe::camera::CameraError => |_: &_| Class::Infrastructure,
     libero_core::observe::tracks::TrackError => |_: &_| Class::Usage,
     libero_core::observe::video::VideoError => |_: &_| Class::Infrastructure,
+    libero_core::observe::video::RecordError => |_: &_| Class::Infrastructure,
     libero_core::results::run_dir::RunDirError => |e: &libero_core::results::run_dir::RunDirError| match e {
         libero_core::results::run_dir::RunDirError::Io { .. } => Class::Infrastructure,
         _ => Class::Usage,

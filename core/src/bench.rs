@@ -30,8 +30,8 @@ pub struct StepRate {
 }
 
 /// Job `j` starts from init state `j` (modulo the states there are) with random stream `j`,
-/// taking its actions from `make_policy(j)` (the command uses `random`); all jobs run on the
-/// worker pool and are timed from when every environment is ready.
+/// taking its actions from `make_policy(j)` reset with stream `j` (the command uses `random`);
+/// all jobs run on the worker pool and are timed from when every environment is ready.
 pub fn steps_per_second(
     task: &Task,
     scene: &Arc<CompiledScene>,
@@ -59,7 +59,8 @@ pub fn steps_per_second(
                 if let Some(r) = renderer.as_mut() {
                     r.set_agentview_noise(started.agentview_noise);
                 }
-                let policy = make_policy(j)?;
+                let mut policy = make_policy(j)?;
+                policy.reset(&started.info, j as u64).map_err(|e| e.to_string())?;
                 Ok((env, renderer, policy))
             })();
             ready.wait();

@@ -5,7 +5,7 @@ use libero_core::bench::{StepBench, StepRate, steps_per_second};
 use libero_core::observe::camera;
 use serde_json::json;
 
-use crate::common::{find_task, load, mesh_error_m, policy_help};
+use crate::common::{ImageArgs, find_task, load, policy_help};
 use crate::error::{CliError, Class, Result};
 
 #[derive(clap::Args)]
@@ -14,8 +14,8 @@ pub struct Args {
     task: String,
     #[arg(long, default_value_t = 200)]
     steps: u32,
-    #[arg(long, default_value_t = 256)]
-    size: usize,
+    #[command(flatten)]
+    image: ImageArgs,
     /// Comma-separated camera names, or `none` for physics only.
     #[arg(long, default_value = "agentview,wrist")]
     cameras: String,
@@ -27,15 +27,10 @@ pub struct Args {
     policy: String,
     #[arg(long)]
     json: bool,
-    /// Simplify render meshes to this error in millimetres (default 0: LIBERO's exact meshes,
-    /// what policies see), to measure the speed–fidelity trade.
-    #[arg(long, default_value_t = 0.0)]
-    mesh_error: f32,
 }
 
 pub fn exec(args: Args) -> Result<()> {
-    crate::common::check_size(args.size)?;
-    let mesh_error = mesh_error_m(args.mesh_error)?;
+    let (size, mesh_error) = args.image.checked()?;
     let cams: Vec<String> = if args.cameras == "none" { vec![] } else { args.cameras.split(',').map(str::to_string).collect() };
     for c in &cams {
         if !camera::CAMERAS.contains(&c.as_str()) {
@@ -48,16 +43,12 @@ pub fn exec(args: Args) -> Result<()> {
     let registry = libero_world_models::registry();
     registry.build(&args.policy, 0)?;
     let t0 = Instant::now();
-    let loaded = load(find_task(&args.task, None, None)?, args.size)?;
+    let loaded = load(find_task(&args.task, None, None)?, size)?;
     let setup = t0.elapsed().as_secs_f64();
-    let bench = StepBench { cameras: cams.clone(), size: args.size, steps: args.steps, jobs: args.jobs, mesh_error_m: mesh_error };
-    let make = |j: usize| {
-        let mut p = registry.build(&args.policy, j).map_err(|e| e.to_string())?;
-        p.reset(&Default::default(), j as u64).map_err(|e| e.to_string())?;
-        Ok(p)
-    };
+    let bench = StepBench { cameras: cams.clone(), size, steps: args.steps, jobs: args.jobs, mesh_error_m: mesh_error };
+    let make = |j: usize| registry.build(&args.policy, j).map_err(|e| e.to_string());
     let StepRate { steps_per_second: rate, seconds: wall } = steps_per_second(&loaded.task, &Arc::clone(&loaded.scene), &loaded.states, &bench, &make).map_err(|e| CliError::new(Class::Infrastructure, e))?;
-    let (id, steps, size, jobs) = (&args.task, args.steps, args.size, args.jobs);
+    let (id, steps, jobs) = (&args.task, args.steps, args.jobs);
     if args.json {
         println!("{}", json!({"task": id, "steps": steps, "cameras": cams, "size": size, "jobs": jobs, "steps_per_second": rate, "seconds": wall, "setup_seconds": setup}));
     } else {

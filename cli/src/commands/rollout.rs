@@ -5,9 +5,8 @@ use std::path::PathBuf;
 use libero_core::observe::camera::{self, Renderer};
 use libero_core::observe::trace::trace_line;
 use libero_core::observe::tracks::{self, Tracker};
-use libero_core::observe::video::{self, Gif, Trail};
+use libero_core::observe::video::Recorder;
 use libero_core::run::{Protocol, episode};
-use libero_core::sim::Env;
 
 use crate::common::{StartArgs, policy_help, start_episode};
 use crate::error::{CliError, Class, Result};
@@ -39,20 +38,6 @@ pub struct Args {
     size: usize,
 }
 
-/// An agentview video with the tracks drawn.
-struct Video {
-    gif: Gif,
-    renderer: Renderer,
-    trail: Trail,
-}
-
-impl Video {
-    fn frame(&mut self, env: &mut Env, tracks: Option<&tracks::Tracks>) -> Result<()> {
-        self.gif.frame(&video::agentview_frame(env, &mut self.renderer, &mut self.trail, tracks)?)?;
-        Ok(())
-    }
-}
-
 pub fn exec(args: Args) -> Result<()> {
     crate::common::check_size(args.size)?;
     if args.replan == 0 {
@@ -70,11 +55,7 @@ pub fn exec(args: Args) -> Result<()> {
     let mut out = BufWriter::new(file);
     let mut tracker = if args.tracks { Some(Tracker::new(&env, args.size)?) } else { None };
     let mut video = match &args.video {
-        Some(path) => {
-            let mut renderer = Renderer::new(&env, args.size)?;
-            renderer.set_agentview_noise(started.agentview_noise);
-            Some(Video { gif: Gif::create(path, args.size, args.size)?, renderer, trail: Trail::default() })
-        }
+        Some(path) => Some(Recorder::create(&env, path, args.size, started.agentview_noise)?),
         None => None,
     };
     let mut line0 = trace_line(&env, 0, None);

@@ -8,7 +8,10 @@ use std::path::Path;
 
 use libero_interface::RgbImage;
 
-use crate::observe::tracks::TrackPoint;
+use crate::observe::camera::{CameraError, Renderer};
+use crate::observe::noise::SensorNoise;
+use crate::observe::tracks::{TrackPoint, Tracks};
+use crate::sim::Env;
 
 /// Keypoint colours: flange, palm, TCP, finger bases, fingertips.
 const COLORS: [[u8; 3]; 7] = [[230, 25, 75], [245, 130, 48], [255, 225, 25], [60, 180, 75], [70, 240, 240], [0, 130, 200], [240, 50, 230]];
@@ -61,23 +64,48 @@ pub fn draw(frame: &mut RgbImage, history: &VecDeque<Vec<TrackPoint>>, grid: Opt
     }
 }
 
-/// The agentview frame of the current state with `tracks` drawn on it (their gripper keypoints
-/// join `trail`).
-pub fn agentview_frame(env: &mut crate::sim::env::Env, renderer: &mut crate::observe::camera::Renderer, trail: &mut Trail, tracks: Option<&crate::observe::tracks::Tracks>) -> Result<RgbImage, crate::observe::camera::CameraError> {
-    let mut frame = renderer.render(env, "agentview")?;
-    if let Some(t) = tracks {
-        trail.push(t.agentview.gripper.clone());
-        draw(&mut frame, &trail.0, None, renderer.size());
+/// An agentview video (GIF, 20 fps) with the gripper tracks drawn and trailing: what
+/// `rollout --video` and `eval --videos` write. Its renderer shows what the policy sees,
+/// sensor noise included.
+pub struct Recorder {
+    gif: Gif,
+    renderer: Renderer,
+    trail: Trail,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error(transparent)]
+    Video(#[from] VideoError),
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+}
+
+impl Recorder {
+    pub fn create(env: &Env, path: &Path, size: usize, agentview_noise: Option<SensorNoise>) -> Result<Self, RecordError> {
+        let mut renderer = Renderer::new(env, size)?;
+        renderer.set_agentview_noise(agentview_noise);
+        Ok(Recorder { gif: Gif::create(path, size, size)?, renderer, trail: Trail::default() })
     }
-    Ok(frame)
+
+    /// Appends the current agentview frame, with `tracks` drawn (their gripper keypoints join
+    /// the trail).
+    pub fn frame(&mut self, env: &mut Env, tracks: Option<&Tracks>) -> Result<(), RecordError> {
+        let mut frame = self.renderer.render(env, "agentview")?;
+        if let Some(t) = tracks {
+            self.trail.push(t.agentview.gripper.clone());
+            draw(&mut frame, &self.trail.0, None, self.renderer.size());
+        }
+        Ok(self.gif.frame(&frame)?)
+    }
 }
 
 /// Keypoint history for trails.
 #[derive(Default)]
-pub struct Trail(pub VecDeque<Vec<TrackPoint>>);
+struct Trail(pub VecDeque<Vec<TrackPoint>>);
 
 impl Trail {
-    pub fn push(&mut self, points: Vec<TrackPoint>) {
+    fn push(&mut self, points: Vec<TrackPoint>) {
         self.0.push_back(points);
         if self.0.len() > TRAIL {
             self.0.pop_front();

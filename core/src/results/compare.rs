@@ -13,9 +13,6 @@ use crate::results::stats::{self, Cells};
 /// One run read for comparison.
 struct Run {
     summary: Summary,
-    tasks: Vec<String>,
-    seeds: Vec<u64>,
-    episodes: usize,
     spec: RunSpec,
     records: Vec<EpisodeResult>,
 }
@@ -42,14 +39,16 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool) -> Result<(Strin
         if let Some(name) = names.get(i) {
             summary.policy = name.clone();
         }
-        runs.push(Run { summary, tasks: spec.tasks.iter().map(|t| t.id.clone()).collect(), seeds: spec.seeds.clone(), episodes: spec.episodes_per_task, spec, records: episodes });
+        runs.push(Run { summary, spec, records: episodes });
     }
     let summaries: Vec<Summary> = runs.iter().map(|r| r.summary.clone()).collect();
     let mut out = report::comparison(&summaries, latex);
     let base = &runs[0];
     for run in &runs[1..] {
         let (a, b) = (run.cells_shared_with(base), base.cells_shared_with(run));
-        if run.tasks != base.tasks || run.seeds != base.seeds || run.episodes != base.episodes || a.iter().flatten().all(Vec::is_empty) {
+        let ids = |s: &RunSpec| s.tasks.iter().map(|t| t.id.clone()).collect::<Vec<_>>();
+        let same_grid = ids(&run.spec) == ids(&base.spec) && run.spec.seeds == base.spec.seeds && run.spec.episodes_per_task == base.spec.episodes_per_task;
+        if !same_grid || a.iter().flatten().all(Vec::is_empty) {
             let _ = writeln!(out, "\n{} vs {}: different tasks, seeds or episodes; no paired comparison", run.summary.policy, base.summary.policy);
             continue;
         }

@@ -23,6 +23,8 @@ pub enum RunDirError {
     Io { path: PathBuf, detail: String },
     #[error("{0} already holds results of another run ({1}); use another --out")]
     Mismatch(PathBuf, String),
+    #[error("{0} holds no run (no {RUN_FILE}); give the --out folder of an eval")]
+    NotARun(PathBuf),
     #[error("{0} already holds results; pass --resume to continue that run, or use another --out")]
     Exists(PathBuf),
     #[error("{path}:{line}: not an episode record: {detail}")]
@@ -134,7 +136,10 @@ impl RunDir {
 
     pub fn spec(&self) -> Result<RunSpec, RunDirError> {
         let path = self.dir.join(RUN_FILE);
-        let text = fs::read_to_string(&path).map_err(io(&path))?;
+        let text = match fs::read_to_string(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(RunDirError::NotARun(self.dir.clone())),
+            r => r.map_err(io(&path))?,
+        };
         serde_json::from_str(&text).map_err(|e| RunDirError::Io { path, detail: e.to_string() })
     }
 
@@ -376,6 +381,7 @@ mod tests {
         assert_eq!(run.episodes().unwrap(), vec![r.clone()]);
         assert!(serde_json::to_string(&r).unwrap().contains("\"error_kind\":\"connection\""));
         assert!(matches!(run.prepare(&spec(), false), Err(RunDirError::Exists(_))));
+        assert!(matches!(RunDir::new(&run.dir.join("nothing")).spec(), Err(RunDirError::NotARun(_))));
         let err = run.prepare(&RunSpec { seeds: vec![1], ..spec() }, true).err().unwrap().to_string();
         assert!(err.contains("seeds [0] there, [1] now"), "{err}");
         // Resuming moves the fragment aside, so the next record starts on a line of its own.

@@ -16,7 +16,7 @@ use crate::observe::camera::Renderer;
 use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec};
 use crate::run::episode::{self, Protocol};
 use crate::run::export::EpisodeLog;
-use crate::run::start::{self, Start};
+use crate::run::start::{self, Start, Started};
 use crate::sim::{CompiledScene, Env, InitStates};
 use crate::task::Task;
 
@@ -194,28 +194,23 @@ pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options:
 
 /// An episode's agentview video with its gripper tracks drawn.
 struct Recorder {
-    gif: crate::observe::video::Gif,
-    renderer: Renderer,
+    video: crate::observe::video::Recorder,
     tracker: crate::observe::tracks::Tracker,
-    trail: crate::observe::video::Trail,
 }
 
 const VIDEO_SIZE: usize = 256;
 
 impl Recorder {
-    fn new(env: &Env, path: &Path) -> Result<Self, String> {
+    fn new(env: &Env, path: &Path, started: &Started) -> Result<Self, String> {
         Ok(Recorder {
-            gif: crate::observe::video::Gif::create(path, VIDEO_SIZE, VIDEO_SIZE).map_err(|e| e.to_string())?,
-            renderer: Renderer::new(env, VIDEO_SIZE).map_err(|e| e.to_string())?,
+            video: crate::observe::video::Recorder::create(env, path, VIDEO_SIZE, started.agentview_noise).map_err(|e| e.to_string())?,
             tracker: crate::observe::tracks::Tracker::new(env, VIDEO_SIZE).map_err(|e| e.to_string())?,
-            trail: crate::observe::video::Trail::default(),
         })
     }
 
     fn frame(&mut self, env: &mut Env) -> Result<(), String> {
         let tracks = self.tracker.observe(env).map_err(|e| e.to_string())?;
-        let img = crate::observe::video::agentview_frame(env, &mut self.renderer, &mut self.trail, Some(&tracks)).map_err(|e| e.to_string())?;
-        self.gif.frame(&img).map_err(|e| e.to_string())
+        self.video.frame(env, Some(&tracks)).map_err(|e| e.to_string())
     }
 }
 
@@ -259,13 +254,10 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         return failed(init, EpisodeError::policy("policy failed at reset", &err));
     }
     let protocol = Protocol { wait_steps: spec.wait_steps, replan: spec.replan, max_steps: task.max_steps };
-    let mut recorder = match outputs.video.as_deref().map(|path| Recorder::new(&s.env, path)).transpose() {
+    let mut recorder = match outputs.video.as_deref().map(|path| Recorder::new(&s.env, path, &started)).transpose() {
         Ok(r) => r,
         Err(err) => return failed(init, internal(err)),
     };
-    if let Some(r) = recorder.as_mut() {
-        r.renderer.set_agentview_noise(started.agentview_noise);
-    }
     let mut log = match outputs.export.as_ref().map(|_| EpisodeLog::new(&s.env, crate::run::export::IMAGE_SIZE)).transpose() {
         Ok(l) => l,
         Err(err) => return failed(init, internal(err.to_string())),

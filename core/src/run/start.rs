@@ -114,14 +114,19 @@ pub struct Started {
     pub agentview_noise: Option<SensorNoise>,
 }
 
+/// Entry `variant` of the task's variant pool (none for a task without one).
+pub fn pool_entry(task: &Task, variant: usize) -> Result<Option<&EpisodeVariation>, StartError> {
+    if task.pool.is_empty() {
+        return Ok(None);
+    }
+    task.pool.get(variant).map(Some).ok_or_else(|| StartError::NoVariant { variant, task: task.id.clone(), count: task.pool.len() })
+}
+
 /// Resets `env` (on `task`'s scene, whose init states are `states`) and applies the episode's
 /// variations.
 pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Result<Started, StartError> {
     let mut variations: Vec<&EpisodeVariation> = task.variations.iter().collect();
-    if !task.pool.is_empty() {
-        let entry = task.pool.get(how.variant).ok_or_else(|| StartError::NoVariant { variant: how.variant, task: task.id.clone(), count: task.pool.len() })?;
-        variations.push(entry);
-    }
+    variations.extend(pool_entry(task, how.variant)?);
     variations.extend(&how.extra);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(how.stream);
     let reset = if how.sample_layout || variations.contains(&&EpisodeVariation::Layout) {

@@ -268,28 +268,16 @@ impl Env {
         self.sample_proprio();
     }
 
-    /// Moves a fixture (parity tests replay the poses Python LIBERO sampled).
-    pub fn place_fixture(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
-        let scene = &self.compiled.scene;
-        let k = scene.objects.iter().position(|o| o.name == name && o.is_fixture).ok_or_else(|| {
-            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
-        })?;
-        self.set_fixture_pose(k, pos, quat);
-        self.forward();
-        self.sample_proprio();
-        Ok(())
-    }
-
     /// Puts fixture `k` (an index into the scene's objects) at a pose, as LIBERO writes
     /// `model.body_pos/body_quat` at reset.
-    fn set_fixture_pose(&mut self, k: usize, pos: [f64; 3], quat: [f64; 4]) {
+    pub(super) fn set_fixture_pose(&mut self, k: usize, pos: [f64; 3], quat: [f64; 4]) {
         let body = self.compiled.index.objects[k].body;
         // SAFETY: this Env's own model copy (see `edit`).
         unsafe { edit::set_body_pose(self.model_ptr(), body, pos, quat) };
     }
 
     /// LIBERO's `_post_process`: a stove's burner site shows while the stove is on.
-    fn update_visual_state(&mut self) {
+    pub(super) fn update_visual_state(&mut self) {
         let scene = &self.compiled.scene;
         let qpos = self.state.data.qpos();
         let mut updates = Vec::new();
@@ -303,51 +291,6 @@ impl Env {
         }
         // SAFETY: this Env's own model copy (see `edit`).
         unsafe { edit::show_sites(self.model_ptr(), &updates) };
-    }
-
-    /// A movable object's free-joint pose `(pos, quat [w, x, y, z])`.
-    pub fn object_pose(&self, name: &str) -> Result<([f64; 3], [f64; 4]), EnvError> {
-        let scene = &self.compiled.scene;
-        let k = scene.objects.iter().position(|o| o.name == name).ok_or_else(|| {
-            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
-        })?;
-        let (qa, _) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
-        let q = &self.state.data.qpos()[qa..qa + 7];
-        Ok(([q[0], q[1], q[2]], [q[3], q[4], q[5], q[6]]))
-    }
-
-    /// Overwrites a movable object's free-joint pose and zeroes its velocity (`rollout --set`).
-    pub fn set_object_pose(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
-        let scene = &self.compiled.scene;
-        let k = scene.objects.iter().position(|o| o.name == name).ok_or_else(|| {
-            EnvError::UnknownObject(name.to_string(), scene.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
-        })?;
-        let (qa, da) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
-        let qpos = self.state.data.qpos_mut();
-        qpos[qa..qa + 3].copy_from_slice(&pos);
-        qpos[qa + 3..qa + 7].copy_from_slice(&quat);
-        self.state.data.qvel_mut()[da..da + 6].fill(0.0);
-        self.forward();
-        self.update_visual_state();
-        self.sample_proprio();
-        Ok(())
-    }
-
-    /// Sets one hinge or slide joint by name (a door, drawer or knob) and zeroes its velocity.
-    pub fn set_joint(&mut self, name: &str, q: f64) -> Result<(), EnvError> {
-        let id = id_of(&self.model, MjtObj::mjOBJ_JOINT, name).ok_or_else(|| EnvError::UnknownObject(name.to_string(), "joints of the scene".into()))?;
-        let (qa, da) = (self.model.jnt_qposadr()[id] as usize, self.model.jnt_dofadr()[id] as usize);
-        self.state.data.qpos_mut()[qa] = q;
-        self.state.data.qvel_mut()[da] = 0.0;
-        self.forward();
-        self.update_visual_state();
-        Ok(())
-    }
-
-    /// The grip site's world pose `(position, row-major rotation)`.
-    pub fn grip_pose(&self) -> ([f64; 3], [f64; 9]) {
-        let s = self.compiled.index.grip_site;
-        (self.state.data.site_xpos()[s], self.state.data.site_xmat()[s])
     }
 
     /// Sets the arm joints (LIBERO-Plus robot-init variants) with zero velocity and makes them

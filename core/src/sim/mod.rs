@@ -15,6 +15,7 @@ pub(crate) mod fixture;
 pub mod init_states;
 pub mod messages;
 pub mod placement;
+pub mod pose;
 pub mod predicates;
 
 pub use build::{BuildError, build};
