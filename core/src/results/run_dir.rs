@@ -223,7 +223,7 @@ impl RunDir {
             if &old != spec {
                 return Err(RunDirError::Mismatch(self.dir.clone(), differences(&old, spec)));
             }
-            if !(lines.is_empty() && !torn) && !resume {
+            if (!lines.is_empty() || torn) && !resume {
                 return Err(RunDirError::Exists(self.dir.clone()));
             }
         } else if !lines.is_empty() || torn {
