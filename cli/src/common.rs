@@ -9,6 +9,7 @@ use libero_core::data::DataRoot;
 use libero_core::run::{Start, Started};
 use libero_core::scene::EmbodimentSpec;
 use libero_core::sim::{CompiledScene, Env, InitStates};
+use libero_core::task::select::select;
 use libero_core::task::{Registry, Task, Variation};
 
 use crate::error::{CliError, Result};
@@ -45,11 +46,16 @@ pub struct StartArgs {
     pub set: Option<PathBuf>,
 }
 
+/// The task registry, with LIBERO-Plus's tasks read from the data root.
+pub fn registry() -> Result<Registry> {
+    Ok(Registry::with_data(DataRoot::locate()?.root()))
+}
+
 /// Looks a task up (in `suite`, or any built-in suite) and puts it on `embodiment` if given.
 pub fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> Result<Task> {
-    let registry = Registry::builtin();
+    let registry = registry()?;
     let task = match suite {
-        Some(s) => registry.tasks(s)?.into_iter().find(|t| t.id == id).ok_or_else(|| CliError::usage(format!("unknown task '{id}' in suite '{s}'")))?,
+        Some(s) => select(&registry, s)?.into_iter().find(|t| t.id == id).ok_or_else(|| CliError::usage(format!("unknown task '{id}' in suite '{s}'")))?,
         None => registry.task(id)?,
     };
     let task = with_embodiment(task, embodiment);
@@ -64,12 +70,28 @@ fn with_embodiment(task: Task, embodiment: Option<&str>) -> Task {
     }
 }
 
-/// The tasks of a suite selector, on `embodiment` if given.
-pub fn selected_tasks(selector: &str, embodiment: Option<&str>) -> Result<Vec<Task>> {
+/// A stratified sample of a suite's tasks.
+#[derive(clap::Args, Clone, Default)]
+pub struct SampleArgs {
+    /// Only N tasks, drawn stratified by base suite × dimension × level (the same N tasks for
+    /// the same --sample-seed).
+    #[arg(long, value_name = "N")]
+    pub sample: Option<usize>,
+    #[arg(long, default_value_t = 0, value_name = "S")]
+    pub sample_seed: u64,
+}
+
+/// The tasks of a suite selector (`SUITE` or `SUITE:FILTER,...`), sampled if asked, on
+/// `embodiment` if given.
+pub fn selected_tasks(selector: &str, sample: &SampleArgs, embodiment: Option<&str>) -> Result<Vec<Task>> {
     if let Some(e) = embodiment {
         EmbodimentSpec::builtin(e)?;
     }
-    Ok(Registry::builtin().tasks(selector)?.into_iter().map(|t| with_embodiment(t, embodiment)).collect())
+    let mut tasks = select(&registry()?, selector)?;
+    if let Some(n) = sample.sample {
+        tasks = libero_core::task::select::sample(tasks, n, sample.sample_seed)?;
+    }
+    Ok(tasks.into_iter().map(|t| with_embodiment(t, embodiment)).collect())
 }
 
 /// A task loaded: its compiled scene and init states.

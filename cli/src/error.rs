@@ -78,7 +78,14 @@ fn policy_class(e: &PolicyError) -> Class {
 classify! {
     PolicyError => policy_class,
     libero_core::data::AssetError => |_: &_| Class::Data,
-    libero_core::task::suite::SuiteError => |_: &_| Class::Usage,
+    libero_core::task::suite::SuiteError => |e: &libero_core::task::suite::SuiteError| match e {
+        libero_core::task::suite::SuiteError::PlusData(_) => Class::Data,
+        _ => Class::Usage,
+    },
+    libero_core::task::select::SelectError => |e: &libero_core::task::select::SelectError| match e {
+        libero_core::task::select::SelectError::Suite(libero_core::task::suite::SuiteError::PlusData(_)) => Class::Data,
+        _ => Class::Usage,
+    },
     libero_core::scene::embodiment::EmbodimentError => |_: &_| Class::Usage,
     libero_core::task::bddl::BddlError => |_: &_| Class::Usage,
     libero_core::run::start::LoadError => |e: &libero_core::run::start::LoadError| of_kind(e.kind()),

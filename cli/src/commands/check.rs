@@ -4,13 +4,16 @@ use libero_core::data::DataRoot;
 use libero_core::run::Start;
 use libero_core::sim::{DUMMY_ACTION, Env};
 
-use crate::common::{load, selected_tasks};
+use crate::common::{SampleArgs, load, selected_tasks};
 use crate::error::{CliError, Class, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
+    /// A suite, filtered as for `tasks` (`pro`, `plus:camera`, ...).
     #[arg(long, default_value = "libero")]
     suite: String,
+    #[command(flatten)]
+    sample: SampleArgs,
     /// Only tasks whose id contains this text.
     #[arg(long)]
     filter: Option<String>,
@@ -25,7 +28,7 @@ pub fn exec(args: Args) -> Result<()> {
     if args.jobs == 0 {
         return Err(CliError::usage("--jobs must be at least 1"));
     }
-    let tasks: Vec<_> = selected_tasks(&args.suite, args.embodiment.as_deref())?.into_iter().filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f))).collect();
+    let tasks: Vec<_> = selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?.into_iter().filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f))).collect();
     if tasks.is_empty() {
         return Err(CliError::usage(format!("no task of suite '{}' matches the filter", args.suite)));
     }

@@ -8,13 +8,16 @@ use libero_core::run::eval::{self, Options, Progress};
 use libero_core::scene::EmbodimentSpec;
 use libero_core::task::Task;
 
-use crate::common::{policy_help, selected_tasks};
+use crate::common::{SampleArgs, policy_help, selected_tasks};
 use crate::error::{CliError, Class, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
+    /// A suite, filtered as for `tasks` (`plus:camera,level=5`, `pro:position`, ...).
     #[arg(long, default_value = "integral")]
     suite: String,
+    #[command(flatten)]
+    sample: SampleArgs,
     /// Only these task ids (comma-separated).
     #[arg(long, value_delimiter = ',')]
     tasks: Vec<String>,
@@ -90,7 +93,7 @@ impl Progress for Bar {
 pub fn exec(args: Args) -> Result<()> {
     let registry = libero_world_models::registry();
     registry.build(&args.policy, 0)?;
-    let mut tasks: Vec<Task> = selected_tasks(&args.suite, args.embodiment.as_deref())?;
+    let mut tasks: Vec<Task> = selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?;
     if !args.tasks.is_empty() {
         for id in &args.tasks {
             if !tasks.iter().any(|t| &t.id == id) {

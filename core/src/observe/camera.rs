@@ -9,7 +9,7 @@ use mujoco_rs::renderer::MjRenderer;
 use serde::Serialize;
 
 use crate::sim::env::Env;
-use crate::observe::noise::SensorNoise;
+use crate::observe::noise::{EpisodeNoise, NoiseStream};
 use crate::observe::render_lod::RenderLod;
 
 #[derive(Debug, thiserror::Error)]
@@ -61,7 +61,7 @@ pub struct Renderer {
     inner: MjRenderer<Arc<MjModel>>,
     size: usize,
     /// LIBERO-Plus's sensor noise on agentview images, for the episode it is set for.
-    agentview_noise: Option<SensorNoise>,
+    agentview_noise: Option<NoiseStream>,
 }
 
 impl Renderer {
@@ -93,8 +93,8 @@ impl Renderer {
 
     /// Corrupts the agentview images rendered from now on (an episode's sensor-noise variation;
     /// `None` for clean images).
-    pub fn set_agentview_noise(&mut self, noise: Option<SensorNoise>) {
-        self.agentview_noise = noise;
+    pub fn set_agentview_noise(&mut self, noise: Option<EpisodeNoise>) {
+        self.agentview_noise = noise.map(EpisodeNoise::stream);
     }
 
     /// Renders `name` from the environment's current kinematics, upright.
@@ -103,17 +103,19 @@ impl Renderer {
         self.inner.set_camera(MjvCamera::new_fixed(id as u32));
         self.inner.sync(env.data_mut());
         let raw = self.inner.rgb_flat().expect("RGB rendering is enabled");
+        // LIBERO-Plus corrupts the image as robosuite returns it, in OpenGL's row order.
+        let noisy = match &mut self.agentview_noise {
+            Some(noise) if name == "agentview" => Some(noise.apply(&RgbImage { width: self.size, height: self.size, data: raw.to_vec() }).data),
+            _ => None,
+        };
+        let raw = noisy.as_deref().unwrap_or(raw);
         let row = self.size * 3;
         // OpenGL's first row is the bottom of the image.
         let mut data = Vec::with_capacity(raw.len());
         for r in (0..self.size).rev() {
             data.extend_from_slice(&raw[r * row..(r + 1) * row]);
         }
-        let image = RgbImage { width: self.size, height: self.size, data };
-        Ok(match self.agentview_noise {
-            Some(noise) if name == "agentview" => noise.apply(&image),
-            _ => image,
-        })
+        Ok(RgbImage { width: self.size, height: self.size, data })
     }
 }
 

@@ -9,7 +9,7 @@ use std::path::Path;
 use libero_interface::RgbImage;
 
 use crate::observe::camera::{CameraError, Renderer};
-use crate::observe::noise::SensorNoise;
+use crate::observe::noise::EpisodeNoise;
 use crate::observe::tracks::{TrackPoint, Tracks};
 use crate::sim::Env;
 
@@ -82,7 +82,7 @@ pub enum RecordError {
 }
 
 impl Recorder {
-    pub fn create(env: &Env, path: &Path, size: usize, agentview_noise: Option<SensorNoise>) -> Result<Self, RecordError> {
+    pub fn create(env: &Env, path: &Path, size: usize, agentview_noise: Option<EpisodeNoise>) -> Result<Self, RecordError> {
         let mut renderer = Renderer::new(env, size)?;
         renderer.set_agentview_noise(agentview_noise);
         Ok(Recorder { gif: Gif::create(path, size, size)?, renderer, trail: Trail::default() })

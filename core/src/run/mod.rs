@@ -3,6 +3,7 @@
 //! ([`eval`]) and per-episode exports ([`export`]).
 
 pub mod episode;
+pub mod availability;
 pub mod eval;
 pub mod export;
 pub mod pool;

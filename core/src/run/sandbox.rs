@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use libero_interface::{Needs, Observation, PolicyError, RgbImage, Simulator};
 
 use crate::observe::camera::Renderer;
-use crate::observe::noise::SensorNoise;
+use crate::observe::noise::EpisodeNoise;
 use crate::observe::tracks::Tracker;
 use crate::sim::{Checkpoint, Env};
 
@@ -22,7 +22,7 @@ pub(crate) struct Sandbox<'a> {
 pub(crate) struct SandboxTools {
     pub(crate) renderer: Option<Renderer>,
     pub(crate) tracker: Tracker,
-    pub(crate) agentview_noise: Option<SensorNoise>,
+    pub(crate) agentview_noise: Option<EpisodeNoise>,
 }
 
 /// Renders `cameras` into `images`; a failure is kept in `err`.

@@ -10,7 +10,7 @@ use rand::SeedableRng;
 
 use crate::data::DataRoot;
 use crate::error::{EpisodeError, ErrorKind};
-use crate::observe::noise::SensorNoise;
+use crate::observe::noise::EpisodeNoise;
 use crate::sim::{BuildError, CompiledScene, Env, EnvError, InitStates};
 use crate::task::{EpisodeVariation, Task};
 
@@ -23,12 +23,14 @@ pub enum LoadError {
     Data(#[from] crate::data::AssetError),
     #[error(transparent)]
     InitStates(#[from] crate::sim::init_states::InitStateError),
+    #[error("task '{task}' cannot run here, its data is not installed: {}", missing.join("; "))]
+    Unavailable { task: String, missing: Vec<String> },
 }
 
 impl LoadError {
     pub fn kind(&self) -> ErrorKind {
         match self {
-            LoadError::Scene(BuildError::Data(_)) | LoadError::Data(_) | LoadError::InitStates(_) => ErrorKind::Data,
+            LoadError::Scene(BuildError::Data(_)) | LoadError::Data(_) | LoadError::InitStates(_) | LoadError::Unavailable { .. } => ErrorKind::Data,
             LoadError::Scene(_) => ErrorKind::Scene,
         }
     }
@@ -63,6 +65,10 @@ impl From<&StartError> for EpisodeError {
 /// A task's compiled scene and stored init states; `offscreen` is the largest image size that
 /// renderers of the scene may use.
 pub fn load(data: &DataRoot, task: &Task, offscreen: usize) -> Result<(CompiledScene, InitStates), LoadError> {
+    let missing = crate::run::availability::Availability::new(data).missing(task);
+    if !missing.is_empty() {
+        return Err(LoadError::Unavailable { task: task.id.clone(), missing });
+    }
     let scene = crate::sim::build(data, &task.bddl, &task.embodiment, offscreen, &task.scene_variations)?;
     let states = InitStates::load(&data.file(&task.init_states)?)?;
     Ok((scene, states))
@@ -111,7 +117,7 @@ pub struct Started {
     pub info: TaskInfo,
     pub stream: u64,
     /// LIBERO-Plus's sensor noise on agentview images, if the episode has it.
-    pub agentview_noise: Option<SensorNoise>,
+    pub agentview_noise: Option<EpisodeNoise>,
 }
 
 /// Entry `variant` of the task's variant pool (none for a task without one).
@@ -149,7 +155,7 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
         cameras: crate::observe::camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
     };
     let agentview_noise = variations.iter().find_map(|v| match v {
-        EpisodeVariation::SensorNoise(n) => Some(*n),
+        EpisodeVariation::SensorNoise(n) => Some(EpisodeNoise { noise: *n, seed: how.stream }),
         _ => None,
     });
     Ok(Started { init_index: how.init, info, stream: how.stream, agentview_noise })

@@ -11,6 +11,7 @@ use mjcf::{Element, MjcfError, MujocoXml, add_prefix, fmt_vec, parse_vec, recolo
 use objects::{Category, Registry};
 
 pub mod embodiment;
+pub mod liberoplus;
 pub mod mjcf;
 pub mod objects;
 pub mod problem_class;
@@ -127,6 +128,8 @@ impl Scene {
 pub struct Styles<'a> {
     pub floor: Option<&'a str>,
     pub wall: Option<&'a str>,
+    /// A scene XML that replaces the problem class's (LIBERO-Plus's light and background classes).
+    pub scene_xml: Option<&'a Path>,
 }
 
 pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &EmbodimentSpec, registry: &Registry, styles: Styles) -> Result<Scene, SceneError> {
@@ -256,7 +259,11 @@ pub(super) fn root_body_name(xml: &MujocoXml) -> Result<String, SceneError> {
 
 /// The arena classes of `libero/envs/arenas/*.py`.
 fn build_arena(data: &DataRoot, class: &ProblemClass, styles: Styles) -> Result<MujocoXml, SceneError> {
-    let mut arena = MujocoXml::load(&data.file(Path::new("assets").join(class.scene_xml))?)?;
+    let scene_xml = match styles.scene_xml {
+        Some(file) => file.to_path_buf(),
+        None => data.file(Path::new("assets").join(class.scene_xml))?,
+    };
+    let mut arena = MujocoXml::load(&scene_xml)?;
     recolor_collision_geoms(arena.worldbody_mut(), ENVIRONMENT_COLLISION_RGBA, |e| e.get("name") == Some("floor"));
 
     if matches!(class.arena, Arena::Table | Arena::Kitchen) {

@@ -26,6 +26,14 @@ pub struct Category {
     pub visual_change_sites: Vec<String>,
 }
 
+impl Category {
+    /// A movable object with LIBERO's defaults, its model at `xml` (LIBERO-Plus's
+    /// `CustomObjects`; episodes start from its stored state, so no placement rotation is needed).
+    pub fn custom(xml: PathBuf) -> Category {
+        Category { xml, rotation: vec![], init_quat: None, free_joint_damping: Some(0.0005), open: None, close: None, turnon: None, turnoff: None, visual_change_sites: vec![] }
+    }
+}
+
 #[derive(Debug, Clone, Deserialize)]
 pub struct AxisRange {
     pub axis: String,
@@ -71,5 +79,10 @@ impl Registry {
 
     pub fn get(&self, category: &str) -> Option<&Category> {
         self.categories.get(category)
+    }
+
+    /// Adds a category LIBERO does not have (LIBERO-Plus's new objects).
+    pub fn insert(&mut self, name: String, category: Category) {
+        self.categories.insert(name, category);
     }
 }

@@ -2,10 +2,11 @@
 //! MJCF on the embodiment, compile, resolve names and check that every goal atom can be
 //! evaluated, so a defect fails here, before any episode runs.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::data::{AssetError, DataRoot};
-use crate::scene::{EmbodimentSpec, SceneError, Styles};
+use crate::scene::objects::Registry;
+use crate::scene::{EmbodimentSpec, SceneError, Styles, liberoplus};
 use crate::sim::compiled::CompiledScene;
 use crate::task::SceneVariation;
 
@@ -28,7 +29,12 @@ pub enum BuildError {
 pub fn build(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize, variations: &[SceneVariation]) -> Result<CompiledScene, BuildError> {
     let file = data.file(bddl)?;
     let mut problem = crate::task::bddl::parse_file(&file)?;
-    let mut styles = Styles::default();
+    let mut objects = Registry::builtin();
+    // LIBERO-Plus's light, background and layout scenes (only looked up for what LIBERO lacks).
+    let unknown = crate::scene::problem_class(&problem.problem_class).is_none() || problem.objects.iter().chain(&problem.fixtures).any(|i| objects.get(&i.category).is_none());
+    let plus = if unknown { liberoplus::resolve(&liberoplus::Catalog::load(data), &mut problem, &mut objects) } else { None };
+    let plus_xml = plus.as_ref().map(|c| PathBuf::from(&c.scene_xml));
+    let mut styles = Styles { floor: plus.as_ref().and_then(|c| c.floor_style.as_deref()), wall: plus.as_ref().and_then(|c| c.wall_style.as_deref()), scene_xml: plus_xml.as_deref() };
     for v in variations {
         v.edit_problem(&mut problem)?;
         let (floor, wall) = v.styles();
@@ -36,7 +42,7 @@ pub fn build(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize, v
         styles.wall = wall.or(styles.wall);
     }
     let spec = EmbodimentSpec::builtin(embodiment).map_err(SceneError::from)?;
-    let scene = crate::scene::assemble(data, &file, &problem, &spec, &crate::scene::objects::Registry::builtin(), styles)?;
+    let scene = crate::scene::assemble(data, &file, &problem, &spec, &objects, styles)?;
     let compiled = CompiledScene::new(scene, offscreen)?;
     crate::sim::predicates::validate(&compiled, &compiled.scene.problem.goal)?;
     Ok(compiled)

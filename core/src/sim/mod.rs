@@ -14,6 +14,7 @@ pub mod env;
 pub(crate) mod fixture;
 pub mod init_states;
 pub mod messages;
+pub mod pickle;
 pub mod placement;
 pub mod pose;
 pub mod predicates;

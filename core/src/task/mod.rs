@@ -2,6 +2,8 @@
 //! variations.
 
 pub mod bddl;
+pub mod plus;
+pub mod select;
 pub mod suite;
 pub mod variation;
 

@@ -1,10 +1,14 @@
-//! Task registry: LIBERO's suites (`assets/suites.toml`) with stable task ids.
+//! Task registry: LIBERO's and LIBERO-PRO's suites (`assets/suites.toml`), LIBERO-INTEGRAL
+//! (`assets/suites/integral.toml`) and LIBERO-Plus (from its package, [`crate::task::plus`]), with
+//! stable task ids.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
 
+use crate::task::plus::{self, PlusData};
 use crate::task::variation::{EpisodeVariation, SceneVariation, Variation};
 
 const SUITES_TOML: &str = include_str!("../../../assets/suites.toml");
@@ -18,11 +22,23 @@ pub enum SuiteError {
     UnknownTask(String),
     #[error("suite file {file}: {message}")]
     File { file: PathBuf, message: String },
+    /// LIBERO-Plus's package files are missing or unreadable.
+    #[error("{0}")]
+    PlusData(String),
+    #[error("the LIBERO-Plus suite needs the data root, which this registry was made without")]
+    NoData,
 }
 
 #[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct SuiteFile {
     kind: String,
+    /// LIBERO-PRO's perturbation kind.
+    perturbation: Option<String>,
+    /// Whether LIBERO-PRO's paper reports the suite (false: an extra the package ships).
+    published: Option<bool>,
+    /// The shift of the position-shift suites (x0.1 … x0.5 → 1 … 5).
+    level: Option<u8>,
     tasks: Vec<String>,
 }
 
@@ -39,6 +55,21 @@ pub struct Task {
     #[serde(skip)]
     pub init_states: PathBuf,
     pub max_steps: u32,
+    /// The LIBERO suite the task is (or perturbs): `libero_goal`, ...
+    pub base_suite: String,
+    /// LIBERO-Plus's dimension (`Camera Viewpoints`, ...) or LIBERO-PRO's perturbation kind
+    /// (`Position`, ...); `None` for LIBERO's own tasks.
+    pub dimension: Option<String>,
+    /// LIBERO-Plus's difficulty level (1–5), or a LIBERO-PRO position shift's size.
+    pub level: Option<u8>,
+    /// For LIBERO-PRO: whether its paper reports the suite.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub published: Option<bool>,
+    /// Whether the data it needs is installed, and if not what is missing (filled in by
+    /// `run::availability`; true until checked).
+    pub available: bool,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub missing: Vec<String>,
     /// Episodes per task and seed the suite asks for.
     #[serde(skip)]
     pub episodes: Option<usize>,
@@ -70,6 +101,32 @@ impl Task {
     pub fn libero_language(&self) -> String {
         let file = self.bddl.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
         libero_language(&file)
+    }
+}
+
+impl Task {
+    /// A task of LIBERO's layout with nothing varied.
+    fn new(id: String, suite: &str, base_suite: &str, bddl: PathBuf, init_states: PathBuf, max_steps: u32) -> Task {
+        Task {
+            id,
+            suite: suite.to_string(),
+            category: None,
+            language: String::new(),
+            embodiment: "panda".to_string(),
+            base_suite: base_suite.to_string(),
+            bddl,
+            init_states,
+            max_steps,
+            dimension: None,
+            level: None,
+            published: None,
+            available: true,
+            missing: vec![],
+            episodes: None,
+            scene_variations: vec![],
+            variations: vec![],
+            pool: vec![],
+        }
     }
 }
 
@@ -128,15 +185,37 @@ pub fn max_steps(suite: &str) -> u32 {
     520
 }
 
-pub const SUITE_NAMES: &[&str] = &["integral", "libero_10", "libero_goal", "libero_object", "libero_spatial", "libero_90", "libero", "pro", "all", "a suite file (.toml)"];
+pub const SUITE_NAMES: &[&str] = &["integral", "libero_10", "libero_goal", "libero_object", "libero_spatial", "libero_90", "libero", "pro", "plus", "all", "a LIBERO-PRO suite (libero_goal_swap, ...)", "a suite file (.toml)"];
+
+/// The LIBERO suite a suite name starts with.
+fn base_suite_of(suite: &str) -> String {
+    ["libero_spatial", "libero_object", "libero_goal", "libero_10", "libero_90"]
+        .into_iter()
+        .find(|b| suite == *b || suite.starts_with(&format!("{b}_")))
+        .unwrap_or(suite)
+        .to_string()
+}
 
 #[derive(Debug)]
 pub struct Registry {
     suites: BTreeMap<String, SuiteFile>,
     order: Vec<String>,
+    /// The data root LIBERO-Plus's task list is read from, on first use.
+    data: Option<PathBuf>,
+    plus: OnceLock<Result<PlusData, String>>,
 }
 
 impl Registry {
+    /// The registry with LIBERO-Plus's tasks read from the data root `root` when asked for.
+    pub fn with_data(root: &Path) -> Self {
+        Registry { data: Some(root.to_path_buf()), ..Self::builtin() }
+    }
+
+    fn plus_data(&self) -> Result<&PlusData, SuiteError> {
+        let root = self.data.as_ref().ok_or(SuiteError::NoData)?;
+        self.plus.get_or_init(|| PlusData::load(root).map_err(|e| e.to_string())).as_ref().map_err(|e| SuiteError::PlusData(e.clone()))
+    }
+
     pub fn builtin() -> Self {
         let suites: BTreeMap<String, SuiteFile> = toml::from_str(SUITES_TOML).expect("assets/suites.toml is valid");
         // TOML tables come back sorted; keep the file's order, which is LIBERO's.
@@ -145,7 +224,7 @@ impl Registry {
             .filter_map(|l| l.strip_prefix('[').and_then(|r| r.strip_suffix(']')))
             .map(|s| s.trim_matches('"').to_string())
             .collect();
-        Registry { suites, order }
+        Registry { suites, order, data: None, plus: OnceLock::new() }
     }
 
     /// Task ids and their data for a suite selector (see [`SUITE_NAMES`]).
@@ -162,6 +241,7 @@ impl Registry {
             "all" => self.order.iter().collect(),
             "libero" => self.order.iter().filter(|s| self.suites[*s].kind == "libero").collect(),
             "pro" => self.order.iter().filter(|s| self.suites[*s].kind == "pro").collect(),
+            "plus" => return self.plus_tasks(None),
             s if self.suites.contains_key(s) => self.order.iter().filter(|o| *o == s).collect(),
             other => return Err(SuiteError::UnknownSuite(other.to_string(), SUITE_NAMES.join(", "))),
         };
@@ -194,6 +274,7 @@ impl Registry {
                 Ok(Task {
                     id: t.id,
                     suite: spec.name.clone(),
+                    dimension: t.category.clone().or(base.dimension),
                     category: t.category,
                     embodiment: t.embodiment.unwrap_or(base.embodiment),
                     max_steps: t.max_steps.unwrap_or(base.max_steps),
@@ -208,28 +289,43 @@ impl Registry {
     }
 
     fn suite_tasks(&self, suite: &str) -> Vec<Task> {
-        self.suites[suite]
-            .tasks
+        let file = &self.suites[suite];
+        file.tasks
             .iter()
             .map(|name| Task {
-                id: format!("{suite}/{name}"),
-                suite: suite.to_string(),
-                category: None,
-                language: String::new(),
-                embodiment: "panda".to_string(),
-                bddl: PathBuf::from("bddl_files").join(suite).join(format!("{name}.bddl")),
-                init_states: PathBuf::from("init_files").join(suite).join(format!("{name}.pruned_init.npz")),
-                max_steps: max_steps(suite),
-                episodes: None,
-                scene_variations: vec![],
-                variations: vec![],
-                pool: vec![],
+                dimension: file.perturbation.clone(),
+                level: file.level,
+                published: file.published,
+                ..Task::new(format!("{suite}/{name}"), suite, &base_suite_of(suite), PathBuf::from("bddl_files").join(suite).join(format!("{name}.bddl")), PathBuf::from("init_files").join(suite).join(format!("{name}.pruned_init.npz")), max_steps(suite))
             })
             .collect()
     }
 
+    /// LIBERO-Plus's tasks (of one suite and name, if given), in its task map's order.
+    fn plus_tasks(&self, only: Option<(&str, &str)>) -> Result<Vec<Task>, SuiteError> {
+        let data = self.plus_data()?;
+        let mut out = Vec::new();
+        for (suite, names) in &data.suites {
+            for name in names.iter().filter(|n| only.is_none_or(|(s, o)| s == suite && o == *n)) {
+                let parsed = plus::Name::parse(name).map_err(|message| SuiteError::File { file: PathBuf::from("libero_suite_task_map.py"), message })?;
+                let layout = parsed.layout(suite, data).map_err(|message| SuiteError::File { file: PathBuf::from("mounted_panda.py"), message })?;
+                out.push(Task {
+                    dimension: Some(parsed.dimension().name().to_string()),
+                    level: data.level(suite, name),
+                    variations: layout.variations,
+                    ..Task::new(format!("plus/{suite}/{name}"), "plus", suite, layout.bddl, layout.init_states, max_steps(suite))
+                });
+            }
+        }
+        Ok(out)
+    }
+
     pub fn task(&self, id: &str) -> Result<Task, SuiteError> {
-        let (suite, _) = id.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
+        let (suite, rest) = id.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
+        if suite == "plus" {
+            let (s, name) = rest.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
+            return self.plus_tasks(Some((s, name)))?.pop().ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
+        }
         if suite == "integral" {
             return self.tasks("integral")?.into_iter().find(|t| t.id == id).ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
         }

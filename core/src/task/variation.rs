@@ -135,8 +135,8 @@ pub enum VariationError {
     Value { variation: &'static str, message: String },
 }
 
-/// The highest sensor-noise severity `observe::noise` implements.
-pub const MAX_NOISE_SEVERITY: u8 = 5;
+/// The highest sensor-noise severity, LIBERO-Plus's.
+pub const MAX_NOISE_SEVERITY: u8 = 10;
 
 /// LIBERO-Plus's five image corruptions (applied by `observe::noise`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -153,7 +153,7 @@ pub enum NoiseKind {
 #[serde(deny_unknown_fields)]
 pub struct SensorNoise {
     pub kind: NoiseKind,
-    /// 1 (mild) to 5 (strong).
+    /// 1 (mild) to 10 (strong), LIBERO-Plus's severities (its noise N is kind × 10 + severity).
     pub severity: u8,
 }
 
@@ -406,7 +406,7 @@ mod tests {
         assert!(bad("{ robot_init = { joints = [0, nan, 0] } }").contains("robot_init variation: joints must be finite numbers"));
         assert!(bad("{ camera = { horizontal = inf, vertical = 0.0, scale = 1.0, yaw = 0.0, pitch = 0.0 } }").contains("must be finite"));
         assert!(bad("{ camera = { horizontal = 0.0, vertical = 0.0, scale = -1.0, yaw = 0.0, pitch = 0.0 } }").contains("scale must be positive"));
-        assert!(bad("{ sensor_noise = { kind = \"fog\", severity = 9 } }").contains("severity 9 is outside 1..=5"));
+        assert!(bad("{ sensor_noise = { kind = \"fog\", severity = 11 } }").contains("severity 11 is outside 1..=10"));
         assert!(bad("{ position = { object = \"x\", dx = 40.0, dy = 0.0 } }").contains("leaves the table"));
         assert!(bad("{ light = { intensity = -1.0 } }").contains("must not be negative"));
     }
