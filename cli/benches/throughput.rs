@@ -42,11 +42,13 @@ fn episodes_per_minute(data: &DataRoot, id: &str, policy: &str, episodes: usize,
     let spec = RunSpec {
         policy: policy.into(),
         suite: task.suite.clone(),
-        tasks: vec![TaskEntry { id: task.id.clone(), category: task.category.clone(), embodiment: task.embodiment.clone(), max_steps: task.max_steps }],
+        tasks: vec![TaskEntry::of(&task)],
         seeds: vec![0],
         episodes_per_task: episodes,
         wait_steps: 10,
         replan: 5,
+        protocol: "openpi".into(),
+        robot_init: Default::default(),
     };
     let dir = std::env::temp_dir().join(format!("libero-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

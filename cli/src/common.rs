@@ -37,9 +37,14 @@ pub struct StartArgs {
     /// stored init state.
     #[arg(long)]
     pub sample_layout: bool,
-    /// Episode seed (fixture placement, sampled layouts, policy noise).
+    /// Episode seed (fixture placement, sampled layouts, sensor noise, policy noise).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Start LIBERO-Plus robot-init tasks with the arm at the perturbed joints (perturbed), or as
+    /// LIBERO-Plus's evaluation runs them (as-libero-plus-runs: the stored arm, the perturbed
+    /// posture target only).
+    #[arg(long, value_enum, default_value = "perturbed")]
+    pub robot_init: RobotInitArg,
     /// JSON {"objects": {name: {"pos": [x,y,z], "quat": [w,x,y,z]}}, "fixtures": {...}} applied
     /// after the init state: objects' free-joint poses (velocities zeroed), fixtures' body poses.
     #[arg(long)]
@@ -49,6 +54,21 @@ pub struct StartArgs {
 /// The task registry, with LIBERO-Plus's tasks read from the data root.
 pub fn registry() -> Result<Registry> {
     Ok(Registry::with_data(DataRoot::locate()?.root()))
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum RobotInitArg {
+    Perturbed,
+    AsLiberoPlusRuns,
+}
+
+impl From<RobotInitArg> for libero_core::task::variation::RobotInitMode {
+    fn from(a: RobotInitArg) -> Self {
+        match a {
+            RobotInitArg::Perturbed => Self::Perturbed,
+            RobotInitArg::AsLiberoPlusRuns => Self::AsLiberoPlusRuns,
+        }
+    }
 }
 
 /// Looks a task up (in `suite`, or any built-in suite) and puts it on `embodiment` if given.
@@ -124,7 +144,7 @@ pub fn start_episode(start: &StartArgs, offscreen: usize, replan: usize) -> Resu
     libero_core::run::start::pool_entry(&task, start.variant)?;
     let loaded = load(task, offscreen)?;
     let mut env = Env::new(loaded.scene.clone());
-    let how = Start { init: start.init, variant: start.variant, extra, sample_layout: start.sample_layout, stream: start.seed, replan };
+    let how = Start { init: start.init, variant: start.variant, extra, sample_layout: start.sample_layout, stream: start.seed, replan, robot_init: start.robot_init.into() };
     let started = libero_core::run::start(&mut env, &loaded.states, &loaded.task, &how)?;
     if let Some(path) = &start.set {
         apply_set_file(&mut env, path)?;

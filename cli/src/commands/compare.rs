@@ -10,10 +10,26 @@ enum Format {
     Latex,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Reference {
+    /// The published rows of the runs' benchmark.
+    Paper,
+    /// The TrAct paper's LIBERO-INTEGRAL rows.
+    Tract,
+    /// LIBERO-Plus's leaderboard.
+    Plus,
+    /// LIBERO-PRO's leaderboard.
+    Pro,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
-    #[arg(required = true, num_args = 2..)]
+    /// Run directories (two or more, or one with --reference).
+    #[arg(required = true, num_args = 1..)]
     dirs: Vec<PathBuf>,
+    /// Add published results as rows, with their sources.
+    #[arg(long, value_enum)]
+    reference: Option<Reference>,
     #[arg(long, value_enum, default_value = "md")]
     format: Format,
     /// Also write a bar chart of success by category.
@@ -28,7 +44,17 @@ pub fn exec(args: Args) -> Result<()> {
     if !args.names.is_empty() && args.names.len() != args.dirs.len() {
         return Err(CliError::usage(format!("--names: {} names for {} runs", args.names.len(), args.dirs.len())));
     }
-    let (text, runs) = compare::compare(&args.dirs, &args.names, matches!(args.format, Format::Latex))?;
+    if args.dirs.len() < 2 && args.reference.is_none() {
+        return Err(CliError::usage("compare needs two run directories, or one with --reference"));
+    }
+    let refs = match args.reference {
+        None => compare::References::None,
+        Some(Reference::Paper) => compare::References::Paper,
+        Some(Reference::Tract) => compare::References::Of("integral"),
+        Some(Reference::Plus) => compare::References::Of("plus"),
+        Some(Reference::Pro) => compare::References::Of("pro"),
+    };
+    let (text, runs) = compare::compare(&args.dirs, &args.names, matches!(args.format, Format::Latex), refs)?;
     print!("{text}");
     if let Some(path) = &args.svg {
         std::fs::write(path, report::svg_chart(&runs)).map_err(|e| CliError::new(Class::Infrastructure, format!("cannot write {}: {e}", path.display())))?;

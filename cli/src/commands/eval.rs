@@ -8,7 +8,7 @@ use libero_core::run::eval::{self, Options, Progress};
 use libero_core::scene::EmbodimentSpec;
 use libero_core::task::Task;
 
-use crate::common::{SampleArgs, policy_help, selected_tasks};
+use crate::common::{RobotInitArg, SampleArgs, policy_help, selected_tasks};
 use crate::error::{CliError, Class, Result};
 
 #[derive(clap::Args)]
@@ -23,11 +23,21 @@ pub struct Args {
     tasks: Vec<String>,
     #[arg(long, long_help = policy_help())]
     policy: String,
-    /// Episodes per task per seed (default: the suite's, else 10).
+    /// The protocol: openpi (openpi's LIBERO loop, 3 seeds), plus (LIBERO-Plus's: one episode per
+    /// task from init state 0, its step caps, robot-init tasks as it runs them) or tract (the TrAct
+    /// paper's: 10 episodes, one seed, chunks of 16). Flags given explicitly override it.
+    #[arg(long, value_enum, default_value = "openpi")]
+    protocol: ProtocolName,
+    /// How LIBERO-Plus robot-init tasks start the arm (default: the protocol's; plus:
+    /// as-libero-plus-runs, else perturbed).
+    #[arg(long, value_enum)]
+    robot_init: Option<RobotInitArg>,
+    /// Episodes per task per seed (default: the protocol's, else the suite's, else 10).
     #[arg(long)]
     episodes: Option<usize>,
-    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
-    seeds: Vec<u64>,
+    /// Seeds (default: the protocol's; openpi 0,1,2).
+    #[arg(long, value_delimiter = ',')]
+    seeds: Option<Vec<u64>>,
     #[arg(long)]
     out: PathBuf,
     /// Parallel workers (default: all cores).
@@ -36,12 +46,13 @@ pub struct Args {
     /// Continue an interrupted run in --out, skipping finished episodes.
     #[arg(long)]
     resume: bool,
-    /// Dummy actions before the policy starts.
-    #[arg(long, default_value_t = 10)]
-    wait: u32,
-    /// Actions of each chunk executed before asking the policy again.
-    #[arg(long, default_value_t = 5)]
-    replan: usize,
+    /// Dummy actions before the policy starts (default: the protocol's, 10).
+    #[arg(long)]
+    wait: Option<u32>,
+    /// Actions of each chunk executed before asking the policy again (default: the protocol's;
+    /// openpi 5, tract 16).
+    #[arg(long)]
+    replan: Option<usize>,
     /// Write agentview videos (GIF, with gripper tracks) of the first K episodes of the first
     /// seed of every task into DIR/videos/.
     #[arg(long, default_value_t = 0)]
@@ -60,6 +71,13 @@ pub struct Args {
     /// nothing for it, instead of going on; finished episodes stay on disk.
     #[arg(long)]
     stop_on_error: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ProtocolName {
+    Openpi,
+    Plus,
+    Tract,
 }
 
 /// A bound on episodes per task and seed, far above any benchmark's, so a typo cannot ask for
@@ -102,6 +120,17 @@ pub fn exec(args: Args) -> Result<()> {
         }
         tasks.retain(|t| args.tasks.contains(&t.id));
     }
+    let preset = libero_core::run::preset::preset(match args.protocol {
+        ProtocolName::Openpi => "openpi",
+        ProtocolName::Plus => "plus",
+        ProtocolName::Tract => "tract",
+    })
+    .expect("every protocol name has a preset");
+    for t in &mut tasks {
+        t.max_steps = preset.max_steps(t);
+    }
+    let seeds = args.seeds.clone().unwrap_or_else(|| preset.seeds.to_vec());
+    let (wait, replan) = (args.wait.unwrap_or(preset.wait), args.replan.unwrap_or(preset.replan));
     if let Some(cap) = args.max_steps {
         if cap == 0 {
             return Err(CliError::usage("--max-steps must be at least 1"));
@@ -110,17 +139,17 @@ pub fn exec(args: Args) -> Result<()> {
             t.max_steps = t.max_steps.min(cap);
         }
     }
-    let episodes = args.episodes.or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10);
-    if episodes == 0 || args.seeds.is_empty() {
+    let episodes = args.episodes.or(preset.episodes).or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10);
+    if episodes == 0 || seeds.is_empty() {
         return Err(CliError::usage("--episodes must be at least 1 and --seeds must name at least one seed"));
     }
     if episodes > MAX_EPISODES {
         return Err(CliError::usage(format!("--episodes {episodes}: at most {MAX_EPISODES} per task and seed")));
     }
-    if args.jobs == Some(0) || args.replan == 0 {
+    if args.jobs == Some(0) || replan == 0 {
         return Err(CliError::usage("--jobs and --replan must be at least 1"));
     }
-    if let Some(s) = args.seeds.iter().enumerate().find_map(|(i, s)| args.seeds[..i].contains(s).then_some(s)) {
+    if let Some(s) = seeds.iter().enumerate().find_map(|(i, s)| seeds[..i].contains(s).then_some(s)) {
         return Err(CliError::usage(format!("--seeds: seed {s} is given twice")));
     }
     let mut missing: BTreeMap<&str, usize> = BTreeMap::new();
@@ -135,11 +164,13 @@ pub fn exec(args: Args) -> Result<()> {
     let spec = RunSpec {
         policy: args.policy.clone(),
         suite: args.suite.clone(),
-        tasks: tasks.iter().map(|t| TaskEntry { id: t.id.clone(), category: t.category.clone(), embodiment: t.embodiment.clone(), max_steps: t.max_steps }).collect(),
-        seeds: args.seeds.clone(),
+        tasks: tasks.iter().map(TaskEntry::of).collect(),
+        seeds,
         episodes_per_task: episodes,
-        wait_steps: args.wait,
-        replan: args.replan,
+        wait_steps: wait,
+        replan,
+        protocol: preset.name.to_string(),
+        robot_init: args.robot_init.map_or(preset.robot_init, Into::into),
     };
     let data = DataRoot::locate()?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

@@ -4,6 +4,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use crate::results::reference;
 use crate::results::report::{self, BOOTSTRAP_REPS, Summary};
 use std::collections::HashSet;
 
@@ -27,9 +28,20 @@ impl Run {
     }
 }
 
-/// The category table (Markdown or LaTeX) and, for every run after the first, a line with its
-/// paired difference to the first. `names` relabels the runs (default: each run's policy).
-pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool) -> Result<(String, Vec<Summary>), RunDirError> {
+/// Which published rows to show beside the runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum References {
+    None,
+    /// Those of the benchmark the first run belongs to.
+    Paper,
+    /// Those of `integral` (the TrAct paper), `plus` or `pro`.
+    Of(&'static str),
+}
+
+/// The category table (Markdown or LaTeX) with any published rows, per-task rates where the
+/// published rows have them, and, for every run after the first, a line with its paired
+/// difference to the first. `names` relabels the runs (default: each run's policy).
+pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool, refs: References) -> Result<(String, Vec<Summary>), RunDirError> {
     let mut runs = Vec::new();
     for (i, d) in dirs.iter().enumerate() {
         let run = RunDir::new(d);
@@ -41,8 +53,22 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool) -> Result<(Strin
         }
         runs.push(Run { summary, spec, records: episodes });
     }
-    let summaries: Vec<Summary> = runs.iter().map(|r| r.summary.clone()).collect();
+    let benchmark = match refs {
+        References::None => None,
+        References::Paper => reference::benchmark_of(&runs[0].spec.suite),
+        References::Of(b) => Some(b),
+    };
+    let published: Vec<Summary> = benchmark.map(reference::references).unwrap_or_default().iter().map(|r| r.summary()).collect();
+    let mut summaries: Vec<Summary> = runs.iter().map(|r| r.summary.clone()).collect();
+    summaries.extend(published.iter().cloned());
     let mut out = report::comparison(&summaries, latex);
+    if let Some(b) = benchmark {
+        let sources: Vec<String> = reference::references(b).into_iter().map(|r| r.source).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+        let _ = writeln!(out, "\nPublished rows: {}.", if sources.is_empty() { "none for this benchmark".into() } else { sources.join("; ") });
+    }
+    if published.iter().any(|p| !p.tasks.is_empty()) {
+        out.push_str(&per_task(&summaries));
+    }
     let base = &runs[0];
     for run in &runs[1..] {
         let (a, b) = (run.cells_shared_with(base), base.cells_shared_with(run));
@@ -65,4 +91,22 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool) -> Result<(Strin
         );
     }
     Ok((out, summaries))
+}
+
+/// Each task's rate in every run and published row that has it (Markdown).
+fn per_task(rows: &[Summary]) -> String {
+    let mut ids: Vec<&str> = Vec::new();
+    for r in rows {
+        for t in &r.tasks {
+            if !ids.contains(&t.id.as_str()) {
+                ids.push(&t.id);
+            }
+        }
+    }
+    let mut out = format!("\n| Task | {} |\n|---|{}\n", rows.iter().map(|r| r.policy.as_str()).collect::<Vec<_>>().join(" | "), "---|".repeat(rows.len()));
+    for id in ids {
+        let cells: Vec<String> = rows.iter().map(|r| r.tasks.iter().find(|t| t.id == id).map_or("–".into(), |t| format!("{:.1}", 100.0 * t.rate))).collect();
+        let _ = writeln!(out, "| {id} | {} |", cells.join(" | "));
+    }
+    out
 }

@@ -1,7 +1,9 @@
 //! What a run leaves behind: the run directory (`run.json`, `episodes.jsonl`), statistics and
 //! the reports derived from them.
 
+pub mod breakdown;
 pub mod compare;
+pub mod reference;
 pub mod report;
 pub mod run_dir;
 pub mod stats;

@@ -8,6 +8,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec, TaskEntry};
+use crate::results::breakdown;
 use crate::results::stats::{self, Cells};
 
 pub const BOOTSTRAP_REPS: usize = 10_000;
@@ -32,6 +33,13 @@ pub struct TaskSummary {
     pub track_error: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub track_delta_avg: Option<f64>,
+    /// What the breakdowns group by (from the run's task entries).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_suite: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dimension: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level: Option<u8>,
 }
 
 fn mean_of(values: impl Iterator<Item = f64>) -> Option<f64> {
@@ -88,6 +96,16 @@ pub struct Summary {
     pub seconds_per_episode: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub server_seconds_per_episode: Option<f64>,
+    /// Success per dimension and difficulty level (LIBERO-Plus) or perturbation and shift.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub by_level: BTreeMap<String, BTreeMap<String, CategorySummary>>,
+    /// Success per base suite and dimension (LIBERO-PRO's table; LIBERO-Plus per suite).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub by_base_suite: BTreeMap<String, BTreeMap<String, CategorySummary>>,
+    /// Each task's success rate in task order (for one episode per task, LIBERO-Plus's
+    /// per-variant success vector).
+    #[serde(default)]
+    pub success_vector: Vec<f64>,
 }
 
 fn rate(k: usize, n: usize) -> f64 {
@@ -122,7 +140,9 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
     };
     let errors = count(&|r| r.error.is_some());
     let not_run = count(&|r| !r.finished());
-    let category_of = |t: &TaskEntry| t.category.clone().unwrap_or_else(|| t.id.split('/').next().unwrap_or("").to_string());
+    // LIBERO-INTEGRAL's categories; else LIBERO-Plus's dimensions and LIBERO-PRO's perturbations;
+    // else the suite.
+    let category_of = |t: &TaskEntry| t.category.clone().or_else(|| t.dimension.clone()).unwrap_or_else(|| t.id.split('/').next().unwrap_or("").to_string());
     let mut tasks = Vec::new();
     for (t, seeds) in spec.tasks.iter().zip(&grid) {
         let all: Vec<bool> = seeds.concat();
@@ -141,6 +161,9 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             not_run: not_run.get(t.id.as_str()).copied().unwrap_or(0),
             track_error: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_error)),
             track_delta_avg: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_delta_avg)),
+            base_suite: t.base_suite.clone(),
+            dimension: t.dimension.clone(),
+            level: t.level,
         });
     }
     let mut categories = BTreeMap::new();
@@ -156,15 +179,14 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             })
             .collect()
     };
-    let categories = categories
-        .into_iter()
-        .map(|(name, members)| {
-            let (k, n) = members.iter().fold((0, 0), |(k, n), t| (k + t.successes, n + t.episodes));
-            let per_seed = per_seed_mean(&members);
-            let s = stats::seed_summary(&per_seed);
-            (name, CategorySummary { rate: rate(k, n), successes: k, episodes: n, wilson95: stats::wilson(k, n), per_seed, se: s.se })
-        })
-        .collect();
+    let group = |members: &[&TaskSummary]| {
+        let (k, n) = members.iter().fold((0, 0), |(k, n), t| (k + t.successes, n + t.episodes));
+        let per_seed = per_seed_mean(members);
+        let s = stats::seed_summary(&per_seed);
+        CategorySummary { rate: rate(k, n), successes: k, episodes: n, wilson95: stats::wilson(k, n), per_seed, se: s.se }
+    };
+    let categories = categories.into_iter().map(|(name, members)| (name, group(&members))).collect();
+    let (by_level, by_base_suite) = breakdown::group(&tasks, &group);
     let all: Vec<&TaskSummary> = tasks.iter().collect();
     let per_seed = per_seed_mean(&all);
     let s = stats::seed_summary(&per_seed);
@@ -176,7 +198,6 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
         seeds: spec.seeds.clone(),
         episodes_per_task: spec.episodes_per_task * spec.seeds.len(),
         complete: grid.iter().flatten().map(Vec::len).sum::<usize>() == expected,
-        tasks,
         categories,
         overall: Overall {
             rate: s.mean,
@@ -194,6 +215,10 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             *m.entry(r.error_kind.map_or("unknown", |k| k.name()).to_string()).or_default() += 1;
             m
         }),
+        success_vector: tasks.iter().map(|t| t.rate).collect(),
+        by_level,
+        by_base_suite,
+        tasks,
     }
 }
 
@@ -218,10 +243,10 @@ pub fn markdown(s: &Summary) -> String {
         if s.complete { "" } else { " **Incomplete run: some episodes are missing.**" }
     );
     let _ = writeln!(out, "## By category\n");
-    let names: Vec<&String> = s.categories.keys().collect();
-    let _ = writeln!(out, "| Policy | {} | Overall |", names.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(" | "));
+    let names = breakdown::order(s.categories.keys());
+    let _ = writeln!(out, "| Policy | {} | Overall |", names.iter().map(|n| breakdown::label(n)).collect::<Vec<_>>().join(" | "));
     let _ = writeln!(out, "|---|{}---|", "---|".repeat(names.len()));
-    let cells: Vec<String> = s.categories.values().map(|c| if s.seeds.len() > 1 { format!("{} ± {}", pct(c.rate), pct(c.se)) } else { pct(c.rate) }).collect();
+    let cells: Vec<String> = names.iter().map(|n| &s.categories[n]).map(|c| if s.seeds.len() > 1 { format!("{} ± {}", pct(c.rate), pct(c.se)) } else { pct(c.rate) }).collect();
     let overall = if s.seeds.len() > 1 { format!("{} ± {}", pct(s.overall.rate), pct(s.overall.se)) } else { pct(s.overall.rate) };
     let _ = writeln!(out, "| {} | {} | {} |\n", s.policy, cells.join(" | "), overall);
     let _ = writeln!(out, "Success rate in %, mean ± standard error across seeds.\n");
@@ -254,6 +279,7 @@ pub fn markdown(s: &Summary) -> String {
         let what = if not_run == 1 { "1 episode was".to_string() } else { format!("{not_run} episodes were") };
         let _ = writeln!(out, "**{what} not run** (the infrastructure failed: see the kinds above); left out of every rate; `eval --resume` runs them.\n");
     }
+    out.push_str(&breakdown::markdown(s));
     let _ = writeln!(out, "## By task\n");
     let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors | Not run |");
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
@@ -277,9 +303,25 @@ pub fn markdown(s: &Summary) -> String {
 }
 
 pub fn csv(s: &Summary) -> String {
-    let mut out = String::from("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run\n");
+    let mut out = String::from("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run,base_suite,dimension,level\n");
     for t in &s.tasks {
-        let _ = writeln!(out, "{},{},{},{},{},{:.6},{:.6},{:.6},{},{}", t.id, t.category, t.embodiment, t.successes, t.episodes, t.rate, t.wilson95[0], t.wilson95[1], t.errors, t.not_run);
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{:.6},{:.6},{:.6},{},{},{},{},{}",
+            t.id,
+            t.category,
+            t.embodiment,
+            t.successes,
+            t.episodes,
+            t.rate,
+            t.wilson95[0],
+            t.wilson95[1],
+            t.errors,
+            t.not_run,
+            t.base_suite.as_deref().unwrap_or(""),
+            t.dimension.as_deref().unwrap_or(""),
+            t.level.map_or(String::new(), |l| l.to_string())
+        );
     }
     out
 }
@@ -290,9 +332,7 @@ fn latex_escape(s: &str) -> String {
 
 /// A category table (one row per run, best value per column in bold), as LaTeX or Markdown.
 pub fn comparison(runs: &[Summary], latex: bool) -> String {
-    let mut names: Vec<String> = runs.iter().flat_map(|s| s.categories.keys().cloned()).collect();
-    names.sort();
-    names.dedup();
+    let names = breakdown::order(runs.iter().flat_map(|s| s.categories.keys()));
     let value = |s: &Summary, name: &str| s.categories.get(name).map(|c| (c.rate, c.se));
     let best: Vec<f64> = names.iter().map(|n| runs.iter().filter_map(|s| value(s, n).map(|v| v.0)).fold(f64::NEG_INFINITY, f64::max)).collect();
     let best_overall = runs.iter().map(|s| s.overall.rate).fold(f64::NEG_INFINITY, f64::max);
@@ -309,9 +349,9 @@ pub fn comparison(runs: &[Summary], latex: bool) -> String {
     let mut out = String::new();
     if latex {
         let _ = writeln!(out, "\\begin{{tabular}}{{l{}c}}\n\\toprule", "c".repeat(names.len()));
-        let _ = writeln!(out, "Policy & {} & Overall \\\\\n\\midrule", names.iter().map(|n| latex_escape(n)).collect::<Vec<_>>().join(" & "));
+        let _ = writeln!(out, "Policy & {} & Overall \\\\\n\\midrule", names.iter().map(|n| latex_escape(breakdown::label(n))).collect::<Vec<_>>().join(" & "));
     } else {
-        let _ = writeln!(out, "| Policy | {} | Overall |", names.join(" | "));
+        let _ = writeln!(out, "| Policy | {} | Overall |", names.iter().map(|n| breakdown::label(n)).collect::<Vec<_>>().join(" | "));
         let _ = writeln!(out, "|---|{}---|", "---|".repeat(names.len()));
     }
     for s in runs {
@@ -331,9 +371,7 @@ pub fn comparison(runs: &[Summary], latex: bool) -> String {
 
 /// A bar chart of success by category with Wilson 95% whiskers, one bar group per run.
 pub fn svg_chart(runs: &[Summary]) -> String {
-    let mut names: Vec<String> = runs.iter().flat_map(|s| s.categories.keys().cloned()).collect();
-    names.sort();
-    names.dedup();
+    let mut names = breakdown::order(runs.iter().flat_map(|s| s.categories.keys()));
     names.push("Overall".into());
     const COLORS: [&str; 6] = ["#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860"];
     let (w, h, left, bottom, top) = (120.0 * names.len() as f64 + 80.0, 360.0, 60.0, 60.0, 40.0);
@@ -365,7 +403,7 @@ pub fn svg_chart(runs: &[Summary]) -> String {
                 let _ = writeln!(out, "<line x1=\"{:.1}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\"/>", cx - 4.0, cx + 4.0, y(v), y(v));
             }
         }
-        let _ = writeln!(out, "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>", x0 + (group - 30.0) / 2.0, h - bottom + 18.0, name);
+        let _ = writeln!(out, "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>", x0 + (group - 30.0) / 2.0, h - bottom + 18.0, breakdown::label(name));
     }
     for (j, s) in runs.iter().enumerate() {
         let _ = writeln!(out, "<rect x=\"{:.1}\" y=\"10\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{:.1}\" y=\"21\">{}</text>", left + 160.0 * j as f64, COLORS[j % COLORS.len()], left + 16.0 + 160.0 * j as f64, s.policy);

@@ -10,6 +10,7 @@ use libero_interface::Decision;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EpisodeError, ErrorKind};
+use crate::task::variation::RobotInitMode;
 
 pub const EPISODES_FILE: &str = "episodes.jsonl";
 pub const RUN_FILE: &str = "run.json";
@@ -51,6 +52,29 @@ pub struct RunSpec {
     pub episodes_per_task: usize,
     pub wait_steps: u32,
     pub replan: usize,
+    /// The named protocol the run follows (`openpi`, `plus`, `tract`; see `run::preset`).
+    #[serde(default = "default_protocol")]
+    pub protocol: String,
+    #[serde(default, skip_serializing_if = "RobotInitMode::is_default")]
+    pub robot_init: RobotInitMode,
+}
+
+impl TaskEntry {
+    pub fn of(task: &crate::task::Task) -> TaskEntry {
+        TaskEntry {
+            id: task.id.clone(),
+            category: task.category.clone(),
+            embodiment: task.embodiment.clone(),
+            max_steps: task.max_steps,
+            base_suite: Some(task.base_suite.clone()),
+            dimension: task.dimension.clone(),
+            level: task.level,
+        }
+    }
+}
+
+fn default_protocol() -> String {
+    "openpi".into()
 }
 
 /// A task of a run, with what the report needs to know about it.
@@ -60,6 +84,14 @@ pub struct TaskEntry {
     pub category: Option<String>,
     pub embodiment: String,
     pub max_steps: u32,
+    /// The LIBERO suite it is or perturbs, LIBERO-Plus's dimension or LIBERO-PRO's perturbation,
+    /// and LIBERO-Plus's level: what the report groups by.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_suite: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dimension: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub level: Option<u8>,
 }
 
 /// One finished episode, as a line of `episodes.jsonl`.
@@ -338,6 +370,8 @@ fn differences(old: &RunSpec, new: &RunSpec) -> String {
     field("episodes", old.episodes_per_task.to_string(), new.episodes_per_task.to_string());
     field("wait", old.wait_steps.to_string(), new.wait_steps.to_string());
     field("replan", old.replan.to_string(), new.replan.to_string());
+    field("protocol", old.protocol.clone(), new.protocol.clone());
+    field("robot init", format!("{:?}", old.robot_init), format!("{:?}", new.robot_init));
     let ids = |s: &RunSpec| s.tasks.iter().map(|t| t.id.as_str()).collect::<Vec<_>>().join(",");
     if ids(old) != ids(new) {
         d.push(format!("tasks {} there, {} now", old.tasks.len(), new.tasks.len()));
@@ -352,8 +386,8 @@ mod tests {
     use super::*;
 
     fn spec() -> RunSpec {
-        let task = TaskEntry { id: "t".into(), category: None, embodiment: "panda".into(), max_steps: 10 };
-        RunSpec { policy: "zero".into(), suite: "s".into(), tasks: vec![task], seeds: vec![0], episodes_per_task: 2, wait_steps: 10, replan: 5 }
+        let task = TaskEntry { id: "t".into(), category: None, embodiment: "panda".into(), max_steps: 10, base_suite: None, dimension: None, level: None };
+        RunSpec { policy: "zero".into(), suite: "s".into(), tasks: vec![task], seeds: vec![0], episodes_per_task: 2, wait_steps: 10, replan: 5, protocol: "openpi".into(), robot_init: RobotInitMode::Perturbed }
     }
 
     fn dir(name: &str) -> RunDir {

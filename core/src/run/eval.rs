@@ -244,7 +244,7 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         *slot = Some(Slot { task: task.id.clone(), env, renderer, states, _scene: cell });
     }
     let s = slot.as_mut().expect("slot was just filled");
-    let how = Start::for_eval(task, seed, e, spec.episodes_per_task, s.states.rows, spec.replan);
+    let how = Start { robot_init: spec.robot_init, ..Start::for_eval(task, seed, e, spec.episodes_per_task, s.states.rows, spec.replan) };
     let init = how.init;
     let started = match start::start(&mut s.env, &s.states, task, &how) {
         Ok(st) => st,

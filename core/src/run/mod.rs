@@ -7,6 +7,7 @@ pub mod availability;
 pub mod eval;
 pub mod export;
 pub mod pool;
+pub mod preset;
 pub mod sandbox;
 pub mod start;
 

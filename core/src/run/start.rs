@@ -12,6 +12,7 @@ use crate::data::DataRoot;
 use crate::error::{EpisodeError, ErrorKind};
 use crate::observe::noise::EpisodeNoise;
 use crate::sim::{BuildError, CompiledScene, Env, EnvError, InitStates};
+use crate::task::variation::RobotInitMode;
 use crate::task::{EpisodeVariation, Task};
 
 /// Why a task could not be loaded.
@@ -90,6 +91,8 @@ pub struct Start {
     pub stream: u64,
     /// Actions of each chunk executed before the policy is asked again.
     pub replan: usize,
+    /// How a robot-init variation starts the arm.
+    pub robot_init: RobotInitMode,
 }
 
 impl Start {
@@ -142,7 +145,15 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
     };
     reset.map_err(StartError::Reset)?;
     for v in &variations {
-        env.apply(v).map_err(|source| StartError::Variation { variation: v.name(), source })?;
+        match v {
+            EpisodeVariation::RobotInit(r) if how.robot_init == RobotInitMode::AsLiberoPlusRuns => {
+                if r.joints.len() != env.compiled.index.arm_qpos.len() {
+                    return Err(StartError::Variation { variation: v.name(), source: EnvError::ArmDim(r.joints.len(), env.compiled.index.arm_qpos.len()) });
+                }
+                env.set_posture_target(&r.joints);
+            }
+            v => env.apply(v).map_err(|source| StartError::Variation { variation: v.name(), source })?,
+        }
     }
     let instruction = variations.iter().find_map(|v| v.instruction()).unwrap_or(&env.scene().problem.language).to_string();
     let info = TaskInfo {

@@ -311,6 +311,12 @@ impl Env {
         self.sample_proprio();
     }
 
+    /// Makes `q` the controller's posture target without moving the arm (LIBERO-Plus's robot-init
+    /// variants as its evaluation runs them).
+    pub fn set_posture_target(&mut self, q: &[f64]) {
+        self.state.osc.set_posture(q);
+    }
+
     pub fn checkpoint(&self) -> Checkpoint {
         Checkpoint(self.state.clone())
     }

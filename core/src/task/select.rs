@@ -4,7 +4,7 @@
 //!
 //! A filter is a comma-separated list of words. Words of one kind widen (`camera,robot`: either
 //! dimension), kinds narrow (`camera,level=5`: both). The kinds:
-//! - a dimension word: any word of a task's dimension (`camera` for `Camera Viewpoints`, `noise`
+//! - a dimension word: any word of a task's category or dimension (`camera` for `Camera Viewpoints`, `noise`
 //!   for `Sensor Noise`, `position` for LIBERO-PRO's `Position` and `Position shift`), or an
 //!   alias (`language` and `lan` for LIBERO-PRO's `Semantic`, `swap` for its `Position`);
 //! - `level=N`: LIBERO-Plus's difficulty level N (1–5), or a LIBERO-PRO position shift of N/10;
@@ -42,6 +42,11 @@ fn dimension_matches(word: &str, dimension: &str) -> bool {
     ALIASES.iter().any(|(a, d)| *a == word && *d == dimension) || dimension.eq_ignore_ascii_case(word) || words(dimension).any(|w| w == word)
 }
 
+/// What a dimension word can name in a task: its LIBERO-INTEGRAL category and its dimension.
+fn kinds(t: &Task) -> impl Iterator<Item = &str> {
+    t.category.as_deref().into_iter().chain(t.dimension.as_deref())
+}
+
 /// The tasks `selector` (`SUITE` or `SUITE:FILTER,...`) names, in the suite's order.
 pub fn select(registry: &Registry, selector: &str) -> Result<Vec<Task>, SelectError> {
     let (suite, filter) = match selector.split_once(':') {
@@ -52,7 +57,7 @@ pub fn select(registry: &Registry, selector: &str) -> Result<Vec<Task>, SelectEr
     let Some(filter) = filter else { return Ok(tasks) };
     let (mut dims, mut levels, mut bases, mut published): (Vec<&str>, Vec<u8>, Vec<&str>, Vec<bool>) = Default::default();
     let known = || {
-        let mut all: Vec<String> = tasks.iter().filter_map(|t| t.dimension.as_deref()).flat_map(|d| words(d).collect::<Vec<_>>()).collect();
+        let mut all: Vec<String> = tasks.iter().flat_map(kinds).flat_map(|d| words(d).collect::<Vec<_>>()).collect();
         all.extend(["level=N", "published", "extra"].map(String::from));
         all.extend(BASE_SUITES.map(String::from));
         all.sort();
@@ -67,14 +72,14 @@ pub fn select(registry: &Registry, selector: &str) -> Result<Vec<Task>, SelectEr
             bases.push(word);
         } else if word == "published" || word == "extra" {
             published.push(word == "published");
-        } else if tasks.iter().any(|t| t.dimension.as_deref().is_some_and(|d| dimension_matches(word, d))) {
+        } else if tasks.iter().any(|t| kinds(t).any(|d| dimension_matches(word, d))) {
             dims.push(word);
         } else {
             return Err(unknown());
         }
     }
     let keep = |t: &Task| {
-        (dims.is_empty() || dims.iter().any(|w| t.dimension.as_deref().is_some_and(|d| dimension_matches(w, d))))
+        (dims.is_empty() || dims.iter().any(|w| kinds(t).any(|d| dimension_matches(w, d))))
             && (levels.is_empty() || t.level.is_some_and(|l| levels.contains(&l)))
             && (bases.is_empty() || bases.contains(&t.base_suite.as_str()))
             && (published.is_empty() || t.published.is_some_and(|p| published.contains(&p)))

@@ -274,7 +274,6 @@ impl Registry {
                 Ok(Task {
                     id: t.id,
                     suite: spec.name.clone(),
-                    dimension: t.category.clone().or(base.dimension),
                     category: t.category,
                     embodiment: t.embodiment.unwrap_or(base.embodiment),
                     max_steps: t.max_steps.unwrap_or(base.max_steps),

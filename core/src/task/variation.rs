@@ -172,6 +172,25 @@ pub struct CameraView {
     pub pitch: f64,
 }
 
+/// How a robot-init variation starts the arm.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotInitMode {
+    /// The arm starts at the perturbed joints (LIBERO-Plus's intent; LIBERO-INTEGRAL's protocol).
+    #[default]
+    Perturbed,
+    /// As LIBERO-Plus's evaluation runs it: `set_init_state` then writes the stored state's arm
+    /// back, so the arm starts where the base task's init state has it, and only the controller's
+    /// null-space posture target (fixed when the robot was built) is the perturbed one.
+    AsLiberoPlusRuns,
+}
+
+impl RobotInitMode {
+    pub fn is_default(&self) -> bool {
+        *self == RobotInitMode::Perturbed
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotInit {
