@@ -107,7 +107,22 @@ pub fn selected_tasks(selector: &str, sample: &SampleArgs, embodiment: Option<&s
     if let Some(e) = embodiment {
         EmbodimentSpec::builtin(e)?;
     }
-    let mut tasks = select(&registry()?, selector)?;
+    // `available` needs the data root, which the core's selector does not look at.
+    let words: Vec<&str> = selector.split_once(':').map(|(_, f)| f.split(',').collect()).unwrap_or_default();
+    let only_available = words.contains(&"available");
+    let selector = match selector.split_once(':') {
+        Some((suite, _)) if only_available => {
+            let rest: Vec<&str> = words.into_iter().filter(|w| *w != "available").collect();
+            if rest.is_empty() { suite.to_string() } else { format!("{suite}:{}", rest.join(",")) }
+        }
+        _ => selector.to_string(),
+    };
+    let mut tasks = select(&registry()?, &selector)?;
+    if only_available {
+        let data = DataRoot::locate()?;
+        let mut availability = libero_core::run::availability::Availability::new(&data);
+        tasks.retain(|t| availability.missing(t).is_empty());
+    }
     if let Some(n) = sample.sample {
         tasks = libero_core::task::select::sample(tasks, n, sample.sample_seed)?;
     }

@@ -51,7 +51,7 @@ pub fn stderr(o: &Output) -> String {
 /// state 0 with seed 0 as `rollout` starts it.
 pub fn episode_for(id: &str, embodiment: &str, variations: &[Variation]) -> (Env, Started) {
     let data = DataRoot::locate().unwrap();
-    let mut task = Registry::builtin().task(id).unwrap();
+    let mut task = Registry::with_data(data.root()).task(id).unwrap();
     task.embodiment = embodiment.to_string();
     let mut extra = Vec::new();
     for v in variations {

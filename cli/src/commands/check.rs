@@ -4,7 +4,7 @@ use libero_core::data::DataRoot;
 use libero_core::run::Start;
 use libero_core::sim::{DUMMY_ACTION, Env};
 
-use crate::common::{SampleArgs, load, selected_tasks};
+use crate::common::{SampleArgs, find_task, load, selected_tasks};
 use crate::error::{CliError, Class, Result};
 
 #[derive(clap::Args)]
@@ -17,6 +17,9 @@ pub struct Args {
     /// Only tasks whose id contains this text.
     #[arg(long)]
     filter: Option<String>,
+    /// Only these task ids (comma-separated; any suite's).
+    #[arg(long, value_delimiter = ',')]
+    tasks: Vec<String>,
     #[arg(long)]
     embodiment: Option<String>,
     /// Tasks checked in parallel.
@@ -28,7 +31,11 @@ pub fn exec(args: Args) -> Result<()> {
     if args.jobs == 0 {
         return Err(CliError::usage("--jobs must be at least 1"));
     }
-    let tasks: Vec<_> = selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?.into_iter().filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f))).collect();
+    let tasks: Vec<_> = if args.tasks.is_empty() {
+        selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?.into_iter().filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f))).collect()
+    } else {
+        args.tasks.iter().map(|id| find_task(id, None, args.embodiment.as_deref())).collect::<Result<_>>()?
+    };
     if tasks.is_empty() {
         return Err(CliError::usage(format!("no task of suite '{}' matches the filter", args.suite)));
     }

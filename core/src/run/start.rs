@@ -159,7 +159,7 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
     let info = TaskInfo {
         id: task.id.clone(),
         instruction,
-        libero_language: task.libero_language(),
+        libero_language: task.libero_language(&env.scene().problem.language),
         embodiment: task.embodiment.clone(),
         max_steps: task.max_steps,
         replan: how.replan.max(1),

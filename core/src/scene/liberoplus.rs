@@ -9,27 +9,45 @@ use std::path::PathBuf;
 
 use crate::data::DataRoot;
 use crate::scene::objects::{Category, Registry};
-use crate::scene::problem_class::{ProblemClass, problem_class};
+use crate::scene::problem_class::{FLOOR_STYLE, ProblemClass, WALL_STYLE, problem_class};
 use crate::task::bddl::Problem;
 
 pub const ASSETS_ENV: &str = "LIBERO_PLUS_ASSETS";
 
-/// A LIBERO-Plus problem class: the LIBERO class it extends and the scene XML it loads instead.
+/// A LIBERO-Plus problem class: the LIBERO class it extends, the scene XML it loads instead (if
+/// any) and its floor and wall styles.
 #[derive(Debug, Clone)]
 pub struct PlusClass {
     pub base: &'static ProblemClass,
     /// Relative to LIBERO-Plus's asset folder.
-    pub scene_xml: String,
+    pub scene_xml: Option<String>,
     pub floor_style: Option<String>,
     pub wall_style: Option<String>,
 }
 
-/// What LIBERO-Plus's Python says about its problem classes and new objects.
+/// What LIBERO-Plus's Python says about its problem classes, styles and new objects.
 #[derive(Debug, Default)]
 pub struct Catalog {
     classes: HashMap<String, PlusClass>,
     /// Category → its XML relative to the asset folder.
     objects: HashMap<String, String>,
+    /// `arenas/style.py`: style name → texture file, for floors and walls.
+    floors: HashMap<String, String>,
+    walls: HashMap<String, String>,
+}
+
+/// The `"key": "value"` pairs of the Python dict `name = { ... }`.
+fn python_dict(text: &str, name: &str) -> HashMap<String, String> {
+    let Some(start) = text.find(&format!("{name} = {{")) else { return HashMap::new() };
+    let body = &text[start..];
+    let body = &body[..body.find('}').unwrap_or(body.len())];
+    body.lines()
+        .filter_map(|l| {
+            let mut q = l.split('"');
+            let (_, k, sep, v) = (q.next()?, q.next()?, q.next()?, q.next()?);
+            sep.trim().starts_with(':').then(|| (k.to_string(), v.to_string()))
+        })
+        .collect()
 }
 
 fn quoted_after<'a>(text: &'a str, key: &str) -> Option<&'a str> {
@@ -54,21 +72,35 @@ impl Catalog {
         if let Ok(text) = std::fs::read_to_string(dir.join("custom_objects.py")) {
             catalog.add_objects(&text);
         }
+        if let Ok(text) = std::fs::read_to_string(dir.join("style.py")) {
+            catalog.floors = python_dict(&text, "FLOOR_STYLE");
+            catalog.walls = python_dict(&text, "WALL_STYLE");
+        }
         catalog
     }
 
-    /// `class NAME(PARENT): ... "scene_xml": "X"`, for classes whose parent is a LIBERO class.
+    /// The texture a style that LIBERO lacks names, relative to the asset folder.
+    fn texture(&self, style: &str, floor: bool) -> Option<String> {
+        let (libero, plus) = if floor { (FLOOR_STYLE, &self.floors) } else { (WALL_STYLE, &self.walls) };
+        if libero.iter().any(|(s, _)| *s == style) {
+            return None;
+        }
+        plus.get(style).map(|f| format!("textures/{f}"))
+    }
+
+    /// `class NAME(PARENT): ... "scene_xml": "X"`, `"floor_style": ...` for classes whose parent
+    /// is a LIBERO class.
     fn add_classes(&mut self, text: &str) {
         for block in text.split("\nclass ").skip(1) {
             let Some((header, body)) = block.split_once("):") else { continue };
             let Some((name, parent)) = header.split_once('(') else { continue };
             let Some(base) = problem_class(&parent.trim().to_lowercase()) else { continue };
-            let Some(scene_xml) = quoted_after(body, "\"scene_xml\":") else { continue };
+            let scene_xml = quoted_after(body, "\"scene_xml\":").map(str::to_string);
             self.classes.insert(
                 name.trim().to_lowercase(),
                 PlusClass {
                     base,
-                    scene_xml: scene_xml.to_string(),
+                    scene_xml,
                     floor_style: quoted_after(body, "\"floor_style\":").map(str::to_string),
                     wall_style: quoted_after(body, "\"wall_style\":").map(str::to_string),
                 },
@@ -105,7 +137,9 @@ pub fn assets_dir() -> Option<PathBuf> {
 pub fn missing(catalog: &Catalog, problem: &Problem, objects: &Registry) -> Vec<String> {
     let mut needed: Vec<String> = Vec::new();
     if let Some(class) = catalog.class(&problem.problem_class) {
-        needed.push(class.scene_xml.clone());
+        needed.extend(class.scene_xml.clone());
+        needed.extend(class.floor_style.as_deref().and_then(|s| catalog.texture(s, true)));
+        needed.extend(class.wall_style.as_deref().and_then(|s| catalog.texture(s, false)));
     }
     for inst in problem.objects.iter().chain(&problem.fixtures) {
         if objects.get(&inst.category).is_none()
@@ -125,8 +159,8 @@ pub fn missing(catalog: &Catalog, problem: &Problem, objects: &Registry) -> Vec<
 }
 
 /// `problem` made buildable: a LIBERO-Plus problem class replaced by the LIBERO class it extends,
-/// returned with its scene XML made an absolute path in the asset folder; LIBERO-Plus's new object
-/// categories added to `objects` with their models in the asset folder.
+/// returned with its scene XML, and the textures of styles LIBERO lacks, made absolute paths in the
+/// asset folder; LIBERO-Plus's new object categories added to `objects` with their models there.
 pub fn resolve(catalog: &Catalog, problem: &mut Problem, objects: &mut Registry) -> Option<PlusClass> {
     let dir = assets_dir().unwrap_or_default();
     for inst in problem.objects.iter().chain(&problem.fixtures) {
@@ -138,7 +172,14 @@ pub fn resolve(catalog: &Catalog, problem: &mut Problem, objects: &mut Registry)
     }
     let class = catalog.class(&problem.problem_class)?.clone();
     problem.problem_class = class.base.name.to_string();
-    Some(PlusClass { scene_xml: dir.join(&class.scene_xml).to_string_lossy().into_owned(), ..class })
+    let absolute = |f: String| dir.join(f).to_string_lossy().into_owned();
+    let style = |s: Option<String>, floor: bool| s.map(|s| catalog.texture(&s, floor).map_or(s, absolute));
+    Some(PlusClass {
+        scene_xml: class.scene_xml.map(absolute),
+        floor_style: style(class.floor_style, true),
+        wall_style: style(class.wall_style, false),
+        base: class.base,
+    })
 }
 
 #[cfg(test)]
@@ -153,7 +194,10 @@ mod tests {
         );
         let class = c.class("libero_kitchen_tabletop_manipulation_liv_table_x").unwrap();
         assert_eq!(class.base.name, "libero_kitchen_tabletop_manipulation");
-        assert_eq!((class.scene_xml.as_str(), class.floor_style.as_deref()), ("scenes/kitchen_table_X.xml", Some("gray-ceramic")));
+        assert_eq!((class.scene_xml.as_deref(), class.floor_style.as_deref()), (Some("scenes/kitchen_table_X.xml"), Some("gray-ceramic")));
+        c.floors = python_dict("FLOOR_STYLE = {\n    \"dark\": \"dark_floor_texture.png\",\n\"CarbonFiber001_COL_6K\": \"CarbonFiber001_COL_6K.png\",\n}\nWALL_STYLE = {\n}", "FLOOR_STYLE");
+        assert_eq!(c.texture("CarbonFiber001_COL_6K", true).as_deref(), Some("textures/CarbonFiber001_COL_6K.png"));
+        assert_eq!(c.texture("gray-ceramic", true), None, "LIBERO's own styles stay LIBERO's");
         assert!(c.class("libero_kitchen_tabletop_manipulation").is_none(), "LIBERO's own classes stay LIBERO's");
         c.add_objects("\n@register_object\nclass BagOfYeast(CustomObjects):\n    def __init__(self,\n                 name=\"bag_of_yeast\",\n                 obj_name=\"bag_of_yeast\",\n                 ):\n        custom_path = os.path.join(\n                str(absolute_path), f\"assets/new_objects/bag_of_yeast/ibvtik/usd/MJCF/ibvtik.xml\"\n            )\n");
         assert_eq!(c.object("bag_of_yeast"), Some("new_objects/bag_of_yeast/ibvtik/usd/MJCF/ibvtik.xml"));

@@ -272,6 +272,13 @@ fn build_arena(data: &DataRoot, class: &ProblemClass, styles: Styles) -> Result<
     let floor = styles.floor.unwrap_or(class.floor_style);
     let wall = styles.wall.unwrap_or(class.wall_style);
     for (texture, table, style) in [("texplane", FLOOR_STYLE, floor), ("tex-wall", WALL_STYLE, wall)] {
+        // A style LIBERO lacks comes as LIBERO-Plus's texture file (`scene::liberoplus`).
+        if Path::new(style).is_absolute() {
+            if let Some(tex) = arena.section_mut("asset").children.iter_mut().find(|t| t.tag == "texture" && t.get("name") == Some(texture)) {
+                tex.set("file", style);
+            }
+            continue;
+        }
         let Some(file_name) = table.iter().find(|(s, _)| *s == style).map(|(_, f)| *f) else {
             let known = table.iter().map(|(s, _)| *s).collect::<Vec<_>>().join(", ");
             return Err(SceneError::Problem { bddl: PathBuf::new(), message: format!("unknown style '{style}' (known: {known})") });

@@ -33,7 +33,7 @@ pub fn build(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize, v
     // LIBERO-Plus's light, background and layout scenes (only looked up for what LIBERO lacks).
     let unknown = crate::scene::problem_class(&problem.problem_class).is_none() || problem.objects.iter().chain(&problem.fixtures).any(|i| objects.get(&i.category).is_none());
     let plus = if unknown { liberoplus::resolve(&liberoplus::Catalog::load(data), &mut problem, &mut objects) } else { None };
-    let plus_xml = plus.as_ref().map(|c| PathBuf::from(&c.scene_xml));
+    let plus_xml = plus.as_ref().and_then(|c| c.scene_xml.as_ref().map(PathBuf::from));
     let mut styles = Styles { floor: plus.as_ref().and_then(|c| c.floor_style.as_deref()), wall: plus.as_ref().and_then(|c| c.wall_style.as_deref()), scene_xml: plus_xml.as_deref() };
     for v in variations {
         v.edit_problem(&mut problem)?;

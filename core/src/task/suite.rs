@@ -98,7 +98,20 @@ impl Task {
     }
 
     /// LIBERO's `task.language`: `grab_language_from_filename` applied to the BDDL file name.
-    pub fn libero_language(&self) -> String {
+    /// LIBERO-Plus reads a language variant's from its BDDL instead (`bddl_language`, lower-cased
+    /// as `bddl.parsing.scan_tokens` reads it), and for its other tasks would keep the task name's
+    /// `_view_…` or `_light_N` suffix in the text; that quirk is left out: they get their base
+    /// task's.
+    pub fn libero_language(&self, bddl_language: &str) -> String {
+        if self.suite == "plus" {
+            let name = self.id.rsplit('/').next().unwrap_or_default();
+            if let Ok(n) = plus::Name::parse(name) {
+                return match n.stem {
+                    plus::Stem::Language(_) => bddl_language.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase(),
+                    _ => libero_language(&format!("{}.bddl", n.base)),
+                };
+            }
+        }
         let file = self.bddl.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
         libero_language(&file)
     }
@@ -374,6 +387,6 @@ mod tests {
         assert_eq!(libero_language("KITCHEN_SCENE10_close_the_top_drawer.bddl"), "close the top drawer");
         assert_eq!(libero_language("pick_up_the_black_bowl_on_the_plate.bddl"), "pick up the black bowl on the plate");
         let task = Registry::builtin().task("integral/task-plate-stove").unwrap();
-        assert_eq!(task.libero_language(), "put the bowl on the stove");
+        assert_eq!(task.libero_language("Put the plate on the stove"), "put the bowl on the stove");
     }
 }
