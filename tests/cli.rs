@@ -209,7 +209,8 @@ fn missing_asset_is_named() {
         }
     }
     let o = bin().args(["render", "--task", BOWL_PLATE, "--out", root.join("out").to_str().unwrap()]).env("LIBERO_INTEGRAL_DATA", &root).output().unwrap();
-    assert_one_line_error(&o, "missing asset");
+    // Found before anything is built.
+    assert_one_line_error(&o, "its data is not installed: asset ");
     assert!(stderr(&o).contains("stable_scanned_objects"), "{}", stderr(&o));
 }
 

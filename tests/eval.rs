@@ -179,7 +179,7 @@ fn report_formats_and_compare() {
     run(&eval_args(&b, "zero", "2"));
     let csv = run(&["report".into(), a.display().to_string(), "--format".into(), "csv".into()]);
     let csv = String::from_utf8(csv.stdout).unwrap();
-    assert!(csv.starts_with("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run\n"));
+    assert!(csv.starts_with("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run,base_suite,dimension,level\n"), "{csv}");
     assert_eq!(csv.lines().count(), 3);
     let latex = String::from_utf8(run(&["report".into(), a.display().to_string(), "--format".into(), "latex".into()]).stdout).unwrap();
     assert!(latex.contains("\\begin{tabular}") && latex.contains("libero\\_goal"));

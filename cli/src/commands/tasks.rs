@@ -10,8 +10,8 @@ use crate::error::Result;
 pub struct Args {
     /// integral, libero_10, libero_goal, libero_object, libero_spatial, libero_90, libero, pro,
     /// plus, all, a LIBERO-PRO suite (libero_goal_swap, ...) or a suite file (.toml); filtered
-    /// with `:WORD,...` (plus:camera, plus:level=5,libero_goal, pro:position; the words are in the
-    /// README's suite section)
+    /// with `:WORD,...` (plus:camera, plus:level=5,libero_goal, pro:position, plus:available; the
+    /// words are in docs/src/variants.md)
     #[arg(long, default_value = "integral")]
     suite: String,
     #[command(flatten)]

@@ -84,35 +84,101 @@ pub fn group(tasks: &[TaskSummary], summarize: &dyn Fn(&[&TaskSummary]) -> Categ
     (table(levels), if by_suite.len() > 1 { by_suite } else { Table::new() })
 }
 
-fn pct(c: Option<&CategorySummary>) -> String {
-    c.map_or("–".into(), |c| format!("{:.1} ({}/{})", 100.0 * c.rate, c.successes, c.episodes))
+fn pct(c: Option<&CategorySummary>, counts: bool) -> String {
+    match c {
+        None => "–".into(),
+        Some(c) if counts && c.episodes > 0 => format!("{:.1} ({}/{})", 100.0 * c.rate, c.successes, c.episodes),
+        Some(c) => format!("{:.1}", 100.0 * c.rate),
+    }
+}
+
+/// A table as Markdown or LaTeX (booktabs).
+fn write_table(out: &mut String, latex: bool, header: &[String], rows: &[Vec<String>]) {
+    if latex {
+        let esc = |s: &String| s.replace('_', "\\_").replace('%', "\\%");
+        let _ = writeln!(out, "\\begin{{tabular}}{{l{}}}\n\\toprule\n{} \\\\\n\\midrule", "c".repeat(header.len() - 1), header.iter().map(esc).collect::<Vec<_>>().join(" & "));
+        for r in rows {
+            let _ = writeln!(out, "{} \\\\", r.iter().map(esc).collect::<Vec<_>>().join(" & "));
+        }
+        out.push_str("\\bottomrule\n\\end{tabular}\n\n");
+    } else {
+        let _ = writeln!(out, "| {} |\n|{}", header.join(" | "), "---|".repeat(header.len()));
+        for r in rows {
+            let _ = writeln!(out, "| {} |", r.join(" | "));
+        }
+        out.push('\n');
+    }
+}
+
+/// The level table of `s`: one row per dimension, L1–L5.
+fn level_rows(s: &Summary) -> Vec<Vec<String>> {
+    order(s.by_level.keys())
+        .iter()
+        .map(|dim| {
+            let row = &s.by_level[dim];
+            std::iter::once(label(dim).to_string()).chain((1..=5).map(|l| pct(row.get(&format!("L{l}")), true))).collect()
+        })
+        .collect()
+}
+
+/// The base-suite table of `runs`: one row per base suite and run, one column per dimension.
+fn suite_table(runs: &[Summary]) -> (Vec<String>, Vec<Vec<String>>) {
+    let dims = order(runs.iter().flat_map(|s| s.by_base_suite.values().flat_map(|r| r.keys())));
+    let mut suites: Vec<&String> = runs.iter().flat_map(|s| s.by_base_suite.keys()).collect();
+    suites.sort();
+    suites.dedup();
+    let several = runs.len() > 1;
+    let mut header = vec!["Suite".to_string()];
+    if several {
+        header.push("Policy".into());
+    }
+    header.extend(dims.iter().map(|d| label(d).to_string()));
+    let mut rows = Vec::new();
+    for suite in suites {
+        for s in runs.iter().filter(|s| s.by_base_suite.contains_key(suite)) {
+            let row = &s.by_base_suite[suite];
+            let mut r = vec![suite.clone()];
+            if several {
+                r.push(s.policy.clone());
+            }
+            r.extend(dims.iter().map(|d| pct(row.get(d), !several)));
+            rows.push(r);
+        }
+    }
+    (header, rows)
 }
 
 /// The level and base-suite tables of `s`, if it has them.
-pub fn markdown(s: &Summary) -> String {
+pub fn tables(s: &Summary, latex: bool) -> String {
     let mut out = String::new();
     if !s.by_level.is_empty() {
-        let _ = writeln!(out, "## By dimension and level\n");
-        let _ = writeln!(out, "| Dimension | L1 | L2 | L3 | L4 | L5 |\n|---|---|---|---|---|---|");
-        for dim in order(s.by_level.keys()) {
-            let row = &s.by_level[&dim];
-            let cells: Vec<String> = (1..=5).map(|l| pct(row.get(&format!("L{l}")))).collect();
-            let _ = writeln!(out, "| {} | {} |", label(&dim), cells.join(" | "));
+        if !latex {
+            let _ = writeln!(out, "## By dimension and level\n");
         }
-        let _ = writeln!(out, "\nSuccess rate in % (successes/episodes); levels are LIBERO-Plus's difficulty labels (LIBERO-PRO position shifts: the shift × 10).\n");
+        let header: Vec<String> = ["Dimension", "L1", "L2", "L3", "L4", "L5"].map(String::from).to_vec();
+        write_table(&mut out, latex, &header, &level_rows(s));
+        if !latex {
+            let _ = writeln!(out, "Success rate in % (successes/episodes); levels are LIBERO-Plus's difficulty labels (LIBERO-PRO position shifts: the shift × 10).\n");
+        }
     }
     if !s.by_base_suite.is_empty() {
-        let dims = order(s.by_base_suite.values().flat_map(|r| r.keys()));
-        let _ = writeln!(out, "## By base suite\n");
-        let _ = writeln!(out, "| Suite | {} | All |\n|---|{}---|", dims.iter().map(|d| label(d)).collect::<Vec<_>>().join(" | "), "---|".repeat(dims.len()));
-        for (suite, row) in &s.by_base_suite {
-            let cells: Vec<String> = dims.iter().map(|d| pct(row.get(d))).collect();
-            let (k, n) = row.values().fold((0, 0), |(k, n), c| (k + c.successes, n + c.episodes));
-            let all = if n == 0 { "–".into() } else { format!("{:.1}", 100.0 * k as f64 / n as f64) };
-            let _ = writeln!(out, "| {suite} | {} | {all} |", cells.join(" | "));
+        if !latex {
+            let _ = writeln!(out, "## By base suite\n");
         }
-        let _ = writeln!(out);
+        let (header, rows) = suite_table(std::slice::from_ref(s));
+        write_table(&mut out, latex, &header, &rows);
     }
+    out
+}
+
+/// The base-suite table of several runs and published rows (LIBERO-PRO's layout), if any has one.
+pub fn compare_suites(runs: &[Summary], latex: bool) -> String {
+    if runs.iter().all(|s| s.by_base_suite.is_empty()) {
+        return String::new();
+    }
+    let (header, rows) = suite_table(runs);
+    let mut out = String::from("\n");
+    write_table(&mut out, latex, &header, &rows);
     out
 }
 

@@ -69,6 +69,7 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool, refs: References
     if published.iter().any(|p| !p.tasks.is_empty()) {
         out.push_str(&per_task(&summaries));
     }
+    out.push_str(&crate::results::breakdown::compare_suites(&summaries, latex));
     let base = &runs[0];
     for run in &runs[1..] {
         let (a, b) = (run.cells_shared_with(base), base.cells_shared_with(run));

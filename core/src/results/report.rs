@@ -279,7 +279,7 @@ pub fn markdown(s: &Summary) -> String {
         let what = if not_run == 1 { "1 episode was".to_string() } else { format!("{not_run} episodes were") };
         let _ = writeln!(out, "**{what} not run** (the infrastructure failed: see the kinds above); left out of every rate; `eval --resume` runs them.\n");
     }
-    out.push_str(&breakdown::markdown(s));
+    out.push_str(&breakdown::tables(s, false));
     let _ = writeln!(out, "## By task\n");
     let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors | Not run |");
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
