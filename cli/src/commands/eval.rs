@@ -173,6 +173,15 @@ pub fn exec(args: Args) -> Result<()> {
         robot_init: args.robot_init.map_or(preset.robot_init, Into::into),
     };
     let data = DataRoot::locate()?;
+    let mut availability = libero_core::run::availability::Availability::new(&data);
+    let unavailable = tasks.iter().filter(|t| !availability.missing(t).is_empty()).count();
+    if unavailable > 0 {
+        eprintln!(
+            "warning: {unavailable} of {} tasks cannot run here, their data is not installed (`tasks --suite {} --json` says what each lacks); their episodes are recorded as not run. Add `:available` to the suite to leave them out",
+            tasks.len(),
+            args.suite
+        );
+    }
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let bar = indicatif::ProgressBar::new(0)
         .with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "));

@@ -108,8 +108,9 @@ pub struct Summary {
     pub success_vector: Vec<f64>,
 }
 
+/// A success rate; none (NaN, `null` in JSON, "–" in tables) without episodes.
 fn rate(k: usize, n: usize) -> f64 {
-    if n == 0 { 0.0 } else { k as f64 / n as f64 }
+    if n == 0 { f64::NAN } else { k as f64 / n as f64 }
 }
 
 /// The outcomes of one run on its grid: `cells[task][seed][episode]`; missing episodes and
@@ -395,6 +396,9 @@ pub fn svg_chart(runs: &[Summary]) -> String {
             } else {
                 continue;
             };
+            if r.is_nan() {
+                continue;
+            }
             let x = x0 + bar * j as f64;
             let _ = writeln!(out, "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{}\"/>", y(r), bar - 4.0, y(0.0) - y(r), COLORS[j % COLORS.len()]);
             let cx = x + (bar - 4.0) / 2.0;

@@ -54,7 +54,8 @@ pub fn seed_summary(values: &[f64]) -> SeedSummary {
     // Seeds without any episode (NaN) are left out; a rate's interval stays within [0, 1].
     let values: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
     let n = values.len();
-    let mean = values.iter().sum::<f64>() / n.max(1) as f64;
+    // No seed at all has no mean (not -0.0, the empty sum).
+    let mean = if n == 0 { f64::NAN } else { values.iter().sum::<f64>() / n as f64 };
     if n < 2 {
         return SeedSummary { mean, se: f64::NAN, ci95: [f64::NAN, f64::NAN] };
     }
@@ -70,7 +71,7 @@ pub fn iqm(values: &[f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let cut = v.len() / 4;
     let kept = &v[cut..v.len() - cut];
-    kept.iter().sum::<f64>() / kept.len().max(1) as f64
+    if kept.is_empty() { f64::NAN } else { kept.iter().sum::<f64>() / kept.len() as f64 }
 }
 
 /// Episode outcomes grouped for bootstrapping: `cells[task][seed]` holds that cell's successes.
