@@ -45,7 +45,13 @@ fn pro_lists_every_suite_of_the_package_with_what_is_missing() {
     for kind in ["Object", "Position", "Semantic", "Task"] {
         assert_eq!(by_kind[&(kind, true)], 40, "{kind}: published, all runnable");
     }
-    assert_eq!(by_kind[&("Position shift", true)], 100);
+    // One shifted region of libero_object_temp_y0.5 is inverted in the package's BDDL.
+    assert_eq!(by_kind[&("Position shift", true)], 99);
+    let inverted = pro.iter().find(|t| t["id"] == "libero_object_temp_y0.5/pick_up_the_cream_cheese_and_place_it_in_the_basket").unwrap();
+    assert!(inverted["missing"][0].as_str().unwrap().contains("inverted"), "{inverted}");
+    // Two init-state files of libero_10_with_milk hold no state.
+    let empty = pro.iter().find(|t| t["id"] == "libero_10_with_milk/FLOOR_SCENE1_put_both_the_cream_cheese_box_and_the_butter_in_the_basket").unwrap();
+    assert!(empty["missing"][0].as_str().unwrap().contains("no state"), "{empty}");
     assert_eq!(by_kind[&("Trigger", false)], 20);
     let sticker = pro.iter().find(|t| t["id"] == "libero_object_with_red_box/FLOOR_SCENE1_pick_the_alphabet_soup_and_place_it_in_the_basket").unwrap();
     assert!(sticker["missing"][0].as_str().unwrap().contains("'red_box'"), "{sticker}");

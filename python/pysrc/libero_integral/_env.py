@@ -1,0 +1,158 @@
+"""The two faces over `_native.Env`: LIBERO's `OffScreenRenderEnv` and a `gymnasium.Env`."""
+import json
+
+import gymnasium as gym
+import numpy as np
+
+from . import _native
+
+IMAGE_KEYS = ("agentview_image", "robot0_eye_in_hand_image")
+# robosuite's camera names for LIBERO's, ours for theirs.
+CAMERAS = {"agentview": "agentview", "robot0_eye_in_hand": "wrist", "wrist": "wrist"}
+
+
+def task_ids(suite="integral"):
+    """The task ids of a suite (`libero_goal`, `pro`, `plus:camera,level=5`, ...)."""
+    return _native.task_ids(suite)
+
+
+def init_states(task_id, suite=None):
+    """A task's stored init states, shape (N, 1 + nq + nv), as LIBERO's `get_task_init_states`."""
+    return np.asarray(_native.Env(task_id, 1, [], None, suite, False).init_states(), dtype=np.float64)
+
+
+def _observation(raw, size):
+    """LIBERO's observation dictionary from the native one."""
+    obs = {}
+    for key, value in raw.items():
+        if key in IMAGE_KEYS:
+            obs[key] = np.frombuffer(value, dtype=np.uint8).reshape(size, size, 3)
+        elif key == "tracks":
+            obs[key] = json.loads(value)
+        else:
+            obs[key] = np.asarray(value, dtype=np.float64)
+    q = obs["robot0_joint_pos"]
+    obs["robot0_joint_pos_cos"] = np.cos(q)
+    obs["robot0_joint_pos_sin"] = np.sin(q)
+    # robosuite's concatenations, in its key order.
+    obs["robot0_proprio-state"] = np.concatenate([obs[k] for k in (
+        "robot0_joint_pos", "robot0_joint_pos_cos", "robot0_joint_pos_sin", "robot0_joint_vel",
+        "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "robot0_gripper_qvel")])
+    objects = [k[:-4] for k in raw if k.endswith("_pos") and not k.startswith("robot0_")]
+    obs["object-state"] = np.concatenate([np.concatenate([obs[o + "_pos"], obs[o + "_quat"]]) for o in objects]) if objects else np.zeros(0)
+    return obs
+
+
+class OffScreenRenderEnv:
+    """A stand-in for LIBERO's `libero.libero.envs.OffScreenRenderEnv`: `seed`, `reset`,
+    `set_init_state`, the 4-tuple `step` (reward 1.0 and `done` on success), `check_success`,
+    `close`. Images are square and come as MuJoCo renders them (bottom row first), so openpi's
+    `[::-1, ::-1]` still applies.
+    """
+
+    def __init__(self, task_id=None, camera_heights=128, camera_widths=128, camera_names=("agentview", "robot0_eye_in_hand"),
+                 embodiment=None, suite=None, bddl_file_name=None, **_ignored):
+        if task_id is None:
+            raise ValueError("OffScreenRenderEnv needs task_id= (a libero-integral task id such as 'libero_goal/put_the_bowl_on_the_plate'); bddl_file_name is LIBERO's, not ours")
+        if camera_heights != camera_widths:
+            raise ValueError(f"images are square: camera_heights {camera_heights} != camera_widths {camera_widths}")
+        unknown = [c for c in camera_names if c not in CAMERAS]
+        if unknown:
+            raise ValueError(f"unknown camera {unknown[0]!r} (cameras: agentview, robot0_eye_in_hand)")
+        self._env = _native.Env(task_id, int(camera_heights), [CAMERAS[c] for c in camera_names], embodiment, suite, False)
+        self._size = int(camera_heights)
+        self._seed = 0
+        self.language_instruction = self._env.instruction
+        self.task_id = task_id
+
+    def seed(self, seed):
+        self._seed = int(seed)
+
+    def reset(self):
+        return _observation(self._env.start(init=0, seed=self._seed), self._size)
+
+    def set_init_state(self, init_state):
+        return _observation(self._env.start(state=[float(x) for x in np.asarray(init_state).ravel()], seed=self._seed), self._size)
+
+    def step(self, action):
+        raw, success = self._env.step([float(a) for a in np.asarray(action).ravel()])
+        return _observation(raw, self._size), float(success), bool(success), {}
+
+    def check_success(self):
+        return self._env.check_success()
+
+    def get_init_states(self):
+        return np.asarray(self._env.init_states(), dtype=np.float64)
+
+    def close(self):
+        self._env = None
+
+
+def make(task_id, embodiment=None, cameras=("agentview", "wrist"), size=256, seed=None, variant=0, suite=None, tracks=False):
+    """A `gymnasium.Env` on `task_id`: 5-tuple `step`, `terminated` on success, `truncated` at the
+    task's step cap; `reset(options={"init_state_id": k})` picks the stored init state."""
+    return LiberoEnv(task_id, embodiment=embodiment, cameras=cameras, size=size, seed=seed, variant=variant, suite=suite, tracks=tracks)
+
+
+def _space(obs):
+    spaces = {}
+    for key, value in obs.items():
+        if key in IMAGE_KEYS:
+            spaces[key] = gym.spaces.Box(0, 255, value.shape, np.uint8)
+        else:
+            spaces[key] = gym.spaces.Box(-np.inf, np.inf, value.shape, np.float64)
+    return gym.spaces.Dict(spaces)
+
+
+class LiberoEnv(gym.Env):
+    """A LIBERO task as a Gymnasium environment (see `make`). The instruction, LIBERO's
+    `task.language`, the step cap and, with `tracks=True`, the ground-truth tracks are in `info`."""
+
+    metadata = {"render_modes": ["rgb_array"]}
+
+    def __init__(self, task_id, embodiment=None, cameras=("agentview", "wrist"), size=256, seed=None, variant=0, suite=None, tracks=False, render_mode=None):
+        self._env = _native.Env(task_id, int(size), [CAMERAS.get(c, c) for c in cameras], embodiment, suite, bool(tracks))
+        self._size = int(size)
+        self._seed = 0 if seed is None else int(seed)
+        self._variant = int(variant)
+        self.render_mode = render_mode
+        self.task_id = task_id
+        self.max_steps = self._env.max_steps
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self._observe(self._env.start(seed=self._seed, variant=self._variant))
+        self.observation_space = _space(self._last)
+        self._t = 0
+
+    def _observe(self, raw):
+        obs = _observation(raw, self._size)
+        self._tracks = obs.pop("tracks", None)
+        self._last = obs
+        return obs
+
+    def _info(self, **extra):
+        info = {"instruction": self._env.instruction, "libero_language": self._env.libero_language, "max_steps": self.max_steps, **extra}
+        if self._tracks is not None:
+            info["tracks"] = self._tracks
+        return info
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._seed = int(seed)
+        init = int((options or {}).get("init_state_id", 0))
+        obs = self._observe(self._env.start(init=init, seed=self._seed, variant=self._variant))
+        self._t = 0
+        return obs, self._info(init_state_id=init)
+
+    def step(self, action):
+        raw, success = self._env.step([float(a) for a in np.asarray(action, dtype=np.float64).ravel()])
+        self._t += 1
+        obs = self._observe(raw)
+        return obs, float(success), bool(success), (not success) and self._t >= self.max_steps, self._info(success=bool(success))
+
+    def render(self):
+        image = self._last.get("agentview_image")
+        return None if image is None else np.ascontiguousarray(image[::-1])
+
+    def close(self):
+        self._env = None
