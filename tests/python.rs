@@ -1,7 +1,8 @@
 //! The Python package (`python/`): built into a wheel with maturin, installed into a venv with
 //! `gymnasium` and `mujoco==3.3.7` from PyPI (the wheel's libmujoco is the one it loads), and
 //! driven by `tests/python/drop_in.py`: an openpi-style LIBERO loop whose images and states equal
-//! the command line's, Gymnasium's `check_env`, and bad input raising `ValueError`.
+//! the command line's, Gymnasium's `check_env`, a vector environment on threads equal to serial
+//! ones, and bad input raising `ValueError`.
 
 mod common;
 
@@ -84,5 +85,5 @@ fn the_wheel_is_a_drop_in_for_libero_loops() {
         .unwrap();
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("equal to rollout's") && out.contains("check_env passes") && out.contains("CLI's message"), "{out}");
+    assert!(out.contains("equal to rollout's") && out.contains("check_env passes") && out.contains("2 serial envs") && out.contains("CLI's message"), "{out}");
 }

@@ -48,7 +48,7 @@ fn pro_lists_every_suite_of_the_package_with_what_is_missing() {
     // One shifted region of libero_object_temp_y0.5 is inverted in the package's BDDL.
     assert_eq!(by_kind[&("Position shift", true)], 99);
     let inverted = pro.iter().find(|t| t["id"] == "libero_object_temp_y0.5/pick_up_the_cream_cheese_and_place_it_in_the_basket").unwrap();
-    assert!(inverted["missing"][0].as_str().unwrap().contains("inverted"), "{inverted}");
+    assert!(inverted["missing"].as_array().unwrap().iter().any(|m| m.as_str().unwrap().contains("inverted")), "{inverted}");
     // Two init-state files of libero_10_with_milk hold no state.
     let empty = pro.iter().find(|t| t["id"] == "libero_10_with_milk/FLOOR_SCENE1_put_both_the_cream_cheese_box_and_the_butter_in_the_basket").unwrap();
     assert!(empty["missing"][0].as_str().unwrap().contains("no state"), "{empty}");

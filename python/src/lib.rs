@@ -8,7 +8,7 @@
 //! `RuntimeError`. Nothing panics across the boundary.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
+use std::sync::{Arc, mpsc};
 
 use libero_core::data::DataRoot;
 use libero_core::observe::camera::Renderer;
@@ -27,19 +27,60 @@ use pyo3::types::{PyBytes, PyDict};
 const CAMERAS: [(&str, &str); 2] = [("agentview", "agentview_image"), ("wrist", "robot0_eye_in_hand_image")];
 const MAX_SIZE: usize = 2048;
 
-fn bad(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
+/// An error on its way to Python: bad input (`ValueError`) or a broken installation or renderer
+/// (`RuntimeError`). Plain data, so a worker thread can send it.
+#[derive(Debug, Clone)]
+enum Error {
+    Bad(String),
+    Broken(String),
 }
 
-fn broken(e: impl std::fmt::Display) -> PyErr {
-    PyRuntimeError::new_err(e.to_string())
+fn bad(e: impl std::fmt::Display) -> Error {
+    Error::Bad(e.to_string())
 }
 
-fn data() -> PyResult<DataRoot> {
+fn broken(e: impl std::fmt::Display) -> Error {
+    Error::Broken(e.to_string())
+}
+
+impl From<Error> for PyErr {
+    fn from(e: Error) -> PyErr {
+        match e {
+            Error::Bad(m) => PyValueError::new_err(m),
+            Error::Broken(m) => PyRuntimeError::new_err(m),
+        }
+    }
+}
+
+type Result<T> = std::result::Result<T, Error>;
+
+fn data() -> Result<DataRoot> {
     DataRoot::locate().map_err(broken)
 }
 
-fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> PyResult<Task> {
+/// One observation as plain values (LIBERO's keys), turned into a dict by [`to_dict`].
+#[derive(Debug, Clone, Default)]
+struct Obs {
+    images: Vec<(&'static str, Vec<u8>)>,
+    vectors: Vec<(String, Vec<f64>)>,
+    tracks: Option<String>,
+}
+
+fn to_dict<'py>(py: Python<'py>, obs: &Obs) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in &obs.images {
+        d.set_item(*k, PyBytes::new(py, v))?;
+    }
+    for (k, v) in &obs.vectors {
+        d.set_item(k, v.clone())?;
+    }
+    if let Some(t) = &obs.tracks {
+        d.set_item("tracks", t)?;
+    }
+    Ok(d)
+}
+
+fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> Result<Task> {
     let data = data()?;
     let registry = Registry::with_data(data.root());
     let mut task = match suite {
@@ -54,8 +95,7 @@ fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> PyResul
 }
 
 /// One task's environment: its compiled scene, stored init states, renderer and the episode.
-#[pyclass(unsendable, module = "libero_integral._native")]
-pub struct Env {
+struct Episode {
     task: Task,
     states: InitStates,
     env: SimEnv,
@@ -68,8 +108,25 @@ pub struct Env {
     images: BTreeMap<String, RgbImage>,
 }
 
-impl Env {
-    fn render(&mut self) -> PyResult<()> {
+impl Episode {
+    fn new(task_id: &str, size: usize, cameras: Option<Vec<String>>, embodiment: Option<&str>, suite: Option<&str>, tracks: bool) -> Result<Self> {
+        if !(1..=MAX_SIZE).contains(&size) {
+            return Err(bad(format!("size {size}: images are 1 to {MAX_SIZE} pixels wide")));
+        }
+        let cameras = cameras.unwrap_or_else(|| CAMERAS.iter().map(|(c, _)| c.to_string()).collect());
+        if let Some(c) = cameras.iter().find(|c| !CAMERAS.iter().any(|(n, _)| n == c)) {
+            return Err(bad(format!("unknown camera '{c}' (cameras: agentview, wrist)")));
+        }
+        let task = find_task(task_id, suite, embodiment)?;
+        let data = data()?;
+        let (scene, states) = libero_core::run::load(&data, &task, size).map_err(|e| if e.kind() == libero_core::error::ErrorKind::Scene { bad(&e) } else { broken(&e) })?;
+        let env = SimEnv::new(Arc::new(scene));
+        let renderer = if cameras.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(broken)?) };
+        let tracker = if tracks { Some(Tracker::new(&env, size).map_err(broken)?) } else { None };
+        Ok(Episode { task, states, env, renderer, cameras, size, tracker, started: None, images: BTreeMap::new() })
+    }
+
+    fn render(&mut self) -> Result<()> {
         let Some(r) = self.renderer.as_mut() else { return Ok(()) };
         for cam in &self.cameras {
             self.images.insert(cam.clone(), r.render(&mut self.env, cam).map_err(broken)?);
@@ -77,8 +134,8 @@ impl Env {
         Ok(())
     }
 
-    fn observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let obs = PyDict::new(py);
+    fn observation(&self) -> Result<Obs> {
+        let mut obs = Obs::default();
         for (cam, key) in CAMERAS {
             if let Some(img) = self.images.get(cam) {
                 // As MuJoCo renders it (robosuite's images): OpenGL's bottom row first.
@@ -87,61 +144,33 @@ impl Env {
                 for r in (0..img.height).rev() {
                     raw.extend_from_slice(&img.data[r * row..(r + 1) * row]);
                 }
-                obs.set_item(key, PyBytes::new(py, &raw))?;
+                obs.images.push((key, raw));
             }
         }
         let p = self.env.proprio();
         let xyzw = |q: [f64; 4]| vec![q[1], q[2], q[3], q[0]];
-        obs.set_item("robot0_joint_pos", p.joint_pos.clone())?;
-        obs.set_item("robot0_joint_vel", p.joint_vel.clone())?;
-        obs.set_item("robot0_gripper_qpos", p.gripper_qpos.clone())?;
-        obs.set_item("robot0_gripper_qvel", p.gripper_qvel.clone())?;
-        obs.set_item("robot0_eef_pos", p.eef_pos.to_vec())?;
-        obs.set_item("robot0_eef_quat", xyzw(p.eef_quat))?;
+        let v = &mut obs.vectors;
+        v.push(("robot0_joint_pos".into(), p.joint_pos.clone()));
+        v.push(("robot0_joint_vel".into(), p.joint_vel.clone()));
+        v.push(("robot0_gripper_qpos".into(), p.gripper_qpos.clone()));
+        v.push(("robot0_gripper_qvel".into(), p.gripper_qvel.clone()));
+        v.push(("robot0_eef_pos".into(), p.eef_pos.to_vec()));
+        v.push(("robot0_eef_quat".into(), xyzw(p.eef_quat)));
         let cs = &self.env.compiled;
         let data = self.env.data();
         for (o, ix) in cs.scene.objects.iter().zip(&cs.index.objects).filter(|(o, _)| !o.is_fixture) {
             let q = data.xquat()[ix.body];
-            obs.set_item(format!("{}_pos", o.name), data.xpos()[ix.body].to_vec())?;
-            obs.set_item(format!("{}_quat", o.name), xyzw([q[0], q[1], q[2], q[3]]))?;
+            v.push((format!("{}_pos", o.name), data.xpos()[ix.body].to_vec()));
+            v.push((format!("{}_quat", o.name), xyzw([q[0], q[1], q[2], q[3]])));
         }
         if let Some(t) = &self.tracker {
             let tracks = t.observe(&self.env).map_err(broken)?;
-            obs.set_item("tracks", serde_json::to_string(&tracks).map_err(broken)?)?;
+            obs.tracks = Some(serde_json::to_string(&tracks).map_err(broken)?);
         }
         Ok(obs)
     }
-}
 
-#[pymethods]
-impl Env {
-    /// `task_id` as the command line names it; `size` the square image side; `cameras` a subset
-    /// of `agentview`, `wrist`; `embodiment` to put the task on another robot; `suite` to look
-    /// the id up in (a suite file); `tracks` to add the ground-truth tracks.
-    #[new]
-    #[pyo3(signature = (task_id, size=256, cameras=None, embodiment=None, suite=None, tracks=false))]
-    fn new(task_id: &str, size: usize, cameras: Option<Vec<String>>, embodiment: Option<String>, suite: Option<String>, tracks: bool) -> PyResult<Self> {
-        if !(1..=MAX_SIZE).contains(&size) {
-            return Err(bad(format!("size {size}: images are 1 to {MAX_SIZE} pixels wide")));
-        }
-        let cameras = cameras.unwrap_or_else(|| CAMERAS.iter().map(|(c, _)| c.to_string()).collect());
-        if let Some(c) = cameras.iter().find(|c| !CAMERAS.iter().any(|(n, _)| n == c)) {
-            return Err(bad(format!("unknown camera '{c}' (cameras: agentview, wrist)")));
-        }
-        let task = find_task(task_id, suite.as_deref(), embodiment.as_deref())?;
-        let data = data()?;
-        let (scene, states) = libero_core::run::load(&data, &task, size).map_err(|e| if e.kind() == libero_core::error::ErrorKind::Scene { bad(&e) } else { broken(&e) })?;
-        let env = SimEnv::new(Arc::new(scene));
-        let renderer = if cameras.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(broken)?) };
-        let tracker = if tracks { Some(Tracker::new(&env, size).map_err(broken)?) } else { None };
-        Ok(Env { task, states, env, renderer, cameras, size, tracker, started: None, images: BTreeMap::new() })
-    }
-
-    /// Starts an episode from stored init state `init`, or from `state` (a row in LIBERO's
-    /// `[time, qpos, qvel]` layout, as LIBERO's `set_init_state` takes it), with the episode
-    /// stream `seed` and variant-pool entry `variant`; returns the first observation.
-    #[pyo3(signature = (init=0, state=None, seed=0, variant=0))]
-    fn start<'py>(&mut self, py: Python<'py>, init: usize, state: Option<Vec<f64>>, seed: u64, variant: usize) -> PyResult<Bound<'py, PyDict>> {
+    fn start(&mut self, init: usize, state: Option<Vec<f64>>, seed: u64, variant: usize) -> Result<Obs> {
         let given;
         let (states, init) = match state {
             Some(row) => {
@@ -166,18 +195,16 @@ impl Env {
         }
         self.started = Some(started);
         self.render()?;
-        self.observation(py)
+        self.observation()
     }
 
-    /// One control step (25 physics substeps) with a 7-D action; returns the observation and
-    /// whether the goal holds.
-    fn step<'py>(&mut self, py: Python<'py>, action: Vec<f64>) -> PyResult<(Bound<'py, PyDict>, bool)> {
+    fn step(&mut self, action: &[f64]) -> Result<(Obs, bool)> {
         if self.started.is_none() {
             return Err(bad("step before the episode started: call reset (or set_init_state) first"));
         }
         let (renderer, cameras, images) = (&mut self.renderer, &self.cameras, &mut self.images);
         let mut render_err = None;
-        let stepped = self.env.step(&action, |e| {
+        let stepped = self.env.step(action, |e| {
             if let Some(r) = renderer.as_mut() {
                 for cam in cameras {
                     match r.render(e, cam) {
@@ -197,56 +224,208 @@ impl Env {
         if let Some(e) = render_err {
             return Err(broken(e));
         }
-        let success = self.check_success();
-        Ok((self.observation(py)?, success))
+        Ok((self.observation()?, self.success()))
+    }
+
+    fn success(&self) -> bool {
+        let cs = &self.env.compiled;
+        predicates::State { cs, data: self.env.data() }.all(&cs.scene.problem.goal)
+    }
+}
+
+/// One task's environment for Python.
+#[pyclass(unsendable, module = "libero_integral._native")]
+pub struct Env(Episode);
+
+#[pymethods]
+impl Env {
+    /// `task_id` as the command line names it; `size` the square image side; `cameras` a subset
+    /// of `agentview`, `wrist`; `embodiment` to put the task on another robot; `suite` to look
+    /// the id up in (a suite file); `tracks` to add the ground-truth tracks.
+    #[new]
+    #[pyo3(signature = (task_id, size=256, cameras=None, embodiment=None, suite=None, tracks=false))]
+    fn new(task_id: &str, size: usize, cameras: Option<Vec<String>>, embodiment: Option<String>, suite: Option<String>, tracks: bool) -> PyResult<Self> {
+        Ok(Env(Episode::new(task_id, size, cameras, embodiment.as_deref(), suite.as_deref(), tracks)?))
+    }
+
+    /// Starts an episode from stored init state `init`, or from `state` (a row in LIBERO's
+    /// `[time, qpos, qvel]` layout, as LIBERO's `set_init_state` takes it), with the episode
+    /// stream `seed` and variant-pool entry `variant`; returns the first observation.
+    #[pyo3(signature = (init=0, state=None, seed=0, variant=0))]
+    fn start<'py>(&mut self, py: Python<'py>, init: usize, state: Option<Vec<f64>>, seed: u64, variant: usize) -> PyResult<Bound<'py, PyDict>> {
+        let obs = self.0.start(init, state, seed, variant)?;
+        to_dict(py, &obs)
+    }
+
+    /// One control step (25 physics substeps) with a 7-D action; returns the observation and
+    /// whether the goal holds.
+    fn step<'py>(&mut self, py: Python<'py>, action: Vec<f64>) -> PyResult<(Bound<'py, PyDict>, bool)> {
+        let (obs, success) = self.0.step(&action)?;
+        Ok((to_dict(py, &obs)?, success))
     }
 
     /// Whether every atom of the task's goal holds now (LIBERO's `_check_success`).
     fn check_success(&self) -> bool {
-        let cs = &self.env.compiled;
-        predicates::State { cs, data: self.env.data() }.all(&cs.scene.problem.goal)
+        self.0.success()
     }
 
     /// The task's stored init states, one row per state in LIBERO's layout.
     fn init_states(&self) -> PyResult<Vec<Vec<f64>>> {
-        (0..self.states.rows).map(|i| self.states.row(i).map(<[f64]>::to_vec).map_err(broken)).collect()
+        let s = &self.0.states;
+        Ok((0..s.rows).map(|i| s.row(i).map(<[f64]>::to_vec).map_err(broken)).collect::<Result<_>>()?)
     }
 
     #[getter]
     fn task_id(&self) -> String {
-        self.task.id.clone()
+        self.0.task.id.clone()
     }
 
     /// The instruction a policy receives (the episode's, once started: a variant may change it).
     #[getter]
     fn instruction(&self) -> String {
-        self.started.as_ref().map_or_else(|| self.task.paraphrase().unwrap_or(&self.env.scene().problem.language).to_string(), |s| s.info.instruction.clone())
+        let e = &self.0;
+        e.started.as_ref().map_or_else(|| e.task.paraphrase().unwrap_or(&e.env.scene().problem.language).to_string(), |s| s.info.instruction.clone())
     }
 
     /// LIBERO's `task.language`, what openpi's LIBERO client sends.
     #[getter]
     fn libero_language(&self) -> String {
-        self.task.libero_language(&self.env.scene().problem.language)
+        self.0.task.libero_language(&self.0.env.scene().problem.language)
     }
 
     #[getter]
     fn max_steps(&self) -> u32 {
-        self.task.max_steps
+        self.0.task.max_steps
     }
 
     #[getter]
     fn embodiment(&self) -> String {
-        self.task.embodiment.clone()
+        self.0.task.embodiment.clone()
     }
 
     #[getter]
     fn size(&self) -> usize {
-        self.size
+        self.0.size
     }
 
     #[getter]
     fn cameras(&self) -> Vec<String> {
-        self.cameras.clone()
+        self.0.cameras.clone()
+    }
+}
+
+/// What a vector environment's worker is asked to do.
+enum Command {
+    Start { init: usize, seed: u64, variant: usize },
+    Step(Vec<f64>),
+}
+
+/// A worker thread owning one [`Episode`] (its GL context is made on that thread).
+struct Worker {
+    commands: mpsc::Sender<Command>,
+    replies: std::sync::Mutex<mpsc::Receiver<Result<(Obs, bool)>>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// Several environments, each on a Rust worker thread: a command to each, then every reply,
+/// with the GIL released while they run.
+#[pyclass(module = "libero_integral._native")]
+pub struct VecEnv {
+    workers: Vec<Worker>,
+    max_steps: Vec<u32>,
+    instructions: Vec<String>,
+}
+
+#[pymethods]
+impl VecEnv {
+    #[new]
+    #[pyo3(signature = (task_ids, size=256, cameras=None, embodiment=None, suite=None))]
+    fn new(py: Python<'_>, task_ids: Vec<String>, size: usize, cameras: Option<Vec<String>>, embodiment: Option<String>, suite: Option<String>) -> PyResult<Self> {
+        if task_ids.is_empty() {
+            return Err(bad("a vector environment needs at least one task").into());
+        }
+        let mut workers = Vec::new();
+        let mut ready = Vec::new();
+        for id in &task_ids {
+            let (commands, inbox) = mpsc::channel::<Command>();
+            let (outbox, replies) = mpsc::channel();
+            let (hello, welcome) = mpsc::channel::<Result<(u32, String)>>();
+            let (id, cameras, embodiment, suite) = (id.clone(), cameras.clone(), embodiment.clone(), suite.clone());
+            let thread = std::thread::spawn(move || {
+                let mut episode = match Episode::new(&id, size, cameras, embodiment.as_deref(), suite.as_deref(), false) {
+                    Ok(e) => e,
+                    Err(e) => {
+                        let _ = hello.send(Err(e));
+                        return;
+                    }
+                };
+                let _ = hello.send(Ok((episode.task.max_steps, episode.task.paraphrase().unwrap_or(&episode.env.scene().problem.language).to_string())));
+                for command in inbox {
+                    let reply = match command {
+                        Command::Start { init, seed, variant } => episode.start(init, None, seed, variant).map(|o| (o, false)),
+                        Command::Step(action) => episode.step(&action),
+                    };
+                    if outbox.send(reply).is_err() {
+                        break;
+                    }
+                }
+            });
+            workers.push(Worker { commands, replies: std::sync::Mutex::new(replies), thread: Some(thread) });
+            ready.push(welcome);
+        }
+        let hellos: Vec<Result<(u32, String)>> = py.allow_threads(move || ready.iter().map(|w| w.recv().unwrap_or_else(|_| Err(broken("a worker thread ended")))).collect());
+        let mut max_steps = Vec::new();
+        let mut instructions = Vec::new();
+        for h in hellos {
+            let (m, i) = h?;
+            max_steps.push(m);
+            instructions.push(i);
+        }
+        Ok(VecEnv { workers, max_steps, instructions })
+    }
+
+    /// Per environment, `("start", init, seed, variant)` or `("step", action)`; returns each
+    /// one's observation and success.
+    fn run<'py>(&mut self, py: Python<'py>, commands: Vec<(String, Vec<f64>)>) -> PyResult<Vec<(Bound<'py, PyDict>, bool)>> {
+        if commands.len() != self.workers.len() {
+            return Err(bad(format!("{} commands for {} environments", commands.len(), self.workers.len())).into());
+        }
+        for (w, (kind, args)) in self.workers.iter().zip(commands) {
+            let command = match kind.as_str() {
+                "start" => Command::Start { init: args.first().copied().unwrap_or(0.0) as usize, seed: args.get(1).copied().unwrap_or(0.0) as u64, variant: args.get(2).copied().unwrap_or(0.0) as usize },
+                "step" => Command::Step(args),
+                other => return Err(bad(format!("unknown command '{other}'")).into()),
+            };
+            w.commands.send(command).map_err(|_| broken("a worker thread ended"))?;
+        }
+        let workers = &self.workers;
+        let replies: Vec<Result<(Obs, bool)>> = py.allow_threads(|| workers.iter().map(|w| w.replies.lock().unwrap_or_else(|e| e.into_inner()).recv().unwrap_or_else(|_| Err(broken("a worker thread ended")))).collect());
+        replies.into_iter().map(|r| { let (o, s) = r?; Ok((to_dict(py, &o)?, s)) }).collect()
+    }
+
+    #[getter]
+    fn max_steps(&self) -> Vec<u32> {
+        self.max_steps.clone()
+    }
+
+    #[getter]
+    fn instructions(&self) -> Vec<String> {
+        self.instructions.clone()
+    }
+
+    fn close(&mut self) {
+        for mut w in self.workers.drain(..) {
+            drop(w.commands);
+            if let Some(t) = w.thread.take() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+impl Drop for VecEnv {
+    fn drop(&mut self) {
+        self.close();
     }
 }
 
@@ -260,6 +439,7 @@ fn task_ids(suite: &str) -> PyResult<Vec<String>> {
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
+    m.add_class::<VecEnv>()?;
     m.add_function(wrap_pyfunction!(task_ids, m)?)?;
     Ok(())
 }

@@ -93,6 +93,23 @@ def main(task, render_png, trace_file, actions_file, errors_file):
     assert not terminated and not truncated
     print("check_env passes")
 
+    # A vector environment of 2 on Rust threads gives the episodes of 2 serial ones.
+    vec = libero_integral.LiberoVectorEnv([task, task], size=32)
+    vec.reset(seed=[0, 1], options={"init_state_id": [0, 1]})
+    serial = [libero_integral.make(task, size=32) for _ in range(2)]
+    for i, e in enumerate(serial):
+        e.reset(seed=i, options={"init_state_id": i})
+    rng = np.random.default_rng(0)
+    for t in range(8):
+        actions = rng.uniform(-1, 1, (2, 7))
+        batch, _, _, _, _ = vec.step(actions)
+        for i, e in enumerate(serial):
+            obs, _, _, _, _ = e.step(actions[i])
+            for key, value in obs.items():
+                assert np.array_equal(batch[key][i], value), (t, i, key)
+    vec.close()
+    print("a vector env of 2 on threads equals 2 serial envs")
+
     # Bad input: ValueError with the command line's message.
     expected = json.load(open(errors_file))
     for name, call, check in (

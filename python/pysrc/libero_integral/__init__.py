@@ -8,8 +8,10 @@ environment.
     import libero_integral                              # Gymnasium
     env = libero_integral.make("integral/swap-alphabet-soup-basket", size=256)
 
+    envs = libero_integral.LiberoVectorEnv([task] * 4, size=128)   # 4 environments on Rust threads
+
 Task ids are the command line's (`libero-integral tasks --suite ...`).
 """
-from ._env import LiberoEnv, OffScreenRenderEnv, init_states, make, task_ids
+from ._env import LiberoEnv, LiberoVectorEnv, OffScreenRenderEnv, init_states, make, task_ids
 
-__all__ = ["LiberoEnv", "OffScreenRenderEnv", "init_states", "make", "task_ids"]
+__all__ = ["LiberoEnv", "LiberoVectorEnv", "OffScreenRenderEnv", "init_states", "make", "task_ids"]

@@ -156,3 +156,63 @@ class LiberoEnv(gym.Env):
 
     def close(self):
         self._env = None
+
+
+class LiberoVectorEnv(gym.vector.VectorEnv):
+    """Several LIBERO tasks (or one task several times) stepped together on Rust worker threads,
+    not Python processes. Batched observations are dicts of stacked arrays; an environment that
+    terminated or truncated is reset on the next `step` (Gymnasium's next-step autoreset), from
+    init state `init_state_id` + its index and seed `seed` + its index."""
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(self, task_ids, cameras=("agentview", "wrist"), size=256, embodiment=None, suite=None):
+        self._vec = _native.VecEnv(list(task_ids), int(size), [CAMERAS.get(c, c) for c in cameras], embodiment, suite)
+        self.num_envs = len(task_ids)
+        self._size = int(size)
+        self._max_steps = np.asarray(self._vec.max_steps)
+        self._seeds = np.zeros(self.num_envs, np.int64)
+        self._inits = np.zeros(self.num_envs, np.int64)
+        first = self._run([("start", [0.0, 0.0, 0.0])] * self.num_envs)[0][0]
+        self.single_observation_space = _space(first)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self._t = np.zeros(self.num_envs, np.int64)
+        self._done = np.zeros(self.num_envs, bool)
+
+    def _run(self, commands):
+        replies = self._vec.run(commands)
+        return [_observation(raw, self._size) for raw, _ in replies], np.array([s for _, s in replies])
+
+    def _start(self, i):
+        return ("start", [float(self._inits[i]), float(self._seeds[i]), 0.0])
+
+    @staticmethod
+    def _stack(observations):
+        return {k: np.stack([o[k] for o in observations]) for k in observations[0]}
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self._seeds = np.asarray(seed, np.int64) if np.ndim(seed) else seed + np.arange(self.num_envs)
+        init = (options or {}).get("init_state_id", 0)
+        self._inits = np.asarray(init, np.int64) if np.ndim(init) else init + np.arange(self.num_envs)
+        observations, _ = self._run([self._start(i) for i in range(self.num_envs)])
+        self._t[:] = 0
+        self._done[:] = False
+        return self._stack(observations), {"instruction": np.array(self._vec.instructions)}
+
+    def step(self, actions):
+        actions = np.asarray(actions, np.float64)
+        commands = [self._start(i) if self._done[i] else ("step", [float(a) for a in actions[i]]) for i in range(self.num_envs)]
+        observations, success = self._run(commands)
+        restarted = self._done.copy()
+        self._t = np.where(restarted, 0, self._t + 1)
+        terminated = success & ~restarted
+        truncated = ~terminated & ~restarted & (self._t >= self._max_steps)
+        self._done = terminated | truncated
+        reward = terminated.astype(np.float64)
+        return self._stack(observations), reward, terminated, truncated, {"success": terminated}
+
+    def close_extras(self, **kwargs):
+        self._vec.close()
