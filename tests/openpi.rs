@@ -94,6 +94,11 @@ fn eval(policy: &str, out: &Path, episodes: usize, extra: &[&str]) -> Output {
     eval_command(policy, out, episodes).args(extra).output().unwrap()
 }
 
+/// An array's dtype and shape, as the server logs them beside its values or digest.
+fn kind(v: &Value) -> Value {
+    serde_json::json!({"dtype": v["dtype"], "shape": v["shape"]})
+}
+
 fn episodes(dir: &Path) -> Vec<Value> {
     std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
 }
@@ -118,9 +123,9 @@ fn an_eval_episode_sends_what_openpi_s_libero_client_sends() {
         let k = &r["keys"];
         assert_eq!(k.as_object().unwrap().len(), 4, "{k}");
         for image in ["observation/image", "observation/wrist_image"] {
-            assert_eq!(k[image], serde_json::json!({"dtype": "|u1", "shape": [224, 224, 3]}));
+            assert_eq!(kind(&k[image]), serde_json::json!({"dtype": "|u1", "shape": [224, 224, 3]}));
         }
-        assert_eq!(k["observation/state"], serde_json::json!({"dtype": "<f8", "shape": [8]}));
+        assert_eq!(kind(&k["observation/state"]), serde_json::json!({"dtype": "<f8", "shape": [8]}));
         assert_eq!(k["prompt"], serde_json::json!({"type": "str", "value": instruction}));
     }
 
@@ -248,10 +253,10 @@ fn remote_proposer_world_model_and_critic_compose_a_selection_loop() {
     assert_eq!(policy.requests()[0]["keys"]["num_samples"]["value"], 4);
     let wm = &world_model.requests()[0]["keys"];
     assert_eq!(wm["conditioning"]["value"], "tracks");
-    assert_eq!(wm["candidates/tracks/agentview"], serde_json::json!({"dtype": "<f4", "shape": [4, 7, 10, 2]}));
+    assert_eq!(kind(&wm["candidates/tracks/agentview"]), serde_json::json!({"dtype": "<f4", "shape": [4, 7, 10, 2]}));
     assert_eq!(wm["observation/image"]["shape"], serde_json::json!([224, 224, 3]));
     let c = &critic.requests()[0]["keys"];
-    assert_eq!(c["frames/agentview"], serde_json::json!({"dtype": "|u1", "shape": [4, 1, 224, 224, 3]}));
+    assert_eq!(kind(&c["frames/agentview"]), serde_json::json!({"dtype": "|u1", "shape": [4, 1, 224, 224, 3]}));
 }
 
 /// The server pings every second and drops a client that leaves a ping unanswered for a second

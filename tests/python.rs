@@ -11,11 +11,17 @@ use std::process::Command;
 
 use common::{bin, stderr, tmp};
 
-/// Pinned so the test is the same on every machine.
-const PACKAGES: [&str; 4] = ["maturin==1.16.0", "gymnasium==1.4.0", "numpy==2.4.6", "mujoco==3.3.7"];
+/// Pinned so the test is the same on every machine; openpi-client with its own pins, for its
+/// LIBERO loop and the test policy server.
+const PACKAGES: [&str; 7] = ["maturin==1.16.0", "gymnasium==1.4.0", "mujoco==3.3.7", "openpi-client==0.1.2", "websockets==15.0.1", "msgpack==1.1.0", "numpy==1.26.4"];
 
 /// A venv in the user cache with the packages above (made on first use).
 fn venv() -> PathBuf {
+    static VENV: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    VENV.get_or_init(make_venv).clone()
+}
+
+fn make_venv() -> PathBuf {
     let venv = libero_core::data::cache_dir().join("python-test-venv");
     let python = venv.join("bin").join("python");
     let marker = venv.join("installed.txt");
@@ -29,7 +35,18 @@ fn venv() -> PathBuf {
     venv
 }
 
-/// Builds the wheel as `pip install` from the repository would, and installs it into `venv`.
+/// Builds the wheel as `pip install` from the repository would and installs it into the venv,
+/// once per test process.
+fn installed() -> PathBuf {
+    static DONE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DONE.get_or_init(|| {
+        let venv = venv();
+        install_wheel(&venv);
+        venv
+    })
+    .clone()
+}
+
 fn install_wheel(venv: &Path) -> PathBuf {
     let out = tmp("wheel");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -54,8 +71,7 @@ fn install_wheel(venv: &Path) -> PathBuf {
 #[test]
 fn the_wheel_is_a_drop_in_for_libero_loops() {
     let task = "libero_goal/put_the_bowl_on_the_plate";
-    let venv = venv();
-    install_wheel(&venv);
+    let venv = installed();
     let dir = tmp("python-drop-in");
     // The command line's view of the same episode: init state 0's image, and a trace of actions.
     let o = bin().args(["render", "--task", task, "--size", "64", "--out"]).arg(dir.join("render")).output().unwrap();
@@ -86,4 +102,66 @@ fn the_wheel_is_a_drop_in_for_libero_loops() {
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("equal to rollout's") && out.contains("check_env passes") && out.contains("2 serial envs") && out.contains("CLI's message"), "{out}");
+}
+
+/// The test policy server on a free port, logging every request (values of small arrays, digests
+/// of images).
+struct Server(std::process::Child, u16, PathBuf);
+
+impl Server {
+    fn start(venv: &Path, log: PathBuf) -> Server {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/openpi_test_server.py");
+        let child = Command::new(venv.join("bin").join("python")).arg(script).args(["--port", &port.to_string(), "--log"]).arg(&log).stdout(std::process::Stdio::null()).spawn().unwrap();
+        for _ in 0..300 {
+            if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+                return Server(child, port, log);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        panic!("the test server did not start");
+    }
+
+    fn requests(&self) -> Vec<serde_json::Value> {
+        std::fs::read_to_string(&self.2).unwrap_or_default().lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["keys"].clone()).collect()
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
+    let task = "libero_goal/put_the_bowl_on_the_plate";
+    let venv = installed();
+    let dir = tmp("python-openpi");
+    let theirs = Server::start(&venv, dir.join("eval.jsonl"));
+    let o = bin()
+        .args(["eval", "--suite", "libero_goal", "--tasks", task, "--episodes", "1", "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--out"])
+        .arg(dir.join("run"))
+        .args(["--policy", &format!("openpi:ws://127.0.0.1:{}", theirs.1)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ours = Server::start(&venv, dir.join("python.jsonl"));
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/openpi_loop.py");
+    let o = Command::new(venv.join("bin").join("python")).arg(script).args([task, &ours.1.to_string(), "10"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (a, b) = (theirs.requests(), ours.requests());
+    assert_eq!(a.len(), 2, "10 steps, replanning every 5");
+    assert_eq!(a.len(), b.len());
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x["prompt"], y["prompt"], "request {i}");
+        for image in ["observation/image", "observation/wrist_image"] {
+            assert_eq!(x[image]["sha256"], y[image]["sha256"], "request {i}: {image} byte for byte");
+        }
+        let (s, t) = (x["observation/state"]["values"].as_array().unwrap(), y["observation/state"]["values"].as_array().unwrap());
+        for (u, v) in s.iter().zip(t) {
+            assert!((u.as_f64().unwrap() - v.as_f64().unwrap()).abs() < 1e-9, "request {i}: state {s:?} vs {t:?}");
+        }
+    }
 }

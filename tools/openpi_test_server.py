@@ -4,7 +4,7 @@ It frames messages exactly as openpi's `WebsocketPolicyServer` does (metadata fr
 msgpack response per request, the traceback as a text frame then close 1011 on an error) and
 encodes with the `openpi-client` package's own `msgpack_numpy`, so the Rust client is checked
 against openpi's encoder rather than against itself. Every request's keys, dtypes and shapes are
-appended to --log as one JSON line.
+appended to --log as one JSON line, with small arrays' values and larger ones' sha256.
 
     python tools/openpi_test_server.py --port 8765 --log requests.jsonl [--role policy|world_model|critic]
         [--horizon 10] [--dtype f4|f8] [--die-after N] [--fail-after N] [--ping-interval S] [--api-key KEY]
@@ -23,6 +23,7 @@ K chunks (the VLAT extension) and their tracks.
 
 import argparse
 import asyncio
+import hashlib
 import http
 import json
 import os
@@ -37,7 +38,9 @@ from openpi_client import msgpack_numpy
 
 def describe(value):
     if isinstance(value, np.ndarray):
-        return {"dtype": value.dtype.str, "shape": list(value.shape)}
+        # The values too, so two clients' requests can be compared: small arrays in full, images by digest.
+        seen = {"values": value.tolist()} if value.size <= 16 else {"sha256": hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest()}
+        return {"dtype": value.dtype.str, "shape": list(value.shape), **seen}
     if isinstance(value, dict):
         return {k: describe(v) for k, v in value.items()}
     return {"type": type(value).__name__, "value": value if isinstance(value, (int, float, str)) else None}

@@ -436,8 +436,16 @@ fn task_ids(suite: &str) -> PyResult<Vec<String>> {
     Ok(select(&Registry::with_data(data.root()), suite).map_err(bad)?.into_iter().map(|t| t.id).collect())
 }
 
+/// The episode stream `eval` gives episode `episode` of seed `seed` of a task: pass it to `seed`
+/// (or `reset(seed=...)`) to replay an evaluation's episode.
+#[pyfunction]
+fn eval_stream(task_id: &str, seed: u64, episode: usize) -> u64 {
+    libero_core::run::episode::episode_seed(task_id, seed, episode)
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(eval_stream, m)?)?;
     m.add_class::<Env>()?;
     m.add_class::<VecEnv>()?;
     m.add_function(wrap_pyfunction!(task_ids, m)?)?;

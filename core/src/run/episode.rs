@@ -126,14 +126,24 @@ pub fn run(
     };
     let mut score = TrackScore::new(needs.image_size.max(1));
     let mut predicted: Option<(TrackSeries, usize)> = None;
-    for _ in 0..protocol.wait_steps {
-        if let Err(e) = env.step(&DUMMY_ACTION, |_| {}) {
+    // The first observation is the last dummy step's, its images drawn at that step's
+    // observation substep as every later one is (LIBERO's loop takes `obs` from `env.step`).
+    let mut images = BTreeMap::new();
+    let mut render_err = None;
+    for w in 0..protocol.wait_steps {
+        let last = w + 1 == protocol.wait_steps;
+        let stepped = env.step(&DUMMY_ACTION, |e| {
+            if last {
+                render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err)
+            }
+        });
+        if let Err(e) = stepped {
             return fail(0, internal(&e), decisions);
         }
     }
-    let mut images = BTreeMap::new();
-    let mut render_err = None;
-    render_cameras(renderer.as_deref_mut(), env, &needs.cameras, &mut images, &mut render_err);
+    if protocol.wait_steps == 0 {
+        render_cameras(renderer.as_deref_mut(), env, &needs.cameras, &mut images, &mut render_err);
+    }
     if let Some(e) = render_err {
         return fail(0, internal(&e), decisions);
     }

@@ -12,6 +12,6 @@ environment.
 
 Task ids are the command line's (`libero-integral tasks --suite ...`).
 """
-from ._env import LiberoEnv, LiberoVectorEnv, OffScreenRenderEnv, init_states, make, task_ids
+from ._env import LiberoEnv, LiberoVectorEnv, OffScreenRenderEnv, eval_stream, init_states, make, task_ids
 
-__all__ = ["LiberoEnv", "LiberoVectorEnv", "OffScreenRenderEnv", "init_states", "make", "task_ids"]
+__all__ = ["LiberoEnv", "LiberoVectorEnv", "OffScreenRenderEnv", "eval_stream", "init_states", "make", "task_ids"]

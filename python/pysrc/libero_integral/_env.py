@@ -11,6 +11,12 @@ IMAGE_KEYS = ("agentview_image", "robot0_eye_in_hand_image")
 CAMERAS = {"agentview": "agentview", "robot0_eye_in_hand": "wrist", "wrist": "wrist"}
 
 
+def eval_stream(task_id, seed, episode):
+    """The episode stream `libero-integral eval` uses for episode `episode` of seed `seed`: give it
+    to `seed()` or `reset(seed=...)` to replay that episode (fixture placement, noise draws)."""
+    return _native.eval_stream(task_id, int(seed), int(episode))
+
+
 def task_ids(suite="integral"):
     """The task ids of a suite (`libero_goal`, `pro`, `plus:camera,level=5`, ...)."""
     return _native.task_ids(suite)
