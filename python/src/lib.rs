@@ -71,8 +71,10 @@ fn to_dict<'py>(py: Python<'py>, obs: &Obs) -> PyResult<Bound<'py, PyDict>> {
     for (k, v) in &obs.images {
         d.set_item(*k, PyBytes::new(py, v))?;
     }
+    // Little-endian float64 bytes: NumPy reads them without a Python float per value.
     for (k, v) in &obs.vectors {
-        d.set_item(k, v.clone())?;
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        d.set_item(k, PyBytes::new(py, &bytes))?;
     }
     if let Some(t) = &obs.tracks {
         d.set_item("tracks", t)?;
@@ -156,13 +158,26 @@ impl Episode {
         v.push(("robot0_gripper_qvel".into(), p.gripper_qvel.clone()));
         v.push(("robot0_eef_pos".into(), p.eef_pos.to_vec()));
         v.push(("robot0_eef_quat".into(), xyzw(p.eef_quat)));
+        v.push(("robot0_joint_pos_cos".into(), p.joint_pos.iter().map(|q| q.cos()).collect()));
+        v.push(("robot0_joint_pos_sin".into(), p.joint_pos.iter().map(|q| q.sin()).collect()));
+        // robosuite's concatenation, in its key order.
+        let proprio = ["robot0_joint_pos", "robot0_joint_pos_cos", "robot0_joint_pos_sin", "robot0_joint_vel", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "robot0_gripper_qvel"]
+            .iter()
+            .flat_map(|k| v.iter().find(|(n, _)| n == k).map(|(_, x)| x.clone()).unwrap_or_default())
+            .collect();
+        v.push(("robot0_proprio-state".into(), proprio));
         let cs = &self.env.compiled;
         let data = self.env.data();
+        let mut object_state = Vec::new();
         for (o, ix) in cs.scene.objects.iter().zip(&cs.index.objects).filter(|(o, _)| !o.is_fixture) {
             let q = data.xquat()[ix.body];
-            v.push((format!("{}_pos", o.name), data.xpos()[ix.body].to_vec()));
-            v.push((format!("{}_quat", o.name), xyzw([q[0], q[1], q[2], q[3]])));
+            let (pos, quat) = (data.xpos()[ix.body].to_vec(), xyzw([q[0], q[1], q[2], q[3]]));
+            object_state.extend(&pos);
+            object_state.extend(&quat);
+            v.push((format!("{}_pos", o.name), pos));
+            v.push((format!("{}_quat", o.name), quat));
         }
+        v.push(("object-state".into(), object_state));
         if let Some(t) = &self.tracker {
             let tracks = t.observe(&self.env).map_err(broken)?;
             obs.tracks = Some(serde_json::to_string(&tracks).map_err(broken)?);

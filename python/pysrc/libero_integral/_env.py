@@ -28,24 +28,15 @@ def init_states(task_id, suite=None):
 
 
 def _observation(raw, size):
-    """LIBERO's observation dictionary from the native one."""
+    """LIBERO's observation dictionary from the native one (images and float64 vectors as bytes)."""
     obs = {}
     for key, value in raw.items():
         if key in IMAGE_KEYS:
-            obs[key] = np.frombuffer(value, dtype=np.uint8).reshape(size, size, 3)
+            obs[key] = np.frombuffer(value, dtype=np.uint8).reshape(size, size, 3).copy()
         elif key == "tracks":
             obs[key] = json.loads(value)
         else:
-            obs[key] = np.asarray(value, dtype=np.float64)
-    q = obs["robot0_joint_pos"]
-    obs["robot0_joint_pos_cos"] = np.cos(q)
-    obs["robot0_joint_pos_sin"] = np.sin(q)
-    # robosuite's concatenations, in its key order.
-    obs["robot0_proprio-state"] = np.concatenate([obs[k] for k in (
-        "robot0_joint_pos", "robot0_joint_pos_cos", "robot0_joint_pos_sin", "robot0_joint_vel",
-        "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "robot0_gripper_qvel")])
-    objects = [k[:-4] for k in raw if k.endswith("_pos") and not k.startswith("robot0_")]
-    obs["object-state"] = np.concatenate([np.concatenate([obs[o + "_pos"], obs[o + "_quat"]]) for o in objects]) if objects else np.zeros(0)
+            obs[key] = np.frombuffer(value, dtype=np.float64).copy()
     return obs
 
 
@@ -81,7 +72,7 @@ class OffScreenRenderEnv:
         return _observation(self._env.start(state=[float(x) for x in np.asarray(init_state).ravel()], seed=self._seed), self._size)
 
     def step(self, action):
-        raw, success = self._env.step([float(a) for a in np.asarray(action).ravel()])
+        raw, success = self._env.step(np.asarray(action, dtype=np.float64).ravel().tolist())
         return _observation(raw, self._size), float(success), bool(success), {}
 
     def check_success(self):
@@ -126,6 +117,7 @@ class LiberoEnv(gym.Env):
         self.max_steps = self._env.max_steps
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
         self._observe(self._env.start(seed=self._seed, variant=self._variant))
+        self._task_info = {"instruction": self._env.instruction, "libero_language": self._env.libero_language, "max_steps": self.max_steps}
         self.observation_space = _space(self._last)
         self._t = 0
 
@@ -136,7 +128,7 @@ class LiberoEnv(gym.Env):
         return obs
 
     def _info(self, **extra):
-        info = {"instruction": self._env.instruction, "libero_language": self._env.libero_language, "max_steps": self.max_steps, **extra}
+        info = {**self._task_info, **extra}
         if self._tracks is not None:
             info["tracks"] = self._tracks
         return info
@@ -148,10 +140,11 @@ class LiberoEnv(gym.Env):
         init = int((options or {}).get("init_state_id", 0))
         obs = self._observe(self._env.start(init=init, seed=self._seed, variant=self._variant))
         self._t = 0
+        self._task_info = {"instruction": self._env.instruction, "libero_language": self._env.libero_language, "max_steps": self.max_steps}
         return obs, self._info(init_state_id=init)
 
     def step(self, action):
-        raw, success = self._env.step([float(a) for a in np.asarray(action, dtype=np.float64).ravel()])
+        raw, success = self._env.step(np.asarray(action, dtype=np.float64).ravel().tolist())
         self._t += 1
         obs = self._observe(raw)
         return obs, float(success), bool(success), (not success) and self._t >= self.max_steps, self._info(success=bool(success))
