@@ -5,7 +5,7 @@ mod common;
 use std::path::Path;
 use std::process::Output;
 
-use common::{bin, data_root, patched_root, stderr, tmp};
+use common::{bin, data_root, patched_root, stderr, tmp, trace_line0};
 use serde_json::Value;
 
 const LIVING2: &str = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket";
@@ -255,16 +255,6 @@ fn integral_lists_the_20_tasks() {
     assert_eq!(ur5["language"], "Put the bowl on the plate");
     assert_eq!(ur5["bddl"], "bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl");
     assert!(tasks.iter().all(|t| t["id"].as_str().unwrap().starts_with("integral/")));
-}
-
-fn trace_line0(args: &[&str], name: &str) -> Value {
-    let dir = tmp(name);
-    let trace = dir.join("t.jsonl");
-    let mut all = vec!["rollout", "--policy", "zero", "--steps", "1", "--trace", trace.to_str().unwrap()];
-    all.extend_from_slice(args);
-    let o = run(&all);
-    assert!(o.status.success(), "{}", stderr(&o));
-    serde_json::from_str(std::fs::read_to_string(trace).unwrap().lines().next().unwrap()).unwrap()
 }
 
 #[test]

@@ -9,7 +9,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::process::Output;
 
-use common::{bin, data_root, stderr, tmp};
+use common::{bin, data_root, stderr, tmp, trace_line0};
 use libero_core::scene::problem_class;
 use libero_core::task::{EpisodeVariation, Registry};
 use serde_json::Value;
@@ -185,11 +185,7 @@ fn camera_and_robot_init_match_libero_plus_python() {
 fn the_camera_pose_reaches_the_rendered_scene() {
     let c = &reference()["camera"][1];
     let id = format!("plus/{}/{}", c["suite"].as_str().unwrap(), c["name"].as_str().unwrap());
-    let dir = tmp("plus-camera-trace");
-    let trace = dir.join("t.jsonl");
-    let o = run(&["rollout", "--task", &id, "--policy", "zero", "--steps", "1", "--trace", trace.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let line0: Value = serde_json::from_str(std::fs::read_to_string(trace).unwrap().lines().next().unwrap()).unwrap();
+    let line0 = trace_line0(&["--task", &id], "plus-camera-trace");
     let pos = floats(&line0["cameras"]["agentview"]["pos"]);
     let want = floats(&c["pos"]);
     assert!((0..3).all(|i| (pos[i] - want[i]).abs() < 1.5e-4), "{pos:?} vs {want:?}");
@@ -317,18 +313,9 @@ fn a_plus_run_reports_by_dimension_and_level_and_beside_the_published_rows() {
 fn robot_init_as_libero_plus_runs_keeps_the_stored_arm() {
     let id = "plus/libero_10/KITCHEN_SCENE8_put_both_moka_pots_on_the_stove_view_0_0_100_0_0_initstate_479";
     let base = "libero_10/KITCHEN_SCENE8_put_both_moka_pots_on_the_stove";
-    let line0 = |args: &[&str], name: &str| -> Value {
-        let dir = tmp(name);
-        let trace = dir.join("t.jsonl");
-        let mut all = vec!["rollout", "--policy", "zero", "--steps", "1", "--trace", trace.to_str().unwrap()];
-        all.extend_from_slice(args);
-        let o = run(&all);
-        assert!(o.status.success(), "{}", stderr(&o));
-        serde_json::from_str(std::fs::read_to_string(trace).unwrap().lines().next().unwrap()).unwrap()
-    };
-    let perturbed = line0(&["--task", id], "ri-perturbed");
-    let as_run = line0(&["--task", id, "--robot-init", "as-libero-plus-runs"], "ri-as-run");
-    let stored = line0(&["--task", base], "ri-stored");
+    let perturbed = trace_line0(&["--task", id], "ri-perturbed");
+    let as_run = trace_line0(&["--task", id, "--robot-init", "as-libero-plus-runs"], "ri-as-run");
+    let stored = trace_line0(&["--task", base], "ri-stored");
     assert_eq!(as_run["joint_pos"], stored["joint_pos"], "LIBERO-Plus's set_init_state writes the stored arm back");
     assert_ne!(perturbed["joint_pos"], stored["joint_pos"]);
     let q = floats(&perturbed["joint_pos"]);

@@ -73,12 +73,7 @@ impl From<RobotInitArg> for libero_core::task::variation::RobotInitMode {
 
 /// Looks a task up (in `suite`, or any built-in suite) and puts it on `embodiment` if given.
 pub fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> Result<Task> {
-    let registry = registry()?;
-    let task = match suite {
-        Some(s) => select(&registry, s)?.into_iter().find(|t| t.id == id).ok_or_else(|| CliError::usage(format!("unknown task '{id}' in suite '{s}'")))?,
-        None => registry.task(id)?,
-    };
-    let task = with_embodiment(task, embodiment);
+    let task = with_embodiment(libero_core::task::select::find(&registry()?, id, suite)?, embodiment);
     EmbodimentSpec::builtin(&task.embodiment)?;
     Ok(task)
 }

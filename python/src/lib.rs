@@ -84,11 +84,7 @@ fn to_dict<'py>(py: Python<'py>, obs: &Obs) -> PyResult<Bound<'py, PyDict>> {
 
 fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>) -> Result<Task> {
     let data = data()?;
-    let registry = Registry::with_data(data.root());
-    let mut task = match suite {
-        Some(s) => select(&registry, s).map_err(bad)?.into_iter().find(|t| t.id == id).ok_or_else(|| bad(format!("unknown task '{id}' in suite '{s}'")))?,
-        None => registry.task(id).map_err(bad)?,
-    };
+    let mut task = libero_core::task::select::find(&Registry::with_data(data.root()), id, suite).map_err(bad)?;
     if let Some(e) = embodiment {
         task.embodiment = e.to_string();
     }

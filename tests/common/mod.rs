@@ -69,3 +69,14 @@ pub fn episode_for(id: &str, embodiment: &str, variations: &[Variation]) -> (Env
 pub fn env_for(id: &str, embodiment: &str, variations: &[Variation]) -> Env {
     episode_for(id, embodiment, variations).0
 }
+
+/// Line 0 of a one-step `rollout` trace (the state after the init state is loaded) with `args`.
+pub fn trace_line0(args: &[&str], name: &str) -> serde_json::Value {
+    let dir = tmp(name);
+    let trace = dir.join("t.jsonl");
+    let mut all = vec!["rollout", "--policy", "zero", "--steps", "1", "--trace", trace.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let o = bin().args(&all).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_str(std::fs::read_to_string(trace).unwrap().lines().next().unwrap()).unwrap()
+}

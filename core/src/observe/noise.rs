@@ -69,15 +69,16 @@ struct Planes {
 }
 
 impl Planes {
-    fn from(img: &RgbImage, scale: f64) -> Planes {
-        Planes { h: img.height, w: img.width, v: img.data.iter().map(|&b| b as f64 * scale).collect() }
+    /// NumPy's `np.array(img) / 255.`.
+    fn from(img: &RgbImage) -> Planes {
+        Planes { h: img.height, w: img.width, v: img.data.iter().map(|&b| b as f64 / 255.0).collect() }
     }
     fn at(&self, r: usize, c: usize, ch: usize) -> f64 {
         self.v[(r * self.w + c) * 3 + ch]
     }
     /// NumPy's `np.clip(x, 0, 1) * 255` then `.astype(np.uint8)` (truncation).
-    fn to_image(&self, unit: bool) -> RgbImage {
-        let data = self.v.iter().map(|&x| if unit { x.clamp(0.0, 1.0) * 255.0 } else { x.clamp(0.0, 255.0) } as u8).collect();
+    fn to_image(&self) -> RgbImage {
+        let data = self.v.iter().map(|&x| (x.clamp(0.0, 1.0) * 255.0) as u8).collect();
         RgbImage { width: self.w, height: self.h, data }
     }
 }
@@ -241,7 +242,7 @@ impl SensorNoise {
                 let (radius, sigma) = [(5.0, 2.0), (8.0, 3.0), (10.0, 4.0), (12.0, 5.0), (15.0, 6.0), (18.0, 8.0), (20.0, 10.0), (25.0, 12.0), (30.0, 15.0), (35.0, 20.0)][s];
                 motion_blur(raw, radius, sigma, draws.uniform(-45.0, 45.0))
             }
-            NoiseKind::GaussianBlur => gaussian(&Planes::from(raw, 1.0 / 255.0), (s + 1) as f64).to_image(true),
+            NoiseKind::GaussianBlur => gaussian(&Planes::from(raw), (s + 1) as f64).to_image(),
             NoiseKind::ZoomBlur => {
                 let zooms = [(1.11, 0.01), (1.16, 0.01), (1.21, 0.02), (1.26, 0.02), (1.31, 0.03), (1.36, 0.01), (1.41, 0.01), (1.46, 0.02), (1.51, 0.02), (1.56, 0.03)][s];
                 // LIBERO-Plus crops squares by the image height: images here are square.
@@ -261,7 +262,7 @@ impl SensorNoise {
             }
             NoiseKind::Fog => {
                 let (a, decay) = [(0.5, 3.0), (1.0, 2.8), (1.5, 2.5), (2.0, 2.2), (2.5, 2.0), (3.0, 1.8), (3.5, 1.6), (4.0, 1.5), (4.5, 1.4), (5.0, 1.3)][s];
-                let mut p = Planes::from(raw, 1.0 / 255.0);
+                let mut p = Planes::from(raw);
                 let max = p.v.iter().cloned().fold(0.0, f64::max);
                 let size = raw.height.max(raw.width).next_power_of_two().max(256);
                 let map = plasma_fractal(size, decay, draws);
@@ -273,11 +274,11 @@ impl SensorNoise {
                         }
                     }
                 }
-                p.to_image(true)
+                p.to_image()
             }
             NoiseKind::GlassBlur => {
                 let (sigma, delta, iterations) = [(0.5, 1, 3), (0.7, 1, 3), (0.9, 2, 3), (1.0, 2, 2), (1.1, 3, 2), (1.3, 3, 2), (1.5, 4, 2), (1.8, 4, 2), (2.2, 5, 1), (2.5, 5, 1)][s];
-                let mut x = gaussian(&Planes::from(raw, 1.0 / 255.0), sigma).to_image(true);
+                let mut x = gaussian(&Planes::from(raw), sigma).to_image();
                 let limit = (224 * raw.height.min(raw.width) / 256) as i64;
                 let w = raw.width as i64;
                 for _ in 0..iterations {
@@ -292,7 +293,7 @@ impl SensorNoise {
                         }
                     }
                 }
-                gaussian(&Planes::from(&x, 1.0 / 255.0), sigma).to_image(true)
+                gaussian(&Planes::from(&x), sigma).to_image()
             }
         }
     }

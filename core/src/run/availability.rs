@@ -5,6 +5,7 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use crate::data::DataRoot;
 use crate::scene::liberoplus::{self, Catalog};
@@ -16,7 +17,7 @@ use crate::task::Task;
 pub struct Availability<'a> {
     data: &'a DataRoot,
     objects: Registry,
-    catalog: Option<Catalog>,
+    catalog: Option<Arc<Catalog>>,
     /// Per BDDL: what it misses, and its `(:language ...)`.
     checked: HashMap<PathBuf, (Vec<String>, Option<String>)>,
     /// Files looked for, under the data root (thousands of variant tasks share a few).
@@ -74,7 +75,7 @@ impl<'a> Availability<'a> {
             }
         }
         if plus_needed {
-            let catalog = self.catalog.get_or_insert_with(|| Catalog::load(self.data));
+            let catalog = self.catalog.get_or_insert_with(|| Catalog::shared(self.data));
             if catalog.class(&problem.problem_class).is_none() && problem_class::problem_class(&problem.problem_class).is_none() {
                 missing.push(format!("problem class '{}' (neither LIBERO's nor LIBERO-Plus's)", problem.problem_class));
             }

@@ -145,15 +145,7 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
     };
     reset.map_err(StartError::Reset)?;
     for v in &variations {
-        match v {
-            EpisodeVariation::RobotInit(r) if how.robot_init == RobotInitMode::AsLiberoPlusRuns => {
-                if r.joints.len() != env.compiled.index.arm_qpos.len() {
-                    return Err(StartError::Variation { variation: v.name(), source: EnvError::ArmDim(r.joints.len(), env.compiled.index.arm_qpos.len()) });
-                }
-                env.set_posture_target(&r.joints);
-            }
-            v => env.apply(v).map_err(|source| StartError::Variation { variation: v.name(), source })?,
-        }
+        env.apply(v, how.robot_init).map_err(|source| StartError::Variation { variation: v.name(), source })?;
     }
     let instruction = variations.iter().find_map(|v| v.instruction()).unwrap_or(&env.scene().problem.language).to_string();
     let info = TaskInfo {

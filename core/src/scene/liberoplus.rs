@@ -4,8 +4,9 @@
 //! which is on no package registry: `LIBERO_PLUS_ASSETS` names its `assets/` folder, and paths
 //! inside it are the ones LIBERO-Plus uses (`scenes/...xml`, `new_objects/...`).
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 
 use crate::data::DataRoot;
 use crate::scene::objects::{Category, Registry};
@@ -23,6 +24,18 @@ pub struct PlusClass {
     pub scene_xml: Option<String>,
     pub floor_style: Option<String>,
     pub wall_style: Option<String>,
+}
+
+/// A LIBERO-Plus class resolved against the asset folder: what `scene::assemble` takes instead of
+/// the LIBERO class's scene XML and styles.
+#[derive(Debug, Clone, Default)]
+pub struct Resolved {
+    pub scene_xml: Option<PathBuf>,
+    /// LIBERO styles by name; styles LIBERO lacks as LIBERO-Plus's texture files.
+    pub floor_style: Option<String>,
+    pub wall_style: Option<String>,
+    pub floor_texture: Option<PathBuf>,
+    pub wall_texture: Option<PathBuf>,
 }
 
 /// What LIBERO-Plus's Python says about its problem classes, styles and new objects.
@@ -58,9 +71,17 @@ fn quoted_after<'a>(text: &'a str, key: &str) -> Option<&'a str> {
 }
 
 impl Catalog {
-    /// Reads the package's `problems/*.py` and `custom_objects.py` under the data root (an empty
-    /// catalog where they are missing: then no LIBERO-Plus-only scene resolves).
-    pub fn load(data: &DataRoot) -> Catalog {
+    /// The data root's catalog, read once per process: its Python is some 8 MB, and both the
+    /// availability check and the scene build of every LIBERO-Plus-only task consult it.
+    pub fn shared(data: &DataRoot) -> Arc<Catalog> {
+        static CATALOGS: Mutex<BTreeMap<PathBuf, Arc<Catalog>>> = Mutex::new(BTreeMap::new());
+        let mut catalogs = CATALOGS.lock().unwrap_or_else(|e| e.into_inner());
+        catalogs.entry(data.root().to_path_buf()).or_insert_with(|| Arc::new(Catalog::load(data))).clone()
+    }
+
+    /// Reads the package's `problems/*.py`, `custom_objects.py` and `style.py` under the data root
+    /// (an empty catalog where they are missing: then no LIBERO-Plus-only scene resolves).
+    fn load(data: &DataRoot) -> Catalog {
         let dir = data.root().join(crate::task::plus::DIR);
         let mut catalog = Catalog::default();
         let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("problems")).map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect()).unwrap_or_default();
@@ -126,9 +147,10 @@ impl Catalog {
     }
 }
 
-/// LIBERO-Plus's asset folder, from `LIBERO_PLUS_ASSETS`.
+/// LIBERO-Plus's asset folder, from `LIBERO_PLUS_ASSETS`, made absolute (the scene XML names its
+/// textures relative to itself, so paths written into it must not depend on the working folder).
 pub fn assets_dir() -> Option<PathBuf> {
-    std::env::var_os(ASSETS_ENV).filter(|v| !v.is_empty()).map(PathBuf::from)
+    std::env::var_os(ASSETS_ENV).filter(|v| !v.is_empty()).map(|v| std::path::absolute(&v).unwrap_or_else(|_| PathBuf::from(v)))
 }
 
 /// What `problem` needs from LIBERO-Plus's asset folder that is not there: its scene XML if its
@@ -159,9 +181,9 @@ pub fn missing(catalog: &Catalog, problem: &Problem, objects: &Registry) -> Vec<
 }
 
 /// `problem` made buildable: a LIBERO-Plus problem class replaced by the LIBERO class it extends,
-/// returned with its scene XML, and the textures of styles LIBERO lacks, made absolute paths in the
-/// asset folder; LIBERO-Plus's new object categories added to `objects` with their models there.
-pub fn resolve(catalog: &Catalog, problem: &mut Problem, objects: &mut Registry) -> Option<PlusClass> {
+/// returned with its scene XML and the textures of styles LIBERO lacks in the asset folder;
+/// LIBERO-Plus's new object categories added to `objects` with their models there.
+pub fn resolve(catalog: &Catalog, problem: &mut Problem, objects: &mut Registry) -> Option<Resolved> {
     let dir = assets_dir().unwrap_or_default();
     for inst in problem.objects.iter().chain(&problem.fixtures) {
         if objects.get(&inst.category).is_none()
@@ -172,14 +194,14 @@ pub fn resolve(catalog: &Catalog, problem: &mut Problem, objects: &mut Registry)
     }
     let class = catalog.class(&problem.problem_class)?.clone();
     problem.problem_class = class.base.name.to_string();
-    let absolute = |f: String| dir.join(f).to_string_lossy().into_owned();
-    let style = |s: Option<String>, floor: bool| s.map(|s| catalog.texture(&s, floor).map_or(s, absolute));
-    Some(PlusClass {
-        scene_xml: class.scene_xml.map(absolute),
-        floor_style: style(class.floor_style, true),
-        wall_style: style(class.wall_style, false),
-        base: class.base,
-    })
+    // A style is LIBERO's (kept by name) or LIBERO-Plus's (its texture file).
+    let split = |s: Option<String>, floor: bool| match s.as_deref().and_then(|s| catalog.texture(s, floor)) {
+        Some(texture) => (None, Some(dir.join(texture))),
+        None => (s, None),
+    };
+    let (floor_style, floor_texture) = split(class.floor_style, true);
+    let (wall_style, wall_texture) = split(class.wall_style, false);
+    Some(Resolved { scene_xml: class.scene_xml.map(|x| dir.join(x)), floor_style, wall_style, floor_texture, wall_texture })
 }
 
 #[cfg(test)]

@@ -130,6 +130,9 @@ pub struct Styles<'a> {
     pub wall: Option<&'a str>,
     /// A scene XML that replaces the problem class's (LIBERO-Plus's light and background classes).
     pub scene_xml: Option<&'a Path>,
+    /// Floor and wall texture files that replace a style's (LIBERO-Plus's styles LIBERO lacks).
+    pub floor_texture: Option<&'a Path>,
+    pub wall_texture: Option<&'a Path>,
 }
 
 pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &EmbodimentSpec, registry: &Registry, styles: Styles) -> Result<Scene, SceneError> {
@@ -271,11 +274,10 @@ fn build_arena(data: &DataRoot, class: &ProblemClass, styles: Styles) -> Result<
     }
     let floor = styles.floor.unwrap_or(class.floor_style);
     let wall = styles.wall.unwrap_or(class.wall_style);
-    for (texture, table, style) in [("texplane", FLOOR_STYLE, floor), ("tex-wall", WALL_STYLE, wall)] {
-        // A style LIBERO lacks comes as LIBERO-Plus's texture file (`scene::liberoplus`).
-        if Path::new(style).is_absolute() {
+    for (texture, table, style, file) in [("texplane", FLOOR_STYLE, floor, styles.floor_texture), ("tex-wall", WALL_STYLE, wall, styles.wall_texture)] {
+        if let Some(file) = file {
             if let Some(tex) = arena.section_mut("asset").children.iter_mut().find(|t| t.tag == "texture" && t.get("name") == Some(texture)) {
-                tex.set("file", style);
+                tex.set("file", file.to_string_lossy().into_owned());
             }
             continue;
         }

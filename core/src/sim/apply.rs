@@ -7,9 +7,11 @@
 use crate::sim::edit;
 use crate::sim::env::{Env, EnvError};
 use crate::task::EpisodeVariation;
+use crate::task::variation::RobotInitMode;
 
 impl Env {
-    pub fn apply(&mut self, variation: &EpisodeVariation) -> Result<(), EnvError> {
+    /// Applies `variation`; `robot_init` says how a robot-init variation starts the arm.
+    pub fn apply(&mut self, variation: &EpisodeVariation, robot_init: RobotInitMode) -> Result<(), EnvError> {
         match variation {
             EpisodeVariation::Camera(view) => {
                 let class = self.scene().class;
@@ -25,7 +27,10 @@ impl Env {
                 if r.joints.len() != n {
                     return Err(EnvError::ArmDim(r.joints.len(), n));
                 }
-                self.set_arm_joints(&r.joints);
+                match robot_init {
+                    RobotInitMode::Perturbed => self.set_arm_joints(&r.joints),
+                    RobotInitMode::AsLiberoPlusRuns => self.set_posture_target(&r.joints),
+                }
                 Ok(())
             }
             EpisodeVariation::Swap { a, b } => {

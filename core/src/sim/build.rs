@@ -2,7 +2,7 @@
 //! MJCF on the embodiment, compile, resolve names and check that every goal atom can be
 //! evaluated, so a defect fails here, before any episode runs.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::data::{AssetError, DataRoot};
 use crate::scene::objects::Registry;
@@ -32,9 +32,14 @@ pub fn build(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize, v
     let mut objects = Registry::builtin();
     // LIBERO-Plus's light, background and layout scenes (only looked up for what LIBERO lacks).
     let unknown = crate::scene::problem_class(&problem.problem_class).is_none() || problem.objects.iter().chain(&problem.fixtures).any(|i| objects.get(&i.category).is_none());
-    let plus = if unknown { liberoplus::resolve(&liberoplus::Catalog::load(data), &mut problem, &mut objects) } else { None };
-    let plus_xml = plus.as_ref().and_then(|c| c.scene_xml.as_ref().map(PathBuf::from));
-    let mut styles = Styles { floor: plus.as_ref().and_then(|c| c.floor_style.as_deref()), wall: plus.as_ref().and_then(|c| c.wall_style.as_deref()), scene_xml: plus_xml.as_deref() };
+    let plus = if unknown { liberoplus::resolve(&liberoplus::Catalog::shared(data), &mut problem, &mut objects) } else { None }.unwrap_or_default();
+    let mut styles = Styles {
+        floor: plus.floor_style.as_deref(),
+        wall: plus.wall_style.as_deref(),
+        scene_xml: plus.scene_xml.as_deref(),
+        floor_texture: plus.floor_texture.as_deref(),
+        wall_texture: plus.wall_texture.as_deref(),
+    };
     for v in variations {
         v.edit_problem(&mut problem)?;
         let (floor, wall) = v.styles();

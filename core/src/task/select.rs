@@ -32,6 +32,17 @@ pub enum SelectError {
     Empty(String),
     #[error("--sample must be at least 1")]
     Sample,
+    #[error("unknown task '{id}' in suite '{suite}'")]
+    NotInSuite { id: String, suite: String },
+}
+
+/// Task `id`, looked up in `suite` (a selector or suite file) if given, else in every built-in
+/// suite.
+pub fn find(registry: &Registry, id: &str, suite: Option<&str>) -> Result<Task, SelectError> {
+    match suite {
+        Some(s) => select(registry, s)?.into_iter().find(|t| t.id == id).ok_or_else(|| SelectError::NotInSuite { id: id.to_string(), suite: s.to_string() }),
+        None => Ok(registry.task(id)?),
+    }
 }
 
 fn words(dimension: &str) -> impl Iterator<Item = String> + '_ {

@@ -115,9 +115,7 @@ impl Task {
         let file = self.bddl.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
         libero_language(&file)
     }
-}
 
-impl Task {
     /// A task of LIBERO's layout with nothing varied.
     fn new(id: String, suite: &str, base_suite: &str, bddl: PathBuf, init_states: PathBuf, max_steps: u32) -> Task {
         Task {

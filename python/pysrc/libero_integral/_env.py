@@ -47,10 +47,16 @@ class OffScreenRenderEnv:
     `[::-1, ::-1]` still applies.
     """
 
+    # LIBERO's arguments that only say what an offscreen evaluation environment is anyway.
+    _LIBERO_DEFAULTS = {"has_renderer", "has_offscreen_renderer", "use_camera_obs", "render_gpu_device_id", "hard_reset", "ignore_done", "horizon"}
+
     def __init__(self, task_id=None, camera_heights=128, camera_widths=128, camera_names=("agentview", "robot0_eye_in_hand"),
-                 embodiment=None, suite=None, bddl_file_name=None, **_ignored):
-        if task_id is None:
-            raise ValueError("OffScreenRenderEnv needs task_id= (a libero-integral task id such as 'libero_goal/put_the_bowl_on_the_plate'); bddl_file_name is LIBERO's, not ours")
+                 embodiment=None, suite=None, bddl_file_name=None, **kwargs):
+        if task_id is None or bddl_file_name is not None:
+            raise ValueError("OffScreenRenderEnv takes task_id= (a libero-integral task id such as 'libero_goal/put_the_bowl_on_the_plate'), not LIBERO's bddl_file_name=")
+        unsupported = sorted(set(kwargs) - self._LIBERO_DEFAULTS)
+        if unsupported:
+            raise ValueError(f"OffScreenRenderEnv: unsupported argument(s) {', '.join(unsupported)} (embodiment= picks the robot)")
         if camera_heights != camera_widths:
             raise ValueError(f"images are square: camera_heights {camera_heights} != camera_widths {camera_widths}")
         unknown = [c for c in camera_names if c not in CAMERAS]
