@@ -2,7 +2,8 @@
 //! `gymnasium` and `mujoco==3.3.7` from PyPI (the wheel's libmujoco is the one it loads), and
 //! driven by `tests/python/drop_in.py`: an openpi-style LIBERO loop whose images and states equal
 //! the command line's, Gymnasium's `check_env`, a vector environment on threads equal to serial
-//! ones, and bad input raising `ValueError`.
+//! ones, and bad input raising `ValueError`; openpi's own loop against the test policy server; and
+//! `tests/python/lerobot_loop.py`, lerobot-eval's rollout loop on `libero_integral.lerobot`.
 
 mod common;
 
@@ -164,4 +165,14 @@ fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
             assert!((u.as_f64().unwrap() - v.as_f64().unwrap()).abs() < 1e-9, "request {i}: state {s:?} vs {t:?}");
         }
     }
+}
+
+#[test]
+fn a_lerobot_style_vector_loop_runs_on_rust_threads() {
+    let venv = installed();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/lerobot_loop.py");
+    // libero_goal's task 4: put the bowl on the plate.
+    let o = Command::new(venv.join("bin").join("python")).arg(script).arg("4").output().unwrap();
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("equals serial episodes"));
 }

@@ -106,6 +106,35 @@ struct Episode {
     images: BTreeMap<String, RgbImage>,
 }
 
+/// An object's pose in the gripper's frame, as robosuite's `obj_to_eef_pos`/`_quat` sensors give it
+/// (`pose_in_A_to_pose_in_B(obj_pose, pose_inv(eef_pose))`); quaternions wxyz here, the rotation's
+/// scalar part made non-negative as `transform_utils.mat2quat` does. robosuite takes that
+/// quaternion from a float32 eigen-decomposition, so its values agree with these to about 1e-6.
+fn in_gripper_frame(eef_pos: [f64; 3], eef: [f64; 4], pos: [f64; 3], quat: [f64; 4]) -> ([f64; 3], [f64; 4]) {
+    let [w, x, y, z] = eef;
+    let d = [pos[0] - eef_pos[0], pos[1] - eef_pos[1], pos[2] - eef_pos[2]];
+    // R(eef)^T d, with R from the unit quaternion.
+    let r = [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
+    ];
+    let rel_pos = [0, 1, 2].map(|i| r[0][i] * d[0] + r[1][i] * d[1] + r[2][i] * d[2]);
+    // conj(eef) * quat.
+    let [b0, b1, b2, b3] = quat;
+    let (a0, a1, a2, a3) = (w, -x, -y, -z);
+    let mut q = [
+        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+    ];
+    if q[0] < 0.0 {
+        q = q.map(|c| -c);
+    }
+    (rel_pos, q)
+}
+
 impl Episode {
     fn new(task_id: &str, size: usize, cameras: Option<Vec<String>>, embodiment: Option<&str>, suite: Option<&str>, tracks: bool) -> Result<Self> {
         if !(1..=MAX_SIZE).contains(&size) {
@@ -167,11 +196,14 @@ impl Episode {
         let mut object_state = Vec::new();
         for (o, ix) in cs.scene.objects.iter().zip(&cs.index.objects).filter(|(o, _)| !o.is_fixture) {
             let q = data.xquat()[ix.body];
-            let (pos, quat) = (data.xpos()[ix.body].to_vec(), xyzw([q[0], q[1], q[2], q[3]]));
-            object_state.extend(&pos);
-            object_state.extend(&quat);
-            v.push((format!("{}_pos", o.name), pos));
-            v.push((format!("{}_quat", o.name), quat));
+            let q = [q[0], q[1], q[2], q[3]];
+            let pos = data.xpos()[ix.body].to_vec();
+            let (rel_pos, rel_quat) = in_gripper_frame(p.eef_pos, p.eef_quat, [pos[0], pos[1], pos[2]], q);
+            // LIBERO's `_create_obj_sensors`, in its order: pos, quat, to_eef_pos, to_eef_quat.
+            for (suffix, value) in [("pos", pos), ("quat", xyzw(q)), ("to_robot0_eef_pos", rel_pos.to_vec()), ("to_robot0_eef_quat", xyzw(rel_quat))] {
+                object_state.extend(&value);
+                v.push((format!("{}_{suffix}", o.name), value));
+            }
         }
         v.push(("object-state".into(), object_state));
         if let Some(t) = &self.tracker {
@@ -345,6 +377,7 @@ pub struct VecEnv {
     workers: Vec<Worker>,
     max_steps: Vec<u32>,
     instructions: Vec<String>,
+    init_counts: Vec<usize>,
 }
 
 #[pymethods]
@@ -360,7 +393,7 @@ impl VecEnv {
         for id in &task_ids {
             let (commands, inbox) = mpsc::channel::<Command>();
             let (outbox, replies) = mpsc::channel();
-            let (hello, welcome) = mpsc::channel::<Result<(u32, String)>>();
+            let (hello, welcome) = mpsc::channel::<Result<(u32, String, usize)>>();
             let (id, cameras, embodiment, suite) = (id.clone(), cameras.clone(), embodiment.clone(), suite.clone());
             let thread = std::thread::spawn(move || {
                 let mut episode = match Episode::new(&id, size, cameras, embodiment.as_deref(), suite.as_deref(), false) {
@@ -370,7 +403,7 @@ impl VecEnv {
                         return;
                     }
                 };
-                let _ = hello.send(Ok((episode.task.max_steps, episode.task.paraphrase().unwrap_or(&episode.env.scene().problem.language).to_string())));
+                let _ = hello.send(Ok((episode.task.max_steps, episode.task.paraphrase().unwrap_or(&episode.env.scene().problem.language).to_string(), episode.states.rows)));
                 for command in inbox {
                     let reply = match command {
                         Command::Start { init, seed, variant } => episode.start(init, None, seed, variant).map(|o| (o, false)),
@@ -384,34 +417,45 @@ impl VecEnv {
             workers.push(Worker { commands, replies: std::sync::Mutex::new(replies), thread: Some(thread) });
             ready.push(welcome);
         }
-        let hellos: Vec<Result<(u32, String)>> = py.allow_threads(move || ready.iter().map(|w| w.recv().unwrap_or_else(|_| Err(broken("a worker thread ended")))).collect());
+        let hellos: Vec<Result<(u32, String, usize)>> = py.allow_threads(move || ready.iter().map(|w| w.recv().unwrap_or_else(|_| Err(broken("a worker thread ended")))).collect());
         let mut max_steps = Vec::new();
         let mut instructions = Vec::new();
+        let mut init_counts = Vec::new();
         for h in hellos {
-            let (m, i) = h?;
+            let (m, i, n) = h?;
             max_steps.push(m);
             instructions.push(i);
+            init_counts.push(n);
         }
-        Ok(VecEnv { workers, max_steps, instructions })
+        Ok(VecEnv { workers, max_steps, instructions, init_counts })
     }
 
-    /// Per environment, `("start", init, seed, variant)` or `("step", action)`; returns each
-    /// one's observation and success.
-    fn run<'py>(&mut self, py: Python<'py>, commands: Vec<(String, Vec<f64>)>) -> PyResult<Vec<(Bound<'py, PyDict>, bool)>> {
+    /// Per environment, `("start", init, seed, variant)`, `("step", action)` or `("hold", [])`
+    /// (left as it is: an episode that ended and waits for a reset); returns each one's
+    /// observation and success, `None` for those held.
+    fn run<'py>(&mut self, py: Python<'py>, commands: Vec<(String, Vec<f64>)>) -> PyResult<Vec<Option<(Bound<'py, PyDict>, bool)>>> {
         if commands.len() != self.workers.len() {
             return Err(bad(format!("{} commands for {} environments", commands.len(), self.workers.len())).into());
         }
+        let mut sent = Vec::new();
         for (w, (kind, args)) in self.workers.iter().zip(commands) {
             let command = match kind.as_str() {
                 "start" => Command::Start { init: args.first().copied().unwrap_or(0.0) as usize, seed: args.get(1).copied().unwrap_or(0.0) as u64, variant: args.get(2).copied().unwrap_or(0.0) as usize },
                 "step" => Command::Step(args),
+                "hold" => {
+                    sent.push(false);
+                    continue;
+                }
                 other => return Err(bad(format!("unknown command '{other}'")).into()),
             };
             w.commands.send(command).map_err(|_| broken("a worker thread ended"))?;
+            sent.push(true);
         }
         let workers = &self.workers;
-        let replies: Vec<Result<(Obs, bool)>> = py.allow_threads(|| workers.iter().map(|w| w.replies.lock().unwrap_or_else(|e| e.into_inner()).recv().unwrap_or_else(|_| Err(broken("a worker thread ended")))).collect());
-        replies.into_iter().map(|r| { let (o, s) = r?; Ok((to_dict(py, &o)?, s)) }).collect()
+        let replies: Vec<Option<Result<(Obs, bool)>>> = py.allow_threads(|| {
+            workers.iter().zip(&sent).map(|(w, &sent)| sent.then(|| w.replies.lock().unwrap_or_else(|e| e.into_inner()).recv().unwrap_or_else(|_| Err(broken("a worker thread ended"))))).collect()
+        });
+        replies.into_iter().map(|r| r.map(|r| { let (o, s) = r?; Ok((to_dict(py, &o)?, s)) }).transpose()).collect()
     }
 
     #[getter]
@@ -422,6 +466,12 @@ impl VecEnv {
     #[getter]
     fn instructions(&self) -> Vec<String> {
         self.instructions.clone()
+    }
+
+    /// How many stored init states each environment's task has.
+    #[getter]
+    fn init_counts(&self) -> Vec<usize> {
+        self.init_counts.clone()
     }
 
     fn close(&mut self) {

@@ -58,6 +58,22 @@ def read_png(path):
     return out.reshape(height, width, 3).astype(np.uint8)
 
 
+def check_object_keys(obs):
+    """LIBERO's object observables (`_create_obj_sensors`): pos, quat, and the pose in the gripper's
+    frame, concatenated per object in that order into `object-state`."""
+    from libero_integral.lerobot import quat_to_mat
+    names = [k[: -len("_to_robot0_eef_pos")] for k in obs if k.endswith("_to_robot0_eef_pos")]
+    assert names, "objects have their pose in the gripper's frame"
+    r_eef, p_eef = quat_to_mat(obs["robot0_eef_quat"]), obs["robot0_eef_pos"]
+    state = []
+    for n in names:
+        rel_pos, rel_quat = obs[f"{n}_to_robot0_eef_pos"], obs[f"{n}_to_robot0_eef_quat"]
+        assert np.abs(rel_pos - r_eef.T @ (obs[f"{n}_pos"] - p_eef)).max() < 1e-9, n
+        assert np.abs(quat_to_mat(rel_quat) - r_eef.T @ quat_to_mat(obs[f"{n}_quat"])).max() < 1e-9 and rel_quat[3] >= 0, n
+        state += [obs[f"{n}_pos"], obs[f"{n}_quat"], rel_pos, rel_quat]
+    assert np.array_equal(np.concatenate(state), obs["object-state"])
+
+
 def main(task, render_png, trace_file, actions_file, errors_file):
     trace = [json.loads(line) for line in open(trace_file)]
     actions = json.load(open(actions_file))
@@ -76,6 +92,7 @@ def main(task, render_png, trace_file, actions_file, errors_file):
     assert np.abs(obs["robot0_eef_pos"] - np.array(trace[0]["eef_pos"])).max() < 1e-9
     w, x, y, z = trace[0]["eef_quat"]
     assert np.abs(obs["robot0_eef_quat"] - np.array([x, y, z, w])).max() < 1e-9, "robosuite's xyzw"
+    check_object_keys(obs)
     for t, action in enumerate(actions):
         obs, reward, done, info = env.step(action)
         line = trace[t + 1]

@@ -59,6 +59,7 @@ pub fn camera_info(env: &Env, name: &str, size: usize) -> Result<CameraInfo, Cam
 /// One GL context and scene for an environment's model; cameras are switched per render.
 pub struct Renderer {
     inner: MjRenderer<Arc<MjModel>>,
+    model: Arc<MjModel>,
     size: usize,
     /// LIBERO-Plus's sensor noise on agentview images, for the episode it is set for.
     agentview_noise: Option<NoiseStream>,
@@ -84,7 +85,7 @@ impl Renderer {
         let mut inner = unsafe { lod.with_simplified(env.model_ptr(), build) }.map_err(|e| CameraError::Gl(e.to_string()))?;
         // robosuite renders visual geoms only (group 1); collision geoms (group 0) stay hidden.
         inner.opts_mut().geomgroup[0] = 0;
-        Ok(Renderer { inner, size, agentview_noise: None })
+        Ok(Renderer { inner, model: env.model().clone(), size, agentview_noise: None })
     }
 
     pub fn size(&self) -> usize {
@@ -119,6 +120,18 @@ impl Renderer {
     }
 }
 
+impl Drop for Renderer {
+    /// mujoco-rs frees MuJoCo's GL context (`mjr_freeContext`) without first making its own
+    /// OpenGL context current. A renderer dropped while another renderer of the same thread is
+    /// current would delete that one's framebuffers and textures, since object names are per
+    /// context and start alike: the other then draws black (`env = make(...)` in a Python loop
+    /// did this). One draw makes this renderer's context current before it is freed.
+    fn drop(&mut self) {
+        let mut data = MjData::new(self.model.clone());
+        self.inner.sync(&mut data);
+    }
+}
+
 pub fn write_png(image: &RgbImage, path: &std::path::Path) -> std::io::Result<()> {
     let file = std::io::BufWriter::new(std::fs::File::create(path)?);
     let mut enc = png::Encoder::new(file, image.width as u32, image.height as u32);
@@ -127,4 +140,22 @@ pub fn write_png(image: &RgbImage, path: &std::path::Path) -> std::io::Result<()
     let mut w = enc.write_header().map_err(std::io::Error::other)?;
     w.write_image_data(&image.data).map_err(std::io::Error::other)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::fixture;
+
+    #[test]
+    fn dropping_a_renderer_leaves_another_of_its_thread_drawing() {
+        let mut env = fixture::env(0.0);
+        let mut first = Renderer::new(&env, 32).unwrap();
+        let expected = first.render(&mut env, "agentview").unwrap();
+        assert!(expected.data.iter().any(|&v| v > 0), "the fixture's agentview is not black");
+        // The second renderer's context is current when the first is dropped.
+        let mut second = Renderer::new(&env, 32).unwrap();
+        drop(first);
+        assert_eq!(second.render(&mut env, "agentview").unwrap(), expected);
+    }
 }

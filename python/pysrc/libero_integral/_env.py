@@ -188,7 +188,7 @@ class LiberoVectorEnv(gym.vector.VectorEnv):
 
     def _run(self, commands):
         replies = self._vec.run(commands)
-        return [_observation(raw, self._size) for raw, _ in replies], np.array([s for _, s in replies])
+        return [None if r is None else _observation(r[0], self._size) for r in replies], np.array([r is not None and r[1] for r in replies])
 
     def _start(self, i):
         return ("start", [float(self._inits[i]), float(self._seeds[i]), 0.0])
