@@ -49,6 +49,7 @@ fn episodes_per_minute(data: &DataRoot, id: &str, policy: &str, episodes: usize,
         replan: 5,
         protocol: "openpi".into(),
         robot_init: Default::default(),
+        shard: None,
     };
     let dir = std::env::temp_dir().join(format!("libero-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

@@ -29,6 +29,9 @@ enum Command {
     Rollout(rollout::Args),
     /// Evaluate a policy on a suite: episodes × seeds per task, in parallel, resumable.
     Eval(eval::Args),
+    /// Join the shard runs of a cluster evaluation (`eval --shard K/N`) into one run, refusing
+    /// shards of another run, simulator, data or protocol, and list what is missing.
+    Merge(merge::Args),
     /// Rebuild summary.json, report.md and categories.svg of a run and print one format.
     Report(report::Args),
     /// Put several runs side by side (best per column marked), with paired comparisons against
@@ -54,6 +57,7 @@ fn main() -> ExitCode {
         Command::Render(a) => render::exec(a),
         Command::Rollout(a) => rollout::exec(a),
         Command::Eval(a) => eval::exec(a),
+        Command::Merge(a) => merge::exec(a),
         Command::Report(a) => report::exec(a),
         Command::Compare(a) => compare::exec(a),
         Command::Check(a) => check::exec(a),

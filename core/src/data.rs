@@ -127,6 +127,16 @@ impl DataRoot {
     pub fn robosuite_assets(&self) -> PathBuf {
         self.root.join("robosuite")
     }
+
+    /// What the data is, for a run's fingerprint: each pinned wheel as `name==version sha256`
+    /// (verified when it was installed), or the `LIBERO_INTEGRAL_DATA` root a user supplied.
+    pub fn packages(&self) -> Vec<String> {
+        if std::env::var_os(DATA_ENV).is_some() {
+            return vec![format!("{DATA_ENV}={}", self.root.display())];
+        }
+        let packages: Packages = toml::from_str(PACKAGES_TOML).expect("assets/packages.toml is valid");
+        packages.package.iter().map(|p| format!("{}=={} {}", p.name, p.version, p.sha256)).collect()
+    }
 }
 
 /// `<cache>/install.lock`, holding the installing process's id while it downloads and unpacks; a

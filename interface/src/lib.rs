@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 
 /// What the benchmark tells a policy when an episode starts.
@@ -38,6 +38,22 @@ pub struct Needs {
     pub privileged: bool,
     /// A [`Simulator`] in [`Policy::act_with`]: for oracle world models only.
     pub simulator: bool,
+}
+
+/// What a policy's client does to an observation before its model sees it, as a run's protocol
+/// fingerprint records it. Local policies take the observation as it is.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Preprocessing {
+    /// What is done to the images (`as rendered` for none).
+    pub images: String,
+    /// Which instruction is sent (`instruction`: the task's, as the episode gives it).
+    pub prompt: String,
+}
+
+impl Default for Preprocessing {
+    fn default() -> Self {
+        Preprocessing { images: "as rendered".into(), prompt: "instruction".into() }
+    }
 }
 
 /// A track point in pixels of an upright image: `[u, v, visible]` (u right, v down, origin at the
@@ -305,6 +321,11 @@ pub trait Policy: Send {
     }
     fn reset(&mut self, task: &TaskInfo, seed: u64) -> Result<(), PolicyError>;
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError>;
+
+    /// What the policy's client does to observations (for the run's fingerprint).
+    fn preprocessing(&self) -> Preprocessing {
+        Preprocessing::default()
+    }
 
     /// Called instead of [`Policy::act`] when [`Needs::simulator`] is set.
     fn act_with(&mut self, obs: &Observation, _sim: &mut dyn Simulator) -> Result<ActionChunk, PolicyError> {

@@ -55,6 +55,16 @@ pub fn exec(args: Args) -> Result<()> {
         Some(Reference::Pro) => compare::References::Of("pro"),
     };
     let (text, runs) = compare::compare(&args.dirs, &args.names, matches!(args.format, Format::Latex), refs)?;
+    // Runs side by side should differ only in the policy: say where their fingerprints do not.
+    let first = runs.first().and_then(|r| r.fingerprint.as_ref());
+    for (dir, run) in args.dirs.iter().zip(&runs).skip(1) {
+        if let (Some(a), Some(b)) = (first, run.fingerprint.as_ref()) {
+            let d = a.differences(b);
+            for field in d.results.iter().chain(&d.project) {
+                eprintln!("warning: {} vs {}: {field}", args.dirs[0].display(), dir.display());
+            }
+        }
+    }
     print!("{text}");
     if let Some(path) = &args.svg {
         std::fs::write(path, report::svg_chart(&runs)).map_err(|e| CliError::new(Class::Infrastructure, format!("cannot write {}: {e}", path.display())))?;

@@ -3,6 +3,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use libero_core::data::DataRoot;
+use libero_core::results::grid::{Shard, ShardSource};
 use libero_core::results::{EpisodeResult, RunSpec, TaskEntry, report};
 use libero_core::run::eval::{self, Options, Progress};
 use libero_core::scene::EmbodimentSpec;
@@ -67,6 +68,15 @@ pub struct Args {
     /// Cap every task's policy steps at N (for smoke tests; the cap is part of the run).
     #[arg(long)]
     max_steps: Option<u32>,
+    /// Run only shard K of N of the run's (task, seed, episode) grid (K from 1; shards are
+    /// contiguous and balanced by step caps), or `auto`: K and N from a Slurm array task or a
+    /// Kubernetes Indexed Job (with --shards N). Environment variables are read only with auto.
+    /// Put each shard in its own --out and join them with `merge`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// The number of shards, for --shard auto in a Kubernetes Indexed Job (its completions).
+    #[arg(long)]
+    shards: Option<usize>,
     /// Stop the run at the first episode that could not be run (a dead policy server), recording
     /// nothing for it, instead of going on; finished episodes stay on disk.
     #[arg(long)]
@@ -106,6 +116,30 @@ impl Progress for Bar {
     fn finish(&mut self) {
         self.0.finish_and_clear();
     }
+}
+
+/// `--shard K/N` as given, or `auto` from the scheduler's environment (said on stderr).
+fn shard(args: &Args) -> Result<Option<Shard>> {
+    let Some(text) = args.shard.as_deref() else {
+        return match args.shards {
+            Some(_) => Err(CliError::usage("--shards is for --shard auto")),
+            None => Ok(None),
+        };
+    };
+    if text != "auto" {
+        let s = Shard::parse(text).map_err(CliError::usage)?;
+        if args.shards.is_some_and(|n| n != s.count) {
+            return Err(CliError::usage(format!("--shard {text} but --shards {}", args.shards.expect("checked"))));
+        }
+        return Ok(Some(s));
+    }
+    let (s, source) = Shard::auto(args.shards, |k| std::env::var(k).ok()).map_err(CliError::usage)?;
+    let from = match source {
+        ShardSource::Slurm => "a Slurm array task (SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN + 1 of SLURM_ARRAY_TASK_COUNT)",
+        ShardSource::Kubernetes => "a Kubernetes Indexed Job (JOB_COMPLETION_INDEX + 1 of --shards)",
+    };
+    eprintln!("shard {s} from {from}");
+    Ok(Some(s))
 }
 
 pub fn exec(args: Args) -> Result<()> {
@@ -171,7 +205,11 @@ pub fn exec(args: Args) -> Result<()> {
         replan,
         protocol: preset.name.to_string(),
         robot_init: args.robot_init.map_or(preset.robot_init, Into::into),
+        shard: shard(&args)?,
     };
+    if spec.shard.is_some() && libero_core::results::grid::Grid::new(&spec).is_empty() {
+        eprintln!("shard {} holds no episode of this run (more shards than episodes)", spec.shard.expect("checked"));
+    }
     let data = DataRoot::locate()?;
     let mut availability = libero_core::run::availability::Availability::new(&data);
     let unavailable = tasks.iter().filter(|t| !availability.missing(t).is_empty()).count();

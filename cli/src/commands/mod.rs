@@ -5,6 +5,7 @@ pub mod calibrate;
 pub mod check;
 pub mod compare;
 pub mod eval;
+pub mod merge;
 pub mod policies;
 pub mod render;
 pub mod report;

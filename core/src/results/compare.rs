@@ -48,6 +48,7 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool, refs: References
         let spec = run.spec()?;
         let episodes = run.records(&spec)?;
         let mut summary = report::summarize(&spec, &episodes);
+        summary.fingerprint = run.fingerprint()?;
         if let Some(name) = names.get(i) {
             summary.policy = name.clone();
         }

@@ -3,6 +3,9 @@
 
 pub mod breakdown;
 pub mod compare;
+pub mod fingerprint;
+pub mod grid;
+pub mod merge;
 pub mod reference;
 pub mod report;
 pub mod run_dir;

@@ -103,6 +103,7 @@ impl Reference {
                 iqm_bootstrap95: [f64::NAN; 2],
             },
             errors_by_kind: BTreeMap::new(),
+            fingerprint: None,
             seconds_per_episode: None,
             server_seconds_per_episode: None,
             by_level: BTreeMap::new(),

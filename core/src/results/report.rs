@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec, TaskEntry};
 use crate::results::breakdown;
+use crate::results::fingerprint::Fingerprint;
 use crate::results::stats::{self, Cells};
 
 pub const BOOTSTRAP_REPS: usize = 10_000;
@@ -90,6 +91,9 @@ pub struct Summary {
     /// error kinds were written).
     #[serde(default)]
     pub errors_by_kind: BTreeMap<String, usize>,
+    /// The run's protocol fingerprint (`run.json`), where it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fingerprint: Option<Fingerprint>,
     /// Mean wall time of an episode, and of it the policy server's inference time where the
     /// server reports it (openpi's `server_timing`).
     #[serde(default)]
@@ -192,7 +196,7 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
     let per_seed = per_seed_mean(&all);
     let s = stats::seed_summary(&per_seed);
     let (boot_mean, boot_iqm) = stats::bootstrap(&grid, BOOTSTRAP_REPS, 0);
-    let expected = spec.tasks.len() * spec.seeds.len() * spec.episodes_per_task;
+    let expected = super::grid::Grid::new(spec).len();
     Summary {
         policy: spec.policy.clone(),
         suite: spec.suite.clone(),
@@ -217,6 +221,7 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             m
         }),
         success_vector: tasks.iter().map(|t| t.rate).collect(),
+        fingerprint: None,
         by_level,
         by_base_suite,
         tasks,
@@ -299,6 +304,9 @@ pub fn markdown(s: &Summary) -> String {
             t.errors,
             t.not_run
         );
+    }
+    if let Some(f) = &s.fingerprint {
+        let _ = write!(out, "\n## Protocol fingerprint\n\n{}", f.markdown());
     }
     out
 }
@@ -421,7 +429,8 @@ pub fn svg_chart(runs: &[Summary]) -> String {
 pub fn write(dir: &Path) -> Result<Summary, RunDirError> {
     let run = RunDir::new(dir);
     let spec = run.spec()?;
-    let summary = summarize(&spec, &run.records(&spec)?);
+    let mut summary = summarize(&spec, &run.records(&spec)?);
+    summary.fingerprint = run.fingerprint()?;
     let files = [
         ("summary.json", serde_json::to_string_pretty(&summary).expect("summary serializes")),
         ("report.md", markdown(&summary)),

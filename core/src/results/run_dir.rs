@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use libero_interface::Decision;
 use serde::{Deserialize, Serialize};
 
+use super::fingerprint::Fingerprint;
+use super::grid::{Grid, Shard};
 use crate::error::{EpisodeError, ErrorKind};
 use crate::task::variation::RobotInitMode;
 
@@ -24,6 +26,8 @@ pub enum RunDirError {
     Io { path: PathBuf, detail: String },
     #[error("{0} already holds results of another run ({1}); use another --out")]
     Mismatch(PathBuf, String),
+    #[error("{0} holds a run on another simulator, data or protocol ({1}); use another --out")]
+    Drift(PathBuf, String),
     #[error("{0} holds no run (no {RUN_FILE}); give the --out folder of an eval")]
     NotARun(PathBuf),
     #[error("{0} already holds results; pass --resume to continue that run, or use another --out")]
@@ -57,6 +61,29 @@ pub struct RunSpec {
     pub protocol: String,
     #[serde(default, skip_serializing_if = "RobotInitMode::is_default")]
     pub robot_init: RobotInitMode,
+    /// One shard of a run split for a cluster (`eval --shard K/N`): the run holds only its cells.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+}
+
+/// `run.json`: the run's identity and, for runs since the cluster issue, its fingerprint.
+#[derive(Serialize, Deserialize)]
+struct RunFile {
+    #[serde(flatten)]
+    spec: RunSpec,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    fingerprint: Option<Fingerprint>,
+}
+
+/// What [`RunDir::prepare`] found.
+#[derive(Debug, Default)]
+pub struct Prepared {
+    /// The episodes recorded so far (with `resume`).
+    pub existing: Vec<EpisodeResult>,
+    /// Whether a torn last line was moved aside.
+    pub torn: bool,
+    /// Fields of the fingerprint that differ only in the project's version or revision.
+    pub warnings: Vec<String>,
 }
 
 impl TaskEntry {
@@ -167,12 +194,41 @@ impl RunDir {
     }
 
     pub fn spec(&self) -> Result<RunSpec, RunDirError> {
+        Ok(self.run_file()?.spec)
+    }
+
+    /// The run's fingerprint; `None` for runs recorded before fingerprints were.
+    pub fn fingerprint(&self) -> Result<Option<Fingerprint>, RunDirError> {
+        Ok(self.run_file()?.fingerprint)
+    }
+
+    fn run_file(&self) -> Result<RunFile, RunDirError> {
         let path = self.dir.join(RUN_FILE);
         let text = match fs::read_to_string(&path) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(RunDirError::NotARun(self.dir.clone())),
             r => r.map_err(io(&path))?,
         };
         serde_json::from_str(&text).map_err(|e| RunDirError::Io { path, detail: e.to_string() })
+    }
+
+    /// Writes `run.json` (used by `merge` for the merged run).
+    pub fn write_spec(&self, spec: &RunSpec, fingerprint: Option<&Fingerprint>) -> Result<(), RunDirError> {
+        fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
+        let path = self.dir.join(RUN_FILE);
+        let text = serde_json::to_string_pretty(&RunFile { spec: spec.clone(), fingerprint: fingerprint.cloned() }).expect("run file serializes");
+        write_synced(&path, text.as_bytes()).map_err(io(&path))
+    }
+
+    /// Replaces `episodes.jsonl` with these records, written to a temporary file first.
+    pub fn write_episodes(&self, records: &[EpisodeResult]) -> Result<(), RunDirError> {
+        let path = self.dir.join(EPISODES_FILE);
+        let tmp = self.dir.join(format!("{EPISODES_FILE}.tmp"));
+        let mut text = Vec::new();
+        for r in records {
+            text.extend(serde_json::to_vec(r).expect("episode results serialize"));
+            text.push(b'\n');
+        }
+        write_synced(&tmp, &text).and_then(|_| fs::rename(&tmp, &path)).map_err(io(&path))
     }
 
     /// The records of `episodes.jsonl` with their line numbers, and whether its last line is
@@ -208,6 +264,7 @@ impl RunDir {
     /// the grid.
     pub fn records(&self, spec: &RunSpec) -> Result<Vec<EpisodeResult>, RunDirError> {
         let path = self.dir.join(EPISODES_FILE);
+        let grid = Grid::new(spec);
         let mut index: std::collections::HashMap<(String, u64, usize), usize> = std::collections::HashMap::new();
         let mut kept: Vec<(usize, EpisodeResult)> = Vec::new();
         for (line, r) in self.lines()?.0 {
@@ -217,6 +274,8 @@ impl RunDir {
                 Some(format!("seed {}", r.seed))
             } else if r.episode >= spec.episodes_per_task {
                 Some(format!("episode {}", r.episode))
+            } else if !grid.holds(&r.task, r.seed, r.episode) {
+                Some(format!("{}, seed {}, episode {} (another shard's)", r.task, r.seed, r.episode))
             } else {
                 None
             };
@@ -242,18 +301,26 @@ impl RunDir {
         Ok(kept.into_iter().map(|(_, r)| r).collect())
     }
 
-    /// Checks the directory against `spec`, writes `run.json`, moves a torn last line of
-    /// `episodes.jsonl` aside (to [`TORN_FILE`], so nothing is ever appended to a fragment) and
-    /// returns the episodes recorded so far (only with `resume`; results of any other run are
-    /// refused) and whether a torn line was moved.
-    pub fn prepare(&self, spec: &RunSpec, resume: bool) -> Result<(Vec<EpisodeResult>, bool), RunDirError> {
+    /// Checks the directory against `spec` and `fingerprint`, writes `run.json`, moves a torn
+    /// last line of `episodes.jsonl` aside (to [`TORN_FILE`], so nothing is ever appended to a
+    /// fragment) and returns the episodes recorded so far (only with `resume`; results of any
+    /// other run, or of the same run on another simulator, data or protocol, are refused).
+    pub fn prepare(&self, spec: &RunSpec, fingerprint: Option<&Fingerprint>, resume: bool) -> Result<Prepared, RunDirError> {
         fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
         let run_path = self.dir.join(RUN_FILE);
         let (lines, torn) = self.lines()?;
+        let mut warnings = Vec::new();
         if run_path.exists() {
-            let old = self.spec()?;
-            if &old != spec {
-                return Err(RunDirError::Mismatch(self.dir.clone(), differences(&old, spec)));
+            let old = self.run_file()?;
+            if &old.spec != spec {
+                return Err(RunDirError::Mismatch(self.dir.clone(), differences(&old.spec, spec)));
+            }
+            if let (Some(a), Some(b)) = (&old.fingerprint, fingerprint) {
+                let d = a.differences(b);
+                if !d.results.is_empty() {
+                    return Err(RunDirError::Drift(self.dir.clone(), d.results.join("; ")));
+                }
+                warnings = d.project;
             }
             if (!lines.is_empty() || torn) && !resume {
                 return Err(RunDirError::Exists(self.dir.clone()));
@@ -265,9 +332,8 @@ impl RunDir {
             self.set_torn_aside()?;
         }
         let existing = self.records(spec)?;
-        let text = serde_json::to_string_pretty(spec).expect("run spec serializes");
-        write_synced(&run_path, text.as_bytes()).map_err(io(&run_path))?;
-        Ok((existing, torn))
+        self.write_spec(spec, fingerprint)?;
+        Ok(Prepared { existing, torn, warnings })
     }
 
     fn set_torn_aside(&self) -> Result<(), RunDirError> {
@@ -357,7 +423,7 @@ fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 }
 
 /// What differs between two run specs, field by field.
-fn differences(old: &RunSpec, new: &RunSpec) -> String {
+pub(crate) fn differences(old: &RunSpec, new: &RunSpec) -> String {
     let mut d = Vec::new();
     let mut field = |name: &str, a: String, b: String| {
         if a != b {
@@ -372,6 +438,8 @@ fn differences(old: &RunSpec, new: &RunSpec) -> String {
     field("replan", old.replan.to_string(), new.replan.to_string());
     field("protocol", old.protocol.clone(), new.protocol.clone());
     field("robot init", format!("{:?}", old.robot_init), format!("{:?}", new.robot_init));
+    let shard = |s: &RunSpec| s.shard.map_or("none".to_string(), |s| s.to_string());
+    field("shard", shard(old), shard(new));
     let ids = |s: &RunSpec| s.tasks.iter().map(|t| t.id.as_str()).collect::<Vec<_>>().join(",");
     if ids(old) != ids(new) {
         d.push(format!("tasks {} there, {} now", old.tasks.len(), new.tasks.len()));
@@ -387,7 +455,7 @@ mod tests {
 
     fn spec() -> RunSpec {
         let task = TaskEntry { id: "t".into(), category: None, embodiment: "panda".into(), max_steps: 10, base_suite: None, dimension: None, level: None };
-        RunSpec { policy: "zero".into(), suite: "s".into(), tasks: vec![task], seeds: vec![0], episodes_per_task: 2, wait_steps: 10, replan: 5, protocol: "openpi".into(), robot_init: RobotInitMode::Perturbed }
+        RunSpec { policy: "zero".into(), suite: "s".into(), tasks: vec![task], seeds: vec![0], episodes_per_task: 2, wait_steps: 10, replan: 5, protocol: "openpi".into(), robot_init: RobotInitMode::Perturbed, shard: None }
     }
 
     fn dir(name: &str) -> RunDir {
@@ -407,19 +475,19 @@ mod tests {
     #[test]
     fn a_torn_last_line_is_moved_aside_and_never_appended_to() {
         let run = dir("torn");
-        assert!(run.prepare(&spec(), false).unwrap().0.is_empty());
+        assert!(run.prepare(&spec(), None, false).unwrap().existing.is_empty());
         let r = EpisodeResult::failed("t", 0, 0, 3, EpisodeError::new(ErrorKind::Connection, "down"));
         run.appender().unwrap().append(&r).unwrap();
         append_raw(&run, b"{\"task\": \"t\", \"se");
         // Readers leave the torn line out; the kind is in the record.
         assert_eq!(run.episodes().unwrap(), vec![r.clone()]);
         assert!(serde_json::to_string(&r).unwrap().contains("\"error_kind\":\"connection\""));
-        assert!(matches!(run.prepare(&spec(), false), Err(RunDirError::Exists(_))));
+        assert!(matches!(run.prepare(&spec(), None, false), Err(RunDirError::Exists(_))));
         assert!(matches!(RunDir::new(&run.dir.join("nothing")).spec(), Err(RunDirError::NotARun(_))));
-        let err = run.prepare(&RunSpec { seeds: vec![1], ..spec() }, true).err().unwrap().to_string();
+        let err = run.prepare(&RunSpec { seeds: vec![1], ..spec() }, None, true).err().unwrap().to_string();
         assert!(err.contains("seeds [0] there, [1] now"), "{err}");
         // Resuming moves the fragment aside, so the next record starts on a line of its own.
-        let (existing, torn) = run.prepare(&spec(), true).unwrap();
+        let Prepared { existing, torn, .. } = run.prepare(&spec(), None, true).unwrap();
         assert!(torn && existing == vec![r]);
         assert_eq!(fs::read_to_string(run.dir.join(TORN_FILE)).unwrap(), "{\"task\": \"t\", \"se\n");
         run.appender().unwrap().append(&done(1, true)).unwrap();
@@ -430,7 +498,7 @@ mod tests {
     #[test]
     fn later_records_supersede_not_run_ones_and_conflicts_are_refused() {
         let run = dir("dups");
-        run.prepare(&spec(), false).unwrap();
+        run.prepare(&spec(), None, false).unwrap();
         let mut a = run.appender().unwrap();
         a.append(&EpisodeResult::failed("t", 0, 0, 0, EpisodeError::new(ErrorKind::Timeout, "slow"))).unwrap();
         a.append(&done(0, true)).unwrap();
@@ -451,13 +519,13 @@ mod tests {
     #[test]
     fn a_full_disk_is_an_error_that_loses_nothing_written_before() {
         let run = dir("full");
-        run.prepare(&spec(), false).unwrap();
+        run.prepare(&spec(), None, false).unwrap();
         run.appender().unwrap().append(&done(0, true)).unwrap();
         // /dev/full fails every write with ENOSPC, as a full disk does.
         let mut full = Appender { path: PathBuf::from("/dev/full"), file: OpenOptions::new().append(true).open("/dev/full").unwrap() };
         let err = full.append(&done(1, true)).unwrap_err().to_string();
         assert!(err.starts_with("/dev/full: ") && err.contains("No space left"), "{err}");
-        let (existing, torn) = run.prepare(&spec(), true).unwrap();
+        let Prepared { existing, torn, .. } = run.prepare(&spec(), None, true).unwrap();
         assert_eq!((existing, torn), (vec![done(0, true)], false));
         fs::remove_dir_all(&run.dir).unwrap();
     }

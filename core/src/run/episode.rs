@@ -76,7 +76,8 @@ pub fn init_index(seed: u64, episode: usize, per_seed: usize, n_states: usize) -
 }
 
 /// The random stream of an episode (fixtures, policy noise), from its identity alone (FNV-1a),
-/// so it does not depend on worker threads or order.
+/// so it does not depend on worker threads or order. A change to this mapping (or to
+/// `init_index`) must bump `results::fingerprint::SEED_MAPPING_VERSION`.
 pub fn episode_seed(task: &str, seed: u64, episode: usize) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in format!("{task}/{seed}/{episode}").bytes() {

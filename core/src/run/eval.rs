@@ -13,7 +13,9 @@ use libero_interface::{Needs, Policy, PolicyError};
 use crate::data::DataRoot;
 use crate::error::{EpisodeError, ErrorKind};
 use crate::observe::camera::Renderer;
-use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec};
+use crate::results::fingerprint::Fingerprint;
+use crate::results::grid::Grid;
+use crate::results::run_dir::{EpisodeResult, Prepared, RunDir, RunDirError, RunSpec};
 use crate::run::episode::{self, Protocol};
 use crate::run::export::EpisodeLog;
 use crate::run::start::{self, Start, Started};
@@ -117,10 +119,6 @@ pub struct RunOutcome {
 pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options: &Options, make_policy: &MakePolicy, progress: &mut dyn Progress) -> Result<RunOutcome, EvalError> {
     let run_dir = RunDir::new(dir);
     let _lock = run_dir.lock()?;
-    let (existing, torn) = run_dir.prepare(spec, options.resume)?;
-    if torn {
-        progress.warn(&format!("{}: its last line was torn (a crash or a full disk mid-write); moved it to {}", dir.join(crate::results::run_dir::EPISODES_FILE).display(), crate::results::run_dir::TORN_FILE));
-    }
     let jobs = options.jobs.max(1);
     let mut policies = Vec::with_capacity(jobs);
     for worker in 0..jobs {
@@ -128,21 +126,35 @@ pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options:
         p.connect()?;
         policies.push(Mutex::new(Some(p)));
     }
-    let needs = policies[0].lock().unwrap().as_ref().expect("just built").needs();
+    let (needs, preprocessing) = {
+        let first = policies[0].lock().unwrap();
+        let p = first.as_ref().expect("just built");
+        (p.needs(), p.preprocessing())
+    };
+    let fingerprint = Fingerprint::of(data, spec, &needs, preprocessing);
+    let Prepared { existing, torn, warnings } = run_dir.prepare(spec, Some(&fingerprint), options.resume)?;
+    if torn {
+        progress.warn(&format!("{}: its last line was torn (a crash or a full disk mid-write); moved it to {}", dir.join(crate::results::run_dir::EPISODES_FILE).display(), crate::results::run_dir::TORN_FILE));
+    }
+    for w in warnings {
+        progress.warn(&format!("{}: resuming a run recorded by another build ({w})", dir.display()));
+    }
     let video_dir = if options.videos > 0 { Some(run_dir.subdir("videos")?) } else { None };
     let export_dir = if options.export { Some(run_dir.subdir("episodes")?) } else { None };
 
     let finished: HashSet<(&str, u64, usize)> = existing.iter().filter(|r| r.finished()).map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
-    let total = tasks.len() * spec.seeds.len() * spec.episodes_per_task;
+    let grid = Grid::new(spec);
+    let total = grid.len();
     let already = finished.len();
     progress.start(total, already);
     let mut successes = existing.iter().filter(|r| r.success).count();
     let mut done = already;
-    // The grid is walked lazily: nothing proportional to its size is held but what is recorded.
+    // The grid (this shard's, for a shard) is walked lazily: nothing proportional to its size
+    // is held but what is recorded.
     let work = tasks
         .iter()
         .flat_map(|task| spec.seeds.iter().flat_map(move |&seed| (0..spec.episodes_per_task).map(move |e| (task, seed, e))))
-        .filter(|(task, seed, e)| !finished.contains(&(task.id.as_str(), *seed, *e)));
+        .filter(|(task, seed, e)| grid.holds(&task.id, *seed, *e) && !finished.contains(&(task.id.as_str(), *seed, *e)));
 
     let cache = SceneCache { data, offscreen: needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 }), scenes: Mutex::new(BTreeMap::new()) };
     let mut appender = run_dir.appender()?;

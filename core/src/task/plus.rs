@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use crate::task::variation::{CameraView, EpisodeVariation, NoiseKind, RobotInit, SensorNoise};
 
 /// LIBERO-Plus's difficulty levels, one digit per task in task-map order (`tools/make_plus_levels.py`).
-const LEVELS_TOML: &str = include_str!("../../../assets/plus_levels.toml");
+pub const LEVELS_TOML: &str = include_str!("../../../assets/plus_levels.toml");
 
 /// The suites LIBERO-Plus perturbs, in its task map's order.
 pub const SUITES: [&str; 4] = ["libero_spatial", "libero_object", "libero_goal", "libero_10"];

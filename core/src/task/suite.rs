@@ -196,6 +196,19 @@ pub fn max_steps(suite: &str) -> u32 {
     520
 }
 
+/// The text of the suite file a selector's tasks come from, for a run's fingerprint: a suite
+/// file's own, LIBERO-INTEGRAL's, or `assets/suites.toml` (LIBERO and LIBERO-PRO). LIBERO-Plus's
+/// task list is its package's, which the data fingerprint covers, with the levels committed here.
+pub fn suite_source(selector: &str) -> String {
+    let base = if selector.ends_with(".toml") { selector } else { selector.split(':').next().unwrap_or(selector) };
+    match base {
+        "integral" => INTEGRAL_TOML.to_string(),
+        "plus" => crate::task::plus::LEVELS_TOML.to_string(),
+        path if path.ends_with(".toml") => std::fs::read_to_string(path).unwrap_or_default(),
+        _ => SUITES_TOML.to_string(),
+    }
+}
+
 pub const SUITE_NAMES: &[&str] = &["integral", "libero_10", "libero_goal", "libero_object", "libero_spatial", "libero_90", "libero", "pro", "plus", "all", "a LIBERO-PRO suite (libero_goal_swap, ...)", "a suite file (.toml)"];
 
 /// The LIBERO suite a suite name starts with.

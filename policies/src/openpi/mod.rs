@@ -15,7 +15,7 @@ pub mod wire;
 
 use std::time::Duration;
 
-use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, RgbImage, SampleRequest, Simulator, TaskInfo, TrackSeries};
+use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, Preprocessing, RgbImage, SampleRequest, Simulator, TaskInfo, TrackSeries};
 use rmpv::Value;
 
 pub use connection::{Connection, Settings};
@@ -127,6 +127,16 @@ impl Policy for OpenPi {
 
     fn connect(&mut self) -> Result<(), PolicyError> {
         Ok(self.connection.ensure_connected()?)
+    }
+
+    fn preprocessing(&self) -> Preprocessing {
+        Preprocessing {
+            images: format!("rotated 180° (openpi's [::-1, ::-1]), resize_with_pad to {MODEL_SIZE}² with PIL's bilinear filter; state eef pos + axis-angle + gripper qpos"),
+            prompt: match self.remote.prompt {
+                Prompt::Bddl => "bddl (the BDDL's language instruction)".into(),
+                Prompt::Libero => "libero (LIBERO's task.language from the file name)".into(),
+            },
+        }
     }
 
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {
