@@ -305,3 +305,37 @@ fn a_slurm_array_of_4_shards_and_its_afterany_merge_equal_the_single_machine_run
     drop(slurm);
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+/// No Kubernetes cluster runs here: the example is checked to be an Indexed Job whose pods shard
+/// themselves consistently (`--shard auto --shards N` with N its completions); the
+/// `JOB_COMPLETION_INDEX` path itself runs in `sharded_runs_merge_into_the_single_machine_run`.
+#[test]
+fn the_kubernetes_example_is_an_indexed_job_that_shards_by_its_completion_index() {
+    use yaml_rust2::{Yaml, YamlLoader};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/k8s");
+    let load = |name: &str| YamlLoader::load_from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let docs = load("eval-indexed-job.yaml");
+    assert_eq!(docs.len(), 1);
+    let job = &docs[0];
+    assert_eq!((job["apiVersion"].as_str(), job["kind"].as_str()), (Some("batch/v1"), Some("Job")));
+    let spec = &job["spec"];
+    assert_eq!(spec["completionMode"].as_str(), Some("Indexed"));
+    let completions = spec["completions"].as_i64().unwrap();
+    assert_eq!(spec["parallelism"].as_i64(), Some(completions));
+    // backoffLimitPerIndex requires restartPolicy Never.
+    assert_eq!(spec["template"]["spec"]["restartPolicy"].as_str(), Some("Never"));
+    let container = &spec["template"]["spec"]["containers"][0];
+    let args: Vec<&str> = container["args"].as_vec().unwrap().iter().map(|a| a.as_str().unwrap()).collect();
+    let after = |flag: &str| args.iter().position(|a| *a == flag).map(|i| args[i + 1]);
+    assert_eq!(args[0], "eval");
+    assert_eq!(after("--shard"), Some("auto"));
+    assert_eq!(after("--shards"), Some(completions.to_string().as_str()), "--shards equals completions");
+    assert!(args.contains(&"--resume") && after("--out").unwrap().contains("$(JOB_COMPLETION_INDEX)"), "{args:?}");
+    let merge = load("merge-job.yaml");
+    assert_eq!(merge[0]["kind"].as_str(), Some("Job"));
+    let command = match &merge[0]["spec"]["template"]["spec"]["containers"][0]["args"][0] {
+        Yaml::String(s) => s.clone(),
+        other => panic!("merge args: {other:?}"),
+    };
+    assert!(command.starts_with("libero-integral merge ") && command.ends_with("/shard-*"), "{command}");
+}

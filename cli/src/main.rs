@@ -47,6 +47,9 @@ enum Command {
     Bench(bench::Args),
     /// List the policies `--policy` accepts.
     Policies(policies::Args),
+    /// Check this installation against Python LIBERO's recorded settling, controller, predicates
+    /// and images; run it after changing MuJoCo, the data, the machine or the GPU driver.
+    Verify(verify::Args),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => calibrate::exec(a),
         Command::Bench(a) => bench::exec(a),
         Command::Policies(a) => policies::exec(a),
+        Command::Verify(a) => verify::exec(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,7 +6,8 @@
 //! - [`sim`]: the compiled scene and one episode's physics (controller, predicates, samplers);
 //! - [`observe`]: what is read off a simulation: cameras, tracks, the World snapshot, noise;
 //! - [`run`]: one episode start, LIBERO's protocol, the worker pool and the evaluation runner;
-//! - [`results`]: the run directory, statistics and reports.
+//! - [`results`]: the run directory, statistics and reports;
+//! - [`verify`]: this installation checked against Python LIBERO's recorded behaviour.
 //!
 //! The core depends on no concrete policy or world model: those come in through the
 //! `libero-interface` traits, wired by the `libero-integral` binary.
@@ -21,3 +22,4 @@ pub mod run;
 pub mod scene;
 pub mod sim;
 pub mod task;
+pub mod verify;

@@ -11,3 +11,4 @@ pub mod render;
 pub mod report;
 pub mod rollout;
 pub mod tasks;
+pub mod verify;

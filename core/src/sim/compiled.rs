@@ -220,8 +220,10 @@ impl CompiledScene {
         // MuJoCo 3.3.3 and later turn a texture whose PNG carries an sRGB chunk (LIBERO's floor
         // tiles, some object labels) into linear light on upload, so it drew about 30% darker
         // than under LIBERO's MuJoCo 2.3.7, which uploads the bytes as they are.
-        for space in model.tex_colorspace_mut() {
-            *space = MjtColorSpace::mjCOLORSPACE_LINEAR;
+        if !super::fault::active(super::fault::Fault::TextureColorSpace) {
+            for space in model.tex_colorspace_mut() {
+                *space = MjtColorSpace::mjCOLORSPACE_LINEAR;
+            }
         }
         let index = SceneIndex::new(&scene, &model)?;
         Ok(CompiledScene { scene, model, index })

@@ -84,10 +84,11 @@ impl OscPose {
     pub fn torques(&self, state: &ArmState, out: &mut [f64]) {
         let n = state.joint_pos.len();
         assert!(n <= MAX_DOF, "arms have at most {MAX_DOF} joints");
-        let kd = 2.0 * KP.sqrt() * DAMPING_RATIO;
-        let force = (self.goal_pos - state.ee_pos) * KP - state.ee_lin_vel * kd;
+        let kp = if super::fault::active(super::fault::Fault::ControllerGain) { 1.5 * KP } else { KP };
+        let kd = 2.0 * kp.sqrt() * DAMPING_RATIO;
+        let force = (self.goal_pos - state.ee_pos) * kp - state.ee_lin_vel * kd;
         let ori_err = orientation_error(&self.goal_ori, &state.ee_ori);
-        let torque = ori_err * KP - state.ee_ang_vel * kd;
+        let torque = ori_err * kp - state.ee_ang_vel * kd;
 
         let mut mass = SMatrix::<f64, MAX_DOF, MAX_DOF>::identity();
         let mut j_full = SMatrix::<f64, 6, MAX_DOF>::zeros();

@@ -10,6 +10,7 @@ pub mod compiled;
 pub mod control;
 pub mod edit;
 pub mod env;
+pub mod fault;
 #[cfg(test)]
 pub(crate) mod fixture;
 pub mod init_states;
