@@ -129,6 +129,18 @@ fn merge_refuses_another_protocol_and_lists_a_lost_shard_which_resume_runs() {
     let o = merge(&root.join("m2"), &[a.clone(), drifted.clone(), c.clone()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("simulator.library_sha256"), "{}", stderr(&o));
+    // compare puts such runs side by side, with a warning naming the field.
+    let o = bin().arg("compare").arg(&b).arg(&drifted).output().unwrap();
+    assert!(o.status.success() && stderr(&o).contains("warning: ") && stderr(&o).contains("simulator.library_sha256"), "{}", stderr(&o));
+    // Another build of the project only warns.
+    let rebuilt = root.join("rebuilt");
+    std::fs::create_dir_all(&rebuilt).unwrap();
+    let mut run: Value = serde_json::from_str(&std::fs::read_to_string(b.join("run.json")).unwrap()).unwrap();
+    run["fingerprint"]["project"]["git"] = Value::from("another-revision");
+    std::fs::write(rebuilt.join("run.json"), run.to_string()).unwrap();
+    std::fs::copy(b.join("episodes.jsonl"), rebuilt.join("episodes.jsonl")).unwrap();
+    let o = merge(&root.join("m3"), &[a.clone(), rebuilt, c.clone()]);
+    assert!(o.status.success() && stderr(&o).contains("warning: ") && stderr(&o).contains("project.git"), "{}", stderr(&o));
     // Resuming it here is refused too.
     let o = eval(&drifted, &["--shard", "2/3", "--resume"], &[]);
     assert!(!o.status.success() && stderr(&o).contains("simulator.library_sha256"), "{}", stderr(&o));
