@@ -18,7 +18,7 @@ fn solve(id: &str, embodiment: &str, temperature: f64, seed: u64) -> (bool, u32,
     assert!(needs.privileged && needs.cameras.is_empty());
     let protocol = Protocol { wait_steps: 10, replan: 5, max_steps: task.max_steps };
     let mut actions = Vec::new();
-    let outcome = episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, |_, _, a| actions.push(*a));
+    let outcome = episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, episode::on_step(|_, _, a| actions.push(*a)));
     assert!(outcome.error.is_none(), "{id}: {:?}", outcome.error);
     (outcome.success, outcome.steps, actions)
 }

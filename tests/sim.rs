@@ -258,7 +258,7 @@ fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
     let (mut env, started) = common::episode_for(id, "panda", &[]);
     watcher.reset(&started.info, 0).unwrap();
     let mut renderer = Renderer::new(&env, 64).unwrap();
-    let outcome = run(&mut env, Some(&mut renderer), &mut watcher, &needs, &started, &protocol, |_, _, _| {});
+    let outcome = run(&mut env, Some(&mut renderer), &mut watcher, &needs, &started, &protocol, libero_core::run::episode::on_step(|_, _, _| {}));
     assert_eq!((outcome.steps, outcome.error), (9, None));
     assert_eq!(watcher.seen.iter().map(|(s, _)| *s).collect::<Vec<_>>(), [0, 3, 6]);
 

@@ -152,7 +152,7 @@ fn episodes_score_predicted_tracks() {
     let mut policy = StillPredictor { saw_tracks: false };
     let needs = libero_interface::Policy::needs(&policy);
     let protocol = libero_core::run::episode::Protocol { wait_steps: 10, replan: 5, max_steps: 20 };
-    let out = libero_core::run::episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, |_, _, _| {});
+    let out = libero_core::run::episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, libero_core::run::episode::on_step(|_, _, _| {}));
     assert!(policy.saw_tracks && out.error.is_none());
     let (err, delta) = out.tracks.expect("tracks were scored");
     // Holding still, the points barely move: small error, most within TAP-Vid's thresholds.

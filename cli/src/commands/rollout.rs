@@ -75,7 +75,7 @@ pub fn exec(args: Args) -> Result<()> {
 
     let protocol = Protocol { wait_steps: args.wait, replan: args.replan, max_steps: args.steps.unwrap_or(loaded.task.max_steps) };
     let mut write_err: Option<String> = None;
-    let outcome = episode::run(&mut env, renderer.as_mut(), policy.as_mut(), &needs, &started, &protocol, |e, step, action| {
+    let outcome = episode::run(&mut env, renderer.as_mut(), policy.as_mut(), &needs, &started, &protocol, episode::on_step(|e, step, action| {
         let mut line = trace_line(e, step, Some(action));
         let mut observed_tracks = None;
         if let Some(t) = tracker.as_mut() {
@@ -103,7 +103,7 @@ pub fn exec(args: Args) -> Result<()> {
         if let Err(err) = writeln!(out, "{line}") {
             write_err.get_or_insert(err.to_string());
         }
-    });
+    }));
     if let Some(err) = write_err {
         return Err(cannot_write(&err));
     }

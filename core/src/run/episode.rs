@@ -98,8 +98,30 @@ pub struct Outcome {
     pub server_seconds: Option<f64>,
 }
 
-/// Runs the protocol on an environment that has been reset. `on_step(env, step, action)` sees
-/// every policy step (after the action was applied); it may render.
+/// What watches an episode besides its policy: a video, an export, a dataset.
+pub trait Watcher {
+    /// At the observation substep of the last wait step and of every policy step: the state a
+    /// policy's images and proprioception are taken from, before the next action.
+    fn observation(&mut self, _env: &mut Env) {}
+    /// After each policy step, with the action it applied (`step` counts from 1).
+    fn step(&mut self, env: &mut Env, step: u32, action: &[f64; 7]);
+}
+
+/// A watcher of steps only, from a closure `|env, step, action|`.
+pub struct OnStep<F>(F);
+
+pub fn on_step<F: FnMut(&mut Env, u32, &[f64; 7])>(f: F) -> OnStep<F> {
+    OnStep(f)
+}
+
+impl<F: FnMut(&mut Env, u32, &[f64; 7])> Watcher for OnStep<F> {
+    fn step(&mut self, env: &mut Env, step: u32, action: &[f64; 7]) {
+        (self.0)(env, step, action)
+    }
+}
+
+/// Runs the protocol on an environment that has been reset, with `watcher` seeing every
+/// observation and step.
 pub fn run(
     env: &mut Env,
     mut renderer: Option<&mut Renderer>,
@@ -107,7 +129,7 @@ pub fn run(
     needs: &Needs,
     started: &Started,
     protocol: &Protocol,
-    mut on_step: impl FnMut(&mut Env, u32, &[f64; 7]),
+    mut watcher: impl Watcher,
 ) -> Outcome {
     let task = &started.info;
     let mut decisions = Vec::new();
@@ -135,7 +157,8 @@ pub fn run(
         let last = w + 1 == protocol.wait_steps;
         let stepped = env.step(&DUMMY_ACTION, |e| {
             if last {
-                render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err)
+                render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err);
+                watcher.observation(e);
             }
         });
         if let Err(e) = stepped {
@@ -144,6 +167,7 @@ pub fn run(
     }
     if protocol.wait_steps == 0 {
         render_cameras(renderer.as_deref_mut(), env, &needs.cameras, &mut images, &mut render_err);
+        watcher.observation(env);
     }
     if let Some(e) = render_err {
         return fail(0, internal(&e), decisions);
@@ -201,8 +225,9 @@ pub fn run(
         let mut render_err = None;
         let stepped = env.step(&action, |e| {
             if observed {
-                render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err)
+                render_cameras(renderer.as_deref_mut(), e, &needs.cameras, &mut images, &mut render_err);
             }
+            watcher.observation(e);
         });
         if let Err(e) = stepped {
             let kind = match e {
@@ -223,7 +248,7 @@ pub fn run(
             }
             *k += 1;
         }
-        on_step(env, step, &action);
+        watcher.step(env, step, &action);
         let cs = &env.compiled;
         if (predicates::State { cs, data: env.data() }).all(&cs.scene.problem.goal) {
             return Outcome { success: true, steps: step, error: None, tracks: score.result(), decisions, server_seconds };

@@ -275,7 +275,7 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         Err(err) => return failed(init, internal(err.to_string())),
     };
     let mut output_err = None;
-    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &started, &protocol, |env, step, action| {
+    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &started, &protocol, episode::on_step(|env, step, action| {
         if let Some(r) = recorder.as_mut()
             && let Err(err) = r.frame(env)
         {
@@ -286,7 +286,7 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         {
             output_err.get_or_insert(err.to_string());
         }
-    });
+    }));
     if let (Some(l), Some(path)) = (log, outputs.export.as_ref())
         && let Err(err) = l.write(path, out.success)
     {
