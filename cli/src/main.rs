@@ -29,6 +29,9 @@ enum Command {
     Rollout(rollout::Args),
     /// Evaluate a policy on a suite: episodes × seeds per task, in parallel, resumable.
     Eval(eval::Args),
+    /// Run a policy (the scripted expert by default) over a suite and write a LeRobot dataset:
+    /// both cameras, state, actions, the task, ground-truth tracks and each episode's identity.
+    Collect(collect::Args),
     /// Join the shard runs of a cluster evaluation (`eval --shard K/N`) into one run, refusing
     /// shards of another run, simulator, data or protocol, and list what is missing.
     Merge(merge::Args),
@@ -60,6 +63,7 @@ fn main() -> ExitCode {
         Command::Render(a) => render::exec(a),
         Command::Rollout(a) => rollout::exec(a),
         Command::Eval(a) => eval::exec(a),
+        Command::Collect(a) => collect::exec(a),
         Command::Merge(a) => merge::exec(a),
         Command::Report(a) => report::exec(a),
         Command::Compare(a) => compare::exec(a),

@@ -107,6 +107,15 @@ pub trait Watcher {
     fn step(&mut self, env: &mut Env, step: u32, action: &[f64; 7]);
 }
 
+impl<W: Watcher + ?Sized> Watcher for &mut W {
+    fn observation(&mut self, env: &mut Env) {
+        (**self).observation(env)
+    }
+    fn step(&mut self, env: &mut Env, step: u32, action: &[f64; 7]) {
+        (**self).step(env, step, action)
+    }
+}
+
 /// A watcher of steps only, from a closure `|env, step, action|`.
 pub struct OnStep<F>(F);
 

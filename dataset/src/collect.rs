@@ -1,0 +1,147 @@
+//! `collect`: a policy (the scripted expert by default) run over a suite's (task, seed,
+//! episode) grid on the worker pool, every episode recorded and written in grid order, whatever
+//! `--jobs` is, so the same command gives the same dataset.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use libero_core::data::DataRoot;
+use libero_core::run::episode::{self, Protocol};
+use libero_core::run::{Start, load, start};
+use libero_core::sim::{CompiledScene, Env, InitStates};
+use libero_core::task::Task;
+use libero_interface::{Needs, Policy, PolicyError};
+
+use crate::record::{Recorder, Recording};
+use crate::writer::{DatasetWriter, Identity, WriteError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum CollectError {
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    #[error("{task}, seed {seed}, episode {episode}: {message}")]
+    Episode { task: String, seed: u64, episode: usize, message: String },
+}
+
+/// What a collection runs.
+pub struct Plan<'a> {
+    pub tasks: &'a [Task],
+    pub seeds: &'a [u64],
+    pub episodes: usize,
+    pub wait: u32,
+    pub replan: usize,
+    pub success_only: bool,
+    pub drop_noops: bool,
+    pub jobs: usize,
+    pub size: usize,
+    pub joints: usize,
+}
+
+/// What a collection did.
+#[derive(Debug, Default)]
+pub struct Collected {
+    pub kept: usize,
+    pub left_out: usize,
+    pub frames: usize,
+    pub already: usize,
+}
+
+/// A worker's scene for its current task.
+struct Slot {
+    task: String,
+    scene: Arc<CompiledScene>,
+    states: Arc<InitStates>,
+}
+
+type Done = (usize, Result<(Recording, Identity), CollectError>);
+
+fn run_one(data: &DataRoot, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize) -> Result<(Recording, Identity), String> {
+    if slot.as_ref().is_none_or(|s| s.task != task.id) {
+        let (scene, states) = load(data, task, plan.size).map_err(|err| err.to_string())?;
+        *slot = Some(Slot { task: task.id.clone(), scene: Arc::new(scene), states: Arc::new(states) });
+    }
+    let s = slot.as_ref().expect("just loaded");
+    let mut env = Env::new(s.scene.clone());
+    let how = Start::for_eval(task, seed, e, plan.episodes, s.states.rows, plan.replan);
+    let started = start(&mut env, &s.states, task, &how).map_err(|err| err.to_string())?;
+    policy.reset(&started.info, started.stream).map_err(|err| format!("policy failed at reset: {err}"))?;
+    let mut recorder = Recorder::new(&env, plan.size, 20.0, plan.joints, plan.drop_noops)?;
+    let protocol = Protocol { wait_steps: plan.wait, replan: plan.replan, max_steps: task.max_steps };
+    let needs: Needs = policy.needs();
+    // The policy's own images, if it asks for any, come from the episode's renderer.
+    let mut renderer = if needs.cameras.is_empty() { None } else { Some(libero_core::observe::camera::Renderer::new(&env, needs.image_size).map_err(|err| err.to_string())?) };
+    let out = episode::run(&mut env, renderer.as_mut(), policy, &needs, &started, &protocol, &mut recorder);
+    if let Some(err) = out.error.filter(|e| !e.kind.is_policy_fault()) {
+        return Err(err.message);
+    }
+    let rec = recorder.finish()?;
+    let id = Identity { task: task.id.clone(), instruction: started.info.instruction.clone(), seed, episode: e, init_index: started.init_index, variant: how.variant, success: out.success };
+    Ok((rec, id))
+}
+
+/// Runs the plan into `writer`, one policy per worker from `make_policy`.
+pub fn collect(data: &DataRoot, plan: &Plan, writer: &mut DatasetWriter, make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy>, PolicyError> + Sync), mut progress: impl FnMut(usize, usize, &Identity)) -> Result<Collected, CollectError> {
+    let grid: Vec<(usize, &Task, u64, usize)> = plan
+        .tasks
+        .iter()
+        .flat_map(|t| plan.seeds.iter().flat_map(move |&s| (0..plan.episodes).map(move |e| (t, s, e))))
+        .enumerate()
+        .map(|(i, (t, s, e))| (i, t, s, e))
+        .collect();
+    let mut collected = Collected::default();
+    let todo: Vec<_> = grid.iter().filter(|(_, t, s, e)| !writer.has(&t.id, *s, *e)).copied().collect();
+    collected.already = grid.len() - todo.len();
+    let total = todo.len();
+    let mut policies = Vec::new();
+    for w in 0..plan.jobs.max(1) {
+        let mut p = make_policy(w)?;
+        p.connect()?;
+        policies.push(std::sync::Mutex::new(Some(p)));
+    }
+    // Episodes finish out of order on several workers; they are written in grid order.
+    let order: Vec<usize> = todo.iter().map(|(i, ..)| *i).collect();
+    let mut next = 0;
+    let mut waiting: BTreeMap<usize, Result<(Recording, Identity), CollectError>> = BTreeMap::new();
+    let mut failure = None;
+    libero_core::run::pool::run(
+        plan.jobs,
+        todo.iter().copied(),
+        |w| (policies[w].lock().unwrap().take().expect("one policy per worker"), None::<Slot>),
+        |(policy, slot), (i, task, seed, e)| -> Done {
+            let r = run_one(data, slot, policy.as_mut(), plan, task, seed, e).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
+            (i, r)
+        },
+        |(_, r)| r.is_err(),
+        |(i, r)| -> Result<(), CollectError> {
+            waiting.insert(i, r);
+            while next < order.len() {
+                let Some(r) = waiting.remove(&order[next]) else { break };
+                next += 1;
+                match r {
+                    Err(e) => {
+                        failure.get_or_insert(e);
+                    }
+                    Ok((rec, id)) => {
+                        if plan.success_only && !id.success {
+                            writer.skip(&id);
+                            collected.left_out += 1;
+                        } else {
+                            writer.append(&rec, &id)?;
+                            collected.kept += 1;
+                            collected.frames += rec.frames;
+                        }
+                        progress(next, total, &id);
+                    }
+                }
+            }
+            Ok(())
+        },
+    )?;
+    writer.commit()?;
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(collected),
+    }
+}
