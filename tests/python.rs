@@ -3,7 +3,9 @@
 //! driven by `tests/python/drop_in.py`: an openpi-style LIBERO loop whose images and states equal
 //! the command line's, Gymnasium's `check_env`, a vector environment on threads equal to serial
 //! ones, and bad input raising `ValueError`; openpi's own loop against the test policy server; and
-//! `tests/python/lerobot_loop.py`, lerobot-eval's rollout loop on `libero_integral.lerobot`.
+//! `tests/python/lerobot_loop.py`, lerobot-eval's rollout loop on `libero_integral.lerobot`; and
+//! `collect`'s datasets read back by pyarrow, pandas and PyAV (`tests/python/read_dataset.py`),
+//! their frames checked against the wheel's renders of the same steps.
 
 mod common;
 
@@ -13,8 +15,9 @@ use std::process::Command;
 use common::{bin, stderr, tmp};
 
 /// Pinned so the test is the same on every machine; openpi-client with its own pins, for its
-/// LIBERO loop and the test policy server.
-const PACKAGES: [&str; 7] = ["maturin==1.16.0", "gymnasium==1.4.0", "mujoco==3.3.7", "openpi-client==0.1.2", "websockets==15.0.1", "msgpack==1.1.0", "numpy==1.26.4"];
+/// LIBERO loop and the test policy server; pyarrow, pandas and PyAV to read datasets back.
+const PACKAGES: [&str; 10] =
+    ["maturin==1.16.0", "gymnasium==1.4.0", "mujoco==3.3.7", "openpi-client==0.1.2", "websockets==15.0.1", "msgpack==1.1.0", "numpy==1.26.4", "pyarrow==17.0.0", "pandas==2.2.3", "av==14.2.0"];
 
 /// A venv in the user cache with the packages above (made on first use).
 fn venv() -> PathBuf {
@@ -175,4 +178,69 @@ fn a_lerobot_style_vector_loop_runs_on_rust_threads() {
     let o = Command::new(venv.join("bin").join("python")).arg(script).arg("4").output().unwrap();
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("equals serial episodes"));
+}
+
+/// A small collection: 2 tasks × 2 episodes at 128², files rotating at 0.2 MB.
+fn collect(out: &Path, extra: &[&str]) -> Command {
+    let mut c = bin();
+    c.args(["collect", "--suite", "libero_goal", "--tasks", "libero_goal/put_the_bowl_on_the_plate,libero_goal/open_the_middle_drawer_of_the_cabinet"])
+        .args(["--episodes", "2", "--seeds", "0", "--size", "128", "--max-file-mb", "0.2", "--out"])
+        .arg(out)
+        .args(extra);
+    c
+}
+
+/// Every file of a dataset but its card (which quotes the command line), by path.
+fn files(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(PathBuf, Vec<u8>)>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else if p.file_name().unwrap() != "README.md" {
+                out.push((p.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(root, root, &mut out);
+    out.sort();
+    out
+}
+
+#[test]
+fn collect_writes_a_lerobot_dataset_that_independent_readers_read_back_the_same_on_any_jobs_and_after_a_kill() {
+    let venv = installed();
+    let dir = tmp("collect");
+    let a = dir.join("a");
+    let o = collect(&a, &["--jobs", "2"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(a.join("data/chunk-000/file-001.parquet").exists() && a.join("videos/image/chunk-000/file-001.mp4").exists(), "files rotate");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/read_dataset.py");
+    let o = Command::new(venv.join("bin").join("python")).arg(script).arg(&a).output().unwrap();
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("simulated again"));
+    let card = std::fs::read_to_string(a.join("README.md")).unwrap();
+    assert!(card.contains("## Protocol fingerprint") && card.contains("MuJoCo 3.3.7"), "{card}");
+    // The same on one worker, byte for byte.
+    let b = dir.join("b");
+    let o = collect(&b, &["--jobs", "1"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(files(&a) == files(&b), "--jobs 1 and --jobs 2 give the same dataset");
+    // Killed once its first group of files is committed, then resumed: the same dataset, no
+    // episode lost or duplicated.
+    let c = dir.join("c");
+    let mut child = collect(&c, &["--jobs", "1"]).stderr(std::process::Stdio::null()).spawn().unwrap();
+    while !c.join("meta/libero-integral.json").exists() {
+        assert!(child.try_wait().unwrap().is_none(), "collect ended before its first commit");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let o = collect(&c, &["--jobs", "1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "a dataset is not overwritten without --resume: {}", stderr(&o));
+    let o = collect(&c, &["--jobs", "1", "--resume"]).output().unwrap();
+    assert!(o.status.success() && stderr(&o).contains("already there"), "{}", stderr(&o));
+    assert!(files(&a) == files(&c), "a killed and resumed collection gives the same dataset");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -79,7 +79,10 @@ impl Stats {
     /// As `meta/stats.json` holds it; `image` gives each value the (3, 1, 1) shape of LeRobot's
     /// image statistics, and count the number of frames.
     pub fn to_json(&self, image: bool) -> Value {
-        let shape = |v: &[f64]| -> Value { if image { json!(v.iter().map(|x| json!([[x]])).collect::<Vec<_>>()) } else { json!(v) } };
+        // A component with no finite value (a track point never seen) has no statistics: 0, so
+        // that the file stays JSON and a normaliser reads numbers.
+        let finite = |x: &f64| if x.is_finite() { *x } else { 0.0 };
+        let shape = |v: &[f64]| -> Value { if image { json!(v.iter().map(|x| json!([[finite(x)]])).collect::<Vec<_>>()) } else { json!(v.iter().map(finite).collect::<Vec<_>>()) } };
         let mut m = serde_json::Map::new();
         m.insert("min".into(), shape(&self.min));
         m.insert("max".into(), shape(&self.max));

@@ -14,7 +14,7 @@ use bytes::Bytes;
 use libero_interface::RgbImage;
 use mp4::{AvcConfig, FourCC, MediaConfig, Mp4Config, Mp4Sample, Mp4Writer, TrackConfig, TrackType};
 use openh264::OpenH264API;
-use openh264::encoder::{Encoder, EncoderConfig, FrameRate, QpRange, RateControlMode};
+use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, QpRange, RateControlMode};
 use openh264::formats::{RgbSliceU8, YUVBuffer};
 
 #[derive(Debug, thiserror::Error)]
@@ -43,9 +43,10 @@ pub struct Encoded {
     pub frames: Vec<(Vec<u8>, bool)>,
 }
 
-/// A constant quantiser (rate control off), fine enough that frames stay above 35 dB PSNR
-/// against what was rendered.
-const QP: (u8, u8) = (12, 12);
+/// The quantiser range: fine enough that decoded frames stay above 35 dB PSNR against what was
+/// rendered (yuv420p's halved colour alone costs about 42 dB on LIBERO's scenes).
+const QP: (u8, u8) = (4, 14);
+const BITRATE: u32 = 100_000_000;
 
 /// Encodes an episode's frames of one camera as they come.
 pub struct EpisodeEncoder {
@@ -58,7 +59,14 @@ impl EpisodeEncoder {
         if width % 2 == 1 || height % 2 == 1 {
             return Err(VideoError::OddSize(width, height));
         }
-        let config = EncoderConfig::new().rate_control_mode(RateControlMode::Off).qp(QpRange::new(QP.0, QP.1)).max_frame_rate(FrameRate::from_hz(fps)).skip_frames(false);
+        // Quality mode with a bitrate no episode reaches, so the quantiser stays at the low end
+        // of QP (rate control off would use OpenH264's fixed layer QP 26 and ignore QP).
+        let config = EncoderConfig::new()
+            .rate_control_mode(RateControlMode::Quality)
+            .bitrate(BitRate::from_bps(BITRATE))
+            .qp(QpRange::new(QP.0, QP.1))
+            .max_frame_rate(FrameRate::from_hz(fps))
+            .skip_frames(false);
         let encoder = Encoder::with_api_config(OpenH264API::from_source(), config).map_err(codec)?;
         Ok(EpisodeEncoder { encoder, out: Encoded { width, height, ..Encoded::default() } })
     }

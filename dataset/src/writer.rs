@@ -93,8 +93,8 @@ pub struct Layout {
     /// Joint-state width: the widest arm of the collected tasks (narrower ones NaN-padded).
     pub joints: usize,
     pub robot_type: String,
-    pub data_mb: u64,
-    pub video_mb: u64,
+    pub data_mb: f64,
+    pub video_mb: f64,
 }
 
 /// Who an episode is, so that it can be simulated again.
@@ -344,8 +344,8 @@ impl DatasetWriter {
         row.push("libero/success", Column::I64(vec![id.success as i64]));
         self.rows.push(row);
         self.cells.push((id.task.clone(), id.seed, id.episode));
-        let full = self.data.as_ref().is_some_and(|d| d.size() as u64 >= self.layout.data_mb * 1024 * 1024)
-            || self.videos.iter().flatten().any(|(_, b)| *b >= self.layout.video_mb * 1024 * 1024);
+        let mb = |bytes: f64| bytes / (1024.0 * 1024.0);
+        let full = self.data.as_ref().is_some_and(|d| mb(d.size() as f64) >= self.layout.data_mb) || self.videos.iter().flatten().any(|(_, b)| mb(*b as f64) >= self.layout.video_mb);
         if full {
             self.commit()?;
         }
@@ -390,7 +390,16 @@ impl DatasetWriter {
             };
             c.stats.insert(name, merged);
         }
-        c.stats_json = c.stats.iter().map(|(k, s)| (k.clone(), s.to_json(self.layout.keys.names().images.contains(&k.as_str())))).collect();
+        c.stats_json = c
+            .stats
+            .iter()
+            .map(|(k, s)| {
+                let mut v = s.to_json(self.layout.keys.names().images.contains(&k.as_str()));
+                // Per component, so that a component never seen (all NaN) stays out when resumed.
+                v["counts"] = json!(s.count);
+                (k.clone(), v)
+            })
+            .collect();
         c.groups += 1;
         self.rows.clear();
         self.write_meta()?;
@@ -408,7 +417,15 @@ impl DatasetWriter {
         tasks.push("task_index", Column::I64((0..c.tasks.len() as i64).collect()));
         tasks.push("__index_level_0__", Column::Str(c.tasks.clone()));
         write(&meta.join("tasks.parquet"), &tasks, pandas_index("__index_level_0__", &[("task_index", "int64")]))?;
-        let stats: serde_json::Map<String, Value> = c.stats_json.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let stats: serde_json::Map<String, Value> = c
+            .stats_json
+            .iter()
+            .map(|(k, v)| {
+                let mut v = v.clone();
+                v.as_object_mut().expect("an object").remove("counts");
+                (k.clone(), v)
+            })
+            .collect();
         std::fs::write(meta.join("stats.json"), serde_json::to_string_pretty(&stats).expect("serializes")).map_err(io(&meta))?;
         std::fs::write(meta.join("info.json"), serde_json::to_string_pretty(&self.info()).expect("serializes")).map_err(io(&meta))?;
         std::fs::write(self.root.join("README.md"), self.card.markdown(&self.layout, c.episodes, c.frames, c.tasks.len())).map_err(io(&self.root))?;
@@ -510,14 +527,13 @@ fn concat<'a>(cols: impl Iterator<Item = &'a Column>) -> Column {
 
 fn stats_from_json(v: &Value) -> Stats {
     let flat = |k: &str| -> Vec<f64> { v[k].as_array().map(|a| a.iter().map(|x| x.as_f64().or_else(|| x[0][0].as_f64()).unwrap_or(f64::NAN)).collect()).unwrap_or_default() };
-    let count = v["count"][0].as_u64().unwrap_or(0);
-    let n = flat("mean").len();
+    let count = v["counts"].as_array().map(|a| a.iter().map(|x| x.as_u64().unwrap_or(0)).collect()).unwrap_or_default();
     Stats {
         min: flat("min"),
         max: flat("max"),
         mean: flat("mean"),
         std: flat("std"),
-        count: vec![count; n],
+        count,
         quantiles: crate::stats::QUANTILES.iter().map(|(_, name)| flat(name)).collect(),
     }
 }

@@ -72,8 +72,8 @@ pub struct Args {
     drop_noops: bool,
     /// The size at which data files rotate, in MB (video files rotate at twice it; LeRobot's
     /// 100 and 200 MB by default).
-    #[arg(long, default_value_t = 100)]
-    max_file_mb: u64,
+    #[arg(long, default_value_t = 100.0)]
+    max_file_mb: f64,
     /// Continue an interrupted collection in --out.
     #[arg(long)]
     resume: bool,
@@ -90,7 +90,7 @@ pub fn exec(args: Args) -> Result<()> {
     if args.size % 2 == 1 {
         return Err(CliError::usage(format!("--size {}: H.264 video (yuv420p) needs an even size", args.size)));
     }
-    if args.episodes == 0 || args.seeds.is_empty() || args.fps == 0 || args.max_file_mb == 0 || args.jobs == Some(0) {
+    if args.episodes == 0 || args.seeds.is_empty() || args.fps == 0 || !(args.max_file_mb > 0.0) || args.jobs == Some(0) {
         return Err(CliError::usage("--episodes, --fps, --max-file-mb and --jobs must be at least 1, and --seeds must name a seed"));
     }
     let registry = libero_world_models::registry();
@@ -142,7 +142,7 @@ pub fn exec(args: Args) -> Result<()> {
         joints,
         robot_type: robots.join("+"),
         data_mb: args.max_file_mb,
-        video_mb: 2 * args.max_file_mb,
+        video_mb: 2.0 * args.max_file_mb,
     };
     let identity = serde_json::json!({"run": spec, "success_only": args.success_only, "drop_noops": args.drop_noops});
     let card = Card {
