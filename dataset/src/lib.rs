@@ -5,7 +5,9 @@
 //! which writes frames through `table` (parquet) and `video` (H.264 in MP4), statistics from
 //! `stats`, and the metadata.
 
+pub mod card;
 pub mod collect;
+pub mod layout;
 pub mod record;
 pub mod stats;
 pub mod table;
