@@ -60,6 +60,8 @@ pub fn camera_info(env: &Env, name: &str, size: usize) -> Result<CameraInfo, Cam
 pub struct Renderer {
     inner: MjRenderer<Arc<MjModel>>,
     model: Arc<MjModel>,
+    /// This renderer's number, to know whether its GL context is the thread's current one.
+    id: u64,
     size: usize,
     /// LIBERO-Plus's sensor noise on agentview images, for the episode it is set for.
     agentview_noise: Option<NoiseStream>,
@@ -85,7 +87,9 @@ impl Renderer {
         let mut inner = unsafe { lod.with_simplified(env.model_ptr(), build) }.map_err(|e| CameraError::Gl(e.to_string()))?;
         // robosuite renders visual geoms only (group 1); collision geoms (group 0) stay hidden.
         inner.opts_mut().geomgroup[0] = 0;
-        Ok(Renderer { inner, model: env.model().clone(), size, agentview_noise: None })
+        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        CURRENT.set(id);
+        Ok(Renderer { inner, model: env.model().clone(), id, size, agentview_noise: None })
     }
 
     pub fn size(&self) -> usize {
@@ -103,6 +107,7 @@ impl Renderer {
         let id = mujoco_camera(env, name)?;
         self.inner.set_camera(MjvCamera::new_fixed(id as u32));
         self.inner.sync(env.data_mut());
+        CURRENT.set(self.id);
         let raw = self.inner.rgb_flat().expect("RGB rendering is enabled");
         // LIBERO-Plus corrupts the image as robosuite returns it, in OpenGL's row order.
         let noisy = match &mut self.agentview_noise {
@@ -120,15 +125,26 @@ impl Renderer {
     }
 }
 
+static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+thread_local! {
+    /// The renderer whose GL context this thread last made current (0: none known).
+    static CURRENT: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
 impl Drop for Renderer {
     /// mujoco-rs frees MuJoCo's GL context (`mjr_freeContext`) without first making its own
     /// OpenGL context current. A renderer dropped while another renderer of the same thread is
     /// current would delete that one's framebuffers and textures, since object names are per
     /// context and start alike: the other then draws black (`env = make(...)` in a Python loop
-    /// did this). One draw makes this renderer's context current before it is freed.
+    /// did this). Then, and only then, one draw makes this renderer's context current before it
+    /// is freed.
     fn drop(&mut self) {
-        let mut data = MjData::new(self.model.clone());
-        self.inner.sync(&mut data);
+        if CURRENT.get() != self.id {
+            let mut data = MjData::new(self.model.clone());
+            self.inner.sync(&mut data);
+        }
+        CURRENT.set(0);
     }
 }
 
