@@ -105,8 +105,11 @@ pub fn exec(args: Args) -> Result<()> {
         tasks.retain(|t| args.tasks.contains(&t.id));
     }
     if let Some(cap) = args.max_steps {
+        if cap == 0 {
+            return Err(CliError::usage("--max-steps must be at least 1"));
+        }
         for t in &mut tasks {
-            t.max_steps = t.max_steps.min(cap.max(1));
+            t.max_steps = t.max_steps.min(cap);
         }
     }
     let mut joints = 0;
