@@ -227,20 +227,40 @@ fn collect_writes_a_lerobot_dataset_that_independent_readers_read_back_the_same_
     let o = collect(&b, &["--jobs", "1"]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(files(&a) == files(&b), "--jobs 1 and --jobs 2 give the same dataset");
-    // Killed once its first group of files is committed, then resumed: the same dataset, no
-    // episode lost or duplicated.
-    let c = dir.join("c");
-    let mut child = collect(&c, &["--jobs", "1"]).stderr(std::process::Stdio::null()).spawn().unwrap();
-    while !c.join("meta/libero-integral.json").exists() {
+    killed_and_resumed_equals(&a, &dir.join("c"), &["--jobs", "1"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Kills a collection into `out` once its first group of files is committed, resumes it, and
+/// checks the result equals the uninterrupted `whole`: no episode lost or duplicated.
+fn killed_and_resumed_equals(whole: &Path, out: &Path, args: &[&str]) {
+    let mut child = collect(out, args).stderr(std::process::Stdio::null()).spawn().unwrap();
+    while !out.join("meta/libero-integral.json").exists() {
         assert!(child.try_wait().unwrap().is_none(), "collect ended before its first commit");
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    let o = collect(&c, &["--jobs", "1"]).output().unwrap();
+    let o = collect(out, args).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "a dataset is not overwritten without --resume: {}", stderr(&o));
-    let o = collect(&c, &["--jobs", "1", "--resume"]).output().unwrap();
+    let o = collect(out, &[args, &["--resume"]].concat()).output().unwrap();
     assert!(o.status.success() && stderr(&o).contains("already there"), "{}", stderr(&o));
-    assert!(files(&a) == files(&c), "a killed and resumed collection gives the same dataset");
+    assert!(files(whole) == files(out), "a killed and resumed collection gives the same dataset");
+}
+
+#[test]
+fn collect_writes_lerobot_v2_1_one_file_per_episode_that_independent_readers_read_back_and_that_resumes() {
+    let venv = installed();
+    let dir = tmp("collect-v21");
+    let a = dir.join("a");
+    let args = ["--format", "lerobot-v2.1", "--max-steps", "40"];
+    let o = collect(&a, &[&args[..], &["--jobs", "2"]].concat()).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(a.join("data/chunk-000/episode_000003.parquet").exists() && a.join("videos/chunk-000/wrist_image/episode_000003.mp4").exists());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/read_dataset.py");
+    let o = Command::new(venv.join("bin").join("python")).arg(script).arg(&a).output().unwrap();
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("read v2.1 dataset") && String::from_utf8_lossy(&o.stdout).contains("simulated again"));
+    killed_and_resumed_equals(&a, &dir.join("c"), &[&args[..], &["--jobs", "1"]].concat());
     std::fs::remove_dir_all(&dir).unwrap();
 }

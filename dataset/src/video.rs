@@ -67,7 +67,14 @@ impl EpisodeEncoder {
             .qp(QpRange::new(QP.0, QP.1))
             .max_frame_rate(FrameRate::from_hz(fps))
             .skip_frames(false);
-        let encoder = Encoder::with_api_config(OpenH264API::from_source(), config).map_err(codec)?;
+        let mut encoder = Encoder::with_api_config(OpenH264API::from_source(), config).map_err(codec)?;
+        // OpenH264 warns on stderr, at its first frame, that a bitrate needs frame skipping;
+        // this one is never reached, and frames must never be skipped (they pair with actions).
+        // The crate sets its log level only after that warning, so errors only from the start.
+        let mut level = openh264_sys2::WELS_LOG_ERROR as i32;
+        // SAFETY: the trace level is an `int` option OpenH264 accepts before initialisation
+        // (`CWelsH264SVCEncoder::SetOption`), and `level` outlives the call.
+        unsafe { encoder.raw_api().set_option(openh264_sys2::ENCODER_OPTION_TRACE_LEVEL, (&raw mut level).cast()) };
         Ok(EpisodeEncoder { encoder, out: Encoded { width, height, ..Encoded::default() } })
     }
 

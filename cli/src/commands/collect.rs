@@ -71,7 +71,7 @@ pub struct Args {
     #[arg(long)]
     drop_noops: bool,
     /// The size at which data files rotate, in MB (video files rotate at twice it; LeRobot's
-    /// 100 and 200 MB by default).
+    /// 100 and 200 MB by default). v3.0 only: v2.1 writes a file per episode.
     #[arg(long, default_value_t = 100.0)]
     max_file_mb: f64,
     /// Continue an interrupted collection in --out.
@@ -83,9 +83,6 @@ pub struct Args {
 }
 
 pub fn exec(args: Args) -> Result<()> {
-    if matches!(args.format, Format::LerobotV21) {
-        return Err(CliError::usage("--format lerobot-v2.1 is not built yet: collect writes LeRobot v3.0, which LeRobot's own `convert_dataset_v30_to_v21` is not; see docs/src/training-data.md"));
-    }
     check_size(args.size)?;
     if args.size % 2 == 1 {
         return Err(CliError::usage(format!("--size {}: H.264 video (yuv420p) needs an even size", args.size)));
@@ -136,6 +133,10 @@ pub fn exec(args: Args) -> Result<()> {
     let fingerprint = Fingerprint::of(&data, &spec, &probe.needs(), probe.preprocessing());
     drop(probe);
     let layout = Layout {
+        format: match args.format {
+            Format::LerobotV3 => libero_dataset::writer::Format::V30,
+            Format::LerobotV21 => libero_dataset::writer::Format::V21,
+        },
         keys: match args.keys {
             KeyNames::Openpi => Keys::Openpi,
             KeyNames::Lerobot => Keys::Lerobot,
