@@ -276,3 +276,40 @@ fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
         assert!(images["agentview"] == *agentview && images["wrist"] == *wrist, "the frame of step {step} differs");
     }
 }
+
+/// FNV-1a over the bits of qpos and qvel after each of `steps` seeded random actions.
+fn trajectory_digest(id: &str, embodiment: &str, steps: usize) -> u64 {
+    use rand::Rng;
+    let mut env = common::env_for(id, embodiment, &[]);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for _ in 0..steps {
+        let mut a: [f64; 7] = std::array::from_fn(|_| rng.gen_range(-1.0..1.0));
+        a[6] = if a[6] > 0.0 { 1.0 } else { -1.0 };
+        env.step(&a, |_| {}).unwrap();
+        for v in env.data().qpos().iter().chain(env.data().qvel()) {
+            for b in v.to_bits().to_le_bytes() {
+                h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+            }
+        }
+    }
+    h
+}
+
+/// The physics as it was before the substep was split into `mj_step1`/`mj_step2` (one forward
+/// pass per substep instead of two): the same trajectories to the bit, recorded with MuJoCo
+/// 3.3.7's Linux x86_64 build on 2026-12-17, on the three scene families `bench` compares with
+/// Python LIBERO and on the UR5e. A change to the physics that moves a bit fails here; say why
+/// in the commit and record the new digests (they print on failure).
+#[test]
+fn physics_trajectories_are_bit_for_bit_those_recorded() {
+    let cases = [
+        ("libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket", "panda", 0x05d48ad57d7088fe),
+        ("libero_goal/put_the_bowl_on_the_plate", "panda", 0xa9d19d89786f9385),
+        ("libero_object/pick_up_the_alphabet_soup_and_place_it_in_the_basket", "panda", 0xbb8764fb9dc9b052),
+        ("libero_goal/put_the_bowl_on_the_plate", "ur5e", 0x449584a9b13b7296),
+    ];
+    let found: Vec<u64> = cases.iter().map(|(id, robot, _)| trajectory_digest(id, robot, 40)).collect();
+    let expected: Vec<u64> = cases.iter().map(|c| c.2).collect();
+    assert_eq!(found, expected, "trajectories moved: {}", found.iter().map(|d| format!("{d:#018x}")).collect::<Vec<_>>().join(", "));
+}

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_resetData, mj_step, mjtWarning};
+use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_resetData, mj_step1, mj_step2, mjtWarning};
 use mujoco_rs::prelude::*;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use rand::Rng;
@@ -337,6 +337,15 @@ impl Env {
     /// One control step: the action is checked, then 25 substeps each recompute the OSC torques
     /// from freshly forwarded kinematics and integrate. `observe` runs at substep 24 (after
     /// its integration), where LIBERO samples observations and renders cameras.
+    ///
+    /// robosuite's substep is `sim.forward()`, the controller, then `sim.step()`, which runs the
+    /// whole forward pass again with the new controls before integrating. Here `mj_step1`
+    /// computes the position and velocity stages once (kinematics, mass matrix, bias forces: all
+    /// the controller reads), the controller sets `ctrl`, and `mj_step2` computes actuation,
+    /// acceleration and constraints and integrates. The second pass of robosuite's way
+    /// recomputes the first stages from the same qpos and qvel, and the constraint solver starts
+    /// from `qacc_warmstart`, which only integration writes, so the trajectory is the same to
+    /// the bit (`tests/sim.rs`, `physics_trajectories_are_bit_for_bit_those_recorded`).
     pub fn step(&mut self, action: &[f64], mut observe: impl FnMut(&mut Self)) -> Result<(), EnvError> {
         if action.len() != 7 {
             return Err(EnvError::ActionDim(action.len()));
@@ -348,7 +357,8 @@ impl Env {
         let model = self.model_ptr();
         let warnings_before = self.instability_warnings();
         for sub in 0..SUBSTEPS {
-            self.forward();
+            // SAFETY: this Env's own model and data.
+            unsafe { mj_step1(model, self.state.data.ffi_mut()) };
             if !self.state.controller_stale {
                 self.load_arm_state();
             }
@@ -370,7 +380,7 @@ impl Env {
                 ctrl[*a] = *g;
             }
             // SAFETY: this Env's own model and data.
-            unsafe { mj_step(model, self.state.data.ffi_mut()) };
+            unsafe { mj_step2(model, self.state.data.ffi_mut()) };
             if sub == OBSERVATION_SUBSTEP {
                 self.sample_proprio();
                 observe(self);
