@@ -3,12 +3,11 @@
 //! `--jobs` is, so the same command gives the same dataset.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
 
 use libero_core::data::DataRoot;
 use libero_core::run::episode::{self, Protocol};
-use libero_core::run::{Start, load, start};
-use libero_core::sim::{CompiledScene, Env, InitStates};
+use libero_core::run::scenes::{Parts, SceneCache, Slot};
+use libero_core::run::{Start, start};
 use libero_core::task::Task;
 use libero_interface::{Needs, Policy, PolicyError};
 
@@ -48,31 +47,21 @@ pub struct Collected {
     pub already: usize,
 }
 
-/// A worker's scene for its current task.
-struct Slot {
-    task: String,
-    scene: Arc<CompiledScene>,
-    states: Arc<InitStates>,
-}
-
 type Done = (usize, Result<(Recording, Identity), CollectError>);
 
-fn run_one(data: &DataRoot, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize) -> Result<(Recording, Identity), String> {
-    if slot.as_ref().is_none_or(|s| s.task != task.id) {
-        let (scene, states) = load(data, task, plan.size).map_err(|err| err.to_string())?;
-        *slot = Some(Slot { task: task.id.clone(), scene: Arc::new(scene), states: Arc::new(states) });
-    }
-    let s = slot.as_ref().expect("just loaded");
-    let mut env = Env::new(s.scene.clone());
-    let how = Start::for_eval(task, seed, e, plan.episodes, s.states.rows, plan.replan);
-    let started = start(&mut env, &s.states, task, &how).map_err(|err| err.to_string())?;
-    policy.reset(&started.info, started.stream).map_err(|err| format!("policy failed at reset: {err}"))?;
-    let mut recorder = Recorder::new(&env, plan.size, 20.0, plan.joints, plan.drop_noops)?;
-    let protocol = Protocol { wait_steps: plan.wait, replan: plan.replan, max_steps: task.max_steps };
+fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize) -> Result<(Recording, Identity), String> {
+    cache.prepare(slot, task).map_err(|err| err.message)?;
+    let s = slot.as_mut().expect("slot was just prepared");
     let needs: Needs = policy.needs();
-    // The policy's own images, if it asks for any, come from the episode's renderer.
-    let mut renderer = if needs.cameras.is_empty() { None } else { Some(libero_core::observe::camera::Renderer::new(&env, needs.image_size).map_err(|err| err.to_string())?) };
-    let out = episode::run(&mut env, renderer.as_mut(), policy, &needs, &started, &protocol, &mut recorder);
+    // The policy's own images, if it asks for any, come from a renderer apart from the recording's.
+    let policy_size = (!needs.cameras.is_empty()).then_some(needs.image_size);
+    let Parts { env, states, policy: renderer, recording } = s.parts(policy_size, Some(plan.size)).map_err(|err| err.message)?;
+    let how = Start::for_eval(task, seed, e, plan.episodes, states.rows, plan.replan);
+    let started = start(env, states, task, &how).map_err(|err| err.to_string())?;
+    policy.reset(&started.info, started.stream).map_err(|err| format!("policy failed at reset: {err}"))?;
+    let mut recorder = Recorder::new(env, recording.expect("asked for"), 20.0, plan.joints, plan.drop_noops)?;
+    let protocol = Protocol { wait_steps: plan.wait, replan: plan.replan, max_steps: task.max_steps };
+    let out = episode::run(env, renderer, policy, &needs, &started, &protocol, &mut recorder);
     if let Some(err) = out.error.filter(|e| !e.kind.is_policy_fault()) {
         return Err(err.message);
     }
@@ -100,17 +89,19 @@ pub fn collect(data: &DataRoot, plan: &Plan, writer: &mut DatasetWriter, make_po
         p.connect()?;
         policies.push(std::sync::Mutex::new(Some(p)));
     }
+    let policies_size = policies[0].lock().unwrap().as_ref().map_or(1, |p| p.needs().image_size);
     // Episodes finish out of order on several workers; they are written in grid order.
     let order: Vec<usize> = todo.iter().map(|(i, ..)| *i).collect();
     let mut next = 0;
     let mut waiting: BTreeMap<usize, Result<(Recording, Identity), CollectError>> = BTreeMap::new();
     let mut failure = None;
+    let cache = SceneCache::new(data, plan.size.max(policies_size));
     libero_core::run::pool::run(
         plan.jobs,
         todo.iter().copied(),
         |w| (policies[w].lock().unwrap().take().expect("one policy per worker"), None::<Slot>),
         |(policy, slot), (i, task, seed, e)| -> Done {
-            let r = run_one(data, slot, policy.as_mut(), plan, task, seed, e).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
+            let r = run_one(&cache, slot, policy.as_mut(), plan, task, seed, e).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
             (i, r)
         },
         |(_, r)| r.is_err(),

@@ -46,9 +46,9 @@ pub struct Recording {
     pub images: Vec<ImageSampler>,
 }
 
-/// The watcher that records an episode.
-pub struct Recorder {
-    renderer: Renderer,
+/// The watcher that records an episode, on a renderer the worker lends for it (and keeps).
+pub struct Recorder<'r> {
+    renderer: &'r mut Renderer,
     tracker: Tracker,
     size: usize,
     joints: usize,
@@ -88,13 +88,17 @@ fn points(points: &[TrackPoint], size: usize, n: usize) -> Vec<f32> {
     out
 }
 
-impl Recorder {
-    pub fn new(env: &Env, size: usize, fps: f32, joints: usize, drop_noops: bool) -> Result<Self, String> {
+impl<'r> Recorder<'r> {
+    /// Records at the renderer's size.
+    pub fn new(env: &Env, renderer: &'r mut Renderer, fps: f32, joints: usize, drop_noops: bool) -> Result<Self, String> {
+        let size = renderer.size();
+        // Recorded images are clean; LIBERO-Plus's sensor noise is for the policy's.
+        renderer.set_agentview_noise(None);
         let mut tracker = Tracker::new(env, size).map_err(|e| e.to_string())?;
         tracker.anchor_grid(env).map_err(|e| e.to_string())?;
         let encoders = (0..2).map(|_| EpisodeEncoder::new(size, size, fps)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
         Ok(Recorder {
-            renderer: Renderer::new(env, size).map_err(|e| e.to_string())?,
+            renderer,
             tracker,
             size,
             joints,
@@ -134,7 +138,7 @@ impl Recorder {
     }
 }
 
-impl Watcher for Recorder {
+impl Watcher for Recorder<'_> {
     fn observation(&mut self, env: &mut Env) {
         if self.error.is_some() {
             return;

@@ -54,9 +54,10 @@ pub fn exec(args: Args) -> Result<()> {
     let file = std::fs::File::create(&args.trace).map_err(|e| cannot_write(&e))?;
     let mut out = BufWriter::new(file);
     let mut tracker = if args.tracks { Some(Tracker::new(&env, args.size)?) } else { None };
-    let mut video = match &args.video {
-        Some(path) => Some(Recorder::create(&env, path, args.size, started.agentview_noise)?),
-        None => None,
+    let mut video_renderer = if args.video.is_some() { Some(Renderer::new(&env, args.size)?) } else { None };
+    let mut video = match (&args.video, video_renderer.as_mut()) {
+        (Some(path), Some(r)) => Some(Recorder::create(r, path, started.agentview_noise)?),
+        _ => None,
     };
     let mut line0 = trace_line(&env, 0, None);
     let mut tracks0 = None;

@@ -66,10 +66,10 @@ pub fn draw(frame: &mut RgbImage, history: &VecDeque<Vec<TrackPoint>>, grid: Opt
 
 /// An agentview video (GIF, 20 fps) with the gripper tracks drawn and trailing: what
 /// `rollout --video` and `eval --videos` write. Its renderer shows what the policy sees,
-/// sensor noise included.
-pub struct Recorder {
+/// sensor noise included. The renderer is lent, so that a worker keeps one for all its episodes.
+pub struct Recorder<'r> {
     gif: Gif,
-    renderer: Renderer,
+    renderer: &'r mut Renderer,
     trail: Trail,
 }
 
@@ -81,10 +81,12 @@ pub enum RecordError {
     Camera(#[from] CameraError),
 }
 
-impl Recorder {
-    pub fn create(env: &Env, path: &Path, size: usize, agentview_noise: Option<EpisodeNoise>) -> Result<Self, RecordError> {
-        let mut renderer = Renderer::new(env, size)?;
+impl<'r> Recorder<'r> {
+    /// A video at the renderer's size; `agentview_noise` is the episode's (it is set on the
+    /// renderer, `None` clearing the last episode's).
+    pub fn create(renderer: &'r mut Renderer, path: &Path, agentview_noise: Option<EpisodeNoise>) -> Result<Self, RecordError> {
         renderer.set_agentview_noise(agentview_noise);
+        let size = renderer.size();
         Ok(Recorder { gif: Gif::create(path, size, size)?, renderer, trail: Trail::default() })
     }
 

@@ -131,7 +131,13 @@ pub struct EpisodeResult {
     pub success: bool,
     /// Policy steps taken (wait steps excluded).
     pub steps: u32,
+    /// The episode's own time: reset to verdict, the policy's calls included.
     pub seconds: f64,
+    /// Time spent before it on what the worker could not reuse from its last episode:
+    /// compiling or waiting for the scene, a new environment, renderers and their uploads,
+    /// init states (0 when all was kept: the same scene as the episode before).
+    #[serde(default)]
+    pub setup_seconds: f64,
     pub error: Option<String>,
     /// What kind of error `error` is (see [`ErrorKind`]); absent when there was none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -173,6 +179,7 @@ impl EpisodeResult {
             success: false,
             steps: 0,
             seconds: 0.0,
+            setup_seconds: 0.0,
             error: Some(error.message),
             error_kind: Some(error.kind),
             track_error: None,

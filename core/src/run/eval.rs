@@ -1,11 +1,11 @@
 //! The evaluation runner: every (task, seed, episode) of a run on the worker pool, each worker
-//! owning its MuJoCo data, renderer and policy, each scene compiled once and shared while a
-//! worker is on its task. Finished episodes are appended to `episodes.jsonl` and flushed before
+//! owning its MuJoCo data, renderers and policy, each scene compiled once and shared, and kept
+//! with its renderers while a worker's next task has the same scene ([`crate::run::scenes`]). Finished episodes are appended to `episodes.jsonl` and flushed before
 //! the next is reported, so an interrupted run loses nothing and `--resume` skips what is done.
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, OnceLock, Weak};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use libero_interface::{Needs, Policy, PolicyError};
@@ -13,13 +13,14 @@ use libero_interface::{Needs, Policy, PolicyError};
 use crate::data::DataRoot;
 use crate::error::{EpisodeError, ErrorKind};
 use crate::observe::camera::Renderer;
+use crate::run::scenes::{Parts, SceneCache, SceneKey, Slot};
 use crate::results::fingerprint::Fingerprint;
 use crate::results::grid::Grid;
 use crate::results::run_dir::{EpisodeResult, Prepared, RunDir, RunDirError, RunSpec};
 use crate::run::episode::{self, Protocol};
 use crate::run::export::EpisodeLog;
 use crate::run::start::{self, Start, Started};
-use crate::sim::{CompiledScene, Env, InitStates};
+use crate::sim::Env;
 use crate::task::Task;
 
 #[derive(Debug, thiserror::Error)]
@@ -58,52 +59,10 @@ pub struct Options {
 /// A policy for evaluation worker `worker` (which may pick one of several servers).
 pub type MakePolicy<'a> = dyn Fn(usize) -> Result<Box<dyn Policy>, PolicyError> + Sync + 'a;
 
-type Loaded = Result<(Arc<CompiledScene>, Arc<InitStates>), EpisodeError>;
-
-/// A worker's environment for its current task.
-struct Slot {
-    task: String,
-    env: Env,
-    renderer: Option<Renderer>,
-    states: Arc<InitStates>,
-    /// Keeps the task's compiled scene in the shared cache while this worker is on it.
-    _scene: Arc<OnceLock<Loaded>>,
-}
-
 /// What a worker keeps across episodes.
 struct Worker {
     policy: Box<dyn Policy>,
     slot: Option<Slot>,
-}
-
-/// Compiled scenes shared by the workers on the same task; a scene is kept only as long as a
-/// worker holds it, so a run over many tasks keeps no more scenes than it has workers.
-struct SceneCache<'a> {
-    data: &'a DataRoot,
-    offscreen: usize,
-    scenes: Mutex<BTreeMap<String, Weak<OnceLock<Loaded>>>>,
-}
-
-impl SceneCache<'_> {
-    fn get(&self, task: &Task) -> Arc<OnceLock<Loaded>> {
-        let cell = {
-            let mut scenes = self.scenes.lock().unwrap();
-            scenes.retain(|_, w| w.strong_count() > 0);
-            match scenes.get(&task.id).and_then(Weak::upgrade) {
-                Some(cell) => cell,
-                None => {
-                    let cell = Arc::new(OnceLock::new());
-                    scenes.insert(task.id.clone(), Arc::downgrade(&cell));
-                    cell
-                }
-            }
-        };
-        cell.get_or_init(|| {
-            let (scene, states) = start::load(self.data, task, self.offscreen).map_err(|e| EpisodeError::new(e.kind(), format!("cannot load the task: {e}")))?;
-            Ok((Arc::new(scene), Arc::new(states)))
-        });
-        cell
-    }
 }
 
 /// What a finished run leaves: the episodes that were not run, by kind (they are excluded from
@@ -151,12 +110,12 @@ pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options:
     let mut done = already;
     // The grid (this shard's, for a shard) is walked lazily: nothing proportional to its size
     // is held but what is recorded.
-    let work = tasks
-        .iter()
+    let work = by_scene(tasks)
+        .into_iter()
         .flat_map(|task| spec.seeds.iter().flat_map(move |&seed| (0..spec.episodes_per_task).map(move |e| (task, seed, e))))
         .filter(|(task, seed, e)| grid.holds(&task.id, *seed, *e) && !finished.contains(&(task.id.as_str(), *seed, *e)));
 
-    let cache = SceneCache { data, offscreen: needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 }), scenes: Mutex::new(BTreeMap::new()) };
+    let cache = SceneCache::new(data, needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 }));
     let mut appender = run_dir.appender()?;
     let mut stopped = None;
     let stops = |r: &EpisodeResult| options.stop_on_error && !r.finished();
@@ -204,18 +163,36 @@ pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options:
     Ok(outcome)
 }
 
+/// The tasks with those of one scene next to each other (in the order each scene first comes),
+/// so that a worker keeps its scene, environment and renderers from one task to the next
+/// (LIBERO-Plus lists a base task's variants by dimension, not by base task). What a run
+/// records does not depend on the order.
+fn by_scene(tasks: &[Task]) -> Vec<&Task> {
+    let mut first: BTreeMap<SceneKey, usize> = BTreeMap::new();
+    let mut ordered: Vec<(usize, usize, &Task)> = tasks
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let n = first.len();
+            (*first.entry(SceneKey::of(t)).or_insert(n), i, t)
+        })
+        .collect();
+    ordered.sort_by_key(|(scene, i, _)| (*scene, *i));
+    ordered.into_iter().map(|(_, _, t)| t).collect()
+}
+
 /// An episode's agentview video with its gripper tracks drawn.
-struct Recorder {
-    video: crate::observe::video::Recorder,
+struct Recorder<'r> {
+    video: crate::observe::video::Recorder<'r>,
     tracker: crate::observe::tracks::Tracker,
 }
 
 const VIDEO_SIZE: usize = 256;
 
-impl Recorder {
-    fn new(env: &Env, path: &Path, started: &Started) -> Result<Self, String> {
+impl<'r> Recorder<'r> {
+    fn new(env: &Env, renderer: &'r mut Renderer, path: &Path, started: &Started) -> Result<Self, String> {
         Ok(Recorder {
-            video: crate::observe::video::Recorder::create(env, path, VIDEO_SIZE, started.agentview_noise).map_err(|e| e.to_string())?,
+            video: crate::observe::video::Recorder::create(renderer, path, started.agentview_noise).map_err(|e| e.to_string())?,
             tracker: crate::observe::tracks::Tracker::new(env, VIDEO_SIZE).map_err(|e| e.to_string())?,
         })
     }
@@ -234,31 +211,21 @@ struct Outputs {
 
 #[allow(clippy::too_many_arguments)]
 fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, needs: &Needs, outputs: &Outputs) -> EpisodeResult {
-    let t0 = Instant::now();
     let failed = |init, error| EpisodeResult::failed(&task.id, seed, e, init, error);
     let internal = |e: String| EpisodeError::new(ErrorKind::Internal, e);
-    if slot.as_ref().is_none_or(|s| s.task != task.id) {
-        *slot = None;
-        let cell = cache.get(task);
-        let (scene, states) = match cell.get().expect("the cache initializes the cell") {
-            Ok(l) => l.clone(),
-            Err(err) => return failed(0, err.clone()),
-        };
-        let env = Env::new(scene);
-        let renderer = if needs.cameras.is_empty() {
-            None
-        } else {
-            match Renderer::new(&env, needs.image_size) {
-                Ok(r) => Some(r),
-                Err(err) => return failed(0, internal(err.to_string())),
-            }
-        };
-        *slot = Some(Slot { task: task.id.clone(), env, renderer, states, _scene: cell });
+    if let Err(err) = cache.prepare(slot, task) {
+        return failed(0, err);
     }
-    let s = slot.as_mut().expect("slot was just filled");
-    let how = Start { robot_init: spec.robot_init, ..Start::for_eval(task, seed, e, spec.episodes_per_task, s.states.rows, spec.replan) };
+    let s = slot.as_mut().expect("slot was just prepared");
+    let policy_size = (!needs.cameras.is_empty()).then_some(needs.image_size);
+    let Parts { env, states, policy: renderer, recording } = match s.parts(policy_size, outputs.video.as_ref().map(|_| VIDEO_SIZE)) {
+        Ok(p) => p,
+        Err(err) => return failed(0, err),
+    };
+    let t0 = Instant::now();
+    let how = Start { robot_init: spec.robot_init, ..Start::for_eval(task, seed, e, spec.episodes_per_task, states.rows, spec.replan) };
     let init = how.init;
-    let started = match start::start(&mut s.env, &s.states, task, &how) {
+    let started = match start::start(env, states, task, &how) {
         Ok(st) => st,
         Err(err) => return failed(init, (&err).into()),
     };
@@ -266,16 +233,16 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         return failed(init, EpisodeError::policy("policy failed at reset", &err));
     }
     let protocol = Protocol { wait_steps: spec.wait_steps, replan: spec.replan, max_steps: task.max_steps };
-    let mut recorder = match outputs.video.as_deref().map(|path| Recorder::new(&s.env, path, &started)).transpose() {
+    let mut recorder = match outputs.video.as_deref().zip(recording).map(|(path, r)| Recorder::new(env, r, path, &started)).transpose() {
         Ok(r) => r,
         Err(err) => return failed(init, internal(err)),
     };
-    let mut log = match outputs.export.as_ref().map(|_| EpisodeLog::new(&s.env, crate::run::export::IMAGE_SIZE)).transpose() {
+    let mut log = match outputs.export.as_ref().map(|_| EpisodeLog::new(env, crate::run::export::IMAGE_SIZE)).transpose() {
         Ok(l) => l,
         Err(err) => return failed(init, internal(err.to_string())),
     };
     let mut output_err = None;
-    let out = episode::run(&mut s.env, s.renderer.as_mut(), policy, needs, &started, &protocol, episode::on_step(|env, step, action| {
+    let out = episode::run(env, renderer, policy, needs, &started, &protocol, episode::on_step(|env, step, action| {
         if let Some(r) = recorder.as_mut()
             && let Err(err) = r.frame(env)
         {
@@ -301,11 +268,27 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         success: out.success,
         steps: out.steps,
         seconds: t0.elapsed().as_secs_f64(),
+        setup_seconds: s.take_setup_seconds(),
         error_kind: error.as_ref().map(|e| e.kind),
         error: error.map(|e| e.message),
         track_error: out.tracks.map(|t| t.0),
         track_delta_avg: out.tracks.map(|t| t.1),
         decisions: out.decisions,
         server_seconds: out.server_seconds,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::suite::Registry;
+
+    #[test]
+    fn tasks_of_one_scene_run_next_to_each_other_in_the_order_scenes_first_come() {
+        let base = Registry::builtin().task("libero_goal/turn_on_the_stove").unwrap();
+        let task = |id: &str, bddl: &str, robot: &str| Task { id: id.into(), bddl: bddl.into(), embodiment: robot.into(), ..base.clone() };
+        let tasks = [task("a1", "a.bddl", "panda"), task("b1", "b.bddl", "panda"), task("a2", "a.bddl", "panda"), task("a-ur5e", "a.bddl", "ur5e"), task("b2", "b.bddl", "panda")];
+        let order: Vec<&str> = by_scene(&tasks).iter().map(|t| t.id.as_str()).collect();
+        assert_eq!(order, ["a1", "a2", "b1", "b2", "a-ur5e"]);
     }
 }

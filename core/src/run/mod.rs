@@ -1,6 +1,7 @@
 //! Running episodes: the one episode start ([`start`]), LIBERO's protocol ([`episode`]), the
-//! simulator lent to oracles ([`sandbox`]), the worker pool ([`pool`]), the evaluation runner
-//! ([`eval`]) and per-episode exports ([`export`]).
+//! simulator lent to oracles ([`sandbox`]), the worker pool ([`pool`]) and what a worker keeps
+//! across tasks ([`scenes`]), the evaluation runner ([`eval`]) and per-episode exports
+//! ([`export`]).
 
 pub mod episode;
 pub mod availability;
@@ -9,6 +10,7 @@ pub mod export;
 pub mod pool;
 pub mod preset;
 pub mod sandbox;
+pub mod scenes;
 pub mod start;
 
 pub use episode::{Outcome, Protocol};

@@ -66,13 +66,21 @@ impl From<&StartError> for EpisodeError {
 /// A task's compiled scene and stored init states; `offscreen` is the largest image size that
 /// renderers of the scene may use.
 pub fn load(data: &DataRoot, task: &Task, offscreen: usize) -> Result<(CompiledScene, InitStates), LoadError> {
+    Ok((load_scene(data, task, offscreen)?, load_states(data, task)?))
+}
+
+/// A task's compiled scene (see [`load`]).
+pub fn load_scene(data: &DataRoot, task: &Task, offscreen: usize) -> Result<CompiledScene, LoadError> {
     let missing = crate::run::availability::Availability::new(data).missing(task);
     if !missing.is_empty() {
         return Err(LoadError::Unavailable { task: task.id.clone(), missing });
     }
-    let scene = crate::sim::build(data, &task.bddl, &task.embodiment, offscreen, &task.scene_variations)?;
-    let states = InitStates::load(&data.file(&task.init_states)?)?;
-    Ok((scene, states))
+    Ok(crate::sim::build(data, &task.bddl, &task.embodiment, offscreen, &task.scene_variations)?)
+}
+
+/// A task's stored init states.
+pub fn load_states(data: &DataRoot, task: &Task) -> Result<InitStates, LoadError> {
+    Ok(InitStates::load(&data.file(&task.init_states)?)?)
 }
 
 /// Which start of a task's episode.
