@@ -96,6 +96,30 @@ pub struct SampleArgs {
     pub sample_seed: u64,
 }
 
+/// `--tasks`: keeps the tasks named, each of which must be one of `suite`'s.
+pub fn only_tasks(tasks: &mut Vec<Task>, ids: &[String], suite: &str) -> Result<()> {
+    if ids.is_empty() {
+        return Ok(());
+    }
+    if let Some(id) = ids.iter().find(|id| !tasks.iter().any(|t| &t.id == *id)) {
+        return Err(CliError::usage(format!("--tasks: '{id}' is not a task of suite '{suite}'")));
+    }
+    tasks.retain(|t| ids.contains(&t.id));
+    Ok(())
+}
+
+/// `--max-steps N`: caps every task's policy steps at N (at least 1).
+pub fn cap_steps(tasks: &mut [Task], cap: Option<u32>) -> Result<()> {
+    let Some(cap) = cap else { return Ok(()) };
+    if cap == 0 {
+        return Err(CliError::usage("--max-steps must be at least 1"));
+    }
+    for t in tasks {
+        t.max_steps = t.max_steps.min(cap);
+    }
+    Ok(())
+}
+
 /// The tasks of a suite selector (`SUITE` or `SUITE:FILTER,...`), sampled if asked, on
 /// `embodiment` if given.
 pub fn selected_tasks(selector: &str, sample: &SampleArgs, embodiment: Option<&str>) -> Result<Vec<Task>> {

@@ -55,7 +55,7 @@ fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy,
     let needs: Needs = policy.needs();
     // The policy's own images, if it asks for any, come from a renderer apart from the recording's.
     let policy_size = (!needs.cameras.is_empty()).then_some(needs.image_size);
-    let Parts { env, states, policy: renderer, recording } = s.parts(policy_size, Some(plan.size)).map_err(|err| err.message)?;
+    let Parts { env, states, policy: renderer, recording, .. } = s.parts(policy_size, Some(plan.size)).map_err(|err| err.message)?;
     let how = Start::for_eval(task, seed, e, plan.episodes, states.rows, plan.replan);
     let started = start(env, states, task, &how).map_err(|err| err.to_string())?;
     policy.reset(&started.info, started.stream).map_err(|err| format!("policy failed at reset: {err}"))?;

@@ -16,6 +16,10 @@ pub enum Format {
 }
 
 impl Format {
+    fn v30() -> Format {
+        Format::V30
+    }
+
     /// Where an episode's metadata (and so its identity) is kept.
     pub(crate) fn episodes_meta(self) -> &'static str {
         match self {
@@ -65,6 +69,8 @@ impl Keys {
 /// How the dataset is laid out (fixed for a dataset: a resumed collection must match it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Layout {
+    /// Absent in datasets collected before v2.1 was built: those are v3.0.
+    #[serde(default = "Format::v30")]
     pub format: Format,
     pub keys: Keys,
     pub size: usize,

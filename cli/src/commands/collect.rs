@@ -11,7 +11,7 @@ use libero_core::scene::EmbodimentSpec;
 use libero_dataset::collect::{Plan, collect};
 use libero_dataset::writer::{Card, DatasetWriter, Keys, Layout};
 
-use crate::common::{SampleArgs, check_size, policy_help, selected_tasks};
+use crate::common::{SampleArgs, cap_steps, check_size, only_tasks, policy_help, selected_tasks};
 use crate::error::{CliError, Class, Result};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -93,22 +93,8 @@ pub fn exec(args: Args) -> Result<()> {
     let registry = libero_world_models::registry();
     let probe = registry.build(&args.policy, 0)?;
     let mut tasks = selected_tasks(&args.suite, &args.sample, None)?;
-    if !args.tasks.is_empty() {
-        for id in &args.tasks {
-            if !tasks.iter().any(|t| &t.id == id) {
-                return Err(CliError::usage(format!("--tasks: '{id}' is not a task of suite '{}'", args.suite)));
-            }
-        }
-        tasks.retain(|t| args.tasks.contains(&t.id));
-    }
-    if let Some(cap) = args.max_steps {
-        if cap == 0 {
-            return Err(CliError::usage("--max-steps must be at least 1"));
-        }
-        for t in &mut tasks {
-            t.max_steps = t.max_steps.min(cap);
-        }
-    }
+    only_tasks(&mut tasks, &args.tasks, &args.suite)?;
+    cap_steps(&mut tasks, args.max_steps)?;
     let mut joints = 0;
     let mut robots: Vec<String> = Vec::new();
     for t in &tasks {

@@ -9,7 +9,7 @@ use libero_core::run::eval::{self, Options, Progress};
 use libero_core::scene::EmbodimentSpec;
 use libero_core::task::Task;
 
-use crate::common::{RobotInitArg, SampleArgs, policy_help, selected_tasks};
+use crate::common::{RobotInitArg, SampleArgs, cap_steps, only_tasks, policy_help, selected_tasks};
 use crate::error::{CliError, Class, Result};
 
 #[derive(clap::Args)]
@@ -146,14 +146,7 @@ pub fn exec(args: Args) -> Result<()> {
     let registry = libero_world_models::registry();
     registry.build(&args.policy, 0)?;
     let mut tasks: Vec<Task> = selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?;
-    if !args.tasks.is_empty() {
-        for id in &args.tasks {
-            if !tasks.iter().any(|t| &t.id == id) {
-                return Err(CliError::usage(format!("--tasks: '{id}' is not a task of suite '{}'", args.suite)));
-            }
-        }
-        tasks.retain(|t| args.tasks.contains(&t.id));
-    }
+    only_tasks(&mut tasks, &args.tasks, &args.suite)?;
     let preset = libero_core::run::preset::preset(match args.protocol {
         ProtocolName::Openpi => "openpi",
         ProtocolName::Plus => "plus",
@@ -165,14 +158,7 @@ pub fn exec(args: Args) -> Result<()> {
     }
     let seeds = args.seeds.clone().unwrap_or_else(|| preset.seeds.to_vec());
     let (wait, replan) = (args.wait.unwrap_or(preset.wait), args.replan.unwrap_or(preset.replan));
-    if let Some(cap) = args.max_steps {
-        if cap == 0 {
-            return Err(CliError::usage("--max-steps must be at least 1"));
-        }
-        for t in &mut tasks {
-            t.max_steps = t.max_steps.min(cap);
-        }
-    }
+    cap_steps(&mut tasks, args.max_steps)?;
     let episodes = args.episodes.or(preset.episodes).or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10);
     if episodes == 0 || seeds.is_empty() {
         return Err(CliError::usage("--episodes must be at least 1 and --seeds must name at least one seed"));

@@ -218,10 +218,12 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
     }
     let s = slot.as_mut().expect("slot was just prepared");
     let policy_size = (!needs.cameras.is_empty()).then_some(needs.image_size);
-    let Parts { env, states, policy: renderer, recording } = match s.parts(policy_size, outputs.video.as_ref().map(|_| VIDEO_SIZE)) {
+    let Parts { env, states, policy: renderer, recording, setup_seconds } = match s.parts(policy_size, outputs.video.as_ref().map(|_| VIDEO_SIZE)) {
         Ok(p) => p,
         Err(err) => return failed(0, err),
     };
+    // From here a failure still reports the set-up it came after.
+    let failed = |init, error| EpisodeResult { setup_seconds, ..failed(init, error) };
     let t0 = Instant::now();
     let how = Start { robot_init: spec.robot_init, ..Start::for_eval(task, seed, e, spec.episodes_per_task, states.rows, spec.replan) };
     let init = how.init;
@@ -268,7 +270,7 @@ fn run_one(task: &Task, seed: u64, e: usize, spec: &RunSpec, cache: &SceneCache,
         success: out.success,
         steps: out.steps,
         seconds: t0.elapsed().as_secs_f64(),
-        setup_seconds: s.take_setup_seconds(),
+        setup_seconds,
         error_kind: error.as_ref().map(|e| e.kind),
         error: error.map(|e| e.message),
         track_error: out.tracks.map(|t| t.0),

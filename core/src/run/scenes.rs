@@ -95,7 +95,7 @@ impl<'a> SceneCache<'a> {
 /// Which of a slot's renderers: the policy's images, or a recording's (a video, a dataset),
 /// apart so that neither changes what the other draws (LIBERO-Plus's sensor noise is a stream).
 #[derive(Debug, Clone, Copy)]
-pub enum Role {
+enum Role {
     Policy = 0,
     Recording = 1,
 }
@@ -106,7 +106,7 @@ pub struct Slot {
     pub env: Env,
     renderers: [Option<Renderer>; 2],
     states: Option<(PathBuf, InitStates)>,
-    /// Set-up time not yet reported ([`Slot::take_setup_seconds`]).
+    /// Set-up time not yet reported (it goes to the next [`Parts`]).
     setup: f64,
     /// Keeps the compiled scene in the shared cache while this worker is on it.
     _scene: Arc<OnceLock<Loaded>>,
@@ -118,6 +118,9 @@ pub struct Parts<'s> {
     pub states: &'s InitStates,
     pub policy: Option<&'s mut Renderer>,
     pub recording: Option<&'s mut Renderer>,
+    /// The set-up since the last episode's parts (scene, environment, renderers, init states),
+    /// to report with this episode.
+    pub setup_seconds: f64,
 }
 
 impl Slot {
@@ -133,18 +136,14 @@ impl Slot {
                 *r = Some(Renderer::new(&self.env, size).map_err(|e| EpisodeError::new(ErrorKind::Internal, e.to_string()))?);
             }
         }
-        self.setup += t0.elapsed().as_secs_f64();
+        let setup_seconds = std::mem::take(&mut self.setup) + t0.elapsed().as_secs_f64();
         let [p, r] = &mut self.renderers;
         Ok(Parts {
             env: &mut self.env,
             states: &self.states.as_ref().expect("prepared for a task").1,
             policy: p.as_mut().filter(|_| policy.is_some()),
             recording: r.as_mut().filter(|_| recording.is_some()),
+            setup_seconds,
         })
-    }
-
-    /// The set-up time since it was last taken, to report with the episode it came before.
-    pub fn take_setup_seconds(&mut self) -> f64 {
-        std::mem::take(&mut self.setup)
     }
 }
