@@ -203,7 +203,7 @@ fn unsupported_init_atoms_are_named() {
 /// model's faces exactly as compiled, draws fewer of them, and the image stays close.
 #[test]
 fn render_lod_changes_only_what_is_drawn() {
-    use libero_core::observe::camera::Renderer;
+    use libero_core::observe::camera::{Drawing, Renderer};
     use libero_core::observe::render_lod::RenderLod;
     let mut env = common::env_for("libero_goal/put_the_bowl_on_the_plate", "panda", &[]);
     let faces = |env: &Env| {
@@ -216,7 +216,7 @@ fn render_lod_changes_only_what_is_drawn() {
     let (drawn, all) = lod.face_counts(env.model().ffi());
     assert!(drawn < all * 9 / 10, "{drawn} of {all} faces");
     let exact = Renderer::new(&env, 64).unwrap().render(&mut env, "agentview").unwrap();
-    let simple = Renderer::with_mesh_error(&env, 64, 0.002).unwrap().render(&mut env, "agentview").unwrap();
+    let simple = Renderer::with(&env, 64, Drawing { mesh_error_m: 0.002, ..Drawing::default() }).unwrap().render(&mut env, "agentview").unwrap();
     assert_eq!(faces(&env), before);
     let mse = exact.data.iter().zip(&simple.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>() / exact.data.len() as f64;
     assert!(mse > 0.0 && 10.0 * (255.0f64.powi(2) / mse).log10() > 20.0, "PSNR of the simplified render: mse {mse}");
@@ -226,7 +226,7 @@ fn render_lod_changes_only_what_is_drawn() {
 /// every step were rendered, though only the steps before its decisions are.
 #[test]
 fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
-    use libero_core::observe::camera::Renderer;
+    use libero_core::observe::camera::{Drawing, Renderer};
     use libero_core::run::episode::{Protocol, run};
     use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, RgbImage, TaskInfo};
     use std::collections::BTreeMap;
@@ -274,6 +274,63 @@ fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
     for (step, images) in &watcher.seen {
         let [agentview, wrist] = &frames[*step as usize];
         assert!(images["agentview"] == *agentview && images["wrist"] == *wrist, "the frame of step {step} differs");
+    }
+}
+
+/// Drawing agentview's static part once per episode (`observe::layers`) leaves every frame as
+/// the whole frame's, within the 45 dB budget (in fact to the bit on llvmpipe): on each of
+/// LIBERO's five problem classes (two of which are drawn whole) while the arm and objects move, across resets that place the
+/// fixtures anew, and under camera and light variations applied to a renderer that has already
+/// drawn the scene (as a worker keeps its renderer across the tasks of one scene).
+#[test]
+fn the_static_layer_draws_the_whole_frame_on_every_problem_class_and_variation() {
+    use libero_core::observe::camera::{Drawing, Renderer};
+    use libero_core::task::EpisodeVariation as E;
+    use libero_core::task::variation::{CameraView, Light, RobotInitMode};
+    use rand::Rng;
+    let psnr = |a: &[u8], b: &[u8]| {
+        let mse = a.iter().zip(b).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>() / a.len() as f64;
+        if mse == 0.0 { 100.0 } else { 10.0 * (255.0f64.powi(2) / mse).log10() }
+    };
+    // The two kitchen classes' tables reflect (reflectance 0.5), so moving bodies show in a
+    // static surface: drawn whole.
+    let classes = [
+        ("libero_goal/open_the_middle_drawer_of_the_cabinet", false),
+        ("libero_10/KITCHEN_SCENE3_turn_on_the_stove_and_put_the_moka_pot_on_it", false),
+        ("libero_10/LIVING_ROOM_SCENE1_put_both_the_alphabet_soup_and_the_cream_cheese_box_in_the_basket", true),
+        ("libero_10/STUDY_SCENE1_pick_up_the_book_and_place_it_in_the_back_compartment_of_the_caddy", true),
+        ("libero_object/pick_up_the_alphabet_soup_and_place_it_in_the_basket", true),
+    ];
+    let data = DataRoot::locate().unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for (id, layers) in classes {
+        let mut env = common::env_for(id, "panda", &[]);
+        let mut layered = Renderer::new(&env, 64).unwrap();
+        let mut whole = Renderer::with(&env, 64, Drawing { whole_frames: true, ..Drawing::default() }).unwrap();
+        let mut check = |env: &mut Env, what: &str| {
+            let (a, b) = (layered.render(env, "agentview").unwrap(), whole.render(env, "agentview").unwrap());
+            let db = psnr(&a.data, &b.data);
+            assert!(db >= 45.0, "{id}, {what}: {db:.1} dB against the whole frame");
+        };
+        for step in 0..6 {
+            let mut a: [f64; 7] = std::array::from_fn(|_| rng.gen_range(-1.0..1.0));
+            a[6] = 1.0;
+            env.step(&a, |_| {}).unwrap();
+            check(&mut env, &format!("step {step}"));
+        }
+        let task = Registry::builtin().task(id).unwrap();
+        let states = libero_core::sim::InitStates::load(&data.file(&task.init_states).unwrap()).unwrap();
+        env.reset_to_state(&states, 1, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1)).unwrap();
+        check(&mut env, "after a reset");
+        let view = CameraView { horizontal: 10.0, vertical: -5.0, scale: 1.1, yaw: 2.0, pitch: -2.0 };
+        env.apply(&E::Camera(view), RobotInitMode::default()).unwrap();
+        env.forward();
+        check(&mut env, "camera variation");
+        env.apply(&E::Light(Light { intensity: 0.5, color: [1.0, 0.8, 0.7], offset: [0.3, 0.0, 0.2] }), RobotInitMode::default()).unwrap();
+        env.forward();
+        check(&mut env, "light variation");
+        let draws = layered.layer_draws(&env, "agentview");
+        assert!(if layers { draws >= 3 } else { draws == 0 }, "{id}: the static layer drawn {draws} times");
     }
 }
 

@@ -81,7 +81,7 @@ fn main() {
     println!("| cameras, jobs | runs | median |\n|---|---|---|");
     for (cameras, steps) in [(vec![], 200), (vec!["agentview".to_string(), "wrist".to_string()], 30)] {
         for jobs in [1, 2] {
-            let bench = StepBench { cameras: cameras.clone(), size: 256, steps, jobs, mesh_error_m: 0.0 };
+            let bench = StepBench { cameras: cameras.clone(), size: 256, steps, jobs, drawing: Default::default() };
             let rates = (0..runs).map(|_| steps_per_second(&task, &scene, &states, &bench, &make).unwrap().steps_per_second).collect();
             let label = if cameras.is_empty() { "none".to_string() } else { "agentview + wrist 256²".to_string() };
             row(&format!("{label}, {jobs}"), rates);

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use libero_core::data::DataRoot;
+use libero_core::observe::Drawing;
 use libero_core::run::{Start, Started};
 use libero_core::scene::EmbodimentSpec;
 use libero_core::sim::{CompiledScene, Env, InitStates};
@@ -224,14 +225,21 @@ pub struct ImageArgs {
     /// what policies see), to measure the speed–fidelity trade.
     #[arg(long, default_value_t = 0.0)]
     pub mesh_error: f32,
+    /// Draw every frame whole instead of drawing agentview's static part once (the same
+    /// images; to measure what the static layer saves).
+    #[arg(long)]
+    pub whole_frames: bool,
 }
 
 impl ImageArgs {
-    /// The size, and the mesh error in metres, checked before anything is loaded.
-    pub fn checked(&self) -> Result<(usize, f32)> {
+    /// The size, and how to draw, checked before anything is loaded.
+    pub fn checked(&self) -> Result<(usize, Drawing)> {
         check_size(self.size)?;
         let mm = self.mesh_error;
-        if mm >= 0.0 && mm.is_finite() { Ok((self.size, mm / 1000.0)) } else { Err(CliError::usage(format!("--mesh-error must be a non-negative number of millimetres, not {mm}"))) }
+        if !(mm >= 0.0 && mm.is_finite()) {
+            return Err(CliError::usage(format!("--mesh-error must be a non-negative number of millimetres, not {mm}")));
+        }
+        Ok((self.size, Drawing { mesh_error_m: mm / 1000.0, whole_frames: self.whole_frames }))
     }
 }
 

@@ -50,6 +50,8 @@ enum Command {
     Bench(bench::Args),
     /// List the policies `--policy` accepts.
     Policies(policies::Args),
+    /// List the EGL devices cameras can render on, and which one each worker takes.
+    Gpus(gpus::Args),
     /// Check this installation against Python LIBERO's recorded settling, controller, predicates
     /// and images; run it after changing MuJoCo, the data, the machine or the GPU driver.
     Verify(verify::Args),
@@ -71,6 +73,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => calibrate::exec(a),
         Command::Bench(a) => bench::exec(a),
         Command::Policies(a) => policies::exec(a),
+        Command::Gpus(a) => gpus::exec(a),
         Command::Verify(a) => verify::exec(a),
     };
     match result {

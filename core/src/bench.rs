@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use libero_interface::{Observation, Policy};
 
-use crate::observe::camera::Renderer;
+use crate::observe::camera::{Drawing, Renderer};
 use crate::run::start::{self, Start};
 use crate::sim::{CompiledScene, Env, InitStates};
 use crate::task::Task;
@@ -18,8 +18,8 @@ pub struct StepBench {
     pub size: usize,
     pub steps: u32,
     pub jobs: usize,
-    /// Render meshes simplified to this error in metres ([`crate::observe::render_lod`]); 0 is exact.
-    pub mesh_error_m: f32,
+    /// How the cameras draw (mesh simplification, static layer).
+    pub drawing: Drawing,
 }
 
 pub struct StepRate {
@@ -55,7 +55,7 @@ pub fn steps_per_second(
                 let mut env = Env::new(scene.clone());
                 let how = Start { init: j % states.rows, stream: j as u64, replan: 1, ..Start::default() };
                 let started = start::start(&mut env, states, task, &how).map_err(|e| e.to_string())?;
-                let mut renderer = if bench.cameras.is_empty() { None } else { Some(Renderer::with_mesh_error(&env, bench.size, bench.mesh_error_m).map_err(|e| e.to_string())?) };
+                let mut renderer = if bench.cameras.is_empty() { None } else { Some(Renderer::with(&env, bench.size, bench.drawing).map_err(|e| e.to_string())?) };
                 if let Some(r) = renderer.as_mut() {
                     r.set_agentview_noise(started.agentview_noise);
                 }

@@ -30,7 +30,7 @@ pub struct Args {
 }
 
 pub fn exec(args: Args) -> Result<()> {
-    let (size, mesh_error) = args.image.checked()?;
+    let (size, drawing) = args.image.checked()?;
     let cams: Vec<String> = if args.cameras == "none" { vec![] } else { args.cameras.split(',').map(str::to_string).collect() };
     for c in &cams {
         if !camera::CAMERAS.contains(&c.as_str()) {
@@ -45,7 +45,7 @@ pub fn exec(args: Args) -> Result<()> {
     let t0 = Instant::now();
     let loaded = load(find_task(&args.task, None, None)?, size)?;
     let setup = t0.elapsed().as_secs_f64();
-    let bench = StepBench { cameras: cams.clone(), size, steps: args.steps, jobs: args.jobs, mesh_error_m: mesh_error };
+    let bench = StepBench { cameras: cams.clone(), size, steps: args.steps, jobs: args.jobs, drawing };
     let make = |j: usize| registry.build(&args.policy, j).map_err(|e| e.to_string());
     let StepRate { steps_per_second: rate, seconds: wall } = steps_per_second(&loaded.task, &Arc::clone(&loaded.scene), &loaded.states, &bench, &make).map_err(|e| CliError::new(Class::Infrastructure, e))?;
     let (id, steps, jobs) = (&args.task, args.steps, args.jobs);

@@ -6,6 +6,7 @@ pub mod check;
 pub mod collect;
 pub mod compare;
 pub mod eval;
+pub mod gpus;
 pub mod merge;
 pub mod policies;
 pub mod render;

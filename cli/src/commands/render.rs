@@ -16,9 +16,9 @@ pub struct Args {
 }
 
 pub fn exec(args: Args) -> Result<()> {
-    let (size, error_m) = args.image.checked()?;
+    let (size, drawing) = args.image.checked()?;
     let (_, mut env, started) = start_episode(&args.start, size, 1)?;
-    let mut renderer = Renderer::with_mesh_error(&env, size, error_m)?;
+    let mut renderer = Renderer::with(&env, size, drawing)?;
     renderer.set_agentview_noise(started.agentview_noise);
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::new(Class::Infrastructure, format!("cannot create {}: {e}", args.out.display())))?;
     for name in camera::CAMERAS {

@@ -1,21 +1,24 @@
 //! Offscreen cameras: LIBERO's `agentview` and the wrist camera, rendered headless through EGL
-//! (Mesa's llvmpipe on machines without a GPU), returned upright.
+//! (`observe::gl`: Mesa's llvmpipe on machines without a GPU, or a chosen GPU), returned upright;
+//! a fixed camera's static part drawn once (`observe::layers`).
 
 use std::sync::Arc;
 
 use libero_interface::RgbImage;
 use mujoco_rs::prelude::*;
-use mujoco_rs::renderer::MjRenderer;
 use serde::Serialize;
 
 use crate::sim::env::Env;
 use crate::observe::noise::{EpisodeNoise, NoiseStream};
+use crate::observe::cull;
+use crate::observe::gl::{GlContext, GlError};
+use crate::observe::layers::Layers;
 use crate::observe::render_lod::RenderLod;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
-    #[error("cannot start headless OpenGL (EGL): {0}; install libegl1 libegl-mesa0 libgl1-mesa-dri")]
-    Gl(String),
+    #[error(transparent)]
+    Gl(#[from] GlError),
     #[error("unknown camera '{0}' (cameras: agentview, wrist)")]
     Unknown(String),
     #[error("image size {0} is outside 1..={1}")]
@@ -56,44 +59,68 @@ pub fn camera_info(env: &Env, name: &str, size: usize) -> Result<CameraInfo, Cam
     })
 }
 
+/// How a renderer draws: both settings change speed, and only `mesh_error_m` changes pixels.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Drawing {
+    /// Meshes simplified to this many metres ([`crate::observe::render_lod`]; 0 draws LIBERO's
+    /// exact meshes, the default everywhere policies see images): the speed–fidelity trade that
+    /// `bench --mesh-error` and `render --mesh-error` measure.
+    pub mesh_error_m: f32,
+    /// Every frame drawn whole, with no static layer ([`crate::observe::layers`]): what
+    /// `bench --whole-frames` compares against.
+    pub whole_frames: bool,
+}
+
 /// One GL context and scene for an environment's model; cameras are switched per render.
 pub struct Renderer {
-    inner: MjRenderer<Arc<MjModel>>,
-    model: Arc<MjModel>,
-    /// This renderer's number, to know whether its GL context is the thread's current one.
-    id: u64,
+    // Fields drop in order, and MuJoCo's GL objects must go before the context holding them
+    // (`Drop` makes that context current first).
+    scene: MjvScene<Arc<MjModel>>,
+    context: MjrContext,
+    layers: Option<Layers>,
+    gl: GlContext,
+    option: MjvOption,
+    rgb: Vec<u8>,
     size: usize,
     /// LIBERO-Plus's sensor noise on agentview images, for the episode it is set for.
     agentview_noise: Option<NoiseStream>,
 }
 
+/// Room in the scene for MuJoCo's own decor geoms beside the model's (mujoco-rs' default).
+const EXTRA_GEOMS: usize = 100;
+
 impl Renderer {
     /// `size` must not exceed the offscreen size the scene was compiled with.
     pub fn new(env: &Env, size: usize) -> Result<Self, CameraError> {
-        Self::with_mesh_error(env, size, 0.0)
+        Self::with(env, size, Drawing::default())
     }
 
-    /// Drawing meshes simplified to `error_m` metres ([`crate::observe::render_lod`]; 0 draws LIBERO's
-    /// exact meshes, the default everywhere policies see images): the speed–fidelity trade that
-    /// `bench --mesh-error` and `render --mesh-error` measure.
-    pub fn with_mesh_error(env: &Env, size: usize, error_m: f32) -> Result<Self, CameraError> {
-        let lod = RenderLod::build(env.model().ffi(), error_m);
+    pub fn with(env: &Env, size: usize, drawing: Drawing) -> Result<Self, CameraError> {
         let max = env.model().vis().global.offwidth as usize;
         if size == 0 || size > max {
             return Err(CameraError::Size(size, max));
         }
-        let build = || MjRenderer::builder().width(size as u32).height(size as u32).rgb(true).build(env.model().clone());
-        // SAFETY: the Env's own model copy, which nothing else reads while the context is made.
-        let mut inner = unsafe { lod.with_simplified(env.model_ptr(), build) }.map_err(|e| CameraError::Gl(e.to_string()))?;
+        let gl = GlContext::new(size)?;
+        let lod = RenderLod::build(env.model().ffi(), drawing.mesh_error_m);
+        // SAFETY: the Env's own model copy, which nothing else reads while the meshes upload.
+        let mut context = unsafe { lod.with_simplified(env.model_ptr(), || MjrContext::new(env.model())) };
+        context.offscreen();
+        let scene = MjvScene::new(env.model().clone(), env.model().ffi().ngeom as usize + EXTRA_GEOMS);
+        let mut option = MjvOption::default();
         // robosuite renders visual geoms only (group 1); collision geoms (group 0) stay hidden.
-        inner.opts_mut().geomgroup[0] = 0;
-        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        CURRENT.set(id);
-        Ok(Renderer { inner, model: env.model().clone(), id, size, agentview_noise: None })
+        option.geomgroup[0] = 0;
+        let layers = (!drawing.whole_frames).then(|| Layers::new(env.model()));
+        Ok(Renderer { scene, context, layers, gl, option, rgb: vec![0; size * size * 3], size, agentview_noise: None })
     }
 
     pub fn size(&self) -> usize {
         self.size
+    }
+
+    /// How often the static layer of `name` has been drawn (0 for a camera drawn whole).
+    pub fn layer_draws(&self, env: &Env, name: &str) -> usize {
+        let id = mujoco_camera(env, name).unwrap_or(usize::MAX);
+        self.layers.as_ref().map_or(0, |l| l.draws(id))
     }
 
     /// Corrupts the agentview images rendered from now on (an episode's sensor-noise variation;
@@ -105,16 +132,27 @@ impl Renderer {
     /// Renders `name` from the environment's current kinematics, upright.
     pub fn render(&mut self, env: &mut Env, name: &str) -> Result<RgbImage, CameraError> {
         let id = mujoco_camera(env, name)?;
-        self.inner.set_camera(MjvCamera::new_fixed(id as u32));
-        self.inner.sync(env.data_mut());
-        CURRENT.set(self.id);
-        let raw = self.inner.rgb_flat().expect("RGB rendering is enabled");
+        self.gl.make_current()?;
+        let mut camera = MjvCamera::new_fixed(id as u32);
+        self.scene.update(env.data_mut(), &self.option, &MjvPerturb::default(), &mut camera);
+        // SAFETY: the scene's own geoms, rearranged in place.
+        unsafe { cull::cull(self.scene.ffi_mut(), 1.0) };
+        let viewport = MjrRectangle::new(0, 0, self.size as i32, self.size as i32);
+        // A camera on a body that moves (the wrist's) sees no static part twice alike.
+        let model = env.model();
+        let in_world = model.cam_mode()[id] == MjtCamLight::mjCAMLIGHT_FIXED && model.body_weldid()[model.cam_bodyid()[id] as usize] == 0;
+        // SAFETY: this renderer's context was made current above; the scene is of its model.
+        let layered = in_world && self.layers.as_mut().is_some_and(|l| unsafe { l.render(id, viewport, self.scene.ffi_mut(), self.context.ffi()) });
+        if !layered {
+            self.scene.render(&viewport, &self.context);
+        }
+        self.context.read_pixels(Some(&mut self.rgb), None, &viewport);
         // LIBERO-Plus corrupts the image as robosuite returns it, in OpenGL's row order.
         let noisy = match &mut self.agentview_noise {
-            Some(noise) if name == "agentview" => Some(noise.apply(&RgbImage { width: self.size, height: self.size, data: raw.to_vec() }).data),
+            Some(noise) if name == "agentview" => Some(noise.apply(&RgbImage { width: self.size, height: self.size, data: self.rgb.clone() }).data),
             _ => None,
         };
-        let raw = noisy.as_deref().unwrap_or(raw);
+        let raw = noisy.as_deref().unwrap_or(&self.rgb);
         let row = self.size * 3;
         // OpenGL's first row is the bottom of the image.
         let mut data = Vec::with_capacity(raw.len());
@@ -125,26 +163,18 @@ impl Renderer {
     }
 }
 
-static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
-
-thread_local! {
-    /// The renderer whose GL context this thread last made current (0: none known).
-    static CURRENT: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
-}
-
 impl Drop for Renderer {
-    /// mujoco-rs frees MuJoCo's GL context (`mjr_freeContext`) without first making its own
-    /// OpenGL context current. A renderer dropped while another renderer of the same thread is
-    /// current would delete that one's framebuffers and textures, since object names are per
-    /// context and start alike: the other then draws black (`env = make(...)` in a Python loop
-    /// did this). Then, and only then, one draw makes this renderer's context current before it
-    /// is freed.
+    /// MuJoCo frees its GL objects (`mjr_freeContext`) in whatever context is current; one of
+    /// another renderer of the thread would lose its framebuffers and textures and draw black
+    /// (`env = make(...)` in a Python loop did this). So this renderer's context is made
+    /// current first.
     fn drop(&mut self) {
-        if CURRENT.get() != self.id {
-            let mut data = MjData::new(self.model.clone());
-            self.inner.sync(&mut data);
+        if self.gl.make_current().is_ok() {
+            if let Some(l) = &mut self.layers {
+                // SAFETY: their context is current.
+                unsafe { l.free() };
+            }
         }
-        CURRENT.set(0);
     }
 }
 

@@ -2,6 +2,9 @@
 //! camera model and visual tracks, the privileged World snapshot, and videos.
 
 pub mod camera;
+mod cull;
+pub mod gl;
+mod layers;
 pub mod noise;
 pub mod render_lod;
 pub mod trace;
@@ -9,5 +12,5 @@ pub mod tracks;
 pub mod video;
 pub mod world;
 
-pub use camera::Renderer;
+pub use camera::{Drawing, Renderer};
 pub use tracks::Tracker;

@@ -32,6 +32,7 @@ where
             let tx = tx.clone();
             let (queue, stopped, init, work, stop) = (&queue, &stopped, &init, &work, &stop);
             scope.spawn(move || {
+                crate::observe::gl::set_worker(worker);
                 let mut state = init(worker);
                 loop {
                     if stopped.load(Ordering::Relaxed) {
