@@ -22,7 +22,7 @@ gpu=${gpu:-$software}
 echo "software device: ${software:-none}, GPU device: $gpu" >&2
 # Fidelity: the recorded tasks' images, drawn on the GPU.
 MUJOCO_EGL_DEVICE_ID=$gpu "$BIN" verify --jobs 1 || echo '{"verify": "drift on the GPU, see the table above"}'
-for dev in $gpu ${software:-}; do
+for dev in $(printf "%s\n" "$gpu" ${software:-} | sort -u); do
   for jobs in 1 "$JOBS"; do
     list=$(printf "$dev,%.0s" $(seq "$jobs")); list=${list%,}
     for run in 1 2 3; do
