@@ -1,10 +1,12 @@
 //! World models and critics for world-model-guided selection, and the selection loop that
 //! composes them with a proposer: the oracle world model (the episode's own simulator), the
-//! privileged critic (progress toward the BDDL goal), and remote ones over openpi's framing.
+//! privileged critic (progress toward the BDDL goal), and remote ones over openpi's framing;
+//! and the image metrics that score a world model's predicted frames (`metrics`).
 //!
 //! [`registry`] is the built-in policies' registry with `select:...` added: the one table the
 //! command line reads policy names from.
 
+pub mod metrics;
 pub mod oracle;
 pub mod privileged;
 pub mod remote;
