@@ -50,7 +50,6 @@ pub struct Recording {
 pub struct Recorder<'r> {
     renderer: &'r mut Renderer,
     tracker: Tracker,
-    size: usize,
     joints: usize,
     encoders: Vec<EpisodeEncoder>,
     /// Leave out no-op steps (OpenVLA's regenerated LIBERO data: no motion, gripper unchanged).
@@ -100,7 +99,6 @@ impl<'r> Recorder<'r> {
         Ok(Recorder {
             renderer,
             tracker,
-            size,
             joints,
             encoders,
             drop_noops,
@@ -123,7 +121,8 @@ impl<'r> Recorder<'r> {
         joints.resize(self.joints, f32::NAN);
         let t = self.tracker.observe(env).map_err(|e| e.to_string())?;
         let grid = t.wrist.grid.clone().unwrap_or_default();
-        let tracks = [points(&t.agentview.gripper, self.size, KEYPOINTS), points(&t.wrist.gripper, self.size, KEYPOINTS), points(&grid, self.size, GRID)];
+        let size = self.renderer.size();
+        let tracks = [points(&t.agentview.gripper, size, KEYPOINTS), points(&t.wrist.gripper, size, KEYPOINTS), points(&grid, size, GRID)];
         Ok(Pending { state, joints, tracks, images })
     }
 

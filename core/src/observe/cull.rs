@@ -37,6 +37,14 @@ pub(crate) fn outside(cam: &mjvGLCamera, aspect: f32, center: [f32; 3], radius: 
     side(x, right, 1.0) > r || side(x, left, -1.0) > r || side(y, top, 1.0) > r || side(y, bottom, -1.0) > r
 }
 
+/// Whether `mjr_render` will draw a reflection in `scn` (`isReflective`: a plane or box with
+/// reflectance, the reflection flag on): the reflection shows every geom, in view or not, and
+/// the moving ones on the reflecting surface.
+pub(crate) fn reflects(scn: &mjvScene, geoms: &[mjvGeom]) -> bool {
+    let reflective = |g: &mjvGeom| (g.type_ == mjtGeom::mjGEOM_PLANE as i32 || g.type_ == mjtGeom::mjGEOM_BOX as i32) && g.reflectance > 0.0 && g.rgba[3] >= 0.995;
+    scn.flags[mjtRndFlag::mjRND_REFLECTION as usize] != 0 && geoms.iter().any(reflective)
+}
+
 /// Removes from `scn` the geoms outside its camera's view, keeping the order of the rest.
 /// Planes (unbounded) always stay; nothing is removed from a scene with a reflective geom, whose
 /// reflection shows what lies outside the view (the kitchen tables).
@@ -45,8 +53,7 @@ pub(crate) fn outside(cam: &mjvGLCamera, aspect: f32, center: [f32; 3], radius: 
 /// `scn.geoms` holds `scn.ngeom` geoms.
 pub(crate) unsafe fn cull(scn: &mut mjvScene, aspect: f32) {
     let geoms = unsafe { std::slice::from_raw_parts_mut(scn.geoms, scn.ngeom.max(0) as usize) };
-    let reflective = |g: &mjvGeom| (g.type_ == mjtGeom::mjGEOM_PLANE as i32 || g.type_ == mjtGeom::mjGEOM_BOX as i32) && g.reflectance > 0.0;
-    if scn.stereo != 0 || scn.enabletransform != 0 || (scn.flags[mjtRndFlag::mjRND_REFLECTION as usize] != 0 && geoms.iter().any(reflective)) {
+    if scn.stereo != 0 || scn.enabletransform != 0 || reflects(scn, geoms) {
         return;
     }
     let cam = scn.camera[0].clone();

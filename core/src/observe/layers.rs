@@ -26,6 +26,8 @@ use mujoco_rs::mujoco_c::{
 };
 use mujoco_rs::prelude::MjModel;
 
+use crate::observe::cull;
+
 /// A geom's drawing fields, up to its label (all 4-byte fields, so no padding): type, mesh,
 /// material, size, pose, colour.
 const GEOM_KEY: usize = offset_of!(mjvGeom, label);
@@ -125,7 +127,6 @@ impl Layers {
         let Some(program) = self.program else { return false };
         let geoms = unsafe { std::slice::from_raw_parts_mut(scn.geoms, scn.ngeom as usize) };
         let translucent = |g: &mjvGeom| g.rgba[3] < 0.995 && g.rgba[3] > 0.0;
-        let reflective = |g: &mjvGeom| (g.type_ == mjtGeom::mjGEOM_PLANE as i32 || g.type_ == mjtGeom::mjGEOM_BOX as i32) && g.reflectance > 0.0;
         let head = average(&scn.camera);
         // mjr_render's rule: a plane seen from behind is drawn translucent.
         let behind = |g: &mjvGeom| g.type_ == mjtGeom::mjGEOM_PLANE as i32 && (0..3).map(|k| (head[k] - g.pos[k]) * g.mat[2 + 3 * k]).sum::<f32>() < 0.0;
@@ -137,7 +138,7 @@ impl Layers {
             || scn.stereo != 0
             || flag(mjtRndFlag::mjRND_SEGMENT)
             || (flag(mjtRndFlag::mjRND_SHADOW) && con.shadowFBO != 0 && lights.iter().any(|l| l.castshadow != 0))
-            || (flag(mjtRndFlag::mjRND_REFLECTION) && geoms.iter().any(reflective))
+            || cull::reflects(scn, geoms)
             || geoms.iter().any(|g| translucent(g) || behind(g))
         {
             return false;
