@@ -3,82 +3,17 @@
 //! `msgpack_numpy` and `websockets`), so wire compatibility is checked against openpi's encoder.
 //! The first test to need it creates that Python environment in the user cache.
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Command, Output};
 
 mod common;
 
+use common::server::{Server, free_port, python};
 use common::{bin, stderr, tmp};
-use std::sync::OnceLock;
 
 use serde_json::Value;
 
 const TASK: &str = "integral/task-bowl-next-to-ramekin-plate";
-/// openpi-client's own pins (its pyproject and openpi's uv.lock).
-const PACKAGES: &[&str] = &["openpi-client==0.1.2", "websockets==15.0.1", "msgpack==1.1.0", "numpy==1.26.4"];
-
-fn python() -> &'static Path {
-    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
-    PYTHON.get_or_init(|| {
-        let venv = libero_core::data::cache_dir().join("openpi-client-venv");
-        let python = venv.join("bin").join("python");
-        let ready = |p: &Path| Command::new(p).args(["-c", "import openpi_client, websockets, msgpack"]).output().is_ok_and(|o| o.status.success());
-        if !ready(&python) {
-            let ok = Command::new("python3").arg("-m").arg("venv").arg(&venv).status().unwrap().success()
-                && Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(PACKAGES).status().unwrap().success();
-            assert!(ok && ready(&python), "cannot install {PACKAGES:?} into {}", venv.display());
-        }
-        python
-    })
-}
-
-struct Server {
-    child: Child,
-    url: String,
-    log: PathBuf,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// A port nothing listens on (yet).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-impl Server {
-    fn start(dir: &Path, name: &str, args: &[&str]) -> Server {
-        Server::start_on(dir, name, free_port(), args)
-    }
-
-    fn start_on(dir: &Path, name: &str, port: u16, args: &[&str]) -> Server {
-        let log = dir.join(format!("{name}.jsonl"));
-        let errors = dir.join(format!("{name}.stderr"));
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/openpi_test_server.py");
-        let mut child = Command::new(python())
-            .arg(script)
-            .args(["--port", &port.to_string(), "--log"])
-            .arg(&log)
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(&errors).unwrap())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        assert!(line.starts_with("serving"), "the test server did not start: {}", std::fs::read_to_string(&errors).unwrap_or_default());
-        Server { child, url: format!("ws://127.0.0.1:{port}"), log }
-    }
-
-    fn requests(&self) -> Vec<Value> {
-        std::fs::read_to_string(&self.log).unwrap_or_default().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
-    }
-}
 
 /// `eval` of `episodes` short episodes of the one test task, seed 0, one worker.
 fn eval_command(policy: &str, out: &Path, episodes: usize) -> Command {
@@ -256,7 +191,8 @@ fn remote_proposer_world_model_and_critic_compose_a_selection_loop() {
     assert_eq!(kind(&wm["candidates/tracks/agentview"]), serde_json::json!({"dtype": "<f4", "shape": [4, 7, 10, 2]}));
     assert_eq!(wm["observation/image"]["shape"], serde_json::json!([224, 224, 3]));
     let c = &critic.requests()[0]["keys"];
-    assert_eq!(kind(&c["frames/agentview"]), serde_json::json!({"dtype": "|u1", "shape": [4, 1, 224, 224, 3]}));
+    // The test world model repeats the frame it was sent over the candidates' 10 steps.
+    assert_eq!(kind(&c["frames/agentview"]), serde_json::json!({"dtype": "|u1", "shape": [4, 10, 224, 224, 3]}));
 }
 
 /// The server pings every second and drops a client that leaves a ping unanswered for a second

@@ -8,6 +8,7 @@ appended to --log as one JSON line, with small arrays' values and larger ones' s
 
     python tools/openpi_test_server.py --port 8765 --log requests.jsonl [--role policy|world_model|critic]
         [--horizon 10] [--dtype f4|f8] [--die-after N] [--fail-after N] [--ping-interval S] [--api-key KEY]
+        [--noise SIGMA] [--truth DIR]
 
 --die-after N kills the process while it handles request N (a server that dies mid-episode);
 --fail-after N answers request N with a traceback, as openpi does when inference raises.
@@ -19,6 +20,10 @@ openpi server behind an API key does.
 Policy answers carry openpi's `server_timing` (`infer_ms`, fixed at 12.5 here).
 The policy answers a slow downward motion with the gripper open; with `num_samples` it answers
 K chunks (the VLAT extension) and their tracks.
+The world model repeats the frames it was sent over each candidate's H steps (copy-last-frame),
+with --noise SIGMA plus Gaussian noise of SIGMA grey levels (seeded by the request's number);
+with --truth DIR it answers the clip's recorded future instead (`clip/episode`, `clip/frame` of
+wm-eval's requests), from DIR/episode_{E}_{agentview,wrist}.npy (T x H x W x 3, as stored).
 """
 
 import argparse
@@ -46,7 +51,7 @@ def describe(value):
     return {"type": type(value).__name__, "value": value if isinstance(value, (int, float, str)) else None}
 
 
-def answer(args, obs):
+def answer(args, obs, served_requests=lambda: 0):
     dtype = np.float32 if args.dtype == "f4" else np.float64
     if args.role == "policy":
         chunk = np.zeros((args.horizon, args.action_dim), dtype=dtype)
@@ -60,10 +65,23 @@ def answer(args, obs):
         tracks = np.zeros((k, 7, args.horizon, 2), dtype=np.float32) + 112.0
         return {"actions": actions, "tracks": {"agentview": tracks, "wrist": tracks}}
     if args.role == "world_model":
-        k = (obs.get("candidates/actions") if obs.get("candidates/actions") is not None else obs["candidates/tracks/agentview"]).shape[0]
-        frames = np.repeat(obs["observation/image"][None, None], k, axis=0)
-        return {"frames/agentview": frames, "frames/wrist": np.repeat(obs["observation/wrist_image"][None, None], k, axis=0)}
-    # critic: prefers the candidate whose first agent-view frame is brightest, then the first.
+        actions = obs.get("candidates/actions")
+        # K candidates of H steps: actions K x H x 7, tracks K x N x H x 2.
+        k, h = (actions.shape[0], actions.shape[1]) if actions is not None else (obs["candidates/tracks/agentview"].shape[0], obs["candidates/tracks/agentview"].shape[2])
+        if args.truth:
+            # The recorded future of the clip asked about, as the test decoded it.
+            episode, frame = int(obs["clip/episode"]), int(obs["clip/frame"])
+            future = {view: np.load(os.path.join(args.truth, f"episode_{episode}_{view}.npy"))[frame + 1 : frame + 1 + h] for view in ("agentview", "wrist")}
+            return {f"frames/{view}": np.repeat(f[None], k, axis=0) for view, f in future.items()}
+        out = {}
+        for key, image in (("frames/agentview", "observation/image"), ("frames/wrist", "observation/wrist_image")):
+            frames = np.repeat(obs[image][None, None], k, axis=0).repeat(h, axis=1)
+            if args.noise > 0:
+                rng = np.random.default_rng(served_requests())
+                frames = np.clip(frames + rng.normal(0.0, args.noise, frames.shape), 0, 255).astype(np.uint8)
+            out[key] = frames
+        return out
+    # critic: prefers the candidate whose agent-view frames are brightest on average, then the first.
     frames = obs["frames/agentview"]
     return {"scores": frames.reshape(frames.shape[0], -1).mean(axis=1).astype(np.float64)}
 
@@ -80,8 +98,13 @@ async def main():
     parser.add_argument("--ping-interval", type=float, default=20.0)
     parser.add_argument("--api-key", default=None)
     parser.add_argument("--action-dim", type=int, default=7)
+    parser.add_argument("--noise", type=float, default=0.0)
+    parser.add_argument("--truth", default=None)
     args = parser.parse_args()
     served = 0
+
+    def served_requests():
+        return served
 
     async def handler(websocket):
         nonlocal served
@@ -97,7 +120,7 @@ async def main():
                     os._exit(1)
                 if served == args.fail_after:
                     raise RuntimeError("test server: inference failed on purpose")
-                await websocket.send(packer.pack(answer(args, obs)))
+                await websocket.send(packer.pack(answer(args, obs, served_requests)))
             except websockets.ConnectionClosed:
                 break
             except Exception:

@@ -55,6 +55,10 @@ enum Command {
     /// Check this installation against Python LIBERO's recorded settling, controller, predicates
     /// and images; run it after changing MuJoCo, the data, the machine or the GPU driver.
     Verify(verify::Args),
+    /// Score world models offline on a dataset's recorded clips: PSNR and SSIM of their
+    /// predicted frames against the recorded future, per view, in the TrAct paper's layout.
+    #[command(name = "wm-eval")]
+    WmEval(wm_eval::Args),
 }
 
 fn main() -> ExitCode {
@@ -75,6 +79,7 @@ fn main() -> ExitCode {
         Command::Policies(a) => policies::exec(a),
         Command::Gpus(a) => gpus::exec(a),
         Command::Verify(a) => verify::exec(a),
+        Command::WmEval(a) => wm_eval::exec(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,7 +2,7 @@
 //! episode) grid on the worker pool, every episode recorded and written in grid order, whatever
 //! `--jobs` is, so the same command gives the same dataset.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use libero_core::data::DataRoot;
 use libero_core::run::episode::{self, Protocol};
@@ -49,7 +49,7 @@ pub struct Collected {
 
 type Done = (usize, Result<(Recording, Identity), CollectError>);
 
-fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize) -> Result<(Recording, Identity), String> {
+fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize, keep: &BTreeSet<usize>) -> Result<(Recording, Identity), String> {
     cache.prepare(slot, task).map_err(|err| err.message)?;
     let s = slot.as_mut().expect("slot was just prepared");
     let needs: Needs = policy.needs();
@@ -59,7 +59,7 @@ fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy,
     let how = Start::for_eval(task, seed, e, plan.episodes, states.rows, plan.replan);
     let started = start(env, states, task, &how).map_err(|err| err.to_string())?;
     policy.reset(&started.info, started.stream).map_err(|err| format!("policy failed at reset: {err}"))?;
-    let mut recorder = Recorder::new(env, recording.expect("asked for"), 20.0, plan.joints, plan.drop_noops)?;
+    let mut recorder = Recorder::new(env, recording.expect("asked for"), 20.0, plan.joints, plan.drop_noops)?.keeping(keep.clone());
     let protocol = Protocol { wait_steps: plan.wait, replan: plan.replan, max_steps: task.max_steps };
     let out = episode::run(env, renderer, policy, &needs, &started, &protocol, &mut recorder);
     if let Some(err) = out.error.filter(|e| !e.kind.is_policy_fault()) {
@@ -68,6 +68,14 @@ fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy,
     let rec = recorder.finish()?;
     let id = Identity { task: task.id.clone(), instruction: started.info.instruction.clone(), seed, episode: e, init_index: started.init_index, variant: how.variant, success: out.success };
     Ok((rec, id))
+}
+
+/// Runs episode `episode` of `seed` again as `collect` ran it (episodes are deterministic),
+/// keeping the images of the frames in `keep` as drawn: `wm-eval`'s oracle, the simulator's own
+/// future of a recorded clip.
+pub fn rerun(data: &DataRoot, plan: &Plan, task: &Task, seed: u64, episode: usize, policy: &mut dyn Policy, keep: &BTreeSet<usize>) -> Result<(Recording, Identity), String> {
+    let cache = SceneCache::new(data, plan.size.max(policy.needs().image_size));
+    run_one(&cache, &mut None, policy, plan, task, seed, episode, keep)
 }
 
 /// Runs the plan into `writer`, one policy per worker from `make_policy`.
@@ -101,7 +109,7 @@ pub fn collect(data: &DataRoot, plan: &Plan, writer: &mut DatasetWriter, make_po
         todo.iter().copied(),
         |w| (policies[w].lock().unwrap().take().expect("one policy per worker"), None::<Slot>),
         |(policy, slot), (i, task, seed, e)| -> Done {
-            let r = run_one(&cache, slot, policy.as_mut(), plan, task, seed, e).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
+            let r = run_one(&cache, slot, policy.as_mut(), plan, task, seed, e, &BTreeSet::new()).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
             (i, r)
         },
         |(_, r)| r.is_err(),

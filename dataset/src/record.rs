@@ -44,6 +44,8 @@ pub struct Recording {
     /// agentview, wrist.
     pub videos: Vec<Encoded>,
     pub images: Vec<ImageSampler>,
+    /// The frames asked for with [`Recorder::keeping`], as drawn (before encoding).
+    pub kept: std::collections::BTreeMap<usize, Vec<RgbImage>>,
 }
 
 /// The watcher that records an episode, on a renderer the worker lends for it (and keeps).
@@ -54,6 +56,7 @@ pub struct Recorder<'r> {
     encoders: Vec<EpisodeEncoder>,
     /// Leave out no-op steps (OpenVLA's regenerated LIBERO data: no motion, gripper unchanged).
     drop_noops: bool,
+    keep: std::collections::BTreeSet<usize>,
     last_gripper: Option<f64>,
     /// The observation the next action applies to, and the one taken during that action's step
     /// (a step's observation substep comes before the step is reported).
@@ -102,12 +105,20 @@ impl<'r> Recorder<'r> {
             joints,
             encoders,
             drop_noops,
+            keep: Default::default(),
             last_gripper: None,
             current: None,
             next: None,
             out: Recording { images: vec![ImageSampler::default(), ImageSampler::default()], ..Recording::default() },
             error: None,
         })
+    }
+
+    /// Also keeps the images of `frames` as drawn (`wm-eval`'s oracle compares them with the
+    /// encoded ones).
+    pub fn keeping(mut self, frames: std::collections::BTreeSet<usize>) -> Self {
+        self.keep = frames;
+        self
     }
 
     fn try_observe(&mut self, env: &mut Env) -> Result<Pending, String> {
@@ -182,6 +193,9 @@ impl Watcher for Recorder<'_> {
             self.out.images[k].add(self.out.frames, img);
         }
         let o = &mut self.out;
+        if self.keep.contains(&o.frames) {
+            o.kept.insert(o.frames, p.images.clone());
+        }
         o.state.extend(p.state);
         o.joint_state.extend(p.joints);
         o.action.extend(action.map(|v| v as f32));

@@ -179,8 +179,19 @@ impl VideoFile {
     }
 }
 
-/// Every frame of an MP4 file's video track, upright RGB.
+/// Every frame of an MP4 file's video track, in the orientation stored.
 pub fn read_frames(path: &Path) -> Result<Vec<RgbImage>, VideoError> {
+    let mut frames = Vec::new();
+    decode_frames(path, |_, f| {
+        frames.push(f);
+        Ok(())
+    })?;
+    Ok(frames)
+}
+
+/// Decodes an MP4 file's video track frame by frame, handing each (with its index in the file)
+/// to `take`, so that a file of many episodes is never held decoded whole.
+pub fn decode_frames(path: &Path, mut take: impl FnMut(usize, RgbImage) -> Result<(), VideoError>) -> Result<usize, VideoError> {
     let err = |e: &dyn std::fmt::Display| VideoError::File { path: path.display().to_string(), detail: e.to_string() };
     let file = File::open(path).map_err(|e| err(&e))?;
     let size = file.metadata().map_err(|e| err(&e))?.len();
@@ -194,29 +205,32 @@ pub fn read_frames(path: &Path) -> Result<Vec<RgbImage>, VideoError> {
     }
     let count = reader.sample_count(id).map_err(|e| err(&e))?;
     let mut decoder = openh264::decoder::Decoder::new().map_err(codec)?;
-    let mut frames = Vec::with_capacity(count as usize);
+    let rgb = |yuv: &openh264::decoder::DecodedYUV| {
+        let mut data = vec![0; w * h * 3];
+        yuv.write_rgb8(&mut data);
+        RgbImage { width: w, height: h, data }
+    };
+    let mut n = 0;
     for s in 1..=count {
         let sample = reader.read_sample(id, s).map_err(|e| err(&e))?.ok_or_else(|| err(&format!("sample {s} missing")))?;
         let mut packet = if sample.is_sync { prefix.clone() } else { Vec::new() };
         let mut at = 0;
         while at + 4 <= sample.bytes.len() {
-            let n = u32::from_be_bytes(sample.bytes[at..at + 4].try_into().expect("four bytes")) as usize;
+            let len = u32::from_be_bytes(sample.bytes[at..at + 4].try_into().expect("four bytes")) as usize;
             packet.extend_from_slice(&[0, 0, 0, 1]);
-            packet.extend_from_slice(&sample.bytes[at + 4..at + 4 + n]);
-            at += 4 + n;
+            packet.extend_from_slice(&sample.bytes[at + 4..at + 4 + len]);
+            at += 4 + len;
         }
         if let Some(yuv) = decoder.decode(&packet).map_err(codec)? {
-            let mut data = vec![0; w * h * 3];
-            yuv.write_rgb8(&mut data);
-            frames.push(RgbImage { width: w, height: h, data });
+            take(n, rgb(&yuv))?;
+            n += 1;
         }
     }
     for yuv in decoder.flush_remaining().map_err(codec)? {
-        let mut data = vec![0; w * h * 3];
-        yuv.write_rgb8(&mut data);
-        frames.push(RgbImage { width: w, height: h, data });
+        take(n, rgb(&yuv))?;
+        n += 1;
     }
-    Ok(frames)
+    Ok(n)
 }
 
 #[cfg(test)]

@@ -273,12 +273,63 @@ pub struct ActionChunk {
 }
 
 /// One decision of a selection loop, as the episode log records it.
-#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Decision {
     /// Control step the decision was taken at.
     pub step: u32,
     pub scores: Vec<f64>,
     pub chosen: usize,
+    /// With `score=`: how the world model's predicted frames compared with the simulator's
+    /// true ones, for the executed candidate (`score=executed`) or every one (`score=all`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub predictions: Vec<PredictionScores>,
+    /// With `score=all`: what the candidates' true futures were worth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<TrueFutures>,
+}
+
+/// PSNR (dB) and SSIM of predicted frames against the true ones, one per predicted step.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct FrameScores {
+    pub psnr: Vec<f64>,
+    pub ssim: Vec<f64>,
+}
+
+/// One candidate's predicted frames scored, per view.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct PredictionScores {
+    pub candidate: usize,
+    pub views: BTreeMap<String, FrameScores>,
+}
+
+/// Every candidate's true future, as the critic and as the goal see it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct TrueFutures {
+    /// The critic's scores of the true futures: its choice over them against its choice over
+    /// the predicted ones is the selection accuracy.
+    pub scores: Vec<f64>,
+    /// The privileged critic's progress of each true final state: the best against the
+    /// chosen one's is the regret.
+    pub progress: Vec<f64>,
+}
+
+impl Decision {
+    /// The first of the highest scores: how a selection loop chooses.
+    pub fn argmax(scores: &[f64]) -> usize {
+        scores.iter().enumerate().fold(0, |best, (i, s)| if *s > scores[best] { i } else { best })
+    }
+
+    /// Whether the critic would have chosen the same candidate over the true futures.
+    pub fn chose_as_over_truth(&self) -> Option<bool> {
+        self.truth.as_ref().filter(|t| !t.scores.is_empty()).map(|t| Decision::argmax(&t.scores) == self.chosen)
+    }
+
+    /// The best candidate's true progress less the chosen one's.
+    pub fn regret(&self) -> Option<f64> {
+        let p = &self.truth.as_ref()?.progress;
+        let best = p.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        p.get(self.chosen).map(|c| best - c)
+    }
 }
 
 /// Why a policy, world model or critic could not answer, by kind, so the benchmark can tell a
@@ -394,9 +445,10 @@ pub trait WorldModel: Send {
     fn connect(&mut self) -> Result<(), PolicyError> {
         Ok(())
     }
-    /// Simulator access, for the oracle.
-    fn needs_simulator(&self) -> bool {
-        false
+    /// What it reads of the decision's observation (a remote one sends both cameras), which the
+    /// selection loop asks the episode for when its proposer does not.
+    fn observes(&self) -> Needs {
+        Needs::default()
     }
     fn reset(&mut self, _task: &TaskInfo, _seed: u64) -> Result<(), PolicyError> {
         Ok(())
@@ -416,6 +468,10 @@ pub trait WorldModel: Send {
 pub trait Critic: Send {
     /// What the critic reads from a rollout: cameras and image size, or the privileged world.
     fn needs(&self) -> Needs;
+    /// What it reads of the decision's observation, as [`WorldModel::observes`].
+    fn observes(&self) -> Needs {
+        Needs::default()
+    }
     /// Opens whatever the critic talks to (a server's websocket and its metadata frame) and
     /// fails if it cannot, so a run can refuse to start rather than fail every episode. Local
     /// critics are always ready.

@@ -2,6 +2,8 @@
 //! loaded and started through the library's one episode start.
 #![allow(dead_code)]
 
+pub mod server;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 use std::sync::Arc;

@@ -1,15 +1,19 @@
 //! World models and critics for world-model-guided selection, and the selection loop that
-//! composes them with a proposer: the oracle world model (the episode's own simulator), the
-//! privileged critic (progress toward the BDDL goal), and remote ones over openpi's framing;
-//! and the image metrics that score a world model's predicted frames (`metrics`).
+//! composes them with a proposer: the oracle world model (the episode's own simulator),
+//! copy-last-frame (the floor), the privileged critic (progress toward the BDDL goal), and
+//! remote ones over openpi's framing; and how a world model's predicted frames are scored
+//! (`metrics`, `scoring`), online in a selection run and offline on a dataset (`offline`).
 //!
 //! [`registry`] is the built-in policies' registry with `select:...` added: the one table the
 //! command line reads policy names from.
 
+pub mod copy_last;
 pub mod metrics;
+pub mod offline;
 pub mod oracle;
 pub mod privileged;
 pub mod remote;
+pub mod scoring;
 pub mod selection;
 
 use libero_interface::{Conditioning, Critic, PolicyError, SampleRequest, WorldModel};
@@ -22,7 +26,7 @@ pub use selection::Selection;
 pub const DEFAULT_K: usize = 20;
 pub const DEFAULT_HORIZON: usize = 5;
 
-const SELECT_SYNTAX: &str = "select:proposer=POLICY,world_model=oracle|ws://HOST:PORT,critic=privileged|ws://HOST:PORT[,k=20][,horizon=5][,noise=1][,condition=tracks|actions]";
+const SELECT_SYNTAX: &str = "select:proposer=POLICY,world_model=oracle|copy-last-frame|ws://HOST:PORT,critic=privileged|ws://HOST:PORT[,k=20][,horizon=5][,noise=1][,condition=tracks|actions][,score=executed|all]";
 
 /// Every policy the command line knows: the built-in ones and world-model-guided selection.
 pub fn registry() -> Registry {
@@ -42,6 +46,7 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
     let (mut proposer, mut world_model, mut critic) = (None, None, None);
     let mut request = SampleRequest { k: DEFAULT_K, noise_scale: 1.0, horizon: DEFAULT_HORIZON };
     let mut conditioning = Conditioning::Tracks;
+    let mut score = None;
     let mut seen = std::collections::HashSet::new();
     for field in args.split(',') {
         let (key, value) = field.split_once('=').ok_or_else(|| bad(format!("'{field}' is not KEY=VALUE")))?;
@@ -63,6 +68,7 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
                     _ => return Err(bad("condition is tracks or actions".into())),
                 }
             }
+            "score" => score = Some(scoring::Score::parse(value).ok_or_else(|| bad("score is executed or all".into()))?),
             _ => return Err(bad(format!("unknown key '{key}'"))),
         }
     }
@@ -72,14 +78,16 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
         critic: critic.ok_or_else(|| bad("no critic".into()))?,
         request,
         conditioning,
+        score,
     })
 }
 
 pub fn world_model_from_spec(spec: &str, worker: usize) -> Result<Box<dyn WorldModel>, PolicyError> {
     match spec {
         "oracle" => Ok(Box::new(oracle::Oracle)),
+        "copy-last-frame" => Ok(Box::new(copy_last::CopyLastFrame)),
         remote if remote.starts_with("ws://") => Ok(Box::new(remote::RemoteWorldModel::new(Remote::parse(remote)?, worker)?)),
-        other => Err(PolicyError::Spec(format!("unknown world model '{other}' (oracle, or ws://HOST:PORT for a remote one)"))),
+        other => Err(PolicyError::Spec(format!("unknown world model '{other}' (oracle, copy-last-frame, or ws://HOST:PORT for a remote one)"))),
     }
 }
 
@@ -106,6 +114,8 @@ mod tests {
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=0").contains("k must be a positive integer"));
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,condition=vibes").contains("tracks or actions"));
         assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,k=5").contains("'k' is given twice"));
+        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,score=some").contains("executed or all"));
+        assert!(registry().build("select:proposer=scripted,world_model=oracle,critic=privileged,score=all", 0).is_ok());
         assert!(registry().build("zero", 0).is_ok());
         assert!(registry().help().lines().any(|l| l.starts_with("select:proposer=")));
     }

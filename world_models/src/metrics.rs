@@ -2,7 +2,7 @@
 //! scikit-image computes it, `structural_similarity(a, b, gaussian_weights=True,
 //! channel_axis=2, data_range=255)` (Wang et al. 2004: an 11×11 Gaussian window of σ 1.5, each
 //! RGB channel apart, averaged; sample covariances, scikit-image's default), so that the
-//! numbers compare with the papers' scripts.
+//! numbers compare with the papers' scripts; and the Fréchet distance FID and FVD are made of.
 
 use libero_interface::RgbImage;
 
@@ -15,6 +15,8 @@ pub enum MetricError {
     Size(usize, usize, usize, usize),
     #[error("SSIM's 11×11 window needs frames of at least 11×11, not {0}×{1}")]
     TooSmall(usize, usize),
+    #[error("a Fréchet distance needs at least 2 feature vectors of one length on each side, not {0} and {1}")]
+    Features(usize, usize),
 }
 
 fn same_size(a: &RgbImage, b: &RgbImage) -> Result<(), MetricError> {
@@ -95,6 +97,39 @@ pub fn ssim(a: &RgbImage, b: &RgbImage) -> Result<f64, MetricError> {
     Ok(total / 3.0)
 }
 
+/// The Fréchet distance between Gaussians fitted to two sets of feature vectors (FID over
+/// Inception features, FVD over I3D features): |μ₁ − μ₂|² + Tr(Σ₁ + Σ₂ − 2 (Σ₁Σ₂)^½), with
+/// sample covariances as `numpy.cov` computes them (pytorch-fid's `calculate_frechet_distance`).
+/// Tr((Σ₁Σ₂)^½) is taken as Tr((Σ₁^½ Σ₂ Σ₁^½)^½), the same number from two symmetric
+/// eigendecompositions, where SciPy's `sqrtm` of the product can turn complex on round-off.
+pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> Result<f64, MetricError> {
+    let d = a.first().map_or(0, Vec::len);
+    if a.len() < 2 || b.len() < 2 || a.iter().chain(b).any(|v| v.len() != d) || d == 0 {
+        return Err(MetricError::Features(a.len(), b.len()));
+    }
+    let (mu_a, cov_a) = gaussian(a, d);
+    let (mu_b, cov_b) = gaussian(b, d);
+    let root_a = psd_sqrt(&cov_a);
+    let m = &root_a * &cov_b * &root_a;
+    let trace_root: f64 = nalgebra::SymmetricEigen::new((&m + m.transpose()) * 0.5).eigenvalues.iter().map(|l| l.max(0.0).sqrt()).sum();
+    Ok((mu_a - mu_b).norm_squared() + cov_a.trace() + cov_b.trace() - 2.0 * trace_root)
+}
+
+fn gaussian(x: &[Vec<f64>], d: usize) -> (nalgebra::DVector<f64>, nalgebra::DMatrix<f64>) {
+    let n = x.len();
+    let m = nalgebra::DMatrix::from_fn(n, d, |i, j| x[i][j]);
+    let mean = m.row_mean().transpose();
+    let centred = nalgebra::DMatrix::from_fn(n, d, |i, j| m[(i, j)] - mean[j]);
+    (mean, centred.transpose() * &centred / (n - 1) as f64)
+}
+
+/// The symmetric square root of a positive semi-definite matrix (negative round-off clipped).
+fn psd_sqrt(m: &nalgebra::DMatrix<f64>) -> nalgebra::DMatrix<f64> {
+    let e = nalgebra::SymmetricEigen::new(m.clone());
+    let roots = nalgebra::DMatrix::from_diagonal(&e.eigenvalues.map(|l| l.max(0.0).sqrt()));
+    &e.eigenvectors * roots * e.eigenvectors.transpose()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,5 +158,15 @@ mod tests {
         let small = image(10, 24, |_, _, _, _| 0);
         assert_eq!(ssim(&small, &small), Err(MetricError::TooSmall(10, 24)));
         assert_eq!(psnr(&a, &small), Err(MetricError::Size(32, 24, 10, 24)));
+    }
+
+    #[test]
+    fn the_frechet_distance_of_gaussians_in_closed_form() {
+        // One dimension: (μ₁ − μ₂)² + (σ₁ − σ₂)². Samples {0, 2} and {3, 7}: μ 1 and 5, σ² 2 and 8.
+        let d = frechet_distance(&[vec![0.0], vec![2.0]], &[vec![3.0], vec![7.0]]).unwrap();
+        assert!((d - (16.0 + (2.0f64.sqrt() - 8.0f64.sqrt()).powi(2))).abs() < 1e-12, "{d}");
+        let x: Vec<Vec<f64>> = (0..20).map(|i| vec![(i as f64).sin(), (i as f64 * 0.7).cos(), i as f64 / 10.0]).collect();
+        assert!(frechet_distance(&x, &x).unwrap().abs() < 1e-9);
+        assert_eq!(frechet_distance(&x[..1], &x), Err(MetricError::Features(1, 20)));
     }
 }

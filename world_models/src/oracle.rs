@@ -7,10 +7,6 @@ use libero_interface::{ActionChunk, Conditioning, Needs, Observation, PolicyErro
 pub struct Oracle;
 
 impl WorldModel for Oracle {
-    fn needs_simulator(&self) -> bool {
-        true
-    }
-
     /// Executes every candidate's actions (under either conditioning: a candidate's tracks are
     /// where its actions are meant to take the gripper, and the oracle knows where they do),
     /// rendering what `want` asks for after each step and keeping the final world state.

@@ -16,6 +16,12 @@ use rmpv::Value;
 const VIEWS: [(&str, &str, &str); 2] =
     [("agentview", "candidates/tracks/agentview", "frames/agentview"), ("wrist", "candidates/tracks/wrist", "frames/wrist")];
 
+/// Both cameras at LIBERO's 256², as openpi's client renders them: what remote stages are sent
+/// of the observation, and what the remote critic reads of rollouts.
+fn openpi_observation() -> Needs {
+    Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: openpi::RENDER_SIZE, ..Needs::default() }
+}
+
 /// The connection and prompt both remote models keep.
 struct Client {
     remote: Remote,
@@ -45,26 +51,44 @@ impl Client {
     }
 }
 
-pub struct RemoteWorldModel(Client);
+pub struct RemoteWorldModel {
+    client: Client,
+    clip: Option<(usize, usize)>,
+}
 
 impl RemoteWorldModel {
     pub fn new(remote: Remote, worker: usize) -> Result<Self, PolicyError> {
-        Ok(RemoteWorldModel(Client::new(remote, worker)?))
+        Ok(RemoteWorldModel { client: Client::new(remote, worker)?, clip: None })
+    }
+
+    /// Offline (`wm-eval`), the clip the next requests are about: `clip/episode` (the dataset's
+    /// episode index) and `clip/frame` (its first frame), for a server that caches by clip or
+    /// looks the clip up (the test server's true-future mode).
+    pub fn set_clip(&mut self, episode: usize, frame: usize) {
+        self.clip = Some((episode, frame));
     }
 }
 
 impl WorldModel for RemoteWorldModel {
     fn connect(&mut self) -> Result<(), PolicyError> {
-        Ok(self.0.connection.ensure_connected()?)
+        Ok(self.client.connection.ensure_connected()?)
+    }
+
+    fn observes(&self) -> Needs {
+        openpi_observation()
     }
 
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {
-        self.0.reset(task)
+        self.client.reset(task)
     }
 
     fn predict(&mut self, obs: &Observation, candidates: &[ActionChunk], conditioning: Conditioning, _: &Needs, _: Option<&mut dyn Simulator>) -> Result<Vec<Rollout>, PolicyError> {
         let k = candidates.len();
         let mut extra = vec![];
+        if let Some((episode, frame)) = self.clip {
+            extra.push(("clip/episode", Value::from(episode as u64)));
+            extra.push(("clip/frame", Value::from(frame as u64)));
+        }
         match conditioning {
             Conditioning::Actions => {
                 extra.push(("conditioning", Value::from("actions")));
@@ -91,18 +115,18 @@ impl WorldModel for RemoteWorldModel {
                 }
             }
         }
-        let response = self.0.call(obs, extra)?;
+        let response = self.client.call(obs, extra)?;
         let mut rollouts = vec![Rollout::default(); k];
         for (view, _, key) in VIEWS {
             if wire::get(&response, key).is_none() {
                 continue;
             }
-            let a = wire::array(&response, key).map_err(|e| self.0.error(e))?;
+            let a = wire::array(&response, key).map_err(|e| self.client.error(e))?;
             let [kk, t, h, w, 3] = a.shape[..] else {
-                return Err(self.0.error(format!("'{key}' has shape {:?}, expected [K, T, H, W, 3]", a.shape)));
+                return Err(self.client.error(format!("'{key}' has shape {:?}, expected [K, T, H, W, 3]", a.shape)));
             };
             if kk != k || a.dtype != "|u1" {
-                return Err(self.0.error(format!("'{key}' is {}{:?}, expected |u1 with {k} candidates", a.dtype, a.shape)));
+                return Err(self.client.error(format!("'{key}' is {}{:?}, expected |u1 with {k} candidates", a.dtype, a.shape)));
             }
             for (i, r) in rollouts.iter_mut().enumerate() {
                 let frames = (0..t).map(|s| {
@@ -130,7 +154,11 @@ impl Critic for RemoteCritic {
     }
 
     fn needs(&self) -> Needs {
-        Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: openpi::RENDER_SIZE, ..Needs::default() }
+        openpi_observation()
+    }
+
+    fn observes(&self) -> Needs {
+        openpi_observation()
     }
 
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {

@@ -14,3 +14,4 @@ pub mod report;
 pub mod rollout;
 pub mod tasks;
 pub mod verify;
+pub mod wm_eval;

@@ -6,6 +6,7 @@ pub mod compare;
 pub mod fingerprint;
 pub mod grid;
 pub mod merge;
+pub mod prediction;
 pub mod reference;
 pub mod report;
 pub mod run_dir;

@@ -104,6 +104,7 @@ impl Reference {
             },
             errors_by_kind: BTreeMap::new(),
             fingerprint: None,
+            world_model: None,
             seconds_per_episode: None,
             server_seconds_per_episode: None,
             by_level: BTreeMap::new(),

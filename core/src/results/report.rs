@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec, TaskEntry};
 use crate::results::breakdown;
 use crate::results::fingerprint::Fingerprint;
+use crate::results::prediction::{self, PredictionSummary};
 use crate::results::stats::{self, Cells};
 
 pub const BOOTSTRAP_REPS: usize = 10_000;
@@ -110,6 +111,9 @@ pub struct Summary {
     /// per-variant success vector).
     #[serde(default)]
     pub success_vector: Vec<f64>,
+    /// A selection run's world-model predictions against the true futures (`score=`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world_model: Option<PredictionSummary>,
 }
 
 /// A success rate; none (NaN, `null` in JSON, "–" in tables) without episodes.
@@ -221,6 +225,7 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             m
         }),
         success_vector: tasks.iter().map(|t| t.rate).collect(),
+        world_model: prediction::summarize(episodes),
         fingerprint: None,
         by_level,
         by_base_suite,
@@ -286,6 +291,9 @@ pub fn markdown(s: &Summary) -> String {
         let _ = writeln!(out, "**{what} not run** (the infrastructure failed: see the kinds above); left out of every rate; `eval --resume` runs them.\n");
     }
     out.push_str(&breakdown::tables(s, false));
+    if let Some(p) = &s.world_model {
+        out.push_str(&prediction::markdown(&s.policy, p));
+    }
     let _ = writeln!(out, "## By task\n");
     let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors | Not run |");
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");

@@ -143,6 +143,43 @@ pub fn bootstrap_runs(cells: &Cells, reps: usize, seed: u64) -> [f64; 2] {
     [percentile(&means, 0.025), percentile(&means, 0.975)]
 }
 
+/// 95% percentile interval of the pooled mean of `clusters`' values, the clusters (an episode's
+/// decisions, a clip's frames) resampled with replacement: values within one are not independent.
+pub fn cluster_bootstrap(clusters: &[Vec<f64>], reps: usize, seed: u64) -> [f64; 2] {
+    let clusters: Vec<&Vec<f64>> = clusters.iter().filter(|c| !c.is_empty()).collect();
+    if clusters.is_empty() {
+        return [f64::NAN, f64::NAN];
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut means = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let (mut sum, mut n) = (0.0, 0);
+        for _ in 0..clusters.len() {
+            let c = clusters[rng.gen_range(0..clusters.len())];
+            sum += c.iter().sum::<f64>();
+            n += c.len();
+        }
+        means.push(sum / n as f64);
+    }
+    means.sort_by(f64::total_cmp);
+    [percentile(&means, 0.025), percentile(&means, 0.975)]
+}
+
+/// 95% percentile interval of mean(a) − mean(b) over paired units (the same clip scored for two
+/// world models), the pairs resampled together.
+pub fn paired_mean_bootstrap(a: &[f64], b: &[f64], reps: usize, seed: u64) -> [f64; 2] {
+    assert_eq!(a.len(), b.len(), "paired values");
+    if a.is_empty() {
+        return [f64::NAN, f64::NAN];
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut diffs: Vec<f64> = (0..reps)
+        .map(|_| (0..a.len()).map(|_| rng.gen_range(0..a.len())).map(|i| a[i] - b[i]).sum::<f64>() / a.len() as f64)
+        .collect();
+    diffs.sort_by(f64::total_cmp);
+    [percentile(&diffs, 0.025), percentile(&diffs, 0.975)]
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Paired {
     /// mean(A) − mean(B).
@@ -240,6 +277,19 @@ mod tests {
     #[test]
     fn iqm_trims_a_quarter_each_side() {
         assert!(close(iqm(&[0.0, 1.0, 0.5, 0.5, 0.6, 0.4, 0.9, 0.1]), (0.4 + 0.5 + 0.5 + 0.6) / 4.0, 1e-12));
+    }
+
+    #[test]
+    fn cluster_and_paired_bootstraps_cover_their_means() {
+        let clusters = vec![vec![1.0, 1.0], vec![3.0], vec![], vec![2.0, 4.0, 0.0]];
+        let [lo, hi] = cluster_bootstrap(&clusters, 2000, 3);
+        // The pooled mean is 11 / 6.
+        assert!(lo < 11.0 / 6.0 && 11.0 / 6.0 < hi && lo >= 0.0 && hi <= 4.0);
+        assert_eq!(cluster_bootstrap(&[vec![2.0, 2.0]], 10, 0), [2.0, 2.0]);
+        assert!(cluster_bootstrap(&[], 10, 0)[0].is_nan());
+        let a = [1.0, 2.0, 3.0, 4.0];
+        let b = [0.5, 1.5, 2.5, 3.5];
+        assert_eq!(paired_mean_bootstrap(&a, &b, 100, 0), [0.5, 0.5], "a constant difference has no spread");
     }
 
     #[test]

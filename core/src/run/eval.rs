@@ -115,7 +115,8 @@ pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options:
         .flat_map(|task| spec.seeds.iter().flat_map(move |&seed| (0..spec.episodes_per_task).map(move |e| (task, seed, e))))
         .filter(|(task, seed, e)| grid.holds(&task.id, *seed, *e) && !finished.contains(&(task.id.as_str(), *seed, *e)));
 
-    let cache = SceneCache::new(data, needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 }));
+    let offscreen = needs.image_size.max(if options.videos > 0 { VIDEO_SIZE } else { 1 }).max(if needs.simulator { crate::run::sandbox::ORACLE_SIZE } else { 1 });
+    let cache = SceneCache::new(data, offscreen);
     let mut appender = run_dir.appender()?;
     let mut stopped = None;
     let stops = |r: &EpisodeResult| options.stop_on_error && !r.finished();

@@ -10,6 +10,10 @@ use crate::observe::noise::EpisodeNoise;
 use crate::observe::tracks::Tracker;
 use crate::sim::{Checkpoint, Env};
 
+/// The largest frames an oracle renders, and so the least offscreen buffer a run lending its
+/// simulator allocates: LIBERO's 256² camera images, which remote critics and `score=` read.
+pub(crate) const ORACLE_SIZE: usize = 256;
+
 /// The episode's simulator as an oracle sees it: steps taken from the decision's state, which
 /// [`Simulator::rewind`] (and the episode, once the policy has answered) restores bit for bit.
 pub(crate) struct Sandbox<'a> {

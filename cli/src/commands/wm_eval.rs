@@ -1,0 +1,129 @@
+//! `wm-eval --dataset DIR --world-model SPEC... --out DIR`: world models scored offline on a
+//! dataset's recorded clips (`libero_world_models::offline`), written as `scores.json` and
+//! `report.md`. World models scored into the same `--out` on the same clips are reported side
+//! by side, paired against the first.
+
+use std::path::{Path, PathBuf};
+
+use libero_core::data::DataRoot;
+use libero_dataset::read::Recorded;
+use libero_policies::openpi::Remote;
+use libero_world_models::offline::{self, Model, Protocol, Scores};
+use libero_world_models::remote::RemoteWorldModel;
+
+use crate::common::find_task;
+use crate::error::{CliError, Class, Result};
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Condition {
+    Tracks,
+    Actions,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A dataset `collect` wrote (LeRobot v3.0 or v2.1).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// `copy-last-frame` (the floor), `oracle` (the simulator's own future: each episode run
+    /// again from its identity) or `ws://HOST:PORT` (a remote world model); repeat to score
+    /// several on the same clips.
+    #[arg(long = "world-model", required = true, value_name = "SPEC")]
+    world_models: Vec<String>,
+    /// What a remote world model is conditioned on: the clip's ground-truth gripper tracks or
+    /// its recorded actions.
+    #[arg(long, value_enum, default_value = "tracks")]
+    condition: Condition,
+    /// Predicted steps per clip (the TrAct paper's chunk horizon).
+    #[arg(long, default_value_t = 16)]
+    horizon: usize,
+    /// Clips per task.
+    #[arg(long, default_value_t = 10)]
+    clips: usize,
+    /// Seed of the clips' draw.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Where `scores.json` and `report.md` go; world models already scored there on the same
+    /// clips stay in the report.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn model(spec: &str, d: &Recorded, clips: &[offline::Clip], horizon: usize) -> Result<Model> {
+    match spec {
+        "copy-last-frame" => Ok(Model::CopyLastFrame),
+        "oracle" => {
+            let data = DataRoot::locate()?;
+            let task = |e: &libero_core::results::TaskEntry| {
+                let mut t = find_task(&e.id, None, Some(&e.embodiment)).map_err(|e| e.to_string())?;
+                t.max_steps = e.max_steps;
+                Ok(t)
+            };
+            eprintln!("oracle: running the clips' episodes again from their identities");
+            Ok(Model::Oracle(offline::oracle_frames(d, clips, horizon, &data, &task).map_err(|e| CliError::new(Class::Usage, e))?))
+        }
+        remote if remote.starts_with("ws://") => {
+            let mut m = RemoteWorldModel::new(Remote::parse(remote)?, 0)?;
+            libero_interface::WorldModel::connect(&mut m)?;
+            Ok(Model::Remote(Box::new(m)))
+        }
+        other => Err(CliError::usage(format!("--world-model '{other}': expected copy-last-frame, oracle or ws://HOST:PORT"))),
+    }
+}
+
+/// The scores already in `out`, which must be of the same dataset and protocol.
+fn existing(out: &Path, dataset: &str, protocol: &Protocol) -> Result<Vec<Scores>> {
+    let path = out.join("scores.json");
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(vec![]) };
+    let all: Vec<Scores> = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| serde_json::from_value(v["world_models"].clone()).ok())
+        .ok_or_else(|| CliError::usage(format!("{} is not a wm-eval scores file; use another --out", path.display())))?;
+    if let Some(s) = all.iter().find(|s| s.dataset != dataset || &s.protocol != protocol) {
+        return Err(CliError::usage(format!("{} holds scores of {} with {:?}; use another --out for {dataset} with {protocol:?}", path.display(), s.dataset, s.protocol)));
+    }
+    Ok(all)
+}
+
+pub fn exec(args: Args) -> Result<()> {
+    if args.horizon == 0 || args.clips == 0 {
+        return Err(CliError::usage("--horizon and --clips must be at least 1"));
+    }
+    let d = Recorded::open(&args.dataset).map_err(CliError::usage)?;
+    let protocol = Protocol {
+        horizon: args.horizon,
+        clips_per_task: args.clips,
+        seed: args.seed,
+        condition: match args.condition {
+            Condition::Tracks => "tracks".into(),
+            Condition::Actions => "actions".into(),
+        },
+    };
+    let clips = offline::clips(&d, &protocol);
+    if clips.is_empty() {
+        return Err(CliError::usage(format!("{}: no episode has more than {} frames; lower --horizon", args.dataset.display(), args.horizon)));
+    }
+    let dataset = d.root.display().to_string();
+    let mut all = existing(&args.out, &dataset, &protocol)?;
+    let bar = indicatif::ProgressBar::new(clips.len() as u64).with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} clips | {msg}").expect("valid template").progress_chars("=> "));
+    for spec in &args.world_models {
+        let mut m = model(spec, &d, &clips, args.horizon)?;
+        bar.reset();
+        bar.set_message(spec.clone());
+        let scores = offline::evaluate(&d, &clips, &protocol, spec, &mut m, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
+            offline::OfflineError::Model(p) => CliError::from(p),
+            offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
+            e => CliError::usage(e),
+        })?;
+        all.retain(|s| s.world_model != scores.world_model);
+        all.push(scores);
+    }
+    bar.finish_and_clear();
+    std::fs::create_dir_all(&args.out)?;
+    let report = offline::report(&all);
+    std::fs::write(args.out.join("scores.json"), serde_json::to_string_pretty(&serde_json::json!({"world_models": all}))?)?;
+    std::fs::write(args.out.join("report.md"), &report)?;
+    print!("{report}");
+    eprintln!("scored {} clips; wrote {}", clips.len(), ["scores.json", "report.md"].map(|f| args.out.join(f).display().to_string()).join(", "));
+    Ok(())
+}

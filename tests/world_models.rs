@@ -1,0 +1,160 @@
+//! Scoring world models: online in `select:` runs (`score=`) and offline with `wm-eval` on a
+//! dataset `collect` wrote, against the project's test server as the remote world model and
+//! critic (`tools/openpi_test_server.py`).
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+mod common;
+
+use common::server::Server;
+use common::{bin, stderr, tmp};
+use serde_json::Value;
+
+const TASK: &str = "integral/swap-alphabet-soup-basket";
+
+fn summary(out: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+fn select_run(dir: &Path, name: &str, world_model: &str, critic: &str) -> Value {
+    let out = dir.join(name);
+    let o = bin()
+        .args(["eval", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "0", "--max-steps", "15", "--jobs", "1", "--policy"])
+        .arg(format!("select:proposer=scripted:0.3,world_model={world_model},critic={critic},k=3,horizon=5,score=all"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## World model predictions") && report.contains("Selection accuracy"), "{report}");
+    summary(&out)["world_model"].clone()
+}
+
+/// With the oracle world model the predictions are the true futures: PSNR 100 dB, SSIM 1, and
+/// a critic reading frames chooses over them as over the truth. A world model that adds noise
+/// to the frame it was sent scores lower, and misleads the same critic.
+#[test]
+fn online_scores_are_perfect_for_the_oracle_and_lower_for_a_noisy_world_model() {
+    let dir = tmp("wm-online");
+    let critic = Server::start(&dir, "critic", &["--role", "critic"]);
+    let noisy = Server::start(&dir, "noisy", &["--role", "world_model", "--noise", "40"]);
+    let oracle = select_run(&dir, "oracle", "oracle", &critic.url);
+    for view in ["agentview", "wrist"] {
+        assert_eq!(oracle["metrics"][view]["psnr"]["mean"], 100.0, "{oracle}");
+        assert!((oracle["metrics"][view]["ssim"]["mean"].as_f64().unwrap() - 1.0).abs() < 1e-9);
+    }
+    assert_eq!(oracle["selection_accuracy"]["mean"], 1.0);
+    assert_eq!(oracle["decisions"], 3);
+    assert_eq!(oracle["scored_candidates"], 9);
+    let worse = select_run(&dir, "noisy", &noisy.url, &critic.url);
+    for view in ["agentview", "wrist"] {
+        assert!(worse["metrics"][view]["psnr"]["mean"].as_f64().unwrap() < 30.0, "{worse}");
+        assert!(worse["metrics"][view]["ssim"]["mean"].as_f64().unwrap() < 0.9, "{worse}");
+    }
+    assert!(worse["selection_accuracy"]["mean"].as_f64().unwrap() < 1.0, "{worse}");
+    assert!(worse["regret"]["mean"].as_f64().unwrap() >= 0.0);
+    // The privileged critic reads the true state: with the oracle, no regret.
+    let privileged = select_run(&dir, "privileged", "oracle", "privileged");
+    assert_eq!((privileged["selection_accuracy"]["mean"].clone(), privileged["regret"]["mean"].clone()), (1.0.into(), 0.0.into()));
+}
+
+/// A `.npy` of u8 frames (T × S × S × 3), as NumPy writes version 1.0.
+fn write_npy(path: &Path, frames: &[&libero_interface::RgbImage]) {
+    let s = frames[0].width;
+    let mut header = format!("{{'descr': '|u1', 'fortran_order': False, 'shape': ({}, {s}, {s}, 3), }}", frames.len());
+    header.push_str(&" ".repeat((64 - (10 + header.len() + 1) % 64) % 64));
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((header.len() as u16).to_le_bytes());
+    out.extend(header.as_bytes());
+    for f in frames {
+        out.extend(&f.data);
+    }
+    std::fs::write(path, out).unwrap();
+}
+
+fn scores(out: &Path) -> Vec<Value> {
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(out.join("scores.json")).unwrap()).unwrap();
+    v["world_models"].as_array().unwrap().clone()
+}
+
+/// Offline, on a dataset `collect` wrote: a remote world model answering the recorded future
+/// scores perfectly; one repeating the frame it was sent scores exactly as the built-in
+/// copy-last-frame; the oracle, which runs the episode again, is as good as the video codec
+/// lets it be. The report pairs them on the same clips.
+#[test]
+fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_copy_last_frame() {
+    let dir = tmp("wm-offline");
+    let dataset = dir.join("dataset");
+    let o = bin().args(["collect", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "0", "--max-steps", "40", "--out"]).arg(&dataset).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The recorded future as wm-eval decodes it, for the server's true-future mode.
+    let d = libero_dataset::read::Recorded::open(&dataset).unwrap();
+    let truth = dir.join("truth");
+    std::fs::create_dir_all(&truth).unwrap();
+    for e in &d.episodes {
+        let frames = d.frames(&(e.from..e.from + e.len()).collect::<BTreeSet<_>>()).unwrap();
+        for (v, view) in ["agentview", "wrist"].iter().enumerate() {
+            write_npy(&truth.join(format!("episode_{}_{view}.npy", e.index)), &frames[v].values().collect::<Vec<_>>());
+        }
+    }
+    let future = Server::start(&dir, "future", &["--role", "world_model", "--truth", truth.to_str().unwrap()]);
+    let last = Server::start(&dir, "last", &["--role", "world_model"]);
+    let out = dir.join("scores");
+    let o = bin()
+        .args(["wm-eval", "--dataset"])
+        .arg(&dataset)
+        .args(["--world-model", "copy-last-frame", "--world-model", &future.url, "--world-model", &last.url, "--clips", "3", "--horizon", "6", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let all = scores(&out);
+    let (copy, truth, repeat) = (&all[0], &all[1], &all[2]);
+    assert_eq!(copy["clips"].as_array().unwrap().len(), 3);
+    for view in ["agentview", "wrist"] {
+        assert_eq!(truth["metrics"][view]["psnr"]["mean"], 100.0, "{truth}");
+        assert!((truth["metrics"][view]["ssim"]["mean"].as_f64().unwrap() - 1.0).abs() < 1e-9);
+        assert!(copy["metrics"][view]["psnr"]["mean"].as_f64().unwrap() < 40.0);
+    }
+    assert_eq!(repeat["metrics"], copy["metrics"]);
+    assert_eq!(repeat["clips"], copy["clips"]);
+    // What a remote world model is sent: the clip, the first frame at 224², the tracks.
+    let keys = &future.requests()[0]["keys"];
+    assert_eq!(keys["conditioning"]["value"], "tracks");
+    assert_eq!(keys["candidates/tracks/agentview"]["shape"], serde_json::json!([1, 7, 6, 2]));
+    assert_eq!(keys["observation/image"]["shape"], serde_json::json!([224, 224, 3]));
+    assert_eq!(keys["clip/frame"]["value"], copy["clips"][0]["start"]);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| World model | PSNR ↑ Agent | PSNR ↑ Wrist | SSIM ↑ Agent | SSIM ↑ Wrist |"), "{report}");
+    assert!(report.contains(&format!("| {} − copy-last-frame | agentview | psnr |", future.url)), "{report}");
+
+    // The oracle added to the same --out: the episode run again, its frames as drawn against
+    // the encoded ones (H.264's loss is all that is left), on the same clips.
+    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "oracle", "--clips", "3", "--horizon", "6", "--out"]).arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let all = scores(&out);
+    assert_eq!(all.len(), 4);
+    let oracle = &all[3];
+    for view in ["agentview", "wrist"] {
+        let psnr = oracle["metrics"][view]["psnr"]["mean"].as_f64().unwrap();
+        assert!(psnr > 38.0 && psnr < 100.0, "{oracle}");
+    }
+    // Another protocol into the same --out is refused, in one line.
+    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "copy-last-frame", "--horizon", "5", "--out"]).arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("use another --out"), "{}", stderr(&o));
+}
+
+#[test]
+fn wm_eval_refuses_what_is_not_a_dataset_in_one_line() {
+    let dir = tmp("wm-bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let o = bin().args(["wm-eval", "--dataset"]).arg(&dir).args(["--world-model", "copy-last-frame", "--out"]).arg(dir.join("out")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("is not a dataset collect wrote (no meta/info.json)"), "{}", stderr(&o));
+    let o = bin().args(["wm-eval", "--dataset"]).arg(&dir).args(["--world-model", "dream", "--horizon", "0", "--out"]).arg(dir.join("out")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -1,0 +1,314 @@
+//! Offline scoring (`wm-eval`): over a recorded dataset, a world model is sent a clip's first
+//! frame, its state and the conditioning it asks for over its horizon (the recorded actions, or
+//! the ground-truth gripper tracks), and its predicted frames are scored against the recorded
+//! future frames with `scoring`'s protocol.
+//!
+//! Clips are drawn per task, the same for every world model given the same dataset, horizon,
+//! count and seed, so two world models' scores pair clip by clip (`report`).
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use libero_core::data::DataRoot;
+use libero_core::results::prediction::{self, Estimate, ViewMetrics};
+use libero_core::results::{RunSpec, TaskEntry};
+use libero_core::task::Task;
+use libero_dataset::collect::{Plan, rerun};
+use libero_core::results::stats;
+use libero_dataset::read::{ReadError, Recorded, RecordedEpisode};
+use libero_interface::{ActionChunk, Conditioning, FrameScores, Needs, Observation, PolicyError, Proprio, RgbImage, Rollout, TaskInfo, TrackSeries, WorldModel};
+use libero_policies::openpi::{self, RENDER_SIZE};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::copy_last::CopyLastFrame;
+use crate::remote::RemoteWorldModel;
+use crate::scoring::{self, VIEWS};
+
+#[derive(Debug, thiserror::Error)]
+pub enum OfflineError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error("world model: {0}")]
+    Model(#[from] PolicyError),
+    #[error("{0}")]
+    Protocol(String),
+}
+
+/// Which clips, how long, conditioned on what.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Protocol {
+    /// Predicted steps per clip.
+    pub horizon: usize,
+    pub clips_per_task: usize,
+    pub seed: u64,
+    /// `tracks` or `actions`.
+    pub condition: String,
+}
+
+/// A clip: episode `episode` of the dataset from its frame `start`, `horizon` steps on.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Clip {
+    pub task: String,
+    pub episode: usize,
+    pub start: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClipScores {
+    #[serde(flatten)]
+    pub clip: Clip,
+    pub views: BTreeMap<String, FrameScores>,
+}
+
+/// `scores.json`: one world model over one dataset's clips.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scores {
+    pub world_model: String,
+    pub dataset: String,
+    pub protocol: Protocol,
+    /// The side frames are compared at.
+    pub scoring_size: usize,
+    pub metrics: ViewMetrics<Estimate>,
+    pub per_step: ViewMetrics<Vec<f64>>,
+    pub clips: Vec<ClipScores>,
+}
+
+/// FNV-1a: a task's clip stream depends on its id, not on where it sits in the dataset.
+fn fnv(text: &str) -> u64 {
+    text.bytes().fold(0xcbf29ce484222325, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3))
+}
+
+/// Per task, `clips_per_task` clips: clip c from the task's episodes in turn (dataset order,
+/// those with at least horizon + 1 frames), its start uniform over the frames that leave a
+/// whole horizon, drawn from a stream seeded by the task id and the protocol's seed.
+pub fn clips(d: &Recorded, p: &Protocol) -> Vec<Clip> {
+    let mut by_task: BTreeMap<&str, Vec<&RecordedEpisode>> = BTreeMap::new();
+    for e in d.episodes.iter().filter(|e| e.len() > p.horizon) {
+        by_task.entry(e.identity.task.as_str()).or_default().push(e);
+    }
+    let mut out = Vec::new();
+    for (task, episodes) in by_task {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(fnv(task) ^ p.seed);
+        for c in 0..p.clips_per_task {
+            let e = episodes[c % episodes.len()];
+            out.push(Clip { task: task.to_string(), episode: e.index, start: rng.gen_range(0..e.len() - p.horizon) });
+        }
+    }
+    out
+}
+
+/// A world model as `wm-eval` runs it.
+pub enum Model {
+    CopyLastFrame,
+    Remote(Box<RemoteWorldModel>),
+    /// The simulator's own future: the recorded episodes re-run from their identities (see
+    /// `oracle_frames`), frames at the recorded size and orientation by dataset-wide index.
+    Oracle(BTreeMap<usize, [RgbImage; 2]>),
+}
+
+/// The recorded state as the episode's proprioception (openpi's 8-D: position, axis-angle,
+/// the two gripper joints).
+fn proprio(s: &[f32; 8]) -> Proprio {
+    let aa = [s[3] as f64, s[4] as f64, s[5] as f64];
+    let angle = (aa[0] * aa[0] + aa[1] * aa[1] + aa[2] * aa[2]).sqrt();
+    let (sin, cos) = (angle / 2.0).sin_cos();
+    let axis = |i: usize| if angle > 0.0 { aa[i] / angle } else { 0.0 };
+    Proprio {
+        eef_pos: [s[0] as f64, s[1] as f64, s[2] as f64],
+        eef_quat: [cos, sin * axis(0), sin * axis(1), sin * axis(2)],
+        gripper_qpos: vec![s[6] as f64, s[7] as f64],
+        ..Proprio::default()
+    }
+}
+
+/// The recorded gripper tracks over the clip's future, as a candidate's tracks are given:
+/// upright pixels of a 256² image, per point then step (NaN where a point had no pixel).
+fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) -> TrackSeries {
+    let scale = RENDER_SIZE as f64 / size as f64;
+    VIEWS
+        .iter()
+        .enumerate()
+        .map(|(v, view)| {
+            let points = (0..e.tracks[v][0].len())
+                .map(|k| (1..=horizon).map(|t| e.tracks[v][clip.start + t][k]).map(|[u, y, _]| [(size as f64 - u as f64) * scale, y as f64 * scale]).collect())
+                .collect();
+            (view.to_string(), points)
+        })
+        .collect()
+}
+
+/// The oracle's frames: each episode with clips run again from its identity as `collect` ran
+/// it (the collecting policy rebuilt from the registry, the task from `task`), the frames of
+/// the clips' futures kept as drawn, by dataset-wide index. A re-run that does not retrace the
+/// recording action for action (another build, a policy that is not deterministic) is refused.
+pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRoot, task: &dyn Fn(&TaskEntry) -> Result<Task, String>) -> Result<BTreeMap<usize, [RgbImage; 2]>, OfflineError> {
+    let bad = |why: String| OfflineError::Protocol(format!("the oracle cannot re-run {}: {why}", d.root.display()));
+    let spec: RunSpec = serde_json::from_value(d.collection["run"].clone()).map_err(|e| bad(format!("meta/libero-integral.json has no run spec ({e})")))?;
+    let layout = d.layout.as_ref().ok_or_else(|| bad("meta/libero-integral.json has no layout".into()))?;
+    let drop_noops = d.collection["drop_noops"].as_bool().unwrap_or(false);
+    let plan = Plan { tasks: &[], seeds: &[], episodes: 0, wait: spec.wait_steps, replan: spec.replan, success_only: false, drop_noops, jobs: 1, size: layout.size, joints: layout.joints };
+    let mut keep: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
+    for c in clips {
+        keep.entry(c.episode).or_default().extend(c.start + 1..=c.start + horizon);
+    }
+    let mut out = BTreeMap::new();
+    for (index, frames) in keep {
+        let e = d.episodes.iter().find(|e| e.index == index).ok_or_else(|| bad(format!("no episode {index}")))?;
+        let id = &e.identity;
+        let entry = spec.tasks.iter().find(|t| t.id == id.task).ok_or_else(|| bad(format!("task {} is not in the collection's spec", id.task)))?;
+        let task = task(entry).map_err(bad)?;
+        let mut policy = crate::registry().build(&spec.policy, 0)?;
+        policy.connect()?;
+        let (rec, again) = rerun(data, &plan, &task, id.seed, id.episode, policy.as_mut(), &frames).map_err(bad)?;
+        let recorded: Vec<f32> = e.actions.iter().flatten().copied().collect();
+        if rec.action != recorded || again.success != id.success {
+            return Err(bad(format!("{} seed {} episode {} ran differently ({} frames, {} recorded)", id.task, id.seed, id.episode, rec.frames, e.len())));
+        }
+        for (t, images) in rec.kept {
+            let [a, w]: [RgbImage; 2] = images.try_into().map_err(|_| bad("a frame without both cameras".into()))?;
+            out.insert(e.from + t, [a, w]);
+        }
+    }
+    Ok(out)
+}
+
+/// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
+pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &mut Model, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
+    let conditioning = match p.condition.as_str() {
+        "tracks" => Conditioning::Tracks,
+        "actions" => Conditioning::Actions,
+        other => return Err(OfflineError::Protocol(format!("condition is tracks or actions, not '{other}'"))),
+    };
+    let episode = |i: usize| d.episodes.iter().find(|e| e.index == i).ok_or_else(|| OfflineError::Protocol(format!("the dataset has no episode {i}")));
+    let mut wanted = BTreeSet::new();
+    for c in clips {
+        let e = episode(c.episode)?;
+        wanted.extend((c.start..=c.start + p.horizon).map(|t| e.from + t));
+    }
+    let frames = d.frames(&wanted)?;
+    let upright = |v: usize, at: usize| openpi::mirror(&frames[v][&at]);
+    let mut out = Vec::with_capacity(clips.len());
+    let mut task = None;
+    for (n, c) in clips.iter().enumerate() {
+        let e = episode(c.episode)?;
+        let at = e.from + c.start;
+        let obs = Observation {
+            step: c.start as u32,
+            images: VIEWS.iter().enumerate().map(|(v, view)| (view.to_string(), upright(v, at))).collect(),
+            state: proprio(&e.state[c.start]),
+            instruction: e.identity.instruction.clone(),
+            ..Observation::default()
+        };
+        let chunk = ActionChunk {
+            actions: e.actions[c.start..c.start + p.horizon].iter().map(|a| a.map(|x| x as f64)).collect(),
+            tracks: Some(future_tracks(e, c, p.horizon, d.size)),
+            ..ActionChunk::default()
+        };
+        let truth: BTreeMap<String, Vec<RgbImage>> = VIEWS.iter().enumerate().map(|(v, view)| (view.to_string(), (1..=p.horizon).map(|t| upright(v, at + t)).collect())).collect();
+        let predicted = match model {
+            Model::CopyLastFrame => CopyLastFrame.predict(&obs, &[chunk], conditioning, &Needs::default(), None)?.remove(0),
+            Model::Remote(remote) => {
+                if task.as_ref() != Some(&e.identity.task) {
+                    let info = TaskInfo { id: e.identity.task.clone(), instruction: e.identity.instruction.clone(), libero_language: e.identity.instruction.clone(), ..TaskInfo::default() };
+                    remote.reset(&info, e.identity.seed)?;
+                    task = Some(e.identity.task.clone());
+                }
+                remote.set_clip(c.episode, c.start);
+                let mut r = remote.predict(&obs, &[chunk], conditioning, &Needs::default(), None)?;
+                if r.len() != 1 {
+                    return Err(OfflineError::Protocol(format!("the world model answered {} rollouts for one clip", r.len())));
+                }
+                r.remove(0)
+            }
+            Model::Oracle(resim) => Rollout {
+                frames: VIEWS.iter().enumerate().map(|(v, view)| (view.to_string(), (1..=p.horizon).map(|t| openpi::mirror(&resim[&(at + t)][v])).collect())).collect(),
+                ..Rollout::default()
+            },
+        };
+        let views = scoring::score_views(&predicted.frames, &truth).map_err(|err| OfflineError::Protocol(format!("clip {} of episode {}: {err}", c.start, c.episode)))?;
+        if views.is_empty() {
+            return Err(OfflineError::Protocol(format!("the world model predicted no agentview or wrist frames for clip {} of episode {}", c.start, c.episode)));
+        }
+        out.push(ClipScores { clip: c.clone(), views });
+        progress(n + 1, clips.len());
+    }
+    let clusters: Vec<Vec<&BTreeMap<String, FrameScores>>> = out.iter().map(|c| vec![&c.views]).collect();
+    let (metrics, per_step) = prediction::frame_metrics(&clusters);
+    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), scoring_size: openpi::MODEL_SIZE, metrics, per_step, clips: out })
+}
+
+/// One clip's mean of a metric in a view.
+fn clip_mean(c: &ClipScores, view: &str, metric: &str) -> Option<f64> {
+    let s = c.views.get(view)?;
+    let v = if metric == "psnr" { &s.psnr } else { &s.ssim };
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// `report.md`: the paper's table (a row per world model), each one's intervals and per-step
+/// means, and for world models scored on the same clips, the paired differences against the
+/// first.
+pub fn report(all: &[Scores]) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::from("# World model predictions\n\n");
+    let first = &all[0];
+    let _ = writeln!(
+        out,
+        "Dataset `{}`: {} clips ({} per task), horizon {}, conditioned on {}, clip seed {}; frames compared at {s}×{s}.\n",
+        first.dataset,
+        first.clips.len(),
+        first.protocol.clips_per_task,
+        first.protocol.horizon,
+        first.protocol.condition,
+        first.protocol.seed,
+        s = first.scoring_size
+    );
+    out.push_str(&prediction::paper_table(&all.iter().map(|s| (s.world_model.clone(), &s.metrics)).collect::<Vec<_>>()));
+    let _ = writeln!(out, "\nMeans over every predicted frame; PSNR of identical frames is written as 100 dB.\n");
+    let _ = writeln!(out, "| World model | View | Metric | Mean | 95% interval (clips) | After each step |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|");
+    for s in all {
+        for (view, metrics) in &s.metrics {
+            for (metric, e) in metrics {
+                let steps = s.per_step.get(view).and_then(|m| m.get(metric)).map(|v| v.iter().map(|x| prediction::value(metric, *x)).collect::<Vec<_>>().join(" / ")).unwrap_or_default();
+                let _ = writeln!(out, "| {} | {view} | {metric} | {} | [{}, {}] | {steps} |", s.world_model, prediction::value(metric, e.mean), prediction::value(metric, e.ci95[0]), prediction::value(metric, e.ci95[1]));
+            }
+        }
+    }
+    let paired: Vec<&Scores> = all[1..].iter().filter(|s| s.protocol == first.protocol && s.clips.iter().map(|c| &c.clip).eq(first.clips.iter().map(|c| &c.clip))).collect();
+    if !paired.is_empty() {
+        let _ = writeln!(out, "\n## Paired against {}\n\nThe same clips scored for both; differences of clip means, 95% bootstrap intervals over clips.\n", first.world_model);
+        let _ = writeln!(out, "| World model | View | Metric | Difference | 95% interval |");
+        let _ = writeln!(out, "|---|---|---|---|---|");
+        for s in paired {
+            for view in VIEWS {
+                for metric in prediction::METRICS {
+                    let pairs: Vec<(f64, f64)> = s.clips.iter().zip(&first.clips).filter_map(|(a, b)| Some((clip_mean(a, view, metric)?, clip_mean(b, view, metric)?))).collect();
+                    if pairs.is_empty() {
+                        continue;
+                    }
+                    let (a, b): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
+                    let diff = a.iter().zip(&b).map(|(x, y)| x - y).sum::<f64>() / a.len() as f64;
+                    let [lo, hi] = stats::paired_mean_bootstrap(&a, &b, prediction::BOOTSTRAP_REPS, 0);
+                    let v = |x: f64| prediction::value(metric, x);
+                    let _ = writeln!(out, "| {} − {} | {view} | {metric} | {} | [{}, {}] |", s.world_model, first.world_model, v(diff), v(lo), v(hi));
+                }
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_axis_angle_state_becomes_the_quaternion_it_came_from() {
+        let q = [0.9f64.cos(), 0.0, 0.9f64.sin(), 0.0];
+        let aa = libero_interface::quat_to_axis_angle(q);
+        let p = proprio(&[0.1, 0.2, 0.3, aa[0] as f32, aa[1] as f32, aa[2] as f32, 0.04, -0.04]);
+        let back = p.openpi_state();
+        assert!((0..6).all(|i| (back[i] - [0.1, 0.2, 0.3, aa[0], aa[1], aa[2]][i]).abs() < 1e-6), "{back:?}");
+        assert_eq!(fnv("a"), 0xaf63dc4c8601ec8c);
+    }
+}
