@@ -22,21 +22,7 @@ const PACKAGES: [&str; 10] =
 /// A venv in the user cache with the packages above (made on first use).
 fn venv() -> PathBuf {
     static VENV: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    VENV.get_or_init(make_venv).clone()
-}
-
-fn make_venv() -> PathBuf {
-    let venv = libero_core::data::cache_dir().join("python-test-venv");
-    let python = venv.join("bin").join("python");
-    let marker = venv.join("installed.txt");
-    if std::fs::read_to_string(&marker).ok().as_deref() != Some(PACKAGES.join(" ").as_str()) {
-        let _ = std::fs::remove_dir_all(&venv);
-        assert!(Command::new("python3").args(["-m", "venv"]).arg(&venv).status().unwrap().success(), "python3 -m venv");
-        let ok = Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(PACKAGES).status().unwrap().success();
-        assert!(ok, "cannot install {PACKAGES:?} into {}", venv.display());
-        std::fs::write(&marker, PACKAGES.join(" ")).unwrap();
-    }
-    venv
+    VENV.get_or_init(|| common::venv("python-test-venv", &PACKAGES)).clone()
 }
 
 /// Builds the wheel as `pip install` from the repository would and installs it into the venv,

@@ -226,7 +226,7 @@ fn render_lod_changes_only_what_is_drawn() {
 /// every step were rendered, though only the steps before its decisions are.
 #[test]
 fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
-    use libero_core::observe::camera::{Drawing, Renderer};
+    use libero_core::observe::camera::Renderer;
     use libero_core::run::episode::{Protocol, run};
     use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, RgbImage, TaskInfo};
     use std::collections::BTreeMap;

@@ -60,21 +60,6 @@ fn online_scores_are_perfect_for_the_oracle_and_lower_for_a_noisy_world_model() 
     assert_eq!((privileged["selection_accuracy"]["mean"].clone(), privileged["regret"]["mean"].clone()), (1.0.into(), 0.0.into()));
 }
 
-/// A `.npy` of u8 frames (T × S × S × 3), as NumPy writes version 1.0.
-fn write_npy(path: &Path, frames: &[&libero_interface::RgbImage]) {
-    let s = frames[0].width;
-    let mut header = format!("{{'descr': '|u1', 'fortran_order': False, 'shape': ({}, {s}, {s}, 3), }}", frames.len());
-    header.push_str(&" ".repeat((64 - (10 + header.len() + 1) % 64) % 64));
-    header.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend((header.len() as u16).to_le_bytes());
-    out.extend(header.as_bytes());
-    for f in frames {
-        out.extend(&f.data);
-    }
-    std::fs::write(path, out).unwrap();
-}
-
 fn scores(out: &Path) -> Vec<Value> {
     let v: Value = serde_json::from_str(&std::fs::read_to_string(out.join("scores.json")).unwrap()).unwrap();
     v["world_models"].as_array().unwrap().clone()
@@ -97,7 +82,8 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
     for e in &d.episodes {
         let frames = d.frames(&(e.from..e.from + e.len()).collect::<BTreeSet<_>>()).unwrap();
         for (v, view) in ["agentview", "wrist"].iter().enumerate() {
-            write_npy(&truth.join(format!("episode_{}_{view}.npy", e.index)), &frames[v].values().collect::<Vec<_>>());
+            let data: Vec<u8> = frames[v].values().flat_map(|f| f.data.iter().copied()).collect();
+            common::npy(&truth.join(format!("episode_{}_{view}.npy", e.index)), "|u1", &[e.len(), d.size, d.size, 3], &data);
         }
     }
     let future = Server::start(&dir, "future", &["--role", "world_model", "--truth", truth.to_str().unwrap()]);

@@ -288,11 +288,26 @@ pub struct Decision {
     pub truth: Option<TrueFutures>,
 }
 
-/// PSNR (dB) and SSIM of predicted frames against the true ones, one per predicted step.
+/// PSNR (dB), SSIM and (with an LPIPS network) LPIPS of predicted frames against the true ones,
+/// one per predicted step.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct FrameScores {
     pub psnr: Vec<f64>,
     pub ssim: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lpips: Vec<f64>,
+}
+
+impl FrameScores {
+    /// A per-frame metric's values by name (`psnr`, `ssim`, `lpips`).
+    pub fn values(&self, metric: &str) -> &[f64] {
+        match metric {
+            "psnr" => &self.psnr,
+            "ssim" => &self.ssim,
+            "lpips" => &self.lpips,
+            _ => &[],
+        }
+    }
 }
 
 /// One candidate's predicted frames scored, per view.

@@ -4,7 +4,7 @@
 
 pub mod server;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Arc;
 
@@ -24,6 +24,35 @@ pub fn tmp(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// A venv `name` in the user cache holding exactly `packages` (pinned), made on first use and
+/// made again when the pins change.
+pub fn venv(name: &str, packages: &[&str]) -> PathBuf {
+    let venv = libero_core::data::cache_dir().join(name);
+    let python = venv.join("bin").join("python");
+    let marker = venv.join("installed.txt");
+    if std::fs::read_to_string(&marker).ok().as_deref() != Some(packages.join(" ").as_str()) {
+        let _ = std::fs::remove_dir_all(&venv);
+        assert!(Command::new("python3").args(["-m", "venv"]).arg(&venv).status().unwrap().success(), "python3 -m venv");
+        let ok = Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(packages).status().unwrap().success();
+        assert!(ok, "cannot install {packages:?} into {}", venv.display());
+        std::fs::write(&marker, packages.join(" ")).unwrap();
+    }
+    venv
+}
+
+/// A `.npy` file as NumPy writes version 1.0.
+pub fn npy(path: &Path, descr: &str, shape: &[usize], data: &[u8]) {
+    let dims = shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ");
+    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({dims}{}), }}", if shape.len() == 1 { "," } else { "" });
+    header.push_str(&" ".repeat((64 - (10 + header.len() + 1) % 64) % 64));
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((header.len() as u16).to_le_bytes());
+    out.extend(header.as_bytes());
+    out.extend(data);
+    std::fs::write(path, out).unwrap();
 }
 
 /// The real data root (downloaded on first use).

@@ -14,17 +14,7 @@ pub const PACKAGES: &[&str] = &["openpi-client==0.1.2", "websockets==15.0.1", "m
 
 pub fn python() -> &'static Path {
     static PYTHON: OnceLock<PathBuf> = OnceLock::new();
-    PYTHON.get_or_init(|| {
-        let venv = libero_core::data::cache_dir().join("openpi-client-venv");
-        let python = venv.join("bin").join("python");
-        let ready = |p: &Path| Command::new(p).args(["-c", "import openpi_client, websockets, msgpack"]).output().is_ok_and(|o| o.status.success());
-        if !ready(&python) {
-            let ok = Command::new("python3").arg("-m").arg("venv").arg(&venv).status().unwrap().success()
-                && Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(PACKAGES).status().unwrap().success();
-            assert!(ok && ready(&python), "cannot install {PACKAGES:?} into {}", venv.display());
-        }
-        python
-    })
+    PYTHON.get_or_init(|| super::venv("openpi-client-venv", PACKAGES).join("bin").join("python"))
 }
 
 pub struct Server {

@@ -9,6 +9,7 @@
 
 pub mod copy_last;
 pub mod metrics;
+pub mod networks;
 pub mod offline;
 pub mod oracle;
 pub mod privileged;

@@ -21,6 +21,8 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::copy_last::CopyLastFrame;
+use crate::metrics::frechet_distance;
+use crate::networks::{self, Network, NetworkError};
 use crate::remote::RemoteWorldModel;
 use crate::scoring::{self, VIEWS};
 
@@ -30,9 +32,22 @@ pub enum OfflineError {
     Read(#[from] ReadError),
     #[error("world model: {0}")]
     Model(#[from] PolicyError),
+    #[error(transparent)]
+    Network(#[from] NetworkError),
     #[error("{0}")]
     Protocol(String),
 }
+
+/// The learned metrics' networks `wm-eval` was given (`--metric-model`).
+#[derive(Default)]
+pub struct Networks {
+    pub lpips: Option<Network>,
+    pub fid: Option<Network>,
+    pub fvd: Option<Network>,
+}
+
+/// Per view, the features of the predicted and of the true frames (or clips).
+type FeatureSets = BTreeMap<String, (Vec<Vec<f64>>, Vec<Vec<f64>>)>;
 
 /// Which clips, how long, conditioned on what.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -70,7 +85,21 @@ pub struct Scores {
     pub scoring_size: usize,
     pub metrics: ViewMetrics<Estimate>,
     pub per_step: ViewMetrics<Vec<f64>>,
+    /// FID (over every predicted frame) and FVD (over the clips), per view, with their networks.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub distribution: ViewMetrics<f64>,
     pub clips: Vec<ClipScores>,
+}
+
+impl Scores {
+    /// Every metric's value per view, for the paper's table.
+    pub fn means(&self) -> ViewMetrics<f64> {
+        let mut m = prediction::means(&self.metrics);
+        for (view, d) in &self.distribution {
+            m.entry(view.clone()).or_default().extend(d.iter().map(|(k, v)| (k.clone(), *v)));
+        }
+        m
+    }
 }
 
 /// FNV-1a: a task's clip stream depends on its id, not on where it sits in the dataset.
@@ -173,7 +202,7 @@ pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRo
 }
 
 /// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
-pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &mut Model, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
+pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &mut Model, nets: &mut Networks, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
     let conditioning = match p.condition.as_str() {
         "tracks" => Conditioning::Tracks,
         "actions" => Conditioning::Actions,
@@ -188,6 +217,7 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &
     let frames = d.frames(&wanted)?;
     let upright = |v: usize, at: usize| openpi::mirror(&frames[v][&at]);
     let mut out = Vec::with_capacity(clips.len());
+    let (mut fid, mut fvd) = (FeatureSets::new(), FeatureSets::new());
     let mut task = None;
     for (n, c) in clips.iter().enumerate() {
         let e = episode(c.episode)?;
@@ -225,7 +255,28 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &
                 ..Rollout::default()
             },
         };
-        let views = scoring::score_views(&predicted.frames, &truth).map_err(|err| OfflineError::Protocol(format!("clip {} of episode {}: {err}", c.start, c.episode)))?;
+        let sized = |frames: &BTreeMap<String, Vec<RgbImage>>| -> BTreeMap<String, Vec<RgbImage>> { frames.iter().map(|(v, f)| (v.clone(), f.iter().map(scoring::at_scoring_size).collect())).collect() };
+        let (predicted, truth) = (sized(&predicted.frames), sized(&truth));
+        let mut views = scoring::score_views(&predicted, &truth).map_err(|err| OfflineError::Protocol(format!("clip {} of episode {}: {err}", c.start, c.episode)))?;
+        for (view, s) in views.iter_mut() {
+            let steps = s.psnr.len();
+            let (pv, tv) = (&predicted[view][..steps], &truth[view][..steps]);
+            if let Some(net) = nets.lpips.as_mut() {
+                s.lpips = pv.iter().zip(tv).map(|(a, b)| networks::lpips(net, a, b)).collect::<Result<_, _>>()?;
+            }
+            if let Some(net) = nets.fid.as_mut() {
+                let sets = fid.entry(view.clone()).or_default();
+                for (a, b) in pv.iter().zip(tv) {
+                    sets.0.push(networks::image_features(net, a)?);
+                    sets.1.push(networks::image_features(net, b)?);
+                }
+            }
+            if let Some(net) = nets.fvd.as_mut() {
+                let sets = fvd.entry(view.clone()).or_default();
+                sets.0.push(networks::video_features(net, pv)?);
+                sets.1.push(networks::video_features(net, tv)?);
+            }
+        }
         if views.is_empty() {
             return Err(OfflineError::Protocol(format!("the world model predicted no agentview or wrist frames for clip {} of episode {}", c.start, c.episode)));
         }
@@ -234,13 +285,19 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &
     }
     let clusters: Vec<Vec<&BTreeMap<String, FrameScores>>> = out.iter().map(|c| vec![&c.views]).collect();
     let (metrics, per_step) = prediction::frame_metrics(&clusters);
-    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), scoring_size: openpi::MODEL_SIZE, metrics, per_step, clips: out })
+    let mut distribution = ViewMetrics::new();
+    for (metric, sets) in [("fid", fid), ("fvd", fvd)] {
+        for (view, (a, b)) in sets {
+            let v = frechet_distance(&a, &b).map_err(|e| OfflineError::Protocol(format!("{} of {view}: {e} (score more clips)", metric.to_uppercase())))?;
+            distribution.entry(view).or_insert_with(BTreeMap::new).insert(metric.to_string(), v);
+        }
+    }
+    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), scoring_size: openpi::MODEL_SIZE, metrics, per_step, distribution, clips: out })
 }
 
 /// One clip's mean of a metric in a view.
 fn clip_mean(c: &ClipScores, view: &str, metric: &str) -> Option<f64> {
-    let s = c.views.get(view)?;
-    let v = if metric == "psnr" { &s.psnr } else { &s.ssim };
+    let v = c.views.get(view)?.values(metric);
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
@@ -262,8 +319,8 @@ pub fn report(all: &[Scores]) -> String {
         first.protocol.seed,
         s = first.scoring_size
     );
-    out.push_str(&prediction::paper_table(&all.iter().map(|s| (s.world_model.clone(), &s.metrics)).collect::<Vec<_>>()));
-    let _ = writeln!(out, "\nMeans over every predicted frame; PSNR of identical frames is written as 100 dB.\n");
+    out.push_str(&prediction::paper_table(&all.iter().map(|s| (s.world_model.clone(), s.means())).collect::<Vec<_>>()));
+    let _ = writeln!(out, "\nPSNR, SSIM and LPIPS: means over every predicted frame (PSNR of identical frames is written as 100 dB); FID over every predicted frame against every true one, FVD over the clips (docs: which networks).\n");
     let _ = writeln!(out, "| World model | View | Metric | Mean | 95% interval (clips) | After each step |");
     let _ = writeln!(out, "|---|---|---|---|---|---|");
     for s in all {

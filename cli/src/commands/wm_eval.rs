@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use libero_core::data::DataRoot;
 use libero_dataset::read::Recorded;
 use libero_policies::openpi::Remote;
-use libero_world_models::offline::{self, Model, Protocol, Scores};
+use libero_world_models::networks::{self, Metric, Network};
+use libero_world_models::offline::{self, Model, Networks, Protocol, Scores};
 use libero_world_models::remote::RemoteWorldModel;
 
 use crate::common::find_task;
@@ -43,6 +44,11 @@ pub struct Args {
     /// Seed of the clips' draw.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// The learned metrics' networks, as ONNX files you export (`lpips=FILE.onnx`,
+    /// `fid=FILE.onnx`, `fvd=FILE.onnx`; the docs' "Scoring world models" says how); repeat for
+    /// several. PSNR and SSIM need none.
+    #[arg(long = "metric-model", value_name = "KIND=FILE")]
+    metric_models: Vec<String>,
     /// Where `scores.json` and `report.md` go; world models already scored there on the same
     /// clips stay in the report.
     #[arg(long)]
@@ -85,10 +91,26 @@ fn existing(out: &Path, dataset: &str, protocol: &Protocol) -> Result<Vec<Scores
     Ok(all)
 }
 
+/// `--metric-model`s, each file read now so that a bad one fails before any clip is scored.
+fn metric_networks(specs: &[String]) -> Result<Networks> {
+    let mut nets = Networks::default();
+    for spec in specs {
+        let (metric, file) = networks::parse(spec).map_err(CliError::usage)?;
+        let net = Some(Network::load(&file).map_err(CliError::usage)?);
+        match metric {
+            Metric::Lpips => nets.lpips = net,
+            Metric::Fid => nets.fid = net,
+            Metric::Fvd => nets.fvd = net,
+        }
+    }
+    Ok(nets)
+}
+
 pub fn exec(args: Args) -> Result<()> {
     if args.horizon == 0 || args.clips == 0 {
         return Err(CliError::usage("--horizon and --clips must be at least 1"));
     }
+    let mut nets = metric_networks(&args.metric_models)?;
     let d = Recorded::open(&args.dataset).map_err(CliError::usage)?;
     let protocol = Protocol {
         horizon: args.horizon,
@@ -110,7 +132,7 @@ pub fn exec(args: Args) -> Result<()> {
         let mut m = model(spec, &d, &clips, args.horizon)?;
         bar.reset();
         bar.set_message(spec.clone());
-        let scores = offline::evaluate(&d, &clips, &protocol, spec, &mut m, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
+        let scores = offline::evaluate(&d, &clips, &protocol, spec, &mut m, &mut nets, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
             offline::OfflineError::Model(p) => CliError::from(p),
             offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
             e => CliError::usage(e),

@@ -14,8 +14,10 @@ use crate::results::stats;
 
 pub const BOOTSTRAP_REPS: usize = 2_000;
 
-/// The metrics in the order tables list them: the TrAct paper's, those computed so far.
-pub const METRICS: [&str; 2] = ["psnr", "ssim"];
+/// The per-frame metrics, in the order tables list them (the TrAct paper's).
+pub const METRICS: [&str; 3] = ["psnr", "ssim", "lpips"];
+/// The metrics of a whole set of frames or clips, after them.
+pub const DISTRIBUTION_METRICS: [&str; 2] = ["fid", "fvd"];
 
 /// A mean, its 95% interval and how many clusters (episodes, clips) it is over.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -53,10 +55,6 @@ pub struct PredictionSummary {
     pub regret: Option<Estimate>,
 }
 
-fn values<'a>(s: &'a FrameScores, metric: &str) -> &'a [f64] {
-    if metric == "psnr" { &s.psnr } else { &s.ssim }
-}
-
 /// Metrics and per-step means of scored frames grouped in clusters (one cluster's
 /// `FrameScores` per view, possibly several per cluster).
 pub fn frame_metrics(clusters: &[Vec<&BTreeMap<String, FrameScores>>]) -> (ViewMetrics<Estimate>, ViewMetrics<Vec<f64>>) {
@@ -64,12 +62,12 @@ pub fn frame_metrics(clusters: &[Vec<&BTreeMap<String, FrameScores>>]) -> (ViewM
     let views: std::collections::BTreeSet<&String> = clusters.iter().flatten().flat_map(|v| v.keys()).collect();
     for view in views {
         for metric in METRICS {
-            let grouped: Vec<Vec<f64>> = clusters.iter().map(|c| c.iter().filter_map(|v| v.get(view)).flat_map(|s| values(s, metric).iter().copied()).collect()).collect();
+            let grouped: Vec<Vec<f64>> = clusters.iter().map(|c| c.iter().filter_map(|v| v.get(view)).flat_map(|s| s.values(metric).iter().copied()).collect()).collect();
             let Some(e) = Estimate::of(&grouped) else { continue };
             metrics.entry(view.clone()).or_default().insert(metric.to_string(), e);
             let mut steps: Vec<(f64, usize)> = Vec::new();
             for s in clusters.iter().flatten().filter_map(|v| v.get(view)) {
-                for (t, v) in values(s, metric).iter().enumerate() {
+                for (t, v) in s.values(metric).iter().enumerate() {
                     if steps.len() <= t {
                         steps.push((0.0, 0));
                     }
@@ -115,26 +113,35 @@ fn metric_label(metric: &str) -> String {
     format!("{} {arrow}", metric.to_uppercase())
 }
 
-/// The TrAct paper's layout: a row per world model, a column per metric and view.
-pub fn paper_table(rows: &[(String, &ViewMetrics<Estimate>)]) -> String {
+/// Each view's and metric's mean.
+pub fn means(m: &ViewMetrics<Estimate>) -> ViewMetrics<f64> {
+    m.iter().map(|(v, ms)| (v.clone(), ms.iter().map(|(k, e)| (k.clone(), e.mean)).collect())).collect()
+}
+
+/// The TrAct paper's layout: a row per world model, a column per metric (PSNR, SSIM, LPIPS,
+/// FID, FVD, those any row has) and view.
+pub fn paper_table(rows: &[(String, ViewMetrics<f64>)]) -> String {
+    let has = |view: &str, metric: &str| rows.iter().any(|(_, m)| m.get(view).is_some_and(|x| x.contains_key(metric)));
     let views: Vec<&str> = ["agentview", "wrist"].into_iter().filter(|v| rows.iter().any(|(_, m)| m.contains_key(*v))).collect();
+    let columns: Vec<(&str, &str)> = METRICS.iter().chain(&DISTRIBUTION_METRICS).flat_map(|m| views.iter().map(move |v| (*m, *v))).filter(|(m, v)| has(v, m)).collect();
     let mut out = String::new();
-    let columns: Vec<String> = METRICS.iter().flat_map(|m| views.iter().map(move |v| format!("{} {}", metric_label(m), label(v)))).collect();
-    let _ = writeln!(out, "| World model | {} |", columns.join(" | "));
+    let _ = writeln!(out, "| World model | {} |", columns.iter().map(|(m, v)| format!("{} {}", metric_label(m), label(v))).collect::<Vec<_>>().join(" | "));
     let _ = writeln!(out, "|---|{}", "---|".repeat(columns.len()));
     for (name, m) in rows {
-        let cells: Vec<String> = METRICS
-            .iter()
-            .flat_map(|metric| views.iter().map(move |v| m.get(*v).and_then(|x| x.get(*metric)).map_or("–".to_string(), |e| value(metric, e.mean))))
-            .collect();
+        let cells: Vec<String> = columns.iter().map(|(metric, v)| m.get(*v).and_then(|x| x.get(*metric)).map_or("–".to_string(), |x| value(metric, *x))).collect();
         let _ = writeln!(out, "| {name} | {} |", cells.join(" | "));
     }
     out
 }
 
-/// PSNR in dB with two decimals, SSIM with three, as the paper writes them.
+/// As the paper writes them: PSNR in dB with two decimals, SSIM and LPIPS with three, FID and
+/// FVD whole.
 pub fn value(metric: &str, v: f64) -> String {
-    if metric == "psnr" { format!("{v:.2}") } else { format!("{v:.3}") }
+    match metric {
+        "psnr" => format!("{v:.2}"),
+        "fid" | "fvd" => format!("{v:.0}"),
+        _ => format!("{v:.3}"),
+    }
 }
 
 /// The report's section: the paper-layout table, the intervals, per-step means, selection.
@@ -142,7 +149,7 @@ pub fn markdown(name: &str, p: &PredictionSummary) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "## World model predictions\n");
     let _ = writeln!(out, "{} decisions scored, {} candidates' predictions against the simulator's true futures.\n", p.decisions, p.scored_candidates);
-    out.push_str(&paper_table(&[(name.to_string(), &p.metrics)]));
+    out.push_str(&paper_table(&[(name.to_string(), means(&p.metrics))]));
     let _ = writeln!(out);
     let _ = writeln!(out, "| View | Metric | Mean | 95% interval (episodes) | After each step |");
     let _ = writeln!(out, "|---|---|---|---|---|");
@@ -168,7 +175,7 @@ mod tests {
     use libero_interface::{PredictionScores, TrueFutures};
 
     fn decision(psnr: f64, chosen: usize, truth: Option<(Vec<f64>, Vec<f64>)>) -> Decision {
-        let views = BTreeMap::from([("agentview".to_string(), FrameScores { psnr: vec![psnr, psnr - 2.0], ssim: vec![0.9, 0.8] })]);
+        let views = BTreeMap::from([("agentview".to_string(), FrameScores { psnr: vec![psnr, psnr - 2.0], ssim: vec![0.9, 0.8], ..FrameScores::default() })]);
         Decision {
             step: 0,
             scores: vec![1.0, 0.0],
@@ -189,7 +196,7 @@ mod tests {
         assert_eq!(p.per_step["agentview"]["psnr"], vec![25.0, 23.0]);
         assert_eq!(p.selection_accuracy.unwrap().mean, 0.5);
         assert_eq!(p.regret.unwrap().mean, 0.125);
-        let table = paper_table(&[("oracle".into(), &p.metrics)]);
+        let table = paper_table(&[("oracle".into(), means(&p.metrics))]);
         assert!(table.contains("| World model | PSNR ↑ Agent | SSIM ↑ Agent |") && table.contains("| oracle | 24.00 | 0.850 |"), "{table}");
         assert!(summarize(&[]).is_none());
     }

@@ -292,7 +292,9 @@ pub fn markdown(s: &Summary) -> String {
     }
     out.push_str(&breakdown::tables(s, false));
     if let Some(p) = &s.world_model {
-        out.push_str(&prediction::markdown(&s.policy, p));
+        // The row is the world model's, as `select:`'s `world_model=` names it.
+        let name = s.policy.split(',').find_map(|f| f.strip_prefix("world_model=")).unwrap_or(&s.policy);
+        out.push_str(&prediction::markdown(name, p));
     }
     let _ = writeln!(out, "## By task\n");
     let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors | Not run |");
