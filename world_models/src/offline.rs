@@ -167,10 +167,11 @@ fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) 
 }
 
 /// The oracle's frames: each episode with clips run again from its identity as `collect` ran
-/// it (the collecting policy rebuilt from the registry, the task from `task`), the frames of
-/// the clips' futures kept as drawn, by dataset-wide index. A re-run that does not retrace the
-/// recording action for action (another build, a policy that is not deterministic) is refused.
-pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRoot, task: &dyn Fn(&TaskEntry) -> Result<Task, String>) -> Result<BTreeMap<usize, [RgbImage; 2]>, OfflineError> {
+/// it (the collecting policy rebuilt from the registry, the task from `task`), on `jobs`
+/// workers, the frames of the clips' futures kept as drawn, by dataset-wide index. A re-run
+/// that does not retrace the recording action for action (another build, a policy that is not
+/// deterministic) is refused.
+pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRoot, task: &(dyn Fn(&TaskEntry) -> Result<Task, String> + Sync), jobs: usize) -> Result<BTreeMap<usize, [RgbImage; 2]>, OfflineError> {
     let bad = |why: String| OfflineError::Protocol(format!("the oracle cannot re-run {}: {why}", d.root.display()));
     let spec: RunSpec = serde_json::from_value(d.collection["run"].clone()).map_err(|e| bad(format!("meta/libero-integral.json has no run spec ({e})")))?;
     let layout = d.layout.as_ref().ok_or_else(|| bad("meta/libero-integral.json has no layout".into()))?;
@@ -180,24 +181,32 @@ pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRo
     for c in clips {
         keep.entry(c.episode).or_default().extend(c.start + 1..=c.start + horizon);
     }
-    let mut out = BTreeMap::new();
-    for (index, frames) in keep {
+    let run_one = |worker: usize, index: usize, frames: BTreeSet<usize>| -> Result<Vec<(usize, [RgbImage; 2])>, OfflineError> {
         let e = d.episodes.iter().find(|e| e.index == index).ok_or_else(|| bad(format!("no episode {index}")))?;
         let id = &e.identity;
         let entry = spec.tasks.iter().find(|t| t.id == id.task).ok_or_else(|| bad(format!("task {} is not in the collection's spec", id.task)))?;
         let task = task(entry).map_err(bad)?;
-        let mut policy = crate::registry().build(&spec.policy, 0)?;
+        let mut policy = crate::registry().build(&spec.policy, worker)?;
         policy.connect()?;
         let (rec, again) = rerun(data, &plan, &task, id.seed, id.episode, policy.as_mut(), &frames).map_err(bad)?;
         let recorded: Vec<f32> = e.actions.iter().flatten().copied().collect();
         if rec.action != recorded || again.success != id.success {
             return Err(bad(format!("{} seed {} episode {} ran differently ({} frames, {} recorded)", id.task, id.seed, id.episode, rec.frames, e.len())));
         }
-        for (t, images) in rec.kept {
-            let [a, w]: [RgbImage; 2] = images.try_into().map_err(|_| bad("a frame without both cameras".into()))?;
-            out.insert(e.from + t, [a, w]);
-        }
-    }
+        rec.kept.into_iter().map(|(t, images)| images.try_into().map(|pair| (e.from + t, pair)).map_err(|_| bad("a frame without both cameras".into()))).collect()
+    };
+    let mut out = BTreeMap::new();
+    libero_core::run::pool::run(
+        jobs,
+        keep,
+        |worker| worker,
+        |worker, (index, frames)| run_one(*worker, index, frames),
+        |r| r.is_err(),
+        |r| {
+            out.extend(r?);
+            Ok::<(), OfflineError>(())
+        },
+    )?;
     Ok(out)
 }
 

@@ -27,8 +27,9 @@ pub struct Args {
     #[arg(long)]
     dataset: PathBuf,
     /// `copy-last-frame` (the floor), `oracle` (the simulator's own future: each episode run
-    /// again from its identity) or `ws://HOST:PORT` (a remote world model); repeat to score
-    /// several on the same clips.
+    /// again from its identity) or `ws://HOST:PORT` (a remote world model), optionally named
+    /// for the report as `NAME=SPEC` (`twm=ws://gpu1:8001`); repeat to score several on the
+    /// same clips.
     #[arg(long = "world-model", required = true, value_name = "SPEC")]
     world_models: Vec<String>,
     /// What a remote world model is conditioned on: the clip's ground-truth gripper tracks or
@@ -49,13 +50,16 @@ pub struct Args {
     /// several. PSNR and SSIM need none.
     #[arg(long = "metric-model", value_name = "KIND=FILE")]
     metric_models: Vec<String>,
+    /// Workers for the oracle's re-runs (default: one per core).
+    #[arg(long)]
+    jobs: Option<usize>,
     /// Where `scores.json` and `report.md` go; world models already scored there on the same
     /// clips stay in the report.
     #[arg(long)]
     out: PathBuf,
 }
 
-fn model(spec: &str, d: &Recorded, clips: &[offline::Clip], horizon: usize) -> Result<Model> {
+fn model(spec: &str, d: &Recorded, clips: &[offline::Clip], horizon: usize, jobs: usize) -> Result<Model> {
     match spec {
         "copy-last-frame" => Ok(Model::CopyLastFrame),
         "oracle" => {
@@ -66,7 +70,7 @@ fn model(spec: &str, d: &Recorded, clips: &[offline::Clip], horizon: usize) -> R
                 Ok(t)
             };
             eprintln!("oracle: running the clips' episodes again from their identities");
-            Ok(Model::Oracle(offline::oracle_frames(d, clips, horizon, &data, &task).map_err(|e| CliError::new(Class::Usage, e))?))
+            Ok(Model::Oracle(offline::oracle_frames(d, clips, horizon, &data, &task, jobs).map_err(|e| CliError::new(Class::Usage, e))?))
         }
         remote if remote.starts_with("ws://") => {
             let mut m = RemoteWorldModel::new(Remote::parse(remote)?, 0)?;
@@ -128,11 +132,17 @@ pub fn exec(args: Args) -> Result<()> {
     let dataset = d.root.display().to_string();
     let mut all = existing(&args.out, &dataset, &protocol)?;
     let bar = indicatif::ProgressBar::new(clips.len() as u64).with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} clips | {msg}").expect("valid template").progress_chars("=> "));
-    for spec in &args.world_models {
-        let mut m = model(spec, &d, &clips, args.horizon)?;
+    for named in &args.world_models {
+        // `NAME=SPEC`; a name has no `:`, `/` or `?`, so an address's query is not one.
+        let (name, spec) = match named.split_once('=') {
+            Some((n, s)) if !n.contains([':', '/', '?']) => (n, s),
+            _ => (named.as_str(), named.as_str()),
+        };
+        let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let mut m = model(spec, &d, &clips, args.horizon, jobs)?;
         bar.reset();
-        bar.set_message(spec.clone());
-        let scores = offline::evaluate(&d, &clips, &protocol, spec, &mut m, &mut nets, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
+        bar.set_message(name.to_string());
+        let scores = offline::evaluate(&d, &clips, &protocol, name, &mut m, &mut nets, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
             offline::OfflineError::Model(p) => CliError::from(p),
             offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
             e => CliError::usage(e),
