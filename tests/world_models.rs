@@ -117,14 +117,15 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
     assert!(report.contains("| World model | PSNR ↑ Agent | PSNR ↑ Wrist | SSIM ↑ Agent | SSIM ↑ Wrist |"), "{report}");
     assert!(report.contains(&format!("| {} − copy-last-frame | agentview | psnr |", future.url)), "{report}");
 
-    // The oracle added to the same --out: the episode run again, its frames as drawn against
-    // the encoded ones (H.264's loss is all that is left), on the same clips.
-    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "ceiling=oracle", "--jobs", "2", "--clips", "3", "--horizon", "6", "--out"]).arg(&out).output().unwrap();
+    // The oracle added to the same --out (another conditioning is another world model, not
+    // another protocol): the episode run again, its frames as drawn against the encoded ones
+    // (H.264's loss is all that is left), on the same clips.
+    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "ceiling=oracle", "--condition", "actions", "--jobs", "2", "--clips", "3", "--horizon", "6", "--out"]).arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let all = scores(&out);
     assert_eq!(all.len(), 4);
     let oracle = &all[3];
-    assert_eq!(oracle["world_model"], "ceiling");
+    assert_eq!((oracle["world_model"].clone(), oracle["condition"].clone()), ("ceiling".into(), "actions".into()));
     for view in ["agentview", "wrist"] {
         let psnr = oracle["metrics"][view]["psnr"]["mean"].as_f64().unwrap();
         assert!(psnr > 38.0 && psnr < 100.0, "{oracle}");

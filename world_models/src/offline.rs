@@ -49,15 +49,13 @@ pub struct Networks {
 /// Per view, the features of the predicted and of the true frames (or clips).
 type FeatureSets = BTreeMap<String, (Vec<Vec<f64>>, Vec<Vec<f64>>)>;
 
-/// Which clips, how long, conditioned on what.
+/// Which clips, and how long: the same for world models compared on them.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Protocol {
     /// Predicted steps per clip.
     pub horizon: usize,
     pub clips_per_task: usize,
     pub seed: u64,
-    /// `tracks` or `actions`.
-    pub condition: String,
 }
 
 /// A clip: episode `episode` of the dataset from its frame `start`, `horizon` steps on.
@@ -81,6 +79,8 @@ pub struct Scores {
     pub world_model: String,
     pub dataset: String,
     pub protocol: Protocol,
+    /// What a remote world model was given: `tracks` or `actions` (the built-in ones ignore it).
+    pub condition: String,
     /// The side frames are compared at.
     pub scoring_size: usize,
     pub metrics: ViewMetrics<Estimate>,
@@ -211,8 +211,8 @@ pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRo
 }
 
 /// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
-pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &mut Model, nets: &mut Networks, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
-    let conditioning = match p.condition.as_str() {
+pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, condition: &str, name: &str, model: &mut Model, nets: &mut Networks, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
+    let conditioning = match condition {
         "tracks" => Conditioning::Tracks,
         "actions" => Conditioning::Actions,
         other => return Err(OfflineError::Protocol(format!("condition is tracks or actions, not '{other}'"))),
@@ -301,7 +301,7 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, name: &str, model: &
             distribution.entry(view).or_insert_with(BTreeMap::new).insert(metric.to_string(), v);
         }
     }
-    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), scoring_size: openpi::MODEL_SIZE, metrics, per_step, distribution, clips: out })
+    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), condition: condition.to_string(), scoring_size: openpi::MODEL_SIZE, metrics, per_step, distribution, clips: out })
 }
 
 /// One clip's mean of a metric in a view.
@@ -319,13 +319,13 @@ pub fn report(all: &[Scores]) -> String {
     let first = &all[0];
     let _ = writeln!(
         out,
-        "Dataset `{}`: {} clips ({} per task), horizon {}, conditioned on {}, clip seed {}; frames compared at {s}×{s}.\n",
+        "Dataset `{}`: {} clips ({} per task), horizon {}, clip seed {}; frames compared at {s}×{s}. Remote world models conditioned on: {}.\n",
         first.dataset,
         first.clips.len(),
         first.protocol.clips_per_task,
         first.protocol.horizon,
-        first.protocol.condition,
         first.protocol.seed,
+        all.iter().filter(|s| !matches!(s.world_model.as_str(), "copy-last-frame" | "oracle")).map(|s| format!("{} {}", s.world_model, s.condition)).collect::<Vec<_>>().join(", "),
         s = first.scoring_size
     );
     out.push_str(&prediction::paper_table(&all.iter().map(|s| (s.world_model.clone(), s.means())).collect::<Vec<_>>()));

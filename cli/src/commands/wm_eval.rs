@@ -116,14 +116,10 @@ pub fn exec(args: Args) -> Result<()> {
     }
     let mut nets = metric_networks(&args.metric_models)?;
     let d = Recorded::open(&args.dataset).map_err(CliError::usage)?;
-    let protocol = Protocol {
-        horizon: args.horizon,
-        clips_per_task: args.clips,
-        seed: args.seed,
-        condition: match args.condition {
-            Condition::Tracks => "tracks".into(),
-            Condition::Actions => "actions".into(),
-        },
+    let protocol = Protocol { horizon: args.horizon, clips_per_task: args.clips, seed: args.seed };
+    let condition = match args.condition {
+        Condition::Tracks => "tracks",
+        Condition::Actions => "actions",
     };
     let clips = offline::clips(&d, &protocol);
     if clips.is_empty() {
@@ -142,7 +138,7 @@ pub fn exec(args: Args) -> Result<()> {
         let mut m = model(spec, &d, &clips, args.horizon, jobs)?;
         bar.reset();
         bar.set_message(name.to_string());
-        let scores = offline::evaluate(&d, &clips, &protocol, name, &mut m, &mut nets, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
+        let scores = offline::evaluate(&d, &clips, &protocol, condition, name, &mut m, &mut nets, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
             offline::OfflineError::Model(p) => CliError::from(p),
             offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
             e => CliError::usage(e),
