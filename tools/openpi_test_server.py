@@ -51,7 +51,7 @@ def describe(value):
     return {"type": type(value).__name__, "value": value if isinstance(value, (int, float, str)) else None}
 
 
-def answer(args, obs, served_requests=lambda: 0):
+def answer(args, obs, request):
     dtype = np.float32 if args.dtype == "f4" else np.float64
     if args.role == "policy":
         chunk = np.zeros((args.horizon, args.action_dim), dtype=dtype)
@@ -77,7 +77,7 @@ def answer(args, obs, served_requests=lambda: 0):
         for key, image in (("frames/agentview", "observation/image"), ("frames/wrist", "observation/wrist_image")):
             frames = np.repeat(obs[image][None, None], k, axis=0).repeat(h, axis=1)
             if args.noise > 0:
-                rng = np.random.default_rng(served_requests())
+                rng = np.random.default_rng(request)
                 frames = np.clip(frames + rng.normal(0.0, args.noise, frames.shape), 0, 255).astype(np.uint8)
             out[key] = frames
         return out
@@ -103,9 +103,6 @@ async def main():
     args = parser.parse_args()
     served = 0
 
-    def served_requests():
-        return served
-
     async def handler(websocket):
         nonlocal served
         packer = msgpack_numpy.Packer()
@@ -120,7 +117,7 @@ async def main():
                     os._exit(1)
                 if served == args.fail_after:
                     raise RuntimeError("test server: inference failed on purpose")
-                await websocket.send(packer.pack(answer(args, obs, served_requests)))
+                await websocket.send(packer.pack(answer(args, obs, served)))
             except websockets.ConnectionClosed:
                 break
             except Exception:

@@ -49,7 +49,10 @@ pub struct Collected {
 
 type Done = (usize, Result<(Recording, Identity), CollectError>);
 
-fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize, keep: &BTreeSet<usize>) -> Result<(Recording, Identity), String> {
+/// Runs and records episode `e` of `seed` on the worker's `slot`, keeping the images of the
+/// frames in `keep` as drawn. `collect` keeps none; `wm-eval`'s oracle runs a recorded episode
+/// again (episodes are deterministic) and keeps its clips' futures.
+pub fn record_episode(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize, keep: &BTreeSet<usize>) -> Result<(Recording, Identity), String> {
     cache.prepare(slot, task).map_err(|err| err.message)?;
     let s = slot.as_mut().expect("slot was just prepared");
     let needs: Needs = policy.needs();
@@ -68,14 +71,6 @@ fn run_one(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy,
     let rec = recorder.finish()?;
     let id = Identity { task: task.id.clone(), instruction: started.info.instruction.clone(), seed, episode: e, init_index: started.init_index, variant: how.variant, success: out.success };
     Ok((rec, id))
-}
-
-/// Runs episode `episode` of `seed` again as `collect` ran it (episodes are deterministic),
-/// keeping the images of the frames in `keep` as drawn: `wm-eval`'s oracle, the simulator's own
-/// future of a recorded clip.
-pub fn rerun(data: &DataRoot, plan: &Plan, task: &Task, seed: u64, episode: usize, policy: &mut dyn Policy, keep: &BTreeSet<usize>) -> Result<(Recording, Identity), String> {
-    let cache = SceneCache::new(data, plan.size.max(policy.needs().image_size));
-    run_one(&cache, &mut None, policy, plan, task, seed, episode, keep)
 }
 
 /// Runs the plan into `writer`, one policy per worker from `make_policy`.
@@ -109,7 +104,7 @@ pub fn collect(data: &DataRoot, plan: &Plan, writer: &mut DatasetWriter, make_po
         todo.iter().copied(),
         |w| (policies[w].lock().unwrap().take().expect("one policy per worker"), None::<Slot>),
         |(policy, slot), (i, task, seed, e)| -> Done {
-            let r = run_one(&cache, slot, policy.as_mut(), plan, task, seed, e, &BTreeSet::new()).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
+            let r = record_episode(&cache, slot, policy.as_mut(), plan, task, seed, e, &BTreeSet::new()).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
             (i, r)
         },
         |(_, r)| r.is_err(),

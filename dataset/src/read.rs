@@ -18,7 +18,7 @@ use serde_json::Value;
 use crate::layout::{Format, Keys, Layout};
 use crate::record::KEYPOINTS;
 use crate::video::{self, VideoError};
-use crate::writer::Identity;
+use crate::writer::{Identity, files_under};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
@@ -76,20 +76,7 @@ pub struct Recorded {
 
 /// Every file under `dir` ending in `ext`, in name order (none if it does not exist).
 fn files(dir: &Path, ext: &str) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let mut dirs = vec![dir.to_path_buf()];
-    while let Some(d) = dirs.pop() {
-        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                dirs.push(p);
-            } else if p.extension().is_some_and(|x| x == ext) {
-                out.push(p);
-            }
-        }
-    }
-    out.sort();
-    out
+    files_under(dir).into_iter().filter(|p| p.extension().is_some_and(|x| x == ext)).collect()
 }
 
 fn batches(path: &Path) -> Result<Vec<RecordBatch>, ReadError> {

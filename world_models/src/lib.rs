@@ -62,13 +62,7 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
             "k" => request.k = count()?,
             "horizon" => request.horizon = count()?,
             "noise" => request.noise_scale = value.parse().ok().filter(|n: &f64| n.is_finite() && *n >= 0.0).ok_or_else(|| bad("noise must be a non-negative number".into()))?,
-            "condition" => {
-                conditioning = match value {
-                    "tracks" => Conditioning::Tracks,
-                    "actions" => Conditioning::Actions,
-                    _ => return Err(bad("condition is tracks or actions".into())),
-                }
-            }
+            "condition" => conditioning = Conditioning::parse(value).ok_or_else(|| bad("condition is tracks or actions".into()))?,
             "score" => score = Some(scoring::Score::parse(value).ok_or_else(|| bad("score is executed or all".into()))?),
             _ => return Err(bad(format!("unknown key '{key}'"))),
         }

@@ -53,21 +53,23 @@ impl Metric {
 /// An ONNX network, optimized once per input shape it is run on.
 pub struct Network {
     path: PathBuf,
+    /// As read from the file, before input shapes are set.
+    model: InferenceModel,
     plans: HashMap<Vec<Vec<usize>>, Arc<TypedRunnableModel>>,
 }
 
 impl Network {
     /// Reads `path` now, so that a missing or malformed file fails before any clip is scored.
     pub fn load(path: &Path) -> Result<Network, NetworkError> {
-        tract_onnx::onnx().model_for_path(path).map_err(|e| model_error(path, e))?;
-        Ok(Network { path: path.to_path_buf(), plans: HashMap::new() })
+        let model = tract_onnx::onnx().model_for_path(path).map_err(|e| model_error(path, e))?;
+        Ok(Network { path: path.to_path_buf(), model, plans: HashMap::new() })
     }
 
     /// Runs the network on float32 inputs of the given shapes; the first output, flattened.
     pub fn run(&mut self, inputs: Vec<(Vec<usize>, Vec<f32>)>) -> Result<Vec<f32>, NetworkError> {
         let shapes: Vec<Vec<usize>> = inputs.iter().map(|(s, _)| s.clone()).collect();
         if !self.plans.contains_key(&shapes) {
-            let mut model = tract_onnx::onnx().model_for_path(&self.path).map_err(|e| model_error(&self.path, e))?;
+            let mut model = self.model.clone();
             for (i, s) in shapes.iter().enumerate() {
                 model = model.with_input_fact(i, f32::fact(s).into()).map_err(|e| model_error(&self.path, e))?;
             }

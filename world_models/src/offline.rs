@@ -12,7 +12,8 @@ use libero_core::data::DataRoot;
 use libero_core::results::prediction::{self, Estimate, ViewMetrics};
 use libero_core::results::{RunSpec, TaskEntry};
 use libero_core::task::Task;
-use libero_dataset::collect::{Plan, rerun};
+use libero_dataset::collect::{Plan, record_episode};
+use libero_core::run::scenes::{SceneCache, Slot};
 use libero_core::results::stats;
 use libero_dataset::read::{ReadError, Recorded, RecordedEpisode};
 use libero_interface::{ActionChunk, Conditioning, FrameScores, Needs, Observation, PolicyError, Proprio, RgbImage, Rollout, TaskInfo, TrackSeries, WorldModel};
@@ -79,8 +80,8 @@ pub struct Scores {
     pub world_model: String,
     pub dataset: String,
     pub protocol: Protocol,
-    /// What a remote world model was given: `tracks` or `actions` (the built-in ones ignore it).
-    pub condition: String,
+    /// What a remote world model was given (the built-in ones ignore it).
+    pub condition: Conditioning,
     /// The side frames are compared at.
     pub scoring_size: usize,
     pub metrics: ViewMetrics<Estimate>,
@@ -181,14 +182,22 @@ pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRo
     for c in clips {
         keep.entry(c.episode).or_default().extend(c.start + 1..=c.start + horizon);
     }
-    let run_one = |worker: usize, index: usize, frames: BTreeSet<usize>| -> Result<Vec<(usize, [RgbImage; 2])>, OfflineError> {
+    // One policy to size the shared scenes' offscreen buffer, as `collect` sizes it.
+    let policy_size = crate::registry().build(&spec.policy, 0)?.needs().image_size;
+    let cache = SceneCache::new(data, layout.size.max(policy_size));
+    type Worker = (usize, Option<Slot>, Option<Box<dyn libero_interface::Policy>>);
+    let run_one = |(worker, slot, policy): &mut Worker, index: usize, frames: BTreeSet<usize>| -> Result<Vec<(usize, [RgbImage; 2])>, OfflineError> {
         let e = d.episodes.iter().find(|e| e.index == index).ok_or_else(|| bad(format!("no episode {index}")))?;
         let id = &e.identity;
         let entry = spec.tasks.iter().find(|t| t.id == id.task).ok_or_else(|| bad(format!("task {} is not in the collection's spec", id.task)))?;
         let task = task(entry).map_err(bad)?;
-        let mut policy = crate::registry().build(&spec.policy, worker)?;
-        policy.connect()?;
-        let (rec, again) = rerun(data, &plan, &task, id.seed, id.episode, policy.as_mut(), &frames).map_err(bad)?;
+        if policy.is_none() {
+            let mut p = crate::registry().build(&spec.policy, *worker)?;
+            p.connect()?;
+            *policy = Some(p);
+        }
+        let policy = policy.as_mut().expect("just built").as_mut();
+        let (rec, again) = record_episode(&cache, slot, policy, &plan, &task, id.seed, id.episode, &frames).map_err(bad)?;
         let recorded: Vec<f32> = e.actions.iter().flatten().copied().collect();
         if rec.action != recorded || again.success != id.success {
             return Err(bad(format!("{} seed {} episode {} ran differently ({} frames, {} recorded)", id.task, id.seed, id.episode, rec.frames, e.len())));
@@ -196,11 +205,12 @@ pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRo
         rec.kept.into_iter().map(|(t, images)| images.try_into().map(|pair| (e.from + t, pair)).map_err(|_| bad("a frame without both cameras".into()))).collect()
     };
     let mut out = BTreeMap::new();
+    // Episodes in dataset order: a task's run next to each other, so a worker's slot keeps its scene.
     libero_core::run::pool::run(
         jobs,
         keep,
-        |worker| worker,
-        |worker, (index, frames)| run_one(*worker, index, frames),
+        |worker| (worker, None, None),
+        |w: &mut Worker, (index, frames)| run_one(w, index, frames),
         |r| r.is_err(),
         |r| {
             out.extend(r?);
@@ -211,12 +221,7 @@ pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRo
 }
 
 /// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
-pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, condition: &str, name: &str, model: &mut Model, nets: &mut Networks, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
-    let conditioning = match condition {
-        "tracks" => Conditioning::Tracks,
-        "actions" => Conditioning::Actions,
-        other => return Err(OfflineError::Protocol(format!("condition is tracks or actions, not '{other}'"))),
-    };
+pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, conditioning: Conditioning, name: &str, model: &mut Model, nets: &mut Networks, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
     let episode = |i: usize| d.episodes.iter().find(|e| e.index == i).ok_or_else(|| OfflineError::Protocol(format!("the dataset has no episode {i}")));
     let mut wanted = BTreeSet::new();
     for c in clips {
@@ -301,7 +306,7 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, condition: &str, nam
             distribution.entry(view).or_insert_with(BTreeMap::new).insert(metric.to_string(), v);
         }
     }
-    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), condition: condition.to_string(), scoring_size: openpi::MODEL_SIZE, metrics, per_step, distribution, clips: out })
+    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), condition: conditioning, scoring_size: openpi::MODEL_SIZE, metrics, per_step, distribution, clips: out })
 }
 
 /// One clip's mean of a metric in a view.
@@ -325,21 +330,12 @@ pub fn report(all: &[Scores]) -> String {
         first.protocol.clips_per_task,
         first.protocol.horizon,
         first.protocol.seed,
-        all.iter().filter(|s| !matches!(s.world_model.as_str(), "copy-last-frame" | "oracle")).map(|s| format!("{} {}", s.world_model, s.condition)).collect::<Vec<_>>().join(", "),
+        all.iter().filter(|s| !matches!(s.world_model.as_str(), "copy-last-frame" | "oracle")).map(|s| format!("{} {}", s.world_model, s.condition.name())).collect::<Vec<_>>().join(", "),
         s = first.scoring_size
     );
     out.push_str(&prediction::paper_table(&all.iter().map(|s| (s.world_model.clone(), s.means())).collect::<Vec<_>>()));
     let _ = writeln!(out, "\nPSNR, SSIM and LPIPS: means over every predicted frame (PSNR of identical frames is written as 100 dB); FID over every predicted frame against every true one, FVD over the clips (docs: which networks).\n");
-    let _ = writeln!(out, "| World model | View | Metric | Mean | 95% interval (clips) | After each step |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|");
-    for s in all {
-        for (view, metrics) in &s.metrics {
-            for (metric, e) in metrics {
-                let steps = s.per_step.get(view).and_then(|m| m.get(metric)).map(|v| v.iter().map(|x| prediction::value(metric, *x)).collect::<Vec<_>>().join(" / ")).unwrap_or_default();
-                let _ = writeln!(out, "| {} | {view} | {metric} | {} | [{}, {}] | {steps} |", s.world_model, prediction::value(metric, e.mean), prediction::value(metric, e.ci95[0]), prediction::value(metric, e.ci95[1]));
-            }
-        }
-    }
+    out.push_str(&prediction::interval_table(&all.iter().map(|s| (s.world_model.as_str(), &s.metrics, &s.per_step)).collect::<Vec<_>>(), "clips"));
     let paired: Vec<&Scores> = all[1..].iter().filter(|s| s.protocol == first.protocol && s.clips.iter().map(|c| &c.clip).eq(first.clips.iter().map(|c| &c.clip))).collect();
     if !paired.is_empty() {
         let _ = writeln!(out, "\n## Paired against {}\n\nThe same clips scored for both; differences of clip means, 95% bootstrap intervals over clips.\n", first.world_model);

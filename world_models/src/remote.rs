@@ -89,15 +89,14 @@ impl WorldModel for RemoteWorldModel {
             extra.push(("clip/episode", Value::from(episode as u64)));
             extra.push(("clip/frame", Value::from(frame as u64)));
         }
+        extra.push(("conditioning", Value::from(conditioning.name())));
         match conditioning {
             Conditioning::Actions => {
-                extra.push(("conditioning", Value::from("actions")));
                 let h = candidates.iter().map(|c| c.actions.len()).min().unwrap_or(0);
                 let flat: Vec<f64> = candidates.iter().flat_map(|c| c.actions[..h].iter().flatten().copied()).collect();
                 extra.push(("candidates/actions", NdArray::f32(vec![k, h, 7], &flat).to_value()));
             }
             Conditioning::Tracks => {
-                extra.push(("conditioning", Value::from("tracks")));
                 for (view, key, _) in VIEWS {
                     let per: Vec<&Vec<Vec<[f64; 2]>>> = candidates
                         .iter()

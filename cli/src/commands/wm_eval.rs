@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use libero_core::data::DataRoot;
 use libero_dataset::read::Recorded;
+use libero_interface::Conditioning;
 use libero_policies::openpi::Remote;
 use libero_world_models::networks::{self, Metric, Network};
 use libero_world_models::offline::{self, Model, Networks, Protocol, Scores};
@@ -115,11 +116,12 @@ pub fn exec(args: Args) -> Result<()> {
         return Err(CliError::usage("--horizon and --clips must be at least 1"));
     }
     let mut nets = metric_networks(&args.metric_models)?;
-    let d = Recorded::open(&args.dataset).map_err(CliError::usage)?;
+    // One spelling of the dataset, so that scores added to `--out` later find it the same.
+    let d = Recorded::open(&std::fs::canonicalize(&args.dataset).unwrap_or_else(|_| args.dataset.clone())).map_err(CliError::usage)?;
     let protocol = Protocol { horizon: args.horizon, clips_per_task: args.clips, seed: args.seed };
     let condition = match args.condition {
-        Condition::Tracks => "tracks",
-        Condition::Actions => "actions",
+        Condition::Tracks => Conditioning::Tracks,
+        Condition::Actions => Conditioning::Actions,
     };
     let clips = offline::clips(&d, &protocol);
     if clips.is_empty() {

@@ -134,6 +134,21 @@ pub fn paper_table(rows: &[(String, ViewMetrics<f64>)]) -> String {
     out
 }
 
+/// Each world model's means with their 95% intervals (bootstrapped over `over`) and the mean
+/// after each predicted step, a line per view and metric.
+pub fn interval_table(rows: &[(&str, &ViewMetrics<Estimate>, &ViewMetrics<Vec<f64>>)], over: &str) -> String {
+    let mut out = format!("| World model | View | Metric | Mean | 95% interval ({over}) | After each step |\n|---|---|---|---|---|---|\n");
+    for (name, metrics, per_step) in rows {
+        for (view, m) in metrics.iter() {
+            for (metric, e) in m {
+                let steps = per_step.get(view).and_then(|x| x.get(metric)).map(|s| s.iter().map(|v| value(metric, *v)).collect::<Vec<_>>().join(" / ")).unwrap_or_default();
+                let _ = writeln!(out, "| {name} | {view} | {metric} | {} | [{}, {}] | {steps} |", value(metric, e.mean), value(metric, e.ci95[0]), value(metric, e.ci95[1]));
+            }
+        }
+    }
+    out
+}
+
 /// As the paper writes them: PSNR in dB with two decimals, SSIM and LPIPS with three, FID and
 /// FVD whole.
 pub fn value(metric: &str, v: f64) -> String {
@@ -151,14 +166,7 @@ pub fn markdown(name: &str, p: &PredictionSummary) -> String {
     let _ = writeln!(out, "{} decisions scored, {} candidates' predictions against the simulator's true futures.\n", p.decisions, p.scored_candidates);
     out.push_str(&paper_table(&[(name.to_string(), means(&p.metrics))]));
     let _ = writeln!(out);
-    let _ = writeln!(out, "| View | Metric | Mean | 95% interval (episodes) | After each step |");
-    let _ = writeln!(out, "|---|---|---|---|---|");
-    for (view, metrics) in &p.metrics {
-        for (metric, e) in metrics {
-            let steps = p.per_step.get(view).and_then(|m| m.get(metric)).map(|s| s.iter().map(|v| value(metric, *v)).collect::<Vec<_>>().join(" / ")).unwrap_or_default();
-            let _ = writeln!(out, "| {view} | {metric} | {} | [{}, {}] | {steps} |", value(metric, e.mean), value(metric, e.ci95[0]), value(metric, e.ci95[1]));
-        }
-    }
+    out.push_str(&interval_table(&[(name, &p.metrics, &p.per_step)], "episodes"));
     let _ = writeln!(out, "\nPSNR of identical frames is written as 100 dB. Frames are compared at 224² (see the docs' \"Scoring world models\").\n");
     if let Some(a) = p.selection_accuracy {
         let _ = writeln!(out, "Selection accuracy (the critic's choice over predicted futures equals its choice over the true ones): {:.1}% [{:.1}, {:.1}] over {} episodes.\n", 100.0 * a.mean, 100.0 * a.ci95[0], 100.0 * a.ci95[1], a.n);

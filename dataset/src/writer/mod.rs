@@ -335,8 +335,8 @@ fn stats_from_json(v: &Value) -> Stats {
     }
 }
 
-/// Every file under `dir`, at any depth (none if it does not exist).
-fn files_under(dir: &Path) -> Vec<PathBuf> {
+/// Every file under `dir`, at any depth, in name order (none if it does not exist).
+pub(crate) fn files_under(dir: &Path) -> Vec<PathBuf> {
     let mut out = Vec::new();
     let mut dirs = vec![dir.to_path_buf()];
     while let Some(d) = dirs.pop() {
@@ -345,5 +345,6 @@ fn files_under(dir: &Path) -> Vec<PathBuf> {
             if p.is_dir() { dirs.push(p) } else { out.push(p) }
         }
     }
+    out.sort();
     out
 }
