@@ -28,10 +28,11 @@ where
     let stopped = AtomicBool::new(false);
     let (tx, rx) = mpsc::channel::<R>();
     std::thread::scope(|scope| {
+        let mut workers = Vec::new();
         for worker in 0..jobs.max(1) {
             let tx = tx.clone();
             let (queue, stopped, init, work, stop) = (&queue, &stopped, &init, &work, &stop);
-            scope.spawn(move || {
+            workers.push(scope.spawn(move || {
                 crate::observe::gl::set_worker(worker);
                 let mut state = init(worker);
                 loop {
@@ -49,16 +50,28 @@ where
                         break;
                     }
                 }
-            });
+            }));
         }
         drop(tx);
+        let mut outcome = Ok(());
         for result in rx {
             if let Err(e) = sink(result) {
                 stopped.store(true, Ordering::Relaxed);
-                return Err(e);
+                outcome = Err(e);
+                break;
             }
         }
-        Ok(())
+        // Joined here rather than left to the scope: its implicit join returns once the workers'
+        // closures end, before their threads' thread-local destructors have run (rust-lang/rust
+        // #116179); an explicit join waits for them. One of them frees libglvnd's EGL thread
+        // state, and a process exiting meanwhile freed it twice ("double free or corruption"
+        // after a finished `collect`; the same race as gfx-rs/wgpu#4285).
+        for w in workers {
+            if let Err(panic) = w.join() {
+                std::panic::resume_unwind(panic);
+            }
+        }
+        outcome
     })
 }
 
@@ -91,5 +104,21 @@ mod tests {
         .unwrap();
         assert_eq!(n, 5);
         assert_eq!(run(2, 0..10, |_| (), |_, i| i, |_| false, |i| if i == 3 { Err(i) } else { Ok(()) }), Err(3));
+    }
+
+    #[test]
+    fn the_workers_thread_locals_are_torn_down_when_the_pool_returns() {
+        // As libglvnd's EGL thread state is: a destructor that runs as the thread exits, slowly.
+        static TORN_DOWN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        struct Teardown;
+        impl Drop for Teardown {
+            fn drop(&mut self) {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+                TORN_DOWN.fetch_add(1, Ordering::SeqCst);
+            }
+        }
+        thread_local! { static STATE: Teardown = const { Teardown }; }
+        run(3, 0..3, |_| STATE.with(|_| ()), |_, i| i, |_| false, |_| -> Result<(), ()> { Ok(()) }).unwrap();
+        assert_eq!(TORN_DOWN.load(Ordering::SeqCst), 3);
     }
 }
