@@ -304,9 +304,10 @@ fn the_scripted_expert_solves_the_integral_tasks() {
         assert!(l["error"].is_null(), "{l}");
         assert!(l["steps"].as_u64().unwrap() > 0, "{l}");
     }
-    // Every task but the plate one (see the README's expert section) is solved on episode 0.
+    // Every task is solved on episode 0 but the cream cheese one under a perturbed arm, where a
+    // milk carton stops the hand short of its grasp (see the expert's results in the docs).
     let failed: Vec<&str> = lines.iter().filter(|l| l["success"] != true).map(|l| l["task"].as_str().unwrap()).collect();
-    assert!(failed.len() <= 2, "the expert failed {failed:?}");
+    assert!(failed.iter().all(|t| *t == "integral/robotinit-cream-cheese-butter-basket"), "the expert failed {failed:?}");
     let s: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     let cats = s["categories"].as_object().unwrap();
     assert_eq!(cats.keys().collect::<Vec<_>>(), ["Camera", "Object", "RobotInit", "Swap", "Task", "UR5"]);

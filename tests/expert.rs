@@ -10,8 +10,12 @@ use libero_interface::Policy;
 use libero_policies::Scripted;
 
 fn solve(id: &str, embodiment: &str, temperature: f64, seed: u64) -> (bool, u32, Vec<[f64; 7]>) {
+    let (env, started) = common::episode_for(id, embodiment, &[]);
+    run_expert(id, env, started, temperature, seed)
+}
+
+fn run_expert(id: &str, mut env: libero_core::sim::Env, started: libero_core::run::Started, temperature: f64, seed: u64) -> (bool, u32, Vec<[f64; 7]>) {
     let task = Registry::builtin().task(id).unwrap();
-    let (mut env, started) = common::episode_for(id, embodiment, &[]);
     let mut policy = Scripted::new(temperature, 0);
     policy.reset(&started.info, seed).unwrap();
     let needs = policy.needs();
@@ -53,6 +57,19 @@ fn the_same_expert_solves_tasks_on_the_ur5e_and_the_iiwa() {
 fn the_expert_puts_a_mug_into_the_microwave_and_closes_it() {
     let (success, steps, _) = solve("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it", "panda", 0.0, 0);
     assert!(success, "not solved in {steps} steps");
+}
+
+#[test]
+fn the_expert_lifts_a_plate_by_its_rim_from_the_side_the_hand_can_reach() {
+    // The plate's rim is slanted strips: the pinch lets it swing down as it leaves the table and
+    // still holds it. Episode 3 of seed 0 stands the wooden cabinet beside the plate, so the
+    // rim facing the robot is out of reach (the palm meets the cabinet's top on the way down).
+    let id = "integral/task-plate-stove";
+    for episode in [0, 3] {
+        let (env, started) = common::eval_episode(id, 0, episode, 10);
+        let (success, steps, _) = run_expert(id, env, started, 0.0, 0);
+        assert!(success, "episode {episode}: not solved in {steps} steps");
+    }
 }
 
 #[test]

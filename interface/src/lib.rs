@@ -199,6 +199,9 @@ pub struct World {
     /// embodiment spec's `left_fingertip`, `right_fingertip`, ...), world frame.
     pub grip: Frame,
     pub keypoints: BTreeMap<String, [f64; 3]>,
+    /// The gripper's collision geoms (the arm's hand link and all below it), each as a box, for
+    /// the clearance of a hand about to go somewhere.
+    pub hand: Vec<Part>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use libero_core::data::DataRoot;
 use libero_core::run::{Start, Started};
 use libero_core::sim::Env;
-use libero_core::task::{Registry, Variation};
+use libero_core::task::{Registry, Task, Variation};
 
 /// The `libero-integral` binary cargo built for these tests.
 pub fn bin() -> Command {
@@ -91,9 +91,22 @@ pub fn episode_for(id: &str, embodiment: &str, variations: &[Variation]) -> (Env
             Variation::Episode(v) => extra.push(v),
         }
     }
-    let (scene, states) = libero_core::run::load(&data, &task, 64).unwrap();
+    started(&data, &task, |_| Start { extra, ..Start::default() })
+}
+
+/// Episode `episode` of seed `seed` of a task as `eval --episodes per_seed` starts it (its init
+/// state, pool entry and random stream: fixture placement).
+pub fn eval_episode(id: &str, seed: u64, episode: usize, per_seed: usize) -> (Env, Started) {
+    let data = DataRoot::locate().unwrap();
+    let task = Registry::with_data(data.root()).task(id).unwrap();
+    started(&data, &task, |states| Start::for_eval(&task, seed, episode, per_seed, states, 5))
+}
+
+/// The task loaded and started as `start` (given the number of init states) says.
+fn started(data: &DataRoot, task: &Task, start: impl FnOnce(usize) -> Start) -> (Env, Started) {
+    let (scene, states) = libero_core::run::load(data, task, 64).unwrap();
     let mut env = Env::new(Arc::new(scene));
-    let started = libero_core::run::start(&mut env, &states, &task, &Start { extra, ..Start::default() }).unwrap();
+    let started = libero_core::run::start(&mut env, &states, task, &start(states.rows)).unwrap();
     (env, started)
 }
 

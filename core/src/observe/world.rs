@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use libero_interface::{Frame, GoalAtom, Part, World, WorldJoint, WorldObject, WorldRegion};
 use mujoco_rs::prelude::*;
 
+use crate::sim::compiled::in_subtree;
 use crate::sim::env::Env;
 use crate::sim::predicates;
 
@@ -22,21 +23,20 @@ pub fn snapshot(env: &Env) -> World {
     let state = predicates::State { cs, data };
     let goal = cs.scene.problem.goal.iter().map(|a| GoalAtom { predicate: a.predicate.clone(), args: a.args.clone(), holds: state.holds(a) }).collect();
 
+    // A collision geom as its bounding box in the geom's own frame (`geom_aabb`).
+    let part = |g: usize| {
+        let aabb = model.geom_aabb()[g];
+        Part {
+            body: body_name(model.geom_bodyid()[g] as usize),
+            frame: frame(data.geom_xpos()[g], data.geom_xmat()[g]),
+            center: [aabb[0], aabb[1], aabb[2]],
+            half: [aabb[3], aabb[4], aabb[5]],
+        }
+    };
+    let geoms = 0..cs.index.geom_owner.len();
     let mut objects = BTreeMap::new();
     for (k, (obj, index)) in cs.scene.objects.iter().zip(&cs.index.objects).enumerate() {
-        // Each collision geom as its bounding box in the geom's own frame (`geom_aabb`).
-        let parts = (0..cs.index.geom_owner.len())
-            .filter(|&g| cs.index.geom_owner[g] == Some(k))
-            .map(|g| {
-                let aabb = model.geom_aabb()[g];
-                Part {
-                    body: body_name(model.geom_bodyid()[g] as usize),
-                    frame: frame(data.geom_xpos()[g], data.geom_xmat()[g]),
-                    center: [aabb[0], aabb[1], aabb[2]],
-                    half: [aabb[3], aabb[4], aabb[5]],
-                }
-            })
-            .collect();
+        let parts = geoms.clone().filter(|&g| cs.index.geom_owner[g] == Some(k)).map(part).collect();
         let joints = obj
             .joints
             .iter()
@@ -88,7 +88,9 @@ pub fn snapshot(env: &Env) -> World {
         .zip(&cs.scene.embodiment.keypoints)
         .map(|((body, offset), k)| (k.name.clone(), crate::observe::tracks::body_point(env, *body, &(*offset).into()).into()))
         .collect();
-    World { goal, objects, regions, grip: frame(data.site_xpos()[grip], data.site_xmat()[grip]), keypoints }
+    let collides = |g: usize| model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0;
+    let hand = geoms.filter(|&g| collides(g) && in_subtree(model, model.geom_bodyid()[g] as usize, cs.index.hand_body)).map(part).collect();
+    World { goal, objects, regions, grip: frame(data.site_xpos()[grip], data.site_xmat()[grip]), keypoints, hand }
 }
 
 #[cfg(test)]
@@ -112,5 +114,6 @@ mod tests {
         let (pos, mat) = env.grip_pose();
         assert_eq!((w.grip.pos, w.grip.mat), (pos, mat));
         assert_eq!(w.keypoints.keys().collect::<Vec<_>>(), ["flange", "tcp"]);
+        assert!(!w.hand.is_empty() && w.hand.iter().all(|p| p.body.starts_with("robot0_") || p.body.starts_with("gripper0_")), "{:?}", w.hand);
     }
 }

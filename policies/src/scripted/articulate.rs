@@ -61,7 +61,7 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             }
             Motion::Twist => {
                 let knob = WorldObject { parts: moving.iter().map(|q| (*q).clone()).collect(), ..obj.clone() };
-                plan_grasp(&knob, false)
+                plan_grasp(&knob, false, &|_| true)
             }
             // Behind the face that leads the motion, at the part's middle height, the closed
             // fingers 4 cm off it (for a door, two thirds of the way out from the hinge).

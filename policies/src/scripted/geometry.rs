@@ -2,7 +2,8 @@
 //! from them, and the shape of containers (walls, cavities).
 
 use libero_interface::{Part, World, WorldObject, WorldRegion};
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use parry3d_f64::shape::{Cuboid, Segment};
 
 pub(super) type V3 = Vector3<f64>;
 
@@ -106,8 +107,9 @@ pub(super) const OPEN_HALF: f64 = 0.038;
 /// down must fit between them. Among the grasps that pass, the one nearest the object's centre
 /// (in plan and height) wins: a can at mid-height, a moka pot by its handle, a bottle by its
 /// body. With `reach_out` the one farthest out wins (a mug by its handle, so the hand can stay
-/// outside the microwave the mug goes into).
-pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool) -> Option<Grasp> {
+/// outside the microwave the mug goes into). Of the 50 best, the first that is `clear` (the hand
+/// meets nothing on its way down); if none is, the best.
+pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn Fn(&Grasp) -> bool) -> Option<Grasp> {
     let b = bounds(obj);
     let centre = b.center();
     let boxes: Vec<[V3; 8]> = obj.parts.iter().map(corners).collect();
@@ -118,7 +120,7 @@ pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool) -> Option<Gra
     let heights: Vec<f64> = if bottom >= top { vec![centre.z] } else { (0..50).map(|i| top - 0.01 * i as f64).take_while(|z| *z >= bottom).collect() };
     let mut anchors = vec![centre];
     anchors.extend(boxes.iter().map(|c| c.iter().sum::<V3>() / 8.0));
-    let mut best: Option<(f64, Grasp)> = None;
+    let mut found: Vec<(f64, Grasp)> = Vec::new();
     for u in yaw_axes() {
         let w = V3::new(-u.y, u.x, 0.0);
         let spans: Vec<((f64, f64), (f64, f64))> = boxes.iter().map(|c| (interval(c, &u), interval(c, &w))).collect();
@@ -142,32 +144,57 @@ pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool) -> Option<Gra
                 let pos = u * mid + w * aw + V3::z() * z;
                 let off = (pos.xy() - centre.xy()).norm();
                 let cost = if reach_out { (z - centre.z).abs() - off * 2.0 } else { off * 2.0 + (z - centre.z).abs() };
-                if best.as_ref().is_none_or(|(c, _)| cost < *c) {
-                    best = Some((cost, Grasp { pos, axis: u }));
-                }
+                found.push((cost, Grasp { pos, axis: u }));
             }
         }
     }
-    best.map(|(_, g)| g)
+    found.sort_by(|a, b| a.0.total_cmp(&b.0));
+    found.iter().take(50).find(|(_, g)| clear(g)).or(found.first()).map(|(_, g)| *g)
 }
 
-pub(super) fn plan_grasp(obj: &WorldObject, reach_out: bool) -> Grasp {
+pub(super) fn plan_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn Fn(&Grasp) -> bool) -> Grasp {
     let b = bounds(obj);
-    if let Some(g) = synthesize_grasp(obj, reach_out).filter(|_| !is_rimmed(obj)) {
+    if let Some(g) = synthesize_grasp(obj, reach_out, clear).filter(|_| !is_rimmed(obj)) {
         return g;
     }
-    // The rim on the side facing the robot (-x), along the narrower axis so a mug's handle
-    // (which widens the other axis) stays out of the way; the fingers close radially.
+    // The rim: first on the side facing the robot (-x), along the narrower axis so a mug's
+    // handle (which widens the other axis) stays out of the way, then round the object 15° at a
+    // time, nearest that side first, until the hand's way down is clear (a cabinet beside the
+    // plate); the fingers close radially.
     let narrow = narrow_axis(obj);
-    let dir = if narrow.x > 0.0 { -narrow } else { narrow };
-    let (lo, hi) = interval(&obj.parts.iter().flat_map(corners).collect::<Vec<_>>(), &dir);
-    let half = (hi - lo) / 2.0;
+    let facing = if narrow.x > 0.0 { -narrow } else { narrow };
+    let points: Vec<V3> = obj.parts.iter().flat_map(corners).collect();
     let centre = V3::new(b.center().x, b.center().y, 0.0);
     // A flat object (a plate) is pinched at its raised edge, the outer finger down at the
     // table; a deep one 1.5 cm below its rim.
     let (inset, z) = if b.hi.z - b.lo.z < 0.03 { (0.008, b.lo.z + 0.004) } else { (0.012, b.hi.z - 0.015) };
-    let rim = centre + dir * (half - inset);
-    Grasp { pos: V3::new(rim.x, rim.y, z), axis: dir }
+    let rim = |k: usize| {
+        let turn = (k.div_ceil(2) as f64) * std::f64::consts::PI / 12.0 * if k % 2 == 1 { 1.0 } else { -1.0 };
+        let dir = Rotation3::from_axis_angle(&V3::z_axis(), turn) * facing;
+        let edge = centre + dir * (interval(&points, &dir).1 - centre.dot(&dir) - inset);
+        Grasp { pos: V3::new(edge.x, edge.y, z), axis: dir }
+    };
+    (0..24).map(rim).find(|g| clear(g)).unwrap_or_else(|| rim(0))
+}
+
+/// A collision box as parry's shape and its pose in the world.
+pub(super) fn cuboid(part: &Part) -> (Cuboid, Isometry3<f64>) {
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(&part.frame.mat));
+    let pose = Isometry3::from_parts(Translation3::from(v(part.frame.to_world(part.center))), UnitQuaternion::from_rotation_matrix(&rotation));
+    (Cuboid::new(v(part.half)), pose)
+}
+
+/// How far the segment from `a` to `b` (the span between two fingertips) is from an object's
+/// collision geometry (0 where they meet).
+pub(super) fn distance(obj: &WorldObject, a: &V3, b: &V3) -> f64 {
+    let span = Segment::new(Point3::from(*a), Point3::from(*b));
+    obj.parts
+        .iter()
+        .map(|part| {
+            let (shape, pose) = cuboid(part);
+            parry3d_f64::query::distance(&Isometry3::identity(), &span, &pose, &shape).unwrap_or(f64::INFINITY)
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Whether a world point lies inside a collision box.
@@ -258,22 +285,50 @@ mod tests {
 
     #[test]
     fn a_box_is_grasped_across_its_narrow_side_near_mid_height() {
-        let g = synthesize_grasp(&object(vec![part([0.1, 0.2, 0.06], [0.02, 0.05, 0.06])]), false).unwrap();
+        let g = synthesize_grasp(&object(vec![part([0.1, 0.2, 0.06], [0.02, 0.05, 0.06])]), false, &|_| true).unwrap();
         assert!((g.pos - V3::new(0.1, 0.2, 0.06)).norm() < 0.011, "{:?}", g.pos);
         assert!(g.axis.x.abs() > 0.99, "closes along x, the 4 cm side: {:?}", g.axis);
     }
 
     #[test]
     fn nothing_wider_than_the_gripper_is_grasped() {
-        assert!(synthesize_grasp(&object(vec![part([0.0, 0.0, 0.05], [0.06, 0.06, 0.05])]), false).is_none());
+        assert!(synthesize_grasp(&object(vec![part([0.0, 0.0, 0.05], [0.06, 0.06, 0.05])]), false, &|_| true).is_none());
     }
 
     #[test]
     fn a_wide_pot_is_grasped_by_its_handle() {
         let pot = object(vec![part([0.0, 0.0, 0.07], [0.045, 0.045, 0.07]), part([0.075, 0.0, 0.08], [0.01, 0.006, 0.04])]);
-        let g = synthesize_grasp(&pot, false).unwrap();
+        let g = synthesize_grasp(&pot, false, &|_| true).unwrap();
         assert!((g.pos.x - 0.075).abs() < 0.01 && g.pos.y.abs() < 0.01, "{:?}", g.pos);
         assert!(g.axis.y.abs() > 0.99, "pinches the handle across its 1.2 cm: {:?}", g.axis);
+    }
+
+    #[test]
+    fn a_rim_is_pinched_facing_the_robot_or_else_on_the_nearest_clear_side() {
+        let mut plate = object(vec![part([0.0, 0.0, 0.01], [0.1, 0.1, 0.01])]);
+        plate.category = "plate".into();
+        let g = plan_grasp(&plate, false, &|_| true);
+        assert!((g.pos - V3::new(-0.092, 0.0, 0.004)).norm() < 1e-9 && g.axis.x.abs() > 0.99, "{g:?}");
+        // With the robot's side blocked, the first rim point clear of x < 0 is a quarter turn round.
+        let g = plan_grasp(&plate, false, &|g| g.pos.x > -1e-9);
+        assert!(g.pos.x.abs() < 1e-9 && (g.pos.y.abs() - 0.092).abs() < 1e-9, "{g:?}");
+        // Nowhere clear: the robot's side after all.
+        assert!(plan_grasp(&plate, false, &|_| false).pos.x < -0.09);
+    }
+
+    #[test]
+    fn distances_are_from_a_span_to_the_nearest_rotated_box() {
+        // A quarter turn about z: the 10 cm side along world y.
+        let turned = Part { body: "b".into(), frame: Frame { pos: [1.0, 0.0, 0.0], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] }, center: [0.0; 3], half: [0.05, 0.01, 0.01] };
+        let obj = object(vec![turned, part([0.0, 0.0, 0.0], [0.01, 0.01, 0.01])]);
+        let at = |x: f64, y: f64, z: f64| V3::new(x, y, z);
+        assert!(distance(&obj, &at(1.0, 0.04, 0.0), &at(1.0, 0.04, 0.0)) == 0.0, "inside the turned box");
+        assert!((distance(&obj, &at(1.0, 0.08, 0.0), &at(1.0, 0.08, 0.0)) - 0.03).abs() < 1e-9);
+        assert!((distance(&obj, &at(1.03, 0.0, 0.0), &at(1.03, 0.0, 0.0)) - 0.02).abs() < 1e-9);
+        assert!((distance(&obj, &at(0.0, 0.0, 0.05), &at(0.0, 0.0, 0.05)) - 0.04).abs() < 1e-9, "the nearer box");
+        // Fingertips either side of the box, 4 cm over it: the span's nearest point counts.
+        assert!((distance(&obj, &at(-0.03, 0.0, 0.05), &at(0.03, 0.0, 0.05)) - 0.04).abs() < 1e-9);
+        assert!(distance(&obj, &at(-0.03, 0.0, 0.0), &at(0.03, 0.0, 0.0)) < 1e-9, "across it");
     }
 
     #[test]

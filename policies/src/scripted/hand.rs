@@ -19,6 +19,8 @@ pub(super) struct Hand {
     /// The closing axis (between the fingertips) projected onto the horizontal, and unprojected.
     pub(super) closing: V3,
     pub(super) closing3: V3,
+    /// The two fingertips, what an object is held between.
+    pub(super) fingertips: [V3; 2],
 }
 
 pub(super) fn hand(world: &World) -> Result<Hand, PolicyError> {
@@ -29,7 +31,7 @@ pub(super) fn hand(world: &World) -> Result<Hand, PolicyError> {
     let pos = v(world.grip.pos);
     let closing3 = (left - right).normalize();
     let closing = V3::new(closing3.x, closing3.y, 0.0).try_normalize(1e-9).unwrap_or(V3::y());
-    Ok(Hand { pos, approach: (pos - palm).normalize(), closing, closing3 })
+    Ok(Hand { pos, approach: (pos - palm).normalize(), closing, closing3, fingertips: [left, right] })
 }
 
 /// Angle that turns horizontal direction `from` onto `to` about +z, modulo π (a parallel gripper
@@ -46,17 +48,18 @@ pub(super) fn yaw_between(from: &V3, to: &V3) -> f64 {
 /// The rotation (world axis × angle) that turns the hand's frame onto one whose fingers point
 /// along `approach` and close along `closing` (either sign: the gripper is symmetric).
 pub(super) fn orientation_error(h: &Hand, approach: &V3, closing: &V3) -> V3 {
-    let frame = |a: &V3, c: &V3| {
-        let c = (c - a * a.dot(c)).try_normalize(1e-9).unwrap_or_else(|| a.cross(&V3::x()).normalize());
-        nalgebra::Matrix3::from_columns(&[c, a.cross(&c), *a])
-    };
-    let current = frame(&h.approach, &h.closing3);
     let mut c = *closing;
     if c.dot(&h.closing3) < 0.0 {
         c = -c;
     }
-    let desired = frame(&approach.normalize(), &c);
-    Rotation3::from_matrix_unchecked(desired * current.transpose()).scaled_axis()
+    (grip_frame(&approach.normalize(), &c) * grip_frame(&h.approach, &h.closing3).inverse()).scaled_axis()
+}
+
+/// The frame of a hand whose fingers point along unit `approach` and close along `closing`
+/// (made orthogonal to it): columns closing, approach × closing, approach.
+pub(super) fn grip_frame(approach: &V3, closing: &V3) -> Rotation3<f64> {
+    let c = (closing - approach * approach.dot(closing)).try_normalize(1e-9).unwrap_or_else(|| approach.cross(&V3::x()).normalize());
+    Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[c, approach.cross(&c), *approach]))
 }
 
 /// The angle about +z from horizontal direction `from` to `to`, in (-π, π].
@@ -108,12 +111,12 @@ mod tests {
     #[test]
     fn steering_points_the_fingers_down_and_moves_towards_the_target() {
         // Fingers pointing along +x, closing along y: the rotation tips them down about +y.
-        let h = Hand { pos: V3::zeros(), approach: V3::x(), closing: V3::y(), closing3: V3::y() };
+        let h = Hand { pos: V3::zeros(), approach: V3::x(), closing: V3::y(), closing3: V3::y(), fingertips: [V3::zeros(); 2] };
         let a = steer(&h, V3::new(0.0, 0.0, -0.01), V3::y(), 1.0, 1.0);
         assert!(a[2] < 0.0 && a[0].abs() < 1e-12 && a[1].abs() < 1e-12);
         assert!(a[4] > 0.0 && a[3].abs() < 1e-9 && a[5].abs() < 1e-9, "{a:?}");
         assert_eq!(a[6], 1.0);
-        let at_rest = Hand { pos: V3::zeros(), approach: -V3::z(), closing: V3::y(), closing3: V3::y() };
+        let at_rest = Hand { pos: V3::zeros(), approach: -V3::z(), closing: V3::y(), closing3: V3::y(), fingertips: [V3::zeros(); 2] };
         assert!(reached(&at_rest, V3::zeros(), -V3::y(), 0.001), "either closing direction will do");
     }
 }

@@ -17,6 +17,7 @@ use libero_interface::{ActionChunk, GoalAtom, Needs, Observation, Policy, Policy
 use crate::SplitMix;
 
 mod articulate;
+mod clearance;
 mod geometry;
 mod hand;
 mod place;
@@ -88,13 +89,18 @@ enum Phase {
     Done,
 }
 
-/// The held object relative to the gripper, captured when the grasp closed.
+/// The held object as it hangs in the fingers, captured when the grasp closed and again when
+/// the lift ends (a plate pinched at its rim swings down as it leaves the table).
 #[derive(Debug, Clone, Copy)]
 struct Held {
     /// Object origin minus grip site, in the world frame (the gripper keeps its orientation).
     origin: V3,
     /// Lowest point of the object below its origin.
     bottom: f64,
+    /// Grip site above the object's lowest point, when the grasp closed.
+    hang: f64,
+    /// The carry height planned for the object as it was grasped.
+    carry_z: f64,
 }
 
 #[derive(Debug, Clone)]

@@ -3,6 +3,7 @@
 use libero_interface::{Part, PolicyError, World, WorldObject, WorldRegion};
 use nalgebra::Rotation3;
 
+use super::clearance::{Clearance, DESCENT};
 use super::geometry::*;
 use super::hand::*;
 use super::{GRIP_STEPS, Held, MOTION_TIMEOUT, Phase, Progress, STALL_STEPS, advance, object, retry, transit};
@@ -70,7 +71,8 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
     let origin = v(obj.frame.pos);
     if p.grasp.is_none() {
         p.entry = if inside { enclosure(world, target) } else { None };
-        let g = plan_grasp(obj, p.entry.is_some());
+        let clearance = Clearance::new(world, h, name);
+        let g = plan_grasp(obj, p.entry.is_some(), &|g| clearance.clear(g));
         p.carry_z = carry_height(world, obj, target, &g);
         p.grasp = Some(g);
     }
@@ -79,7 +81,7 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
     Ok(match p.phase {
         Phase::Approach => {
             let g = p.grasp.expect("planned above");
-            let above = transit(p, h, V3::new(g.pos.x, g.pos.y, g.pos.z + 0.08));
+            let above = transit(p, h, V3::new(g.pos.x, g.pos.y, g.pos.z + DESCENT));
             if reached(h, above, g.axis, 0.02) || timed_out {
                 advance(p, Phase::Descend);
             }
@@ -95,18 +97,25 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
         Phase::Close => {
             let g = p.grasp.expect("planned in Approach");
             if p.steps >= GRIP_STEPS {
-                p.held = Some(Held { origin: origin - h.pos, bottom: origin.z - bounds(obj).lo.z });
+                let lowest = bounds(obj).lo.z;
+                p.held = Some(Held { origin: origin - h.pos, bottom: origin.z - lowest, hang: h.pos.z - lowest, carry_z });
                 advance(p, Phase::Lift);
             }
             steer(h, g.pos, g.axis, 0.3, 1.0)
         }
         Phase::Lift => {
-            let held = p.held.expect("captured in Close");
             let g = p.grasp.expect("planned in Approach");
-            let up = V3::new(g.pos.x, g.pos.y, carry_z);
-            if (origin - h.pos - held.origin).norm() > 0.05 {
+            let held = p.held.expect("captured in Close");
+            // An object hanging lower than it was grasped (a plate pinched at its rim swings
+            // down on the way up) is carried higher by as much.
+            let sag = h.pos.z - bounds(obj).lo.z - held.hang;
+            p.carry_z = held.carry_z + sag.max(0.0);
+            let up = V3::new(g.pos.x, g.pos.y, p.carry_z);
+            if !in_hand(obj, h, &held, 0.05, true) {
                 retry(p);
             } else if reached(h, up, h.closing, 0.02) || timed_out {
+                let held = Held { origin: origin - h.pos, bottom: origin.z - bounds(obj).lo.z, ..held };
+                p.held = Some(held);
                 p.place = Some(place_target(world, name, held.bottom, target, inside)?);
                 advance(p, Phase::Carry);
             }
@@ -115,9 +124,8 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
             steer(h, up, g.axis, speed, 1.0)
         }
         Phase::Carry | Phase::Lower | Phase::Insert => {
-            let held = p.held.expect("captured in Close");
             let to = p.place.expect("planned in Lift");
-            if (origin - h.pos - held.origin).norm() > 0.06 {
+            if !in_hand(obj, h, &p.held.expect("captured in Close"), 0.06, false) {
                 retry(p);
                 return Ok(steer(h, h.pos, h.closing, 0.0, 1.0));
             }
@@ -198,6 +206,14 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
         }
         Phase::Done => hold(h),
     })
+}
+
+/// Whether the object still sits in the hand as it did when the grasp closed (or when the lift
+/// ended): its origin within `slack` of that offset from the grip site. While lifting, also
+/// while its geometry stays within 1 cm of the span between the fingertips: a plate pinched at
+/// its slanted rim swings down as it leaves the table and stays held.
+fn in_hand(obj: &WorldObject, h: &Hand, held: &Held, slack: f64, lifting: bool) -> bool {
+    (v(obj.frame.pos) - h.pos - held.origin).norm() < slack || (lifting && distance(obj, &h.fingertips[0], &h.fingertips[1]) < 0.01)
 }
 
 /// Where the held object's origin fits best into a container region: the spot on a 15 × 15 grid
