@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use libero_interface::{Frame, GoalAtom, Part, World, WorldJoint, WorldObject, WorldRegion};
 use mujoco_rs::prelude::*;
 
-use crate::sim::compiled::in_subtree;
 use crate::sim::env::Env;
 use crate::sim::predicates;
 
@@ -33,10 +32,9 @@ pub fn snapshot(env: &Env) -> World {
             half: [aabb[3], aabb[4], aabb[5]],
         }
     };
-    let geoms = 0..cs.index.geom_owner.len();
     let mut objects = BTreeMap::new();
     for (k, (obj, index)) in cs.scene.objects.iter().zip(&cs.index.objects).enumerate() {
-        let parts = geoms.clone().filter(|&g| cs.index.geom_owner[g] == Some(k)).map(part).collect();
+        let parts = (0..cs.index.geom_owner.len()).filter(|&g| cs.index.geom_owner[g] == Some(k)).map(part).collect();
         let joints = obj
             .joints
             .iter()
@@ -88,8 +86,7 @@ pub fn snapshot(env: &Env) -> World {
         .zip(&cs.scene.embodiment.keypoints)
         .map(|((body, offset), k)| (k.name.clone(), crate::observe::tracks::body_point(env, *body, &(*offset).into()).into()))
         .collect();
-    let collides = |g: usize| model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0;
-    let hand = geoms.filter(|&g| collides(g) && in_subtree(model, model.geom_bodyid()[g] as usize, cs.index.hand_body)).map(part).collect();
+    let hand = cs.index.hand_geoms.iter().copied().map(part).collect();
     World { goal, objects, regions, grip: frame(data.site_xpos()[grip], data.site_xmat()[grip]), keypoints, hand }
 }
 

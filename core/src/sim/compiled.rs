@@ -33,6 +33,8 @@ pub struct SceneIndex {
     pub(crate) gripper_ranges: Vec<(f64, f64)>,
     pub grip_site: usize,
     pub hand_body: usize,
+    /// The gripper's collision geoms: those of the hand body's subtree that collide.
+    pub hand_geoms: Vec<usize>,
     pub objects: Vec<ObjectIndex>,
     pub regions: Vec<RegionIndex>,
     /// The MuJoCo cameras of the benchmark's `agentview` and `wrist` views.
@@ -160,6 +162,10 @@ impl SceneIndex {
             }
         }
 
+        let hand_body = id_of(model, MjtObj::mjOBJ_BODY, &scene.robot.hand_body).ok_or_else(|| missing("body", &scene.robot.hand_body))?;
+        let collides = |g: usize| model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0;
+        let hand_geoms = (0..geom_owner.len()).filter(|&g| collides(g) && in_subtree(model, model.geom_bodyid()[g] as usize, hand_body)).collect();
+
         let camera = |name: &str| id_of(model, MjtObj::mjOBJ_CAMERA, name).ok_or_else(|| missing("camera", name));
         let keypoints = scene
             .embodiment
@@ -185,7 +191,8 @@ impl SceneIndex {
             gripper_ranges: gripper_act.iter().map(|&a| (ranges[a][0], ranges[a][1])).collect(),
             gripper_act,
             grip_site: id_of(model, MjtObj::mjOBJ_SITE, &scene.robot.grip_site).ok_or_else(|| missing("site", &scene.robot.grip_site))?,
-            hand_body: id_of(model, MjtObj::mjOBJ_BODY, &scene.robot.hand_body).ok_or_else(|| missing("body", &scene.robot.hand_body))?,
+            hand_body,
+            hand_geoms,
             objects,
             regions,
             geom_owner,

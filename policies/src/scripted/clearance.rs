@@ -65,28 +65,10 @@ impl Clearance {
 mod tests {
     use std::collections::BTreeMap;
 
-    use libero_interface::{Frame, Part, WorldObject};
+    use libero_interface::Frame;
 
+    use super::super::geometry::tests::{IDENTITY, object, part};
     use super::*;
-
-    const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
-
-    fn part(pos: [f64; 3], half: [f64; 3]) -> Part {
-        Part { body: "b".into(), frame: Frame { pos, mat: IDENTITY }, center: [0.0; 3], half }
-    }
-
-    fn object(part: Part) -> WorldObject {
-        WorldObject {
-            category: "thing".into(),
-            movable: false,
-            frame: part.frame.clone(),
-            bottom_offset: [0.0; 3],
-            top_offset: [0.0; 3],
-            horizontal_radius: 0.0,
-            parts: vec![part],
-            joints: vec![],
-        }
-    }
 
     #[test]
     fn a_grasp_is_clear_unless_the_swept_hand_meets_another_object() {
@@ -95,10 +77,10 @@ mod tests {
         let palm = part([0.0, 0.0, 0.1], [0.1, 0.03, 0.045]);
         let objects = BTreeMap::from([
             // Beside the grasp at (0.3, 0), 10 cm tall: in the way of a palm along x only.
-            ("cabinet".to_string(), object(part([0.42, 0.0, 0.05], [0.04, 0.1, 0.05]))),
+            ("cabinet".to_string(), object(vec![part([0.42, 0.0, 0.05], [0.04, 0.1, 0.05])])),
             // Under everything, and the object grasped itself: never in the way.
-            ("table".to_string(), object(part([0.3, 0.0, -0.05], [0.5, 0.5, 0.05]))),
-            ("plate".to_string(), object(part([0.3, 0.0, 0.01], [0.2, 0.2, 0.01]))),
+            ("table".to_string(), object(vec![part([0.3, 0.0, -0.05], [0.5, 0.5, 0.05])])),
+            ("plate".to_string(), object(vec![part([0.3, 0.0, 0.01], [0.2, 0.2, 0.01])])),
         ]);
         let world = World { goal: vec![], objects, regions: BTreeMap::new(), grip: Frame { pos: [0.0; 3], mat: IDENTITY }, keypoints: BTreeMap::new(), hand: vec![palm] };
         let h = Hand { pos: V3::zeros(), approach: -V3::z(), closing: V3::x(), closing3: V3::x(), fingertips: [V3::zeros(); 2] };

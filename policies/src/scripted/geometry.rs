@@ -258,19 +258,22 @@ pub(super) fn cavity(world: &World, region: &WorldRegion) -> Option<(f64, f64)> 
     Some((floor, roof))
 }
 
+/// Also the small objects other modules' tests build.
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use libero_interface::Frame;
 
     use super::*;
 
-    const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    pub(in crate::scripted) const IDENTITY: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 
-    fn part(pos: [f64; 3], half: [f64; 3]) -> Part {
+    /// A box at `pos`, axis-aligned.
+    pub(in crate::scripted) fn part(pos: [f64; 3], half: [f64; 3]) -> Part {
         Part { body: "b".into(), frame: Frame { pos, mat: IDENTITY }, center: [0.0; 3], half }
     }
 
-    fn object(parts: Vec<Part>) -> WorldObject {
+    /// A movable object of these boxes, its origin at the world's.
+    pub(in crate::scripted) fn object(parts: Vec<Part>) -> WorldObject {
         WorldObject {
             category: "thing".into(),
             movable: true,
