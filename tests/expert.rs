@@ -64,12 +64,39 @@ fn the_expert_lifts_a_plate_by_its_rim_from_the_side_the_hand_can_reach() {
     // The plate's rim is slanted strips: the pinch lets it swing down as it leaves the table and
     // still holds it. Episode 3 of seed 0 stands the wooden cabinet beside the plate, so the
     // rim facing the robot is out of reach (the palm meets the cabinet's top on the way down).
-    let id = "integral/task-plate-stove";
     for episode in [0, 3] {
-        let (env, started) = common::eval_episode(id, 0, episode, 10);
-        let (success, steps, _) = run_expert(id, env, started, 0.0, 0);
-        assert!(success, "episode {episode}: not solved in {steps} steps");
+        solves_eval_episode("integral/task-plate-stove", episode);
     }
+}
+
+/// The expert solves episode `episode` of seed 0, started as `eval` starts it.
+fn solves_eval_episode(id: &str, episode: usize) {
+    let (env, started) = common::eval_episode(id, 0, episode, 10);
+    let (success, steps, _) = run_expert(id, env, started, 0.0, 0);
+    assert!(success, "{id} episode {episode}: not solved in {steps} steps");
+}
+
+#[test]
+fn the_expert_puts_a_bottle_into_a_tray_whose_region_lies_on_its_side() {
+    // The wooden tray's contain region is a site turned a quarter about y (its third axis along
+    // the world's x); read as upright it was a 27 cm-tall cavity under a roof. Episode 0 of seed
+    // 0 failed that way: the bottle, grasped by its far side for a sideways entry, fell over.
+    solves_eval_episode("libero_90/LIVING_ROOM_SCENE3_pick_up_the_ketchup_and_put_it_in_the_tray", 0);
+}
+
+#[test]
+fn the_expert_swings_the_microwave_door_open_by_its_handle_then_pushes_it() {
+    // LIBERO's Open needs the door 75° round its hinge; the arm follows the handle a third of
+    // the way, then pushes the door from inside.
+    let (success, steps, _) = solve("libero_90/KITCHEN_SCENE7_open_the_microwave", "panda", 0.0, 0);
+    assert!(success, "not solved in {steps} steps");
+}
+
+#[test]
+fn the_expert_slides_a_frying_pan_onto_a_shelf_under_its_board() {
+    // The shelf's region is on its side and its board 5 mm thick: the expert must see the roof
+    // to come in sideways.
+    solves_eval_episode("libero_90/KITCHEN_SCENE9_put_the_frying_pan_under_the_cabinet_shelf", 0);
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! Working a joint: a drawer pulled by its handle or pushed shut, a knob grasped and twisted, a
-//! door pushed round its hinge.
+//! door pushed shut round its hinge or swung open by its handle.
 
 use libero_interface::{Part, PolicyError, World, WorldObject};
 use nalgebra::Rotation3;
@@ -9,13 +9,18 @@ use super::hand::*;
 use super::{GRIP_STEPS, MOTION_TIMEOUT, Phase, Progress, STALL_STEPS, advance, object, transit};
 
 /// How a joint is worked: a drawer pulled by its handle or pushed shut, a knob grasped and
-/// twisted, a door pushed round its hinge.
+/// twisted, a door pushed shut round its hinge or swung open by its handle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum Motion {
     Pull,
     Push,
     Twist,
+    Swing,
 }
+
+/// A door opened less than this fraction of its range is swung by its handle; further open, it
+/// is pushed from inside.
+const SWUNG: f64 = 0.2;
 
 #[allow(clippy::too_many_arguments)]
 pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (V3, V3), name: &str, joint: &str, up: bool, prerequisite: bool) -> Result<[f64; 7], PolicyError> {
@@ -31,15 +36,22 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
     let sign = (goal_q - j.qpos).signum();
     let timed_out = p.steps > MOTION_TIMEOUT || p.still > STALL_STEPS;
     let done = if prerequisite { (goal_q - j.qpos).abs() < 0.15 * (j.range[1] - j.range[0]) } else { world.goal[p.atom].holds };
-    // Knobs turn on the spot; a part reaching far from its hinge is a door.
+    // Knobs turn on the spot; a part reaching far from its hinge is a door. A closed door is
+    // swung open by its handle until the arm can reach no further round the hinge (a third of
+    // the microwave's range), then pushed the rest of the way from inside. Chosen once per
+    // attempt, with the grasp.
     let reach = points.iter().map(|q| (q - anchor - axis * axis.dot(&(q - anchor))).norm()).fold(0.0, f64::max);
-    let motion = if !j.slide && reach < 0.08 {
+    let closed_q = if up { j.range[0] } else { j.range[1] };
+    let opened = (j.qpos - closed_q) / (goal_q - closed_q);
+    let motion = *p.motion.get_or_insert(if !j.slide && reach < 0.08 {
         Motion::Twist
     } else if j.slide && !up {
         Motion::Pull
+    } else if !j.slide && !up && opened < SWUNG {
+        Motion::Swing
     } else {
         Motion::Push
-    };
+    });
     // The direction the moving part's surface travels where the hand works it.
     let travel = |at: &V3| -> V3 {
         if j.slide {
@@ -49,15 +61,30 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             axis.cross(&r).try_normalize(1e-9).unwrap_or(V3::x()) * sign
         }
     };
+    // A door's edge, the point of it farthest from the hinge; where a drawer's pull starts.
+    let edge = points.iter().copied().max_by(|a, c| (a - anchor).xy().norm().total_cmp(&(c - anchor).xy().norm())).expect("points");
+    // Out of the face, where the hand pulls: along a slide, or round the hinge at the edge.
+    let out = travel(if j.slide { &anchor } else { &edge });
+    // The handle: the geoms standing out furthest along the pull.
+    let handle = || -> Vec<&Part> {
+        let front = points.iter().map(|q| q.dot(&out)).fold(f64::NEG_INFINITY, f64::max);
+        moving.iter().copied().filter(|q| interval(&corners(q), &out).1 > front - 0.025).collect()
+    };
     if p.grasp.is_none() {
         p.grasp = Some(match motion {
-            // The handle, the geoms standing out furthest along the pull, pinched top and
-            // bottom by the fingers pointing into the face.
+            // A drawer's handle pinched top and bottom by the fingers pointing into the face.
             Motion::Pull => {
-                let out = travel(&anchor);
-                let front = points.iter().map(|q| q.dot(&out)).fold(f64::NEG_INFINITY, f64::max);
-                let handle: Vec<V3> = moving.iter().map(|q| corners(q)).filter(|c| interval(c, &out).1 > front - 0.025).flatten().collect();
+                let handle: Vec<V3> = handle().into_iter().flat_map(corners).collect();
                 Grasp { pos: Aabb::of(&handle).center() - out * 0.005, axis: V3::z() }
+            }
+            // A door's handle by its bar, the part of it standing out furthest (a microwave's
+            // is a vertical bar on two stand-offs), pinched across its long side.
+            Motion::Swing => {
+                let bar = handle().into_iter().max_by(|a, c| interval(&corners(a), &out).1.total_cmp(&interval(&corners(c), &out).1)).expect("a handle");
+                let b = Aabb::of(&corners(bar));
+                let long = V3::from_fn(|k, _| if (0..3).all(|i| b.hi[k] - b.lo[k] >= b.hi[i] - b.lo[i]) { 1.0 } else { 0.0 });
+                let across = out.cross(&long).try_normalize(1e-9).unwrap_or(V3::z());
+                Grasp { pos: b.center(), axis: across }
             }
             Motion::Twist => {
                 let knob = WorldObject { parts: moving.iter().map(|q| (*q).clone()).collect(), ..obj.clone() };
@@ -69,8 +96,7 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
                 let b = Aabb::of(&points);
                 let mut at = b.center();
                 if !j.slide {
-                    let far = points.iter().copied().max_by(|a, c| (a - anchor).xy().norm().total_cmp(&(c - anchor).xy().norm())).expect("points");
-                    at = anchor + (far - anchor) * 0.7;
+                    at = anchor + (edge - anchor) * 0.7;
                     at.z = b.center().z;
                 }
                 let t = travel(&at);
@@ -83,9 +109,9 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
     }
     let g = p.grasp.expect("planned above");
     let grip = if motion == Motion::Push { 1.0 } else { -1.0 };
-    // A pull comes in horizontally from 10 cm in front of the handle; the others from above.
-    let (approach, pre) = if motion == Motion::Pull {
-        let out = travel(&anchor);
+    // A pull or swing comes in horizontally from 10 cm in front of the handle; the others from
+    // above.
+    let (approach, pre) = if matches!(motion, Motion::Pull | Motion::Swing) {
         (-out, g.pos + out * 0.10)
     } else {
         (-V3::z(), transit(p, h, V3::new(g.pos.x, g.pos.y, p.carry_z.max(g.pos.z + 0.08))))
@@ -110,7 +136,10 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             steer_pose(h, g.pos, approach, g.axis, 0.3, 1.0)
         }
         Phase::Carry => {
-            if done || p.steps > 2 * MOTION_TIMEOUT || (p.steps > 10 && p.still > STALL_STEPS) {
+            // Fingers shut on nothing: the handle slipped out; let go and take it again where
+            // it is now.
+            let lost = motion == Motion::Swing && (h.fingertips[0] - h.fingertips[1]).norm() < 0.01;
+            if done || lost || p.steps > 2 * MOTION_TIMEOUT || (p.steps > 10 && p.still > STALL_STEPS) {
                 advance(p, Phase::Release);
             }
             let remaining = (goal_q - j.qpos).abs();
@@ -120,6 +149,12 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
                     let turn = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), sign * remaining.min(0.3));
                     let to = anchor + turn * (h.pos - anchor);
                     steer(h, to, turn * h.closing, 0.5, 1.0)
+                }
+                Motion::Swing => {
+                    // Round the hinge with the handle, the hand turning with the door.
+                    let turn = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), sign * remaining.min(0.05));
+                    let to = anchor + turn * (h.pos - anchor);
+                    steer_pose(h, to, turn * h.approach, turn * h.closing3, 0.6, 1.0)
                 }
                 Motion::Pull | Motion::Push => {
                     let step = if j.slide { remaining.min(0.05) } else { (remaining * reach).min(0.05) };
@@ -132,15 +167,24 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             if p.steps >= GRIP_STEPS / 2 || motion == Motion::Push {
                 advance(p, Phase::Retreat);
             }
+            // A hand turned with a door lets go of the handle as it is.
+            if motion == Motion::Swing {
+                return Ok(steer_pose(h, h.pos, h.approach, h.closing3, 0.0, -1.0));
+            }
             steer(h, h.pos, h.closing, 0.0, -1.0)
         }
         Phase::Retreat => {
+            let approach = if motion == Motion::Swing { h.approach } else { approach };
             if p.steps == 1 {
                 p.retreat_z = (h.pos.z + FINGER_LENGTH + 0.03).max(p.carry_z);
             }
             // Back off first (out of the handle, or against a push so the fingers do not drag
             // the part back), then up, then home.
-            let back = if motion == Motion::Pull { -approach * 0.08 } else { -travel(&h.pos) * 0.03 };
+            let back = match motion {
+                Motion::Pull => -approach * 0.08,
+                Motion::Swing => -h.approach * 0.08,
+                _ => -travel(&h.pos) * 0.03,
+            };
             if p.steps < 8 {
                 return Ok(steer_pose(h, h.pos + back, approach, h.closing3, 0.8, grip));
             }
@@ -149,6 +193,7 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             }
             if (home.0 - h.pos).norm() < 0.03 || timed_out {
                 p.grasp = None;
+                p.motion = None;
                 advance(p, if done { Phase::Done } else { Phase::Approach });
             }
             steer(h, home.0, home.1, 1.0, grip)

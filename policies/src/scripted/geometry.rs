@@ -213,6 +213,33 @@ pub(super) fn box_points(obj: &WorldObject) -> impl Iterator<Item = V3> + '_ {
     })
 }
 
+/// The world with every region as an upright box: the site's axis nearest the vertical made its
+/// third axis (pointing up), its size permuted with it. A wooden tray's site is turned a quarter
+/// about y, its "height" lying along the world's x; LIBERO's `In` (`SiteObject.in_box`) tests the
+/// world-aligned box |R·size|, which the upright box is. The expert reads a region's third axis
+/// as its height.
+pub(super) fn upright(world: &World) -> std::borrow::Cow<'_, World> {
+    let vertical = |r: &WorldRegion| (0..3).max_by(|&a, &b| r.frame.axis(a)[2].abs().total_cmp(&r.frame.axis(b)[2].abs())).expect("three axes");
+    if world.regions.values().all(|r| vertical(r) == 2 && r.frame.axis(2)[2] > 0.0) {
+        return std::borrow::Cow::Borrowed(world);
+    }
+    let mut world = world.clone();
+    for r in world.regions.values_mut() {
+        let k = vertical(r);
+        let up = v(r.frame.axis(k)) * r.frame.axis(k)[2].signum();
+        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+        // (axis i, axis j, up) right-handed: flip axis j where it is not.
+        let (a, mut b) = (v(r.frame.axis(i)), v(r.frame.axis(j)));
+        if a.cross(&b).dot(&up) < 0.0 {
+            b = -b;
+        }
+        let m = Matrix3::from_columns(&[a, b, up]);
+        r.frame.mat = std::array::from_fn(|e| m[(e / 3, e % 3)]);
+        r.size = [r.size[i], r.size[j], r.size[k]];
+    }
+    std::borrow::Cow::Owned(world)
+}
+
 /// For a region under a roof of its parent (the microwave's cavity), the horizontal direction
 /// out through its open side: the region face with no wall behind it.
 pub(super) fn enclosure(world: &World, target: &str) -> Option<V3> {
@@ -221,12 +248,13 @@ pub(super) fn enclosure(world: &World, target: &str) -> Option<V3> {
     let f = &region.frame;
     let local: Vec<V3> = box_points(parent).map(|p| v(f.to_local(p.into()))).collect();
     let size = v(region.size);
-    // A roof covers most of a 4 × 4 grid over the region within 4 cm above its top.
-    let covered = |q: V3| parent.parts.iter().any(|part| contains(part, &v(f.to_world(q.into()))));
+    // A roof covers most of a 4 × 4 grid over the region: some geometry of the parent meets the
+    // vertical from 1 cm under the region's top to 4 cm over it (a shelf's board is 5 mm thick).
+    let at = |a: f64, b: f64, dz: f64| v(f.to_world([a * size.x, b * size.y, size.z + dz]));
     let cells = (0..16)
         .filter(|i| {
             let (a, b) = (-0.75 + 0.5 * (i % 4) as f64, -0.75 + 0.5 * (i / 4) as f64);
-            [-0.01, 0.01, 0.03].iter().any(|dz| covered(V3::new(a * size.x, b * size.y, size.z + dz)))
+            distance(parent, &at(a, b, -0.01), &at(a, b, 0.04)) < 1e-9
         })
         .count();
     if cells < 12 {
@@ -332,6 +360,38 @@ pub(super) mod tests {
         // Fingertips either side of the box, 4 cm over it: the span's nearest point counts.
         assert!((distance(&obj, &at(-0.03, 0.0, 0.05), &at(0.03, 0.0, 0.05)) - 0.04).abs() < 1e-9);
         assert!(distance(&obj, &at(-0.03, 0.0, 0.0), &at(0.03, 0.0, 0.0)) < 1e-9, "across it");
+    }
+
+    #[test]
+    fn a_region_on_its_side_is_read_as_the_upright_box_libero_tests() {
+        // The wooden tray's site: local x along world -z, local z along world -x.
+        let turned = Frame { pos: [0.0, 0.3, 0.48], mat: [0.0, 0.0, -1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 0.0] };
+        let flat = Frame { pos: [0.5, 0.0, 0.9], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] };
+        let region = |frame: Frame, size: [f64; 3]| WorldRegion { frame, size, parent: None, joints: vec![] };
+        let world = World { regions: [("tray".to_string(), region(turned, [0.04, 0.078, 0.135])), ("table".to_string(), region(flat, [0.1, 0.2, 0.01]))].into(), ..World::default() };
+        let up = upright(&world);
+        let tray = &up.regions["tray"];
+        assert_eq!(tray.frame.axis(2), [0.0, 0.0, 1.0]);
+        let m = Matrix3::from_row_slice(&tray.frame.mat);
+        assert!((m.determinant() - 1.0).abs() < 1e-12, "a rotation");
+        // The same world-aligned box as in_box's |R·size|: 13.5 cm along x, 7.8 along y, 4 high.
+        let h = (m * v(tray.size)).abs();
+        assert!((h - V3::new(0.135, 0.078, 0.04)).norm() < 1e-12, "{h:?}");
+        assert_eq!(up.regions["table"], world.regions["table"], "an upright region is left as it is");
+        assert!(matches!(upright(&World { regions: [("table".to_string(), region(flat, [0.1, 0.2, 0.01]))].into(), ..World::default() }), std::borrow::Cow::Borrowed(_)));
+    }
+
+    #[test]
+    fn a_thin_board_over_a_region_is_a_roof_with_the_open_side_out() {
+        // A shelf 30 × 20 cm: base, back wall at -y, sides, and a 5 mm board 1.5 cm over the
+        // region's top, open towards +y.
+        let board = part([0.0, 0.0, 0.1575], [0.15, 0.1, 0.0025]);
+        let shelf = vec![part([0.0, 0.0, -0.005], [0.15, 0.1, 0.005]), part([0.0, -0.1, 0.08], [0.15, 0.005, 0.08]), part([0.15, 0.0, 0.08], [0.005, 0.1, 0.08]), part([-0.15, 0.0, 0.08], [0.005, 0.1, 0.08])];
+        let region = WorldRegion { frame: Frame { pos: [0.0, 0.0, 0.07], mat: IDENTITY }, size: [0.14, 0.09, 0.07], parent: Some("shelf".into()), joints: vec![] };
+        let world = |parts: Vec<Part>| World { objects: [("shelf".to_string(), object(parts))].into(), regions: [("r".to_string(), region.clone())].into(), ..World::default() };
+        let out = enclosure(&world([shelf.clone(), vec![board]].concat()), "r").expect("a roof");
+        assert!((out - V3::y()).norm() < 1e-9, "{out:?}");
+        assert!(enclosure(&world(shelf), "r").is_none(), "no board, no roof");
     }
 
     #[test]

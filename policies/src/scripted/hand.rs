@@ -52,7 +52,9 @@ pub(super) fn orientation_error(h: &Hand, approach: &V3, closing: &V3) -> V3 {
     if c.dot(&h.closing3) < 0.0 {
         c = -c;
     }
-    (grip_frame(&approach.normalize(), &c) * grip_frame(&h.approach, &h.closing3).inverse()).scaled_axis()
+    let e = (grip_frame(&approach.normalize(), &c) * grip_frame(&h.approach, &h.closing3).inverse()).scaled_axis();
+    // Two frames a rounding apart have a trace just over 3, whose angle's acos is NaN.
+    if e.iter().all(|x| x.is_finite()) { e } else { V3::zeros() }
 }
 
 /// The frame of a hand whose fingers point along unit `approach` and close along `closing`

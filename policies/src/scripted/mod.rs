@@ -6,9 +6,10 @@
 //! order except that closing comes last. `On`/`In` is a pick-and-place ([`place`]): a grasp
 //! synthesized from the object's collision boxes (or its rim, for a one-mesh bowl), a carry above
 //! the target, a put-down on the freest spot or, for a container, the spot with most room to its
-//! walls; a cavity under a roof (the microwave) is entered sideways through its open face.
+//! walls; a cavity under a roof (the microwave, a shelf) is entered sideways through its open
+//! face. Regions are read as the upright boxes LIBERO's `In` tests ([`geometry::upright`]).
 //! `Open`/`Close`/`TurnOn`/`TurnOff` work a joint ([`articulate`]): pull a drawer by its handle,
-//! push a drawer or door shut, grasp and twist a knob. A closed drawer that something must go
+//! push a drawer or door shut, swing a door open by its handle, grasp and twist a knob. A closed drawer that something must go
 //! into is opened first. Every skill is a closed loop on the current state, re-checked each
 //! step, and started over when its atom does not hold at the end.
 
@@ -22,7 +23,7 @@ mod geometry;
 mod hand;
 mod place;
 
-use articulate::articulate_step;
+use articulate::{Motion, articulate_step};
 use geometry::{Grasp, V3};
 use hand::{Hand, hand, hold};
 use place::place_step;
@@ -122,6 +123,8 @@ struct Progress {
     place: Option<V3>,
     /// For a target under a roof, the direction out of its opening.
     entry: Option<V3>,
+    /// How a joint is being worked, chosen with the grasp.
+    motion: Option<Motion>,
 }
 
 pub struct Scripted {
@@ -166,6 +169,7 @@ impl Scripted {
     }
 
     fn act_in(&mut self, world: &World) -> Result<[f64; 7], PolicyError> {
+        let world = &*geometry::upright(world);
         let h = hand(world)?;
         let home = *self.home.get_or_insert((h.pos, h.closing));
         let need_new = match &self.progress {
@@ -186,6 +190,7 @@ impl Scripted {
                 last: V3::zeros(),
                 place: None,
                 entry: None,
+                motion: None,
             });
         }
         let Some(p) = self.progress.as_mut() else {

@@ -146,7 +146,11 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
             let axis = match p.entry {
                 Some(_) if p.phase == Phase::Carry => Rotation3::from_axis_angle(&V3::z_axis(), turn.clamp(-0.15, 0.15)) * h.closing,
                 Some(_) => h.closing,
-                None => place_axis(world, target, inside, obj, h).unwrap_or(p.grasp.expect("planned").axis),
+                // Turned towards the placing yaw at most 0.15 rad a step: a quick turn swings a
+                // heavy object (a frying pan held by its handle) out of the fingers.
+                None => place_axis(world, target, inside, obj, h).map_or(p.grasp.expect("planned").axis, |a| {
+                    Rotation3::from_axis_angle(&V3::z_axis(), yaw_between(&h.closing, &a).clamp(-0.15, 0.15)) * h.closing
+                }),
             };
             // The staging point puts the object's leading side 3 cm outside the region's face.
             let staging = p.entry.map_or(grip_goal, |out| {
@@ -276,10 +280,16 @@ pub(super) fn place_axis(world: &World, target: &str, inside: bool, obj: &WorldO
     Some(Rotation3::from_axis_angle(&V3::z_axis(), turn) * h.closing)
 }
 
-/// The region's narrow horizontal axis and the yaw that turns the object's narrow axis onto it.
+/// The region's narrow horizontal axis and the yaw that turns the object's narrow axis onto it;
+/// `None` where turning does not help: the object fits across the region's narrow side at any
+/// yaw (a bowl in a drawer), or at none (a frying pan on a shelf).
 pub(super) fn place_axis_turn(region: &WorldRegion, obj: &WorldObject) -> Option<(V3, f64)> {
     let (sx, sy) = (region.size[0], region.size[1]);
-    if (sx - sy).abs() < 0.01 {
+    let points: Vec<V3> = obj.parts.iter().flat_map(corners).collect();
+    let widths: Vec<f64> = yaw_axes().map(|u| interval(&points, &u)).map(|(lo, hi)| hi - lo).collect();
+    let (narrowest, widest) = widths.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), w| (lo.min(*w), hi.max(*w)));
+    let across = 2.0 * sx.min(sy) - 0.01;
+    if (sx - sy).abs() < 0.01 || widest < across || narrowest > across {
         return None;
     }
     let narrow = v(region.frame.axis(if sx <= sy { 0 } else { 1 }));
@@ -299,4 +309,25 @@ pub(super) fn carry_height(world: &World, held: &WorldObject, target: &str, gras
         (None, None) => b.lo.z,
     };
     target_top.max(b.lo.z) + 0.08 + (grasp.pos.z - b.lo.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use libero_interface::Frame;
+
+    use super::super::geometry::tests::{IDENTITY, object, part};
+    use super::*;
+
+    #[test]
+    fn the_placing_yaw_is_turned_only_where_turning_makes_the_object_fit() {
+        // A region 7 cm by 20 cm.
+        let slot = WorldRegion { frame: Frame { pos: [0.0; 3], mat: IDENTITY }, size: [0.035, 0.1, 0.05], parent: None, joints: vec![] };
+        // A book 2.4 × 9.8 cm, its narrow side along y: turned a quarter onto x.
+        let book = object(vec![part([0.0; 3], [0.049, 0.012, 0.06])]);
+        let (narrow, turn) = place_axis_turn(&slot, &book).expect("the book fits only turned");
+        assert!(narrow.x.abs() > 0.99 && (turn.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{narrow:?} {turn}");
+        // A 4 cm box fits at any yaw (5.7 cm across its diagonal), a 25 cm pan at none.
+        assert!(place_axis_turn(&slot, &object(vec![part([0.0; 3], [0.02, 0.02, 0.02])])).is_none());
+        assert!(place_axis_turn(&slot, &object(vec![part([0.0; 3], [0.125, 0.125, 0.02])])).is_none());
+    }
 }
