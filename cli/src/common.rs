@@ -165,14 +165,17 @@ pub fn load(task: Task, offscreen: usize) -> Result<Loaded> {
 /// The task of `start` loaded and its episode started: `--variation`'s scene variations join the
 /// task's, its episode variations come after the pool entry; then `--set` poses.
 pub fn start_episode(start: &StartArgs, offscreen: usize, replan: usize) -> Result<(Loaded, Env, Started)> {
+    // Bad input is refused before the task's data is looked up (which may download it).
+    let variations = match &start.variation {
+        Some(file) => libero_core::run::start::read_variations(file).map_err(CliError::usage)?,
+        None => Vec::new(),
+    };
     let mut task = find_task(&start.task, start.suite.as_deref(), start.embodiment.as_deref())?;
     let mut extra = Vec::new();
-    if let Some(file) = &start.variation {
-        for v in libero_core::run::start::read_variations(file).map_err(CliError::usage)? {
-            match v {
-                Variation::Scene(v) => task.scene_variations.push(v),
-                Variation::Episode(v) => extra.push(v),
-            }
+    for v in variations {
+        match v {
+            Variation::Scene(v) => task.scene_variations.push(v),
+            Variation::Episode(v) => extra.push(v),
         }
     }
     // Checked before the scene is compiled.
