@@ -100,6 +100,14 @@ fn the_expert_slides_a_frying_pan_onto_a_shelf_under_its_board() {
 }
 
 #[test]
+fn the_expert_leans_its_fingers_to_grasp_a_bottle_next_to_the_robots_base() {
+    // The salad dressing stands 24 cm in front of the base: a hand pointing straight down gets
+    // no nearer than 3 cm short of it with the elbow folded to its limit, and came down on the
+    // bottle's cap and knocked it over.
+    solves_eval_episode("libero_90/LIVING_ROOM_SCENE4_pick_up_the_salad_dressing_and_put_it_in_the_tray", 1);
+}
+
+#[test]
 fn temperature_noise_is_seeded_per_episode() {
     let id = "libero_goal/put_the_bowl_on_the_plate";
     let (_, _, a) = solve(id, "panda", 0.3, 7);

@@ -202,6 +202,9 @@ pub struct World {
     /// The gripper's collision geoms (the arm's hand link and all below it), each as a box, for
     /// the clearance of a hand about to go somewhere.
     pub hand: Vec<Part>,
+    /// The arm's root body (`robot0_base`), world frame: a hand pointing straight down cannot
+    /// reach what stands close in front of it.
+    pub base: [f64; 3],
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -87,7 +87,9 @@ pub fn snapshot(env: &Env) -> World {
         .map(|((body, offset), k)| (k.name.clone(), crate::observe::tracks::body_point(env, *body, &(*offset).into()).into()))
         .collect();
     let hand = cs.index.hand_geoms.iter().copied().map(part).collect();
-    World { goal, objects, regions, grip: frame(data.site_xpos()[grip], data.site_xmat()[grip]), keypoints, hand }
+    // Every embodiment's arm file roots at a body `base` (robosuite's robot.xml), prefixed.
+    let base = usize::try_from(model.name_to_id(MjtObj::mjOBJ_BODY, "robot0_base")).map_or([0.0; 3], |b| body_frame(b).pos);
+    World { goal, objects, regions, grip: frame(data.site_xpos()[grip], data.site_xmat()[grip]), keypoints, hand, base }
 }
 
 #[cfg(test)]
@@ -111,6 +113,7 @@ mod tests {
         let (pos, mat) = env.grip_pose();
         assert_eq!((w.grip.pos, w.grip.mat), (pos, mat));
         assert_eq!(w.keypoints.keys().collect::<Vec<_>>(), ["flange", "tcp"]);
+        assert_eq!(w.base, [0.0, 0.0, 0.8], "the fixture's robot0_base");
         assert!(!w.hand.is_empty() && w.hand.iter().all(|p| p.body.starts_with("robot0_") || p.body.starts_with("gripper0_")), "{:?}", w.hand);
     }
 }

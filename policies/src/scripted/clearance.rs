@@ -82,7 +82,7 @@ mod tests {
             ("table".to_string(), object(vec![part([0.3, 0.0, -0.05], [0.5, 0.5, 0.05])])),
             ("plate".to_string(), object(vec![part([0.3, 0.0, 0.01], [0.2, 0.2, 0.01])])),
         ]);
-        let world = World { goal: vec![], objects, regions: BTreeMap::new(), grip: Frame { pos: [0.0; 3], mat: IDENTITY }, keypoints: BTreeMap::new(), hand: vec![palm] };
+        let world = World { goal: vec![], objects, regions: BTreeMap::new(), grip: Frame { pos: [0.0; 3], mat: IDENTITY }, keypoints: BTreeMap::new(), hand: vec![palm], base: [0.0; 3] };
         let h = Hand { pos: V3::zeros(), approach: -V3::z(), closing: V3::x(), closing3: V3::x(), fingertips: [V3::zeros(); 2] };
         let c = Clearance::new(&world, &h, "plate");
         let at = V3::new(0.3, 0.0, 0.005);

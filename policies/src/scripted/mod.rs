@@ -7,7 +7,9 @@
 //! synthesized from the object's collision boxes (or its rim, for a one-mesh bowl), a carry above
 //! the target, a put-down on the freest spot or, for a container, the spot with most room to its
 //! walls; a cavity under a roof (the microwave, a shelf) is entered sideways through its open
-//! face. Regions are read as the upright boxes LIBERO's `In` tests ([`geometry::upright`]).
+//! face; a grasp the hand cannot reach pointing straight down (near the robot's base) is reached with
+//! the fingers leaning towards it. Regions are read as the upright boxes LIBERO's `In` tests
+//! ([`geometry::upright`]).
 //! `Open`/`Close`/`TurnOn`/`TurnOff` work a joint ([`articulate`]): pull a drawer by its handle,
 //! push a drawer or door shut, swing a door open by its handle, grasp and twist a knob. A closed drawer that something must go
 //! into is opened first. Every skill is a closed loop on the current state, re-checked each
@@ -119,6 +121,11 @@ struct Progress {
     /// Consecutive steps the hand has not moved: a motion blocked by contact counts as done.
     still: u32,
     last: V3,
+    /// The grip site's horizontal motion over the last step.
+    shift: V3,
+    /// How far the fingers lean off straight down while grasping (horizontal, the tangent of
+    /// the lean): towards an object the hand cannot reach from above ([`place`]).
+    tilt: V3,
     /// Where the held object's origin goes.
     place: Option<V3>,
     /// For a target under a roof, the direction out of its opening.
@@ -188,6 +195,8 @@ impl Scripted {
                 held: None,
                 still: 0,
                 last: V3::zeros(),
+                shift: V3::zeros(),
+                tilt: V3::zeros(),
                 place: None,
                 entry: None,
                 motion: None,
@@ -198,6 +207,7 @@ impl Scripted {
         };
         p.steps += 1;
         p.still = if (h.pos - p.last).norm() < 0.001 { p.still + 1 } else { 0 };
+        p.shift = V3::new(h.pos.x - p.last.x, h.pos.y - p.last.y, 0.0);
         p.last = h.pos;
         let skill = p.skill.clone();
         match skill {

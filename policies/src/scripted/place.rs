@@ -70,6 +70,7 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
     let obj = object(world, name)?;
     let origin = v(obj.frame.pos);
     if p.grasp.is_none() {
+        p.tilt = V3::zeros();
         p.entry = if inside { enclosure(world, target) } else { None };
         let clearance = Clearance::new(world, h, name);
         let g = plan_grasp(obj, p.entry.is_some(), &|g| clearance.clear(g));
@@ -82,17 +83,23 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
         Phase::Approach => {
             let g = p.grasp.expect("planned above");
             let above = transit(p, h, V3::new(g.pos.x, g.pos.y, g.pos.z + DESCENT));
-            if reached(h, above, g.axis, 0.02) || timed_out {
+            let down = lean(p, world, h, above);
+            if reached_pose(h, above, down, g.axis, 0.02) || timed_out {
                 advance(p, Phase::Descend);
             }
-            steer(h, above, g.axis, 1.0, -1.0)
+            steer_pose(h, above, down, g.axis, 1.0, -1.0)
         }
         Phase::Descend => {
             let g = p.grasp.expect("planned in Approach");
-            if reached(h, g.pos, g.axis, 0.008) || timed_out {
+            let down = lean(p, world, h, g.pos);
+            if reached_pose(h, g.pos, down, g.axis, 0.008) || timed_out {
                 advance(p, Phase::Close);
             }
-            steer(h, g.pos, g.axis, 0.7, -1.0)
+            // Not further down while the hand is short of a grasp near the base: the fingers
+            // would come down on the object's top and tip it over.
+            let short = near_base(world, h, g.pos) && (g.pos.xy() - h.pos.xy()).norm() > 0.015;
+            let to = if short { V3::new(g.pos.x, g.pos.y, g.pos.z.max(h.pos.z)) } else { g.pos };
+            steer_pose(h, to, down, g.axis, 0.7, -1.0)
         }
         Phase::Close => {
             let g = p.grasp.expect("planned in Approach");
@@ -101,7 +108,7 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
                 p.held = Some(Held { origin: origin - h.pos, bottom: origin.z - lowest, hang: h.pos.z - lowest, carry_z });
                 advance(p, Phase::Lift);
             }
-            steer(h, g.pos, g.axis, 0.3, 1.0)
+            steer_pose(h, g.pos, leaning(p.tilt), g.axis, 0.3, 1.0)
         }
         Phase::Lift => {
             let g = p.grasp.expect("planned in Approach");
@@ -113,7 +120,7 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
             let up = V3::new(g.pos.x, g.pos.y, p.carry_z);
             if !in_hand(obj, h, &held, 0.05, true) {
                 retry(p);
-            } else if reached(h, up, h.closing, 0.02) || timed_out {
+            } else if reached_pose(h, up, leaning(p.tilt), h.closing, 0.02) || timed_out {
                 let held = Held { origin: origin - h.pos, bottom: origin.z - bounds(obj).lo.z, ..held };
                 p.held = Some(held);
                 p.place = Some(place_target(world, name, held.bottom, target, inside)?);
@@ -121,10 +128,14 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
             }
             // Slowly off the support: a jerk swings a heavy object out of a rim pinch.
             let speed = if h.pos.z - g.pos.z < 0.04 { 0.25 } else { 0.8 };
-            steer(h, up, g.axis, speed, 1.0)
+            steer_pose(h, up, leaning(p.tilt), g.axis, speed, 1.0)
         }
         Phase::Carry | Phase::Lower | Phase::Insert => {
             let to = p.place.expect("planned in Lift");
+            // A lean taken to reach the grasp is straightened out over a few steps once the
+            // object is up: at once it would swing the object in the fingers.
+            p.tilt *= 0.8;
+            let down = leaning(p.tilt);
             if !in_hand(obj, h, &p.held.expect("captured in Close"), 0.06, false) {
                 retry(p);
                 return Ok(steer(h, h.pos, h.closing, 0.0, 1.0));
@@ -165,20 +176,20 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
                     if (reached(h, above, axis, 0.015) && turn.abs() < 0.15) || timed_out {
                         advance(p, Phase::Lower);
                     }
-                    steer(h, above, axis, 1.0, 1.0)
+                    steer_pose(h, above, down, axis, 1.0, 1.0)
                 }
                 Phase::Lower if p.entry.is_some() => {
                     if reached(h, staging, axis, 0.01) || timed_out {
                         advance(p, Phase::Insert);
                     }
-                    steer(h, staging, axis, 0.6, 1.0)
+                    steer_pose(h, staging, down, axis, 0.6, 1.0)
                 }
                 _ => {
                     // Let go as soon as the atom holds (inside the region, resting on the target).
                     if world.goal[p.atom].holds || reached(h, grip_goal, axis, 0.008) || timed_out {
                         advance(p, Phase::Release);
                     }
-                    steer(h, grip_goal, axis, 0.6, 1.0)
+                    steer_pose(h, grip_goal, down, axis, 0.6, 1.0)
                 }
             }
         }
@@ -210,6 +221,37 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
         }
         Phase::Done => hold(h),
     })
+}
+
+/// The steepest lean (its tangent, about 30°) the fingers take towards a grasp.
+const MAX_LEAN: f64 = 0.58;
+
+/// The fingers' direction for a grasp at `target`, leaning further towards it while the hand
+/// stands more than 1 cm short of it near the base and no longer gets closer: there the elbow
+/// is folded to its limit (the Panda's joint 4 at -3.07) before a hand pointing straight down
+/// gets to the grasp, and leaning the fingers towards the base moves the wrist away from it.
+fn lean(p: &mut Progress, world: &World, h: &Hand, target: V3) -> V3 {
+    let short = V3::new(target.x - h.pos.x, target.y - h.pos.y, 0.0);
+    if near_base(world, h, target) && short.norm() > 0.01 && p.shift.norm() < 0.001 && p.tilt.norm() < MAX_LEAN {
+        p.tilt += short.normalize() * 0.03;
+        // Leaning turns the hand about the grip site, which stays put: not a stall.
+        p.still = 0;
+    }
+    leaning(p.tilt)
+}
+
+/// Whether the hand falls short of `target` because it is near the robot's base: within 35 cm of
+/// it (horizontally) and short on the base's side. Short elsewhere it is held by contact (a
+/// finger on a book's edge), where leaning would only push it off the grasp.
+fn near_base(world: &World, h: &Hand, target: V3) -> bool {
+    let to_base = (v(world.base) - h.pos).xy();
+    let short = (target - h.pos).xy();
+    to_base.norm() < 0.35 && short.dot(&to_base) > 0.7 * short.norm() * to_base.norm()
+}
+
+/// Straight down, leaning by horizontal `tilt` (its tangent).
+fn leaning(tilt: V3) -> V3 {
+    (tilt - V3::z()).normalize()
 }
 
 /// Whether the object still sits in the hand as it did when the grasp closed (or when the lift
