@@ -87,8 +87,7 @@ pub fn snapshot(env: &Env) -> World {
         .map(|((body, offset), k)| (k.name.clone(), crate::observe::tracks::body_point(env, *body, &(*offset).into()).into()))
         .collect();
     let hand = cs.index.hand_geoms.iter().copied().map(part).collect();
-    // Every embodiment's arm file roots at a body `base` (robosuite's robot.xml), prefixed.
-    let base = usize::try_from(model.name_to_id(MjtObj::mjOBJ_BODY, "robot0_base")).map_or([0.0; 3], |b| body_frame(b).pos);
+    let base = body_frame(cs.index.base_body).pos;
     World { goal, objects, regions, grip: frame(data.site_xpos()[grip], data.site_xmat()[grip]), keypoints, hand, base }
 }
 

@@ -35,6 +35,8 @@ pub struct SceneIndex {
     pub hand_body: usize,
     /// The gripper's collision geoms: those of the hand body's subtree that collide.
     pub hand_geoms: Vec<usize>,
+    /// The arm's root body: every arm file roots at a body `base` (robosuite's robot.xml).
+    pub base_body: usize,
     pub objects: Vec<ObjectIndex>,
     pub regions: Vec<RegionIndex>,
     /// The MuJoCo cameras of the benchmark's `agentview` and `wrist` views.
@@ -193,6 +195,7 @@ impl SceneIndex {
             grip_site: id_of(model, MjtObj::mjOBJ_SITE, &scene.robot.grip_site).ok_or_else(|| missing("site", &scene.robot.grip_site))?,
             hand_body,
             hand_geoms,
+            base_body: id_of(model, MjtObj::mjOBJ_BODY, "robot0_base").ok_or_else(|| missing("body", "robot0_base"))?,
             objects,
             regions,
             geom_owner,

@@ -231,9 +231,10 @@ const MAX_LEAN: f64 = 0.58;
 /// is folded to its limit (the Panda's joint 4 at -3.07) before a hand pointing straight down
 /// gets to the grasp, and leaning the fingers towards the base moves the wrist away from it.
 fn lean(p: &mut Progress, world: &World, h: &Hand, target: V3) -> V3 {
-    let short = V3::new(target.x - h.pos.x, target.y - h.pos.y, 0.0);
+    let short = (target - h.pos).xy();
     if near_base(world, h, target) && short.norm() > 0.01 && p.shift.norm() < 0.001 && p.tilt.norm() < MAX_LEAN {
-        p.tilt += short.normalize() * 0.03;
+        let short = short.normalize() * 0.03;
+        p.tilt += V3::new(short.x, short.y, 0.0);
         // Leaning turns the hand about the grip site, which stays put: not a stall.
         p.still = 0;
     }
