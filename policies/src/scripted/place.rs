@@ -75,6 +75,12 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
         let clearance = Clearance::new(world, h, name);
         let g = plan_grasp(obj, p.entry.is_some(), &|g| clearance.clear(g));
         p.carry_z = carry_height(world, obj, target, &g);
+        // Onto a surface, the carry also clears what lies on the way (into a container or a
+        // cavity the staging point, not the spot, is where the carry ends).
+        if !inside {
+            let to = place_target(world, name, origin.z - bounds(obj).lo.z, target, false)?;
+            p.carry_z = clearance.carry_height(obj, &g, g.pos + (to - origin), p.carry_z);
+        }
         p.grasp = Some(g);
     }
     let carry_z = p.carry_z;
