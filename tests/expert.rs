@@ -108,6 +108,14 @@ fn the_expert_leans_its_fingers_to_grasp_a_bottle_next_to_the_robots_base() {
 }
 
 #[test]
+fn the_expert_carries_a_mug_over_the_caddy_it_puts_it_next_to() {
+    // The mug, held by its handle, goes next to the caddy's 17 cm back; carried at the height
+    // the table region alone asks for, the fingers ran into the caddy and the mug swung out of
+    // them (every failing episode of the task, 5/20 before the carry cleared the way).
+    solves_eval_episode("libero_90/STUDY_SCENE1_pick_up_the_yellow_and_white_mug_and_place_it_to_the_right_of_the_caddy", 0);
+}
+
+#[test]
 fn temperature_noise_is_seeded_per_episode() {
     let id = "libero_goal/put_the_bowl_on_the_plate";
     let (_, _, a) = solve(id, "panda", 0.3, 7);
