@@ -116,6 +116,13 @@ fn the_expert_carries_a_mug_over_the_caddy_it_puts_it_next_to() {
 }
 
 #[test]
+fn the_expert_holds_a_mug_no_deeper_than_its_fingers_are_long() {
+    // The red mug's handle and wall were pinched 6.8 cm under its top, the palm came down on
+    // the rim and tipped the mug over (seed 0 episode 0 failed; 15/20 on the task before).
+    solves_eval_episode("libero_90/LIVING_ROOM_SCENE5_put_the_red_mug_on_the_left_plate", 0);
+}
+
+#[test]
 fn temperature_noise_is_seeded_per_episode() {
     let id = "libero_goal/put_the_bowl_on_the_plate";
     let (_, _, a) = solve(id, "panda", 0.3, 7);

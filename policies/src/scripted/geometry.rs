@@ -104,14 +104,15 @@ pub(super) const OPEN_HALF: f64 = 0.038;
 
 /// A top-down grasp from the collision boxes: the fingers' band must hold between 1 and 7.5 cm
 /// of material along the closing axis, and everything the open fingers sweep past on the way
-/// down must fit between them. Among the grasps that pass, the one nearest the object's centre
-/// (in plan and height) wins: a can at mid-height, a moka pot by its handle, a bottle by its
-/// body. With `reach_out` the one farthest out wins (a mug by its handle, so the hand can stay
+/// down must fit between them, and a mug's no deeper than the fingers are long. Among the
+/// grasps that pass, the one nearest the object's centre (in plan and height) wins: a can at
+/// mid-height, a moka pot by its handle, a bottle by its body. With `reach_out` the one farthest out wins (a mug by its handle, so the hand can stay
 /// outside the microwave the mug goes into). Of the 50 best, the first that is `clear` (the hand
 /// meets nothing on its way down); if none is, the best.
 pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn Fn(&Grasp) -> bool) -> Option<Grasp> {
     let b = bounds(obj);
     let centre = b.center();
+    let cup = ["mug", "cup"].iter().any(|k| obj.category.contains(k));
     let boxes: Vec<[V3; 8]> = obj.parts.iter().map(corners).collect();
     let z_ranges: Vec<(f64, f64)> = boxes.iter().map(|c| interval(c, &V3::z())).collect();
     let top = b.hi.z - 0.008;
@@ -139,6 +140,13 @@ pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn F
                 let mid = (held.0 + held.1) / 2.0;
                 let swept = along(z - 0.01, z + FINGER_LENGTH);
                 if swept.0 < mid - OPEN_HALF || swept.1 > mid + OPEN_HALF {
+                    continue;
+                }
+                // A mug is held no deeper than the fingers are long: the palm came down on its
+                // rim and tipped it over. Books and bottles bear the palm (held as high, books
+                // no longer went onto the shelf).
+                let above = along(z + FINGER_LENGTH, f64::INFINITY);
+                if cup && above.0 < mid + OPEN_HALF && above.1 > mid - OPEN_HALF {
                     continue;
                 }
                 let pos = u * mid + w * aw + V3::z() * z;
