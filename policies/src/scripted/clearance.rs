@@ -62,8 +62,8 @@ impl Clearance {
 
     /// The lowest grip height, from `z` up, at which the hand at grasp `g` and the object it
     /// holds (`held`, as it stands now), carried level along the straight line from the grasp
-    /// to `to`, pass every other object with [`CARRY_MARGIN`] to spare, in 2 cm steps; at most
-    /// [`MAX_CARRY_RAISE`] above `z`. The carry height from the target's top alone let a hand
+    /// to `to`, pass every other object with [`CARRY_MARGIN`] to spare (2 cm steps along the
+    /// way, 1 cm steps up); at most [`MAX_CARRY_RAISE`] above `z`. The carry height from the target's top alone let a hand
     /// holding a mug by its handle sweep through the tall back of the caddy the mug goes next to.
     pub(super) fn carry_height(&self, held: &WorldObject, g: &Grasp, to: V3, z: f64) -> f64 {
         let at = |p: V3| grip_pose(p, &-V3::z(), &g.axis);

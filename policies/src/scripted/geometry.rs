@@ -90,7 +90,12 @@ pub(super) struct Grasp {
 /// Objects that are one hollow mesh (bowls, mugs, plates): no narrow dimension, so they are
 /// grasped at the rim.
 pub(super) fn is_rimmed(obj: &WorldObject) -> bool {
-    obj.parts.len() == 1 && ["bowl", "ramekin", "mug", "cup", "plate"].iter().any(|k| obj.category.contains(k))
+    obj.parts.len() == 1 && (is_cup(obj) || ["bowl", "ramekin", "plate"].iter().any(|k| obj.category.contains(k)))
+}
+
+/// Mugs and cups: light, hollow, with a narrow rim that tips them when pressed.
+fn is_cup(obj: &WorldObject) -> bool {
+    ["mug", "cup"].iter().any(|k| obj.category.contains(k))
 }
 
 /// Half the width of a finger across its closing axis.
@@ -106,13 +111,14 @@ pub(super) const OPEN_HALF: f64 = 0.038;
 /// of material along the closing axis, and everything the open fingers sweep past on the way
 /// down must fit between them, and a mug's no deeper than the fingers are long. Among the
 /// grasps that pass, the one nearest the object's centre (in plan and height) wins: a can at
-/// mid-height, a moka pot by its handle, a bottle by its body. With `reach_out` the one farthest out wins (a mug by its handle, so the hand can stay
-/// outside the microwave the mug goes into). Of the 50 best, the first that is `clear` (the hand
-/// meets nothing on its way down); if none is, the best.
+/// mid-height, a moka pot by its handle, a bottle by its body. With `reach_out` the one
+/// farthest out wins (a mug by its handle, so the hand can stay outside the microwave the mug
+/// goes into). Of the 50 best, the first that is `clear` (the hand meets nothing on its way
+/// down); if none is, the best.
 pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn Fn(&Grasp) -> bool) -> Option<Grasp> {
     let b = bounds(obj);
     let centre = b.center();
-    let cup = ["mug", "cup"].iter().any(|k| obj.category.contains(k));
+    let cup = is_cup(obj);
     let boxes: Vec<[V3; 8]> = obj.parts.iter().map(corners).collect();
     let z_ranges: Vec<(f64, f64)> = boxes.iter().map(|c| interval(c, &V3::z())).collect();
     let top = b.hi.z - 0.008;
