@@ -7,6 +7,7 @@ pub mod fingerprint;
 pub mod grid;
 pub mod merge;
 pub mod prediction;
+pub mod records;
 pub mod reference;
 pub mod report;
 pub mod run_dir;
