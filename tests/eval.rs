@@ -228,7 +228,7 @@ fn a_second_eval_on_the_same_out_is_refused() {
     std::fs::write(out.join("lock"), std::process::id().to_string()).unwrap();
     let o = small_eval(&out, 1, &[]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("in use by another eval"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("in use by another writer"), "{}", stderr(&o));
     assert!(!out.join("episodes.jsonl").exists());
 }
 

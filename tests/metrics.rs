@@ -11,7 +11,8 @@ mod common;
 
 use common::{stderr, tmp};
 use libero_interface::RgbImage;
-use libero_world_models::{metrics, networks};
+use libero_wm_eval::networks;
+use libero_world_models::metrics;
 use serde_json::Value;
 
 const PACKAGES: [&str; 5] = ["numpy==1.26.4", "scipy==1.13.1", "scikit-image==0.24.0", "onnx==1.17.0", "onnxruntime==1.20.1"];

@@ -37,10 +37,21 @@ fn installed() -> PathBuf {
     .clone()
 }
 
+/// The wheel `scripts/test.sh` built before the tests (`LIBERO_INTEGRAL_WHEEL`, into the
+/// workspace's target folder, reusing its build), else one built here as `pip install` from the
+/// repository would, into a target folder of its own (this test runs inside `cargo test`,
+/// which holds the workspace's).
 fn install_wheel(venv: &Path) -> PathBuf {
+    let wheel = std::env::var_os("LIBERO_INTEGRAL_WHEEL").map(PathBuf::from).unwrap_or_else(|| build_wheel(venv));
+    assert!(wheel.file_name().unwrap().to_str().unwrap().contains("manylinux_2_35_x86_64"), "{}", wheel.display());
+    let ok = Command::new(venv.join("bin").join("python")).args(["-m", "pip", "install", "--quiet", "--force-reinstall", "--no-deps"]).arg(&wheel).status().unwrap().success();
+    assert!(ok, "pip install {}", wheel.display());
+    wheel
+}
+
+fn build_wheel(venv: &Path) -> PathBuf {
     let out = tmp("wheel");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    // A target folder of its own: this test runs inside `cargo test`, which holds the workspace's.
     let o = Command::new(venv.join("bin").join("maturin"))
         .args(["build", "--release", "--compatibility", "manylinux_2_35", "--auditwheel", "skip", "-m"])
         .arg(root.join("python/Cargo.toml"))
@@ -51,11 +62,7 @@ fn install_wheel(venv: &Path) -> PathBuf {
         .output()
         .unwrap();
     assert!(o.status.success(), "maturin build: {}", stderr(&o));
-    let wheel = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "whl")).unwrap();
-    assert!(wheel.file_name().unwrap().to_str().unwrap().contains("manylinux_2_35_x86_64"), "{}", wheel.display());
-    let ok = Command::new(venv.join("bin").join("python")).args(["-m", "pip", "install", "--quiet", "--force-reinstall", "--no-deps"]).arg(&wheel).status().unwrap().success();
-    assert!(ok, "pip install {}", wheel.display());
-    wheel
+    std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "whl")).unwrap()
 }
 
 #[test]

@@ -73,8 +73,16 @@ fn scores(out: &Path) -> Vec<Value> {
 fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_copy_last_frame() {
     let dir = tmp("wm-offline");
     let dataset = dir.join("dataset");
-    let o = bin().args(["collect", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "0", "--max-steps", "40", "--out"]).arg(&dataset).output().unwrap();
+    // Seed 1: the oracle must start each episode from the init state `collect` gave it, which
+    // depends on the collection's episodes per seed (seed 0 would not tell).
+    let o = bin().args(["collect", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "1", "--max-steps", "40", "--out"]).arg(&dataset).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+    // A second writer of the dataset is refused, naming the one that holds it.
+    std::fs::write(dataset.join("lock"), format!("{} elsewhere", std::process::id())).unwrap();
+    let o = bin().args(["collect", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "1", "--max-steps", "40", "--resume", "--out"]).arg(&dataset).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("in use by another writer") && stderr(&o).contains("on elsewhere"), "{}", stderr(&o));
+    std::fs::remove_file(dataset.join("lock")).unwrap();
     // The recorded future as wm-eval decodes it, for the server's true-future mode.
     let d = libero_dataset::read::Recorded::open(&dataset).unwrap();
     let truth = dir.join("truth");
@@ -130,6 +138,16 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
         let psnr = oracle["metrics"][view]["psnr"]["mean"].as_f64().unwrap();
         assert!(psnr > 38.0 && psnr < 100.0, "{oracle}");
     }
+    // Resumed, the world models already scored are kept, not scored again; a second writer of
+    // the same --out is refused.
+    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "ceiling=oracle", "--condition", "actions", "--clips", "3", "--horizon", "6", "--resume", "--out"]).arg(&out).output().unwrap();
+    assert!(o.status.success() && stderr(&o).contains("ceiling: already scored"), "{}", stderr(&o));
+    assert_eq!(scores(&out), all);
+    std::fs::write(out.join("lock"), format!("{}", std::process::id())).unwrap();
+    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "copy-last-frame", "--clips", "3", "--horizon", "6", "--out"]).arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("in use by another writer"), "{}", stderr(&o));
+    std::fs::remove_file(out.join("lock")).unwrap();
     // Another protocol into the same --out is refused, in one line.
     let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "copy-last-frame", "--horizon", "5", "--out"]).arg(&out).output().unwrap();
     assert_eq!(o.status.code(), Some(2));

@@ -10,8 +10,9 @@ use std::time::Instant;
 
 use libero_core::data::DataRoot;
 use libero_core::bench::{StepBench, steps_per_second};
-use libero_core::results::{EpisodeResult, RunDir, RunSpec, TaskEntry};
+use libero_core::results::{EpisodeResult, RunDir};
 use libero_core::run::eval::{self, Options, Progress};
+use libero_core::run::preset::{Overrides, preset};
 use libero_core::task::Registry;
 
 const STEP_TASK: &str = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket";
@@ -39,18 +40,8 @@ fn row(what: &str, runs: Vec<f64>) {
 /// Episodes per minute of a whole `eval` run (scene compilation included), as a user times it.
 fn episodes_per_minute(data: &DataRoot, id: &str, policy: &str, episodes: usize, jobs: usize) -> f64 {
     let task = Registry::builtin().task(id).unwrap();
-    let spec = RunSpec {
-        policy: policy.into(),
-        suite: task.suite.clone(),
-        tasks: vec![TaskEntry::of(&task)],
-        seeds: vec![0],
-        episodes_per_task: episodes,
-        wait_steps: 10,
-        replan: 5,
-        protocol: "openpi".into(),
-        robot_init: Default::default(),
-        shard: None,
-    };
+    let overrides = Overrides { episodes: Some(episodes), seeds: Some(vec![0]), ..Overrides::default() };
+    let spec = preset("openpi").unwrap().spec(policy, &task.suite, std::slice::from_ref(&task), overrides);
     let dir = std::env::temp_dir().join(format!("libero-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let options = Options { jobs, resume: false, videos: 0, export: false, stop_on_error: true };

@@ -30,6 +30,14 @@ impl CliError {
         CliError::new(Class::Usage, message)
     }
 
+    /// A command left out of this build (its cargo feature is off): what to run instead.
+    #[cfg_attr(all(feature = "datasets", feature = "wm-eval"), allow(dead_code))]
+    pub fn not_built(command: &str, feature: &str) -> Self {
+        CliError::usage(format!(
+            "`{command}` is not in this build of libero-integral: run it through ./libero-integral, which builds it on its first use (a few minutes, once), or build with `cargo build --release -p libero-integral --features {feature}`"
+        ))
+    }
+
     pub fn exit_code(&self) -> u8 {
         match self.class {
             Class::Failed => 1,

@@ -1,15 +1,22 @@
-//! `collect`: a policy (the scripted expert by default) run over a suite's (task, seed,
-//! episode) grid on the worker pool, every episode recorded and written in grid order, whatever
-//! `--jobs` is, so the same command gives the same dataset.
+//! `collect` on the episode runner ([`libero_core::run::runner`]): every episode watched by a
+//! [`Recorder`], handed to the [`DatasetWriter`] in the run's order whatever `--jobs` is, so the
+//! same command gives the same dataset. An episode the infrastructure failed stops the
+//! collection there (the episodes after it would otherwise be written out of order); the
+//! episodes before it are committed, and `--resume` continues from it.
 
 use std::collections::{BTreeMap, BTreeSet};
 
 use libero_core::data::DataRoot;
-use libero_core::run::episode::{self, Protocol};
-use libero_core::run::scenes::{Parts, SceneCache, Slot};
-use libero_core::run::{Start, start};
+use libero_core::error::{EpisodeError, ErrorKind};
+use libero_core::observe::camera::Renderer;
+use libero_core::results::{EpisodeResult, RunSpec};
+use libero_core::run::Outcome;
+use libero_core::run::runner::{self, Cell, Episodes, Finished, MakePolicy, Runner, Sink};
+use libero_core::run::start::Started;
+use libero_core::sim::Env;
 use libero_core::task::Task;
-use libero_interface::{Needs, Policy, PolicyError};
+use libero_interface::PolicyError;
+use serde::{Deserialize, Serialize};
 
 use crate::record::{Recorder, Recording};
 use crate::writer::{DatasetWriter, Identity, WriteError};
@@ -20,22 +27,76 @@ pub enum CollectError {
     Write(#[from] WriteError),
     #[error(transparent)]
     Policy(#[from] PolicyError),
-    #[error("{task}, seed {seed}, episode {episode}: {message}")]
-    Episode { task: String, seed: u64, episode: usize, message: String },
+    #[error("{task}, seed {seed}, episode {episode} could not be run ({kind}): {message}")]
+    Episode { task: String, seed: u64, episode: usize, kind: &'static str, message: String },
 }
 
-/// What a collection runs.
-pub struct Plan<'a> {
-    pub tasks: &'a [Task],
-    pub seeds: &'a [u64],
-    pub episodes: usize,
-    pub wait: u32,
-    pub replan: usize,
+impl CollectError {
+    fn episode(r: EpisodeResult) -> Self {
+        CollectError::Episode { task: r.task, seed: r.seed, episode: r.episode, kind: r.error_kind.map_or("internal", |k| k.name()), message: r.error.unwrap_or_default() }
+    }
+}
+
+/// What a collection is, as `meta/libero-integral.json` keeps it: a resumed collection must be
+/// the same, and `wm-eval`'s oracle runs its episodes again from it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Collection {
+    /// The episodes: policy, tasks, seeds, episodes per seed, protocol.
+    pub run: RunSpec,
     pub success_only: bool,
     pub drop_noops: bool,
-    pub jobs: usize,
+}
+
+/// How episodes are recorded.
+#[derive(Debug, Clone)]
+pub struct RecordSettings {
+    /// Image side.
     pub size: usize,
+    /// The joint-state width (the widest arm of the collection).
     pub joints: usize,
+    pub drop_noops: bool,
+}
+
+/// The runner's [`Episodes`] for a dataset: a [`Recorder`] on every episode, keeping the images
+/// of chosen frames as drawn (`wm-eval`'s oracle; `collect` keeps none).
+pub struct Record {
+    pub settings: RecordSettings,
+    /// Per (task, seed, episode), the frames whose images to keep.
+    pub keep: BTreeMap<(String, u64, usize), BTreeSet<usize>>,
+}
+
+impl Episodes for Record {
+    type Watch<'r> = Recorder<'r>;
+    type Output = (Recording, Identity);
+
+    fn recording_size(&self, _cell: &Cell) -> Option<usize> {
+        Some(self.settings.size)
+    }
+
+    fn max_recording_size(&self) -> usize {
+        self.settings.size
+    }
+
+    fn watch<'r>(&self, cell: &Cell, env: &Env, recording: Option<&'r mut Renderer>, _started: &Started) -> Result<Recorder<'r>, EpisodeError> {
+        let internal = |e: String| EpisodeError::new(ErrorKind::Internal, e);
+        let renderer = recording.ok_or_else(|| internal("no recording renderer".into()))?;
+        let keep = self.keep.get(&(cell.task.id.clone(), cell.seed, cell.episode)).cloned().unwrap_or_default();
+        Ok(Recorder::new(env, renderer, 20.0, self.settings.joints, self.settings.drop_noops).map_err(internal)?.keeping(keep))
+    }
+
+    fn finish(&self, cell: &Cell, watch: Recorder<'_>, started: &Started, outcome: &Outcome) -> Result<(Recording, Identity), EpisodeError> {
+        let rec = watch.finish().map_err(|e| EpisodeError::new(ErrorKind::Internal, e))?;
+        let id = Identity {
+            task: cell.task.id.clone(),
+            instruction: started.info.instruction.clone(),
+            seed: cell.seed,
+            episode: cell.episode,
+            init_index: started.init_index,
+            variant: started.variant,
+            success: outcome.success,
+        };
+        Ok((rec, id))
+    }
 }
 
 /// What a collection did.
@@ -47,95 +108,65 @@ pub struct Collected {
     pub already: usize,
 }
 
-type Done = (usize, Result<(Recording, Identity), CollectError>);
-
-/// Runs and records episode `e` of `seed` on the worker's `slot`, keeping the images of the
-/// frames in `keep` as drawn. `collect` keeps none; `wm-eval`'s oracle runs a recorded episode
-/// again (episodes are deterministic) and keeps its clips' futures.
-pub fn record_episode(cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, plan: &Plan, task: &Task, seed: u64, e: usize, keep: &BTreeSet<usize>) -> Result<(Recording, Identity), String> {
-    cache.prepare(slot, task).map_err(|err| err.message)?;
-    let s = slot.as_mut().expect("slot was just prepared");
-    let needs: Needs = policy.needs();
-    // The policy's own images, if it asks for any, come from a renderer apart from the recording's.
-    let policy_size = (!needs.cameras.is_empty()).then_some(needs.image_size);
-    let Parts { env, states, policy: renderer, recording, .. } = s.parts(policy_size, Some(plan.size)).map_err(|err| err.message)?;
-    let how = Start::for_eval(task, seed, e, plan.episodes, states.rows, plan.replan);
-    let started = start(env, states, task, &how).map_err(|err| err.to_string())?;
-    policy.reset(&started.info, started.stream).map_err(|err| format!("policy failed at reset: {err}"))?;
-    let mut recorder = Recorder::new(env, recording.expect("asked for"), 20.0, plan.joints, plan.drop_noops)?.keeping(keep.clone());
-    let protocol = Protocol { wait_steps: plan.wait, replan: plan.replan, max_steps: task.max_steps };
-    let out = episode::run(env, renderer, policy, &needs, &started, &protocol, &mut recorder);
-    if let Some(err) = out.error.filter(|e| !e.kind.is_policy_fault()) {
-        return Err(err.message);
-    }
-    let rec = recorder.finish()?;
-    let id = Identity { task: task.id.clone(), instruction: started.info.instruction.clone(), seed, episode: e, init_index: started.init_index, variant: how.variant, success: out.success };
-    Ok((rec, id))
+/// The dataset writer as the runner's sink: episodes put back in the run's order, then
+/// written (or, with `success_only`, marked left out).
+struct Writing<'w, P> {
+    writer: &'w mut DatasetWriter,
+    success_only: bool,
+    /// The indices of the cells to run, in order, and how many are written.
+    order: Vec<usize>,
+    next: usize,
+    waiting: BTreeMap<usize, (Recording, Identity)>,
+    collected: Collected,
+    progress: P,
 }
 
-/// Runs the plan into `writer`, one policy per worker from `make_policy`.
-pub fn collect(data: &DataRoot, plan: &Plan, writer: &mut DatasetWriter, make_policy: &(dyn Fn(usize) -> Result<Box<dyn Policy>, PolicyError> + Sync), mut progress: impl FnMut(usize, usize, &Identity)) -> Result<Collected, CollectError> {
-    let grid: Vec<(usize, &Task, u64, usize)> = plan
-        .tasks
-        .iter()
-        .flat_map(|t| plan.seeds.iter().flat_map(move |&s| (0..plan.episodes).map(move |e| (t, s, e))))
-        .enumerate()
-        .map(|(i, (t, s, e))| (i, t, s, e))
-        .collect();
-    let mut collected = Collected::default();
-    let todo: Vec<_> = grid.iter().filter(|(_, t, s, e)| !writer.has(&t.id, *s, *e)).copied().collect();
-    collected.already = grid.len() - todo.len();
-    let total = todo.len();
-    let mut policies = Vec::new();
-    for w in 0..plan.jobs.max(1) {
-        let mut p = make_policy(w)?;
-        p.connect()?;
-        policies.push(std::sync::Mutex::new(Some(p)));
+impl<P: FnMut(usize, usize, &Identity)> Sink<(Recording, Identity)> for Writing<'_, P> {
+    type Error = CollectError;
+
+    fn has(&self, cell: &Cell) -> bool {
+        self.writer.has(&cell.task.id, cell.seed, cell.episode)
     }
-    let policies_size = policies[0].lock().unwrap().as_ref().map_or(1, |p| p.needs().image_size);
-    // Episodes finish out of order on several workers; they are written in grid order.
-    let order: Vec<usize> = todo.iter().map(|(i, ..)| *i).collect();
-    let mut next = 0;
-    let mut waiting: BTreeMap<usize, Result<(Recording, Identity), CollectError>> = BTreeMap::new();
-    let mut failure = None;
-    let cache = SceneCache::new(data, plan.size.max(policies_size));
-    libero_core::run::pool::run(
-        plan.jobs,
-        todo.iter().copied(),
-        |w| (policies[w].lock().unwrap().take().expect("one policy per worker"), None::<Slot>),
-        |(policy, slot), (i, task, seed, e)| -> Done {
-            let r = record_episode(&cache, slot, policy.as_mut(), plan, task, seed, e, &BTreeSet::new()).map_err(|message| CollectError::Episode { task: task.id.clone(), seed, episode: e, message });
-            (i, r)
-        },
-        |(_, r)| r.is_err(),
-        |(i, r)| -> Result<(), CollectError> {
-            waiting.insert(i, r);
-            while next < order.len() {
-                let Some(r) = waiting.remove(&order[next]) else { break };
-                next += 1;
-                match r {
-                    Err(e) => {
-                        failure.get_or_insert(e);
-                    }
-                    Ok((rec, id)) => {
-                        if plan.success_only && !id.success {
-                            writer.skip(&id);
-                            collected.left_out += 1;
-                        } else {
-                            writer.append(&rec, &id)?;
-                            collected.kept += 1;
-                            collected.frames += rec.frames;
-                        }
-                        progress(next, total, &id);
-                    }
-                }
+
+    fn start(&mut self, todo: &[Cell], already: usize) {
+        self.order = todo.iter().map(|c| c.index).collect();
+        self.collected.already = already;
+    }
+
+    fn accept(&mut self, f: Finished<'_, (Recording, Identity)>) -> Result<(), CollectError> {
+        // The runner stops at an episode that was not run; one of those never reaches here.
+        let Some(out) = f.output else { return Err(CollectError::episode(f.result)) };
+        self.waiting.insert(f.cell.index, out);
+        while let Some((rec, id)) = self.order.get(self.next).and_then(|i| self.waiting.remove(i)) {
+            self.next += 1;
+            if self.success_only && !id.success {
+                self.writer.skip(&id);
+                self.collected.left_out += 1;
+            } else {
+                self.writer.append(&rec, &id)?;
+                self.collected.kept += 1;
+                self.collected.frames += rec.frames;
             }
-            Ok(())
-        },
-    )?;
+            (self.progress)(self.next, self.order.len(), &id);
+        }
+        Ok(())
+    }
+}
+
+/// Runs `spec`'s episodes of `tasks` into `writer` on `jobs` workers, one policy per worker from
+/// `make_policy`; `progress(done, total, identity)` after each written episode.
+#[allow(clippy::too_many_arguments)]
+pub fn collect(data: &DataRoot, tasks: &[Task], spec: &RunSpec, settings: RecordSettings, success_only: bool, jobs: usize, writer: &mut DatasetWriter, make_policy: &MakePolicy, progress: impl FnMut(usize, usize, &Identity)) -> Result<Collected, CollectError> {
+    let runner = Runner { data, spec, jobs, stop_on_error: true };
+    let policies = runner.connect(make_policy)?;
+    let episodes = Record { settings, keep: BTreeMap::new() };
+    let mut sink = Writing { writer, success_only, order: vec![], next: 0, waiting: BTreeMap::new(), collected: Collected::default(), progress };
+    let ran = runner.run(policies, runner::cells(tasks, spec), &episodes, &mut sink);
+    // What was written before a failure is committed either way.
+    let Writing { writer, collected, .. } = sink;
     writer.commit()?;
-    match failure {
-        Some(e) => Err(e),
+    match ran?.stopped {
+        Some(r) => Err(CollectError::episode(r)),
         None => Ok(collected),
     }
 }

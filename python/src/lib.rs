@@ -501,7 +501,7 @@ fn task_ids(suite: &str) -> PyResult<Vec<String>> {
 /// (or `reset(seed=...)`) to replay an evaluation's episode.
 #[pyfunction]
 fn eval_stream(task_id: &str, seed: u64, episode: usize) -> u64 {
-    libero_core::run::episode::episode_seed(task_id, seed, episode)
+    libero_core::run::start::episode_seed(task_id, seed, episode)
 }
 
 #[pymodule]

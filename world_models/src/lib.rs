@@ -2,15 +2,14 @@
 //! composes them with a proposer: the oracle world model (the episode's own simulator),
 //! copy-last-frame (the floor), the privileged critic (progress toward the BDDL goal), and
 //! remote ones over openpi's framing; and how a world model's predicted frames are scored
-//! (`metrics`, `scoring`), online in a selection run and offline on a dataset (`offline`).
+//! (`metrics`, `scoring`), online in a selection run and offline on a dataset (the
+//! `libero-wm-eval` crate).
 //!
 //! [`registry`] is the built-in policies' registry with `select:...` added: the one table the
 //! command line reads policy names from.
 
 pub mod copy_last;
 pub mod metrics;
-pub mod networks;
-pub mod offline;
 pub mod oracle;
 pub mod privileged;
 pub mod remote;

@@ -2,17 +2,8 @@
 //! ground-truth tracks.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
-use libero_core::data::DataRoot;
-use libero_core::results::fingerprint::Fingerprint;
-use libero_core::results::{RunSpec, TaskEntry};
-use libero_core::scene::EmbodimentSpec;
-use libero_dataset::collect::{Plan, collect};
-use libero_dataset::writer::{Card, DatasetWriter, Keys, Layout};
-
-use crate::common::{SampleArgs, cap_steps, check_size, only_tasks, policy_help, selected_tasks};
-use crate::error::{CliError, Class, Result};
+use crate::common::{SampleArgs, policy_help};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum Format {
@@ -82,95 +73,109 @@ pub struct Args {
     max_steps: Option<u32>,
 }
 
-pub fn exec(args: Args) -> Result<()> {
-    check_size(args.size)?;
-    if args.size % 2 == 1 {
-        return Err(CliError::usage(format!("--size {}: H.264 video (yuv420p) needs an even size", args.size)));
-    }
-    if args.episodes == 0 || args.seeds.is_empty() || args.fps == 0 || !(args.max_file_mb > 0.0) || args.jobs == Some(0) {
-        return Err(CliError::usage("--episodes, --fps, --max-file-mb and --jobs must be at least 1, and --seeds must name a seed"));
-    }
-    let registry = libero_world_models::registry();
-    let probe = registry.build(&args.policy, 0)?;
-    let mut tasks = selected_tasks(&args.suite, &args.sample, None)?;
-    only_tasks(&mut tasks, &args.tasks, &args.suite)?;
-    cap_steps(&mut tasks, args.max_steps)?;
-    let mut joints = 0;
-    let mut robots: Vec<String> = Vec::new();
-    for t in &tasks {
-        joints = joints.max(EmbodimentSpec::builtin(&t.embodiment)?.arm.joints.len());
-        if !robots.contains(&t.embodiment) {
-            robots.push(t.embodiment.clone());
+#[cfg(not(feature = "datasets"))]
+pub fn exec(_args: Args) -> crate::error::Result<()> {
+    Err(crate::error::CliError::not_built("collect", "datasets"))
+}
+
+#[cfg(feature = "datasets")]
+pub use built::exec;
+
+#[cfg(feature = "datasets")]
+mod built {
+    use std::time::Instant;
+
+    use libero_core::data::DataRoot;
+    use libero_core::results::fingerprint::Fingerprint;
+    use libero_core::run::preset::{Overrides, preset};
+    use libero_core::scene::EmbodimentSpec;
+    use libero_dataset::collect::{Collection, RecordSettings, collect};
+    use libero_dataset::writer::{Card, DatasetWriter, Keys, Layout};
+
+    use super::{Args, Format, KeyNames};
+    use crate::common::{cap_steps, check_size, only_tasks, selected_tasks};
+    use crate::error::{CliError, Class, Result};
+
+    pub fn exec(args: Args) -> Result<()> {
+        check_size(args.size)?;
+        if args.size % 2 == 1 {
+            return Err(CliError::usage(format!("--size {}: H.264 video (yuv420p) needs an even size", args.size)));
         }
+        if args.episodes == 0 || args.seeds.is_empty() || args.fps == 0 || !(args.max_file_mb > 0.0) || args.jobs == Some(0) {
+            return Err(CliError::usage("--episodes, --fps, --max-file-mb and --jobs must be at least 1, and --seeds must name a seed"));
+        }
+        let registry = libero_world_models::registry();
+        let probe = registry.build(&args.policy, 0)?;
+        let mut tasks = selected_tasks(&args.suite, &args.sample, None)?;
+        only_tasks(&mut tasks, &args.tasks, &args.suite)?;
+        cap_steps(&mut tasks, args.max_steps)?;
+        let mut joints = 0;
+        let mut robots: Vec<String> = Vec::new();
+        for t in &tasks {
+            joints = joints.max(EmbodimentSpec::builtin(&t.embodiment)?.arm.joints.len());
+            if !robots.contains(&t.embodiment) {
+                robots.push(t.embodiment.clone());
+            }
+        }
+        let data = DataRoot::locate()?;
+        let overrides = Overrides { episodes: Some(args.episodes), seeds: Some(args.seeds.clone()), ..Overrides::default() };
+        let spec = preset("openpi").expect("the openpi preset").spec(&args.policy, &args.suite, &tasks, overrides);
+        let fingerprint = Fingerprint::of(&data, &spec, &probe.needs(), probe.preprocessing());
+        drop(probe);
+        let layout = Layout {
+            format: match args.format {
+                Format::LerobotV3 => libero_dataset::writer::Format::V30,
+                Format::LerobotV21 => libero_dataset::writer::Format::V21,
+            },
+            keys: match args.keys {
+                KeyNames::Openpi => Keys::Openpi,
+                KeyNames::Lerobot => Keys::Lerobot,
+            },
+            size: args.size,
+            fps: args.fps,
+            joints,
+            robot_type: robots.join("+"),
+            data_mb: args.max_file_mb,
+            video_mb: 2.0 * args.max_file_mb,
+        };
+        let identity = serde_json::to_value(Collection { run: spec.clone(), success_only: args.success_only, drop_noops: args.drop_noops }).expect("a collection serializes");
+        let card = Card {
+            suite: args.suite.clone(),
+            policy: args.policy.clone(),
+            seeds: args.seeds.clone(),
+            episodes_per_task: args.episodes,
+            success_only: args.success_only,
+            drop_noops: args.drop_noops,
+            fingerprint: fingerprint.markdown(),
+            command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+        };
+        let mut writer = DatasetWriter::open(&args.out, layout, identity, card, args.resume).map_err(|e| CliError::usage(e))?;
+        if args.fps != 20 {
+            eprintln!("note: --fps {} only relabels meta/info.json; frames stay the 20 Hz control steps", args.fps);
+        }
+        let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let settings = RecordSettings { size: args.size, joints, drop_noops: args.drop_noops };
+        let t0 = Instant::now();
+        let bar = indicatif::ProgressBar::new(0).with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "));
+        let make = |w| registry.build(&args.policy, w);
+        let result = collect(&data, &tasks, &spec, settings, args.success_only, jobs, &mut writer, &make, |done, total, id| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message(format!("{} s{} e{}: {}", id.task.rsplit('/').next().unwrap_or(&id.task), id.seed, id.episode, if id.success { "success" } else { "failure" }));
+        });
+        bar.finish_and_clear();
+        let c = result.map_err(|e| CliError::new(Class::Infrastructure, format!("{e}; the episodes before it are in {}, continue with --resume", args.out.display())))?;
+        let secs = t0.elapsed().as_secs_f64();
+        eprintln!(
+            "collected {} episodes ({} frames) into {}{}{}; {:.1} episodes/min, {:.0} frames/s encoded",
+            c.kept,
+            c.frames,
+            args.out.display(),
+            if c.left_out > 0 { format!(", {} unsuccessful left out", c.left_out) } else { String::new() },
+            if c.already > 0 { format!(", {} already there", c.already) } else { String::new() },
+            (c.kept + c.left_out) as f64 / (secs / 60.0).max(1e-9),
+            2.0 * c.frames as f64 / secs.max(1e-9)
+        );
+        Ok(())
     }
-    let data = DataRoot::locate()?;
-    let spec = RunSpec {
-        policy: args.policy.clone(),
-        suite: args.suite.clone(),
-        tasks: tasks.iter().map(TaskEntry::of).collect(),
-        seeds: args.seeds.clone(),
-        episodes_per_task: args.episodes,
-        wait_steps: 10,
-        replan: 5,
-        protocol: "openpi".into(),
-        robot_init: Default::default(),
-        shard: None,
-    };
-    let fingerprint = Fingerprint::of(&data, &spec, &probe.needs(), probe.preprocessing());
-    drop(probe);
-    let layout = Layout {
-        format: match args.format {
-            Format::LerobotV3 => libero_dataset::writer::Format::V30,
-            Format::LerobotV21 => libero_dataset::writer::Format::V21,
-        },
-        keys: match args.keys {
-            KeyNames::Openpi => Keys::Openpi,
-            KeyNames::Lerobot => Keys::Lerobot,
-        },
-        size: args.size,
-        fps: args.fps,
-        joints,
-        robot_type: robots.join("+"),
-        data_mb: args.max_file_mb,
-        video_mb: 2.0 * args.max_file_mb,
-    };
-    let identity = serde_json::json!({"run": spec, "success_only": args.success_only, "drop_noops": args.drop_noops});
-    let card = Card {
-        suite: args.suite.clone(),
-        policy: args.policy.clone(),
-        seeds: args.seeds.clone(),
-        episodes_per_task: args.episodes,
-        success_only: args.success_only,
-        drop_noops: args.drop_noops,
-        fingerprint: fingerprint.markdown(),
-        command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
-    };
-    let mut writer = DatasetWriter::open(&args.out, layout, identity, card, args.resume).map_err(|e| CliError::usage(e))?;
-    if args.fps != 20 {
-        eprintln!("note: --fps {} only relabels meta/info.json; frames stay the 20 Hz control steps", args.fps);
-    }
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let plan = Plan { tasks: &tasks, seeds: &args.seeds, episodes: args.episodes, wait: 10, replan: 5, success_only: args.success_only, drop_noops: args.drop_noops, jobs, size: args.size, joints };
-    let t0 = Instant::now();
-    let bar = indicatif::ProgressBar::new(0).with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "));
-    let make = |w| registry.build(&args.policy, w);
-    let result = collect(&data, &plan, &mut writer, &make, |done, total, id| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-        bar.set_message(format!("{} s{} e{}: {}", id.task.rsplit('/').next().unwrap_or(&id.task), id.seed, id.episode, if id.success { "success" } else { "failure" }));
-    });
-    bar.finish_and_clear();
-    let c = result.map_err(|e| CliError::new(Class::Infrastructure, format!("{e}; the episodes before it are in {}, continue with --resume", args.out.display())))?;
-    let secs = t0.elapsed().as_secs_f64();
-    eprintln!(
-        "collected {} episodes ({} frames) into {}{}{}; {:.1} episodes/min, {:.0} frames/s encoded",
-        c.kept,
-        c.frames,
-        args.out.display(),
-        if c.left_out > 0 { format!(", {} unsuccessful left out", c.left_out) } else { String::new() },
-        if c.already > 0 { format!(", {} already there", c.already) } else { String::new() },
-        (c.kept + c.left_out) as f64 / (secs / 60.0).max(1e-9),
-        2.0 * c.frames as f64 / secs.max(1e-9)
-    );
-    Ok(())
 }

@@ -3,12 +3,14 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use libero_core::data::DataRoot;
-use libero_core::results::grid::{Shard, ShardSource};
-use libero_core::results::{EpisodeResult, RunSpec, TaskEntry, report};
+use libero_core::results::records::Shard;
+use libero_core::results::{EpisodeResult, RunSpec, report};
 use libero_core::run::eval::{self, Options, Progress};
+use libero_core::run::preset::Overrides;
 use libero_core::scene::EmbodimentSpec;
 use libero_core::task::Task;
 
+use crate::cluster::{ShardSource, auto_shard};
 use crate::common::{RobotInitArg, SampleArgs, cap_steps, only_tasks, policy_help, selected_tasks};
 use crate::error::{CliError, Class, Result};
 
@@ -133,7 +135,7 @@ fn shard(args: &Args) -> Result<Option<Shard>> {
         }
         return Ok(Some(s));
     }
-    let (s, source) = Shard::auto(args.shards, |k| std::env::var(k).ok()).map_err(CliError::usage)?;
+    let (s, source) = auto_shard(args.shards, |k| std::env::var(k).ok()).map_err(CliError::usage)?;
     let from = match source {
         ShardSource::Slurm => "a Slurm array task (SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN + 1 of SLURM_ARRAY_TASK_COUNT)",
         ShardSource::Kubernetes => "a Kubernetes Indexed Job (JOB_COMPLETION_INDEX + 1 of --shards)",
@@ -156,17 +158,17 @@ pub fn exec(args: Args) -> Result<()> {
     for t in &mut tasks {
         t.max_steps = preset.max_steps(t);
     }
-    let seeds = args.seeds.clone().unwrap_or_else(|| preset.seeds.to_vec());
-    let (wait, replan) = (args.wait.unwrap_or(preset.wait), args.replan.unwrap_or(preset.replan));
     cap_steps(&mut tasks, args.max_steps)?;
-    let episodes = args.episodes.or(preset.episodes).or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10);
+    let overrides = Overrides { episodes: args.episodes, seeds: args.seeds.clone(), wait: args.wait, replan: args.replan, robot_init: args.robot_init.map(Into::into) };
+    let spec = RunSpec { shard: shard(&args)?, ..preset.spec(&args.policy, &args.suite, &tasks, overrides) };
+    let (episodes, seeds) = (spec.episodes_per_task, &spec.seeds);
     if episodes == 0 || seeds.is_empty() {
         return Err(CliError::usage("--episodes must be at least 1 and --seeds must name at least one seed"));
     }
     if episodes > MAX_EPISODES {
         return Err(CliError::usage(format!("--episodes {episodes}: at most {MAX_EPISODES} per task and seed")));
     }
-    if args.jobs == Some(0) || replan == 0 {
+    if args.jobs == Some(0) || spec.replan == 0 {
         return Err(CliError::usage("--jobs and --replan must be at least 1"));
     }
     if let Some(s) = seeds.iter().enumerate().find_map(|(i, s)| seeds[..i].contains(s).then_some(s)) {
@@ -181,18 +183,6 @@ pub fn exec(args: Args) -> Result<()> {
     for (e, n) in &missing {
         eprintln!("warning: {n} task(s) need embodiment '{e}', which is not available yet; their episodes are recorded as errors");
     }
-    let spec = RunSpec {
-        policy: args.policy.clone(),
-        suite: args.suite.clone(),
-        tasks: tasks.iter().map(TaskEntry::of).collect(),
-        seeds,
-        episodes_per_task: episodes,
-        wait_steps: wait,
-        replan,
-        protocol: preset.name.to_string(),
-        robot_init: args.robot_init.map_or(preset.robot_init, Into::into),
-        shard: shard(&args)?,
-    };
     if spec.shard.is_some() && libero_core::results::grid::Grid::new(&spec).is_empty() {
         eprintln!("shard {} holds no episode of this run (more shards than episodes)", spec.shard.expect("checked"));
     }

@@ -3,10 +3,9 @@
 //! LIBERO-Plus's Camera, Robot, Language, Light, Background, Noise, Layout), success per
 //! dimension and difficulty level (LIBERO-Plus) and per base suite and perturbation (LIBERO-PRO).
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use crate::results::report::{CategorySummary, Summary, TaskSummary};
+use crate::results::summary::{CategorySummary, Summary};
 
 /// Category and dimension names in the order the papers' tables put them; others follow,
 /// sorted.
@@ -53,35 +52,6 @@ pub fn label(name: &str) -> &str {
         "Objects Layout" => "Layout",
         other => other,
     }
-}
-
-type Table = BTreeMap<String, BTreeMap<String, CategorySummary>>;
-
-/// Success by dimension × level (`L1` … `L5`), and by base suite × dimension, for tasks that have
-/// a dimension but no LIBERO-INTEGRAL category; `summarize` turns a group of tasks into a cell.
-pub fn group(tasks: &[TaskSummary], summarize: &dyn Fn(&[&TaskSummary]) -> CategorySummary) -> (Table, Table) {
-    let variants: Vec<&TaskSummary> = tasks.iter().filter(|t| t.dimension.is_some() && t.dimension.as_deref() == Some(t.category.as_str())).collect();
-    let mut levels: BTreeMap<(String, String), Vec<&TaskSummary>> = BTreeMap::new();
-    let mut suites: BTreeMap<(String, String), Vec<&TaskSummary>> = BTreeMap::new();
-    for t in &variants {
-        let dim = t.dimension.clone().unwrap_or_default();
-        if let Some(l) = t.level {
-            levels.entry((dim.clone(), format!("L{l}"))).or_default().push(t);
-        }
-        if let Some(b) = &t.base_suite {
-            suites.entry((b.clone(), dim)).or_default().push(t);
-        }
-    }
-    let table = |groups: BTreeMap<(String, String), Vec<&TaskSummary>>| {
-        let mut out = Table::new();
-        for ((row, col), members) in groups {
-            out.entry(row).or_default().insert(col, summarize(&members));
-        }
-        out
-    };
-    let by_suite = table(suites);
-    // One base suite says nothing the category table does not.
-    (table(levels), if by_suite.len() > 1 { by_suite } else { Table::new() })
 }
 
 fn pct(c: Option<&CategorySummary>, counts: bool) -> String {

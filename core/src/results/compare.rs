@@ -5,10 +5,12 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use crate::results::reference;
-use crate::results::report::{self, BOOTSTRAP_REPS, Summary};
+use crate::results::report;
+use crate::results::summary::{self, BOOTSTRAP_REPS, Summary};
 use std::collections::HashSet;
 
-use crate::results::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec};
+use crate::results::records::{EpisodeResult, RunSpec};
+use crate::results::run_dir::{RunDir, RunDirError};
 use crate::results::stats::{self, Cells};
 
 /// One run read for comparison.
@@ -24,7 +26,7 @@ impl Run {
     fn cells_shared_with(&self, other: &Run) -> Cells {
         let theirs: HashSet<(&str, u64, usize)> = other.records.iter().filter(|r| r.finished()).map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
         let shared: Vec<EpisodeResult> = self.records.iter().filter(|r| theirs.contains(&(r.task.as_str(), r.seed, r.episode))).cloned().collect();
-        report::cells(&self.spec, &shared)
+        summary::cells(&self.spec, &shared)
     }
 }
 
@@ -47,7 +49,7 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool, refs: References
         let run = RunDir::new(d);
         let spec = run.spec()?;
         let episodes = run.records(&spec)?;
-        let mut summary = report::summarize(&spec, &episodes);
+        let mut summary = summary::summarize(&spec, &episodes);
         summary.fingerprint = run.fingerprint()?;
         if let Some(name) = names.get(i) {
             summary.policy = name.clone();

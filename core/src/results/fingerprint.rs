@@ -16,10 +16,10 @@ use sha2::{Digest, Sha256};
 
 use libero_interface::{Needs, Preprocessing};
 
-use super::run_dir::RunSpec;
+use super::records::RunSpec;
 use crate::data::DataRoot;
 
-/// Bumped whenever `run::episode::episode_seed` maps (task, seed, episode) to other streams.
+/// Bumped whenever `run::start::episode_seed` maps (task, seed, episode) to other streams.
 pub const SEED_MAPPING_VERSION: u32 = 1;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -8,76 +8,7 @@
 
 use std::collections::HashMap;
 
-use serde::{Deserialize, Serialize};
-
-use super::run_dir::{RunSpec, TaskEntry};
-
-/// Shard `index` of `count`, counted from 1 as Slurm array tasks and the contract count them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Shard {
-    pub index: usize,
-    pub count: usize,
-}
-
-impl Shard {
-    /// `K/N` with 1 ≤ K ≤ N.
-    pub fn parse(text: &str) -> Result<Shard, String> {
-        let bad = || format!("--shard {text}: expected K/N with 1 ≤ K ≤ N (e.g. 2/8), or auto");
-        let (k, n) = text.split_once('/').ok_or_else(bad)?;
-        let (index, count) = (k.trim().parse::<usize>().map_err(|_| bad())?, n.trim().parse::<usize>().map_err(|_| bad())?);
-        if index == 0 || index > count {
-            return Err(bad());
-        }
-        Ok(Shard { index, count })
-    }
-}
-
-/// Where `--shard auto` found its shard.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum ShardSource {
-    Slurm,
-    Kubernetes,
-}
-
-impl Shard {
-    /// `--shard auto`: from a Slurm array task (`SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN + 1`
-    /// of `SLURM_ARRAY_TASK_COUNT`, array steps other than 1 refused) or a Kubernetes Indexed
-    /// Job (`JOB_COMPLETION_INDEX + 1` of `shards`). `var` reads the environment.
-    pub fn auto(shards: Option<usize>, var: impl Fn(&str) -> Option<String>) -> Result<(Shard, ShardSource), String> {
-        let number = |name: &str| -> Result<usize, String> {
-            let v = var(name).ok_or_else(|| format!("--shard auto: {name} is not set"))?;
-            v.trim().parse().map_err(|_| format!("--shard auto: {name}={v} is not a number"))
-        };
-        if var("SLURM_ARRAY_TASK_ID").is_some() {
-            if let Some(step) = var("SLURM_ARRAY_TASK_STEP").filter(|s| s.trim() != "1") {
-                return Err(format!("--shard auto: the Slurm array has step {step}; shards need consecutive task ids (--array=1-N, no :STEP)"));
-            }
-            let (id, min, count) = (number("SLURM_ARRAY_TASK_ID")?, number("SLURM_ARRAY_TASK_MIN")?, number("SLURM_ARRAY_TASK_COUNT")?);
-            if id < min || id - min >= count {
-                return Err(format!("--shard auto: SLURM_ARRAY_TASK_ID {id} is outside the array ({count} tasks from {min})"));
-            }
-            if let Some(n) = shards.filter(|&n| n != count) {
-                return Err(format!("--shards {n} but the Slurm array has {count} tasks"));
-            }
-            return Ok((Shard { index: id - min + 1, count }, ShardSource::Slurm));
-        }
-        if var("JOB_COMPLETION_INDEX").is_some() {
-            let index = number("JOB_COMPLETION_INDEX")?;
-            let count = shards.ok_or("--shard auto in a Kubernetes Indexed Job needs --shards N (the job's completions)")?;
-            if index >= count {
-                return Err(format!("--shard auto: JOB_COMPLETION_INDEX {index} is not below --shards {count}"));
-            }
-            return Ok((Shard { index: index + 1, count }, ShardSource::Kubernetes));
-        }
-        Err("--shard auto: neither a Slurm array task (SLURM_ARRAY_TASK_ID) nor a Kubernetes Indexed Job (JOB_COMPLETION_INDEX); give --shard K/N".into())
-    }
-}
-
-impl std::fmt::Display for Shard {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}/{}", self.index, self.count)
-    }
-}
+use super::records::{RunSpec, TaskEntry};
 
 /// One episode of a run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,6 +90,7 @@ fn cost(spec: &RunSpec, task: &TaskEntry) -> u128 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::results::records::Shard;
     use crate::task::variation::RobotInitMode;
 
     fn spec(caps: &[u32], seeds: usize, episodes: usize) -> RunSpec {
@@ -213,28 +145,5 @@ mod tests {
         assert_eq!(a, b);
         assert_eq!(a.iter().sum::<usize>(), 2);
         assert!(Grid::new(&whole).holds("t1", 0, 0) && !Grid::new(&whole).holds("t1", 0, 1) && !Grid::new(&whole).holds("t9", 0, 0));
-    }
-
-    #[test]
-    fn auto_reads_slurm_and_kubernetes_and_refuses_what_would_mis_shard() {
-        let env = |pairs: &'static [(&'static str, &'static str)]| move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string());
-        const SLURM: &[(&str, &str)] = &[("SLURM_ARRAY_TASK_ID", "7"), ("SLURM_ARRAY_TASK_MIN", "5"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_STEP", "1")];
-        assert_eq!(Shard::auto(None, env(SLURM)), Ok((Shard { index: 3, count: 4 }, ShardSource::Slurm)));
-        assert!(Shard::auto(Some(8), env(SLURM)).unwrap_err().contains("--shards 8 but the Slurm array has 4"));
-        const STEPPED: &[(&str, &str)] = &[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_STEP", "2")];
-        assert!(Shard::auto(None, env(STEPPED)).unwrap_err().contains("step 2"));
-        const K8S: &[(&str, &str)] = &[("JOB_COMPLETION_INDEX", "0")];
-        assert_eq!(Shard::auto(Some(3), env(K8S)), Ok((Shard { index: 1, count: 3 }, ShardSource::Kubernetes)));
-        assert!(Shard::auto(None, env(K8S)).unwrap_err().contains("needs --shards N"));
-        assert!(Shard::auto(Some(3), env(&[("JOB_COMPLETION_INDEX", "3")])).unwrap_err().contains("not below --shards 3"));
-        assert!(Shard::auto(None, env(&[])).unwrap_err().contains("give --shard K/N"));
-    }
-
-    #[test]
-    fn shard_arguments_are_checked() {
-        assert_eq!(Shard::parse("2/8"), Ok(Shard { index: 2, count: 8 }));
-        for bad in ["0/4", "5/4", "2", "a/b", "1/0"] {
-            assert!(Shard::parse(bad).unwrap_err().contains("expected K/N"), "{bad}");
-        }
     }
 }

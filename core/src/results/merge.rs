@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 
 use super::fingerprint::Fingerprint;
 use super::grid::Grid;
-use super::run_dir::{EpisodeResult, RunDir, RunDirError, RunSpec, differences};
+use super::records::{EpisodeResult, RunSpec};
+use super::run_dir::{RunDir, RunDirError, differences};
 
 #[derive(Debug, thiserror::Error)]
 pub enum MergeError {
@@ -129,8 +130,8 @@ fn same_outcome(a: &EpisodeResult, b: &EpisodeResult) -> bool {
 mod tests {
     use super::*;
     use crate::error::{EpisodeError, ErrorKind};
-    use crate::results::grid::Shard;
-    use crate::results::run_dir::TaskEntry;
+    use crate::results::records::Shard;
+    use crate::results::records::TaskEntry;
     use crate::task::variation::RobotInitMode;
 
     fn spec(shard: Option<Shard>) -> RunSpec {

@@ -5,6 +5,7 @@ pub mod breakdown;
 pub mod compare;
 pub mod fingerprint;
 pub mod grid;
+pub mod lock;
 pub mod merge;
 pub mod prediction;
 pub mod records;
@@ -12,5 +13,7 @@ pub mod reference;
 pub mod report;
 pub mod run_dir;
 pub mod stats;
+pub mod summary;
 
-pub use run_dir::{EpisodeResult, RunDir, RunSpec, TaskEntry};
+pub use records::{EpisodeResult, RunSpec, TaskEntry};
+pub use run_dir::RunDir;

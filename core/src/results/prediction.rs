@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use libero_interface::{Decision, FrameScores};
 use serde::{Deserialize, Serialize};
 
-use crate::results::run_dir::EpisodeResult;
+use crate::results::records::EpisodeResult;
 use crate::results::stats;
 
 pub const BOOTSTRAP_REPS: usize = 2_000;

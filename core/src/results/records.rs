@@ -5,7 +5,6 @@
 use libero_interface::Decision;
 use serde::{Deserialize, Serialize};
 
-use super::grid::Shard;
 use crate::error::{EpisodeError, ErrorKind};
 use crate::task::variation::RobotInitMode;
 
@@ -129,6 +128,45 @@ impl EpisodeResult {
             track_delta_avg: None,
             decisions: vec![],
             server_seconds: None,
+        }
+    }
+}
+
+/// Shard `index` of `count`, counted from 1 as Slurm array tasks and the contract count them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    /// `K/N` with 1 ≤ K ≤ N.
+    pub fn parse(text: &str) -> Result<Shard, String> {
+        let bad = || format!("--shard {text}: expected K/N with 1 ≤ K ≤ N (e.g. 2/8), or auto");
+        let (k, n) = text.split_once('/').ok_or_else(bad)?;
+        let (index, count) = (k.trim().parse::<usize>().map_err(|_| bad())?, n.trim().parse::<usize>().map_err(|_| bad())?);
+        if index == 0 || index > count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shard_arguments_are_checked() {
+        assert_eq!(Shard::parse("2/8"), Ok(Shard { index: 2, count: 8 }));
+        for bad in ["0/4", "5/4", "2", "a/b", "1/0"] {
+            assert!(Shard::parse(bad).unwrap_err().contains("expected K/N"), "{bad}");
         }
     }
 }

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::Deserialize;
 
-use crate::results::report::{CategorySummary, Overall, Summary, TaskSummary};
+use crate::results::summary::{CategorySummary, Overall, Summary, TaskSummary};
 
 const REFERENCES_TOML: &str = include_str!("../../../assets/references.toml");
 

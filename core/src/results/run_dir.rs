@@ -8,13 +8,13 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub use super::records::{EpisodeResult, RunSpec, TaskEntry};
+use super::records::{EpisodeResult, RunSpec};
 use super::fingerprint::Fingerprint;
 use super::grid::Grid;
+use super::lock::{DirLock, LockError};
 
 pub const EPISODES_FILE: &str = "episodes.jsonl";
 pub const RUN_FILE: &str = "run.json";
-pub const LOCK_FILE: &str = "lock";
 /// Where a torn last line of `episodes.jsonl` (a crash or a full disk mid-write) is kept.
 pub const TORN_FILE: &str = "episodes.jsonl.torn";
 
@@ -36,8 +36,8 @@ pub enum RunDirError {
     OutOfGrid { path: PathBuf, line: usize, detail: String },
     #[error("{path}: lines {first} and {second} record different outcomes of {task}, seed {seed}, episode {episode}; remove the wrong one")]
     Conflict { path: PathBuf, first: usize, second: usize, task: String, seed: u64, episode: usize },
-    #[error("{dir} is in use by another eval (process {pid}, see {dir}/{LOCK_FILE}); wait for it, or delete the file if that process is gone")]
-    Locked { dir: PathBuf, pid: String },
+    #[error(transparent)]
+    Locked(#[from] LockError),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunDirError + '_ {
@@ -228,29 +228,10 @@ impl RunDir {
         file.set_len(cut as u64).and_then(|_| file.sync_data()).map_err(io(&path))
     }
 
-    /// Takes the directory for one writer: a second `eval` on it is refused while this guard
-    /// lives. A lock left by a process that no longer exists is taken over.
-    pub fn lock(&self) -> Result<RunLock, RunDirError> {
-        fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
-        let path = self.dir.join(LOCK_FILE);
-        for _ in 0..2 {
-            match OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(mut f) => {
-                    f.write_all(std::process::id().to_string().as_bytes()).map_err(io(&path))?;
-                    return Ok(RunLock { path });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let pid = fs::read_to_string(&path).unwrap_or_default().trim().to_string();
-                    let alive = !pid.is_empty() && Path::new("/proc").join(&pid).exists();
-                    if alive {
-                        return Err(RunDirError::Locked { dir: self.dir.clone(), pid });
-                    }
-                    fs::remove_file(&path).map_err(io(&path))?;
-                }
-                Err(e) => return Err(io(&path)(e)),
-            }
-        }
-        Err(RunDirError::Locked { dir: self.dir.clone(), pid: "unknown".into() })
+    /// Takes the directory for one writer ([`DirLock`]): a second `eval` or `merge` on it is
+    /// refused while the guard lives.
+    pub fn lock(&self) -> Result<DirLock, RunDirError> {
+        Ok(DirLock::take(&self.dir)?)
     }
 
     /// Opens `episodes.jsonl` for appending records.
@@ -282,17 +263,6 @@ impl Appender {
         let mut line = serde_json::to_vec(result).expect("episode results serialize");
         line.push(b'\n');
         self.file.write_all(&line).and_then(|_| self.file.sync_data()).map_err(io(&self.path))
-    }
-}
-
-/// The directory's lock, released when dropped.
-pub struct RunLock {
-    path: PathBuf,
-}
-
-impl Drop for RunLock {
-    fn drop(&mut self) {
-        let _ = fs::remove_file(&self.path);
     }
 }
 
@@ -333,6 +303,7 @@ pub(crate) fn differences(old: &RunSpec, new: &RunSpec) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::results::records::TaskEntry;
     use crate::error::{EpisodeError, ErrorKind};
     use crate::task::variation::RobotInitMode;
 
@@ -410,18 +381,6 @@ mod tests {
         assert!(err.starts_with("/dev/full: ") && err.contains("No space left"), "{err}");
         let Prepared { existing, torn, .. } = run.prepare(&spec(), None, true).unwrap();
         assert_eq!((existing, torn), (vec![done(0, true)], false));
-        fs::remove_dir_all(&run.dir).unwrap();
-    }
-
-    #[test]
-    fn a_second_writer_is_refused_and_a_stale_lock_taken_over() {
-        let run = dir("lock");
-        let lock = run.lock().unwrap();
-        let err = run.lock().err().unwrap().to_string();
-        assert!(err.contains("in use by another eval") && err.contains(&std::process::id().to_string()), "{err}");
-        drop(lock);
-        fs::write(run.dir.join(LOCK_FILE), "4294967295").unwrap();
-        assert!(run.lock().is_ok(), "a lock of a process that is gone is taken over");
         fs::remove_dir_all(&run.dir).unwrap();
     }
 }

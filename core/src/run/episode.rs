@@ -69,24 +69,6 @@ impl TrackScore {
     }
 }
 
-/// Which stored init state episode `episode` of seed `seed` uses, with `per_seed` episodes per
-/// seed and `n_states` states in the file: seeds take consecutive blocks, wrapping around.
-pub fn init_index(seed: u64, episode: usize, per_seed: usize, n_states: usize) -> usize {
-    ((seed as usize).wrapping_mul(per_seed).wrapping_add(episode)) % n_states.max(1)
-}
-
-/// The random stream of an episode (fixtures, policy noise), from its identity alone (FNV-1a),
-/// so it does not depend on worker threads or order. A change to this mapping (or to
-/// `init_index`) must bump `results::fingerprint::SEED_MAPPING_VERSION`.
-pub fn episode_seed(task: &str, seed: u64, episode: usize) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in format!("{task}/{seed}/{episode}").bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
 /// How an episode ended, before it is labelled with its identity.
 pub struct Outcome {
     pub success: bool,
@@ -286,14 +268,5 @@ mod tests {
         // Within 1, 2, 4 px: 1 of 3; within 8 and 16 px: 2 of 3.
         assert!((delta - (1.0 + 1.0 + 1.0 + 2.0 + 2.0) / 15.0).abs() < 1e-12);
         assert!(TrackScore::new(256).result().is_none());
-    }
-
-    #[test]
-    fn seeds_take_consecutive_blocks_of_init_states() {
-        assert_eq!(init_index(0, 0, 10, 50), 0);
-        assert_eq!(init_index(1, 3, 10, 50), 13);
-        assert_eq!(init_index(5, 2, 10, 50), 2);
-        assert_ne!(episode_seed("a", 0, 1), episode_seed("a", 1, 0));
-        assert_eq!(episode_seed("libero_10/x", 2, 3), episode_seed("libero_10/x", 2, 3));
     }
 }

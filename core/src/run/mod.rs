@@ -1,7 +1,7 @@
 //! Running episodes: the one episode start ([`start`]), LIBERO's protocol ([`episode`]), the
 //! simulator lent to oracles ([`sandbox`]), the worker pool ([`pool`]) and what a worker keeps
-//! across tasks ([`scenes`]), the evaluation runner ([`eval`]) and per-episode exports
-//! ([`export`]).
+//! across tasks ([`scenes`]), the one episode runner with its sinks ([`runner`]), evaluation on
+//! it ([`eval`]) and per-episode exports ([`export`]).
 
 pub mod episode;
 pub mod availability;
@@ -9,6 +9,7 @@ pub mod eval;
 pub mod export;
 pub mod pool;
 pub mod preset;
+pub mod runner;
 pub mod sandbox;
 pub mod scenes;
 pub mod start;

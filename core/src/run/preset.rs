@@ -10,6 +10,7 @@
 //!
 //! Explicit `--episodes`, `--seeds`, `--wait` and `--replan` override a preset's values.
 
+use crate::results::{RunSpec, TaskEntry};
 use crate::task::Task;
 use crate::task::variation::RobotInitMode;
 
@@ -36,7 +37,35 @@ pub fn preset(name: &str) -> Option<Preset> {
     PRESETS.into_iter().find(|p| p.name == name)
 }
 
+/// What a command line sets over a preset's values (`None`: the preset's).
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    pub episodes: Option<usize>,
+    pub seeds: Option<Vec<u64>>,
+    pub wait: Option<u32>,
+    pub replan: Option<usize>,
+    pub robot_init: Option<RobotInitMode>,
+}
+
 impl Preset {
+    /// The run of `policy` over `tasks` (of `suite`, their step caps as the run caps them)
+    /// under this protocol: the one way a `RunSpec` is made. Episodes per seed: the override,
+    /// else the preset's, else the suite's, else 10.
+    pub fn spec(&self, policy: &str, suite: &str, tasks: &[Task], o: Overrides) -> RunSpec {
+        RunSpec {
+            policy: policy.to_string(),
+            suite: suite.to_string(),
+            tasks: tasks.iter().map(TaskEntry::of).collect(),
+            seeds: o.seeds.unwrap_or_else(|| self.seeds.to_vec()),
+            episodes_per_task: o.episodes.or(self.episodes).or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10),
+            wait_steps: o.wait.unwrap_or(self.wait),
+            replan: o.replan.unwrap_or(self.replan),
+            protocol: self.name.to_string(),
+            robot_init: o.robot_init.unwrap_or(self.robot_init),
+            shard: None,
+        }
+    }
+
     /// The episode step cap of `task` under this protocol.
     pub fn max_steps(&self, task: &Task) -> u32 {
         if !self.plus_caps {

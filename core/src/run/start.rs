@@ -83,6 +83,24 @@ pub fn load_states(data: &DataRoot, task: &Task) -> Result<InitStates, LoadError
     Ok(InitStates::load(&data.file(&task.init_states)?)?)
 }
 
+/// Which stored init state episode `episode` of seed `seed` uses, with `per_seed` episodes per
+/// seed and `n_states` states in the file: seeds take consecutive blocks, wrapping around.
+pub fn init_index(seed: u64, episode: usize, per_seed: usize, n_states: usize) -> usize {
+    ((seed as usize).wrapping_mul(per_seed).wrapping_add(episode)) % n_states.max(1)
+}
+
+/// The random stream of an episode (fixtures, policy noise), from its identity alone (FNV-1a),
+/// so it does not depend on worker threads or order. A change to this mapping (or to
+/// `init_index`) must bump `results::fingerprint::SEED_MAPPING_VERSION`.
+pub fn episode_seed(task: &str, seed: u64, episode: usize) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in format!("{task}/{seed}/{episode}").bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
 /// Which start of a task's episode.
 #[derive(Debug, Clone, Default)]
 pub struct Start {
@@ -105,10 +123,9 @@ pub struct Start {
 
 impl Start {
     /// Episode `episode` of seed `seed` as an evaluation runs it, with `per_seed` episodes per
-    /// seed: init state and pool entry by [`crate::run::episode::init_index`], the random stream by
-    /// [`crate::run::episode::episode_seed`].
+    /// seed: init state and pool entry by [`init_index`], the random stream by
+    /// [`episode_seed`].
     pub fn for_eval(task: &Task, seed: u64, episode: usize, per_seed: usize, n_states: usize, replan: usize) -> Start {
-        use crate::run::episode::{episode_seed, init_index};
         Start {
             init: init_index(seed, episode, per_seed, n_states),
             variant: init_index(seed, episode, per_seed, task.pool.len()),
@@ -124,6 +141,8 @@ impl Start {
 pub struct Started {
     /// The init state it was reset to (also when the layout was sampled).
     pub init_index: usize,
+    /// The entry of the task's variant pool it started with.
+    pub variant: usize,
     /// What the policy is told (pass it, with `stream`, to `Policy::reset`).
     pub info: TaskInfo,
     pub stream: u64,
@@ -169,7 +188,7 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
         EpisodeVariation::SensorNoise(n) => Some(EpisodeNoise { noise: *n, seed: how.stream }),
         _ => None,
     });
-    Ok(Started { init_index: how.init, info, stream: how.stream, agentview_noise })
+    Ok(Started { init_index: how.init, variant: how.variant, info, stream: how.stream, agentview_noise })
 }
 
 /// A variations file (`--variation FILE`): `variations = [...]`.
@@ -182,4 +201,18 @@ pub fn read_variations(file: &Path) -> Result<Vec<crate::task::Variation>, Strin
     let text = std::fs::read_to_string(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?;
     let parsed: VariationFile = toml::from_str(&text).map_err(|e| format!("{}: {}", file.display(), e.message()))?;
     Ok(parsed.variations)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_take_consecutive_blocks_of_init_states() {
+        assert_eq!(init_index(0, 0, 10, 50), 0);
+        assert_eq!(init_index(1, 3, 10, 50), 13);
+        assert_eq!(init_index(5, 2, 10, 50), 2);
+        assert_ne!(episode_seed("a", 0, 1), episode_seed("a", 1, 0));
+        assert_eq!(episode_seed("libero_10/x", 2, 3), episode_seed("libero_10/x", 2, 3));
+    }
 }

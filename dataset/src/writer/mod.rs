@@ -15,6 +15,7 @@ mod v30;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+use libero_core::results::lock::{DirLock, LOCK_FILE, LockError};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
@@ -37,6 +38,8 @@ pub enum WriteError {
     Exists(PathBuf),
     #[error("{0} holds a dataset collected with other settings ({1}); use another --out")]
     Mismatch(PathBuf, String),
+    #[error(transparent)]
+    Locked(#[from] LockError),
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> WriteError + '_ {
@@ -113,6 +116,8 @@ trait Files {
 
 pub struct DatasetWriter {
     root: PathBuf,
+    /// The folder's one writer ([`DirLock`]), held while the writer lives.
+    _lock: DirLock,
     layout: Layout,
     /// The dataset card's facts: source, policy, seeds, filter, the protocol fingerprint.
     card: Card,
@@ -130,6 +135,7 @@ impl DatasetWriter {
     /// Opens `root` for a collection of `spec` (its identity: suite, policy, seeds, ...):
     /// a new dataset, or with `resume` the one there, its uncommitted files removed.
     pub fn open(root: &Path, layout: Layout, spec: Value, card: Card, resume: bool) -> Result<Self, WriteError> {
+        let lock = DirLock::take(root)?;
         let files: Box<dyn Files> = match layout.format {
             Format::V30 => Box::new(v30::Files::default()),
             Format::V21 => Box::new(v21::Files::default()),
@@ -147,12 +153,13 @@ impl DatasetWriter {
             files.remove_uncommitted(root, &c)?;
             c
         } else {
-            if root.exists() && std::fs::read_dir(root).map_err(io(root))?.next().is_some() {
+            let mut entries = std::fs::read_dir(root).map_err(io(root))?;
+            if entries.any(|e| e.is_ok_and(|e| e.file_name() != LOCK_FILE)) {
                 return Err(WriteError::Exists(root.to_path_buf()));
             }
             Committed { spec, layout: Some(layout.clone()), ..Committed::default() }
         };
-        Ok(DatasetWriter { root: root.to_path_buf(), layout, card, committed, files, open_episodes: 0, open_frames: 0, cells: vec![], stats: BTreeMap::new(), new_tasks: vec![] })
+        Ok(DatasetWriter { root: root.to_path_buf(), _lock: lock, layout, card, committed, files, open_episodes: 0, open_frames: 0, cells: vec![], stats: BTreeMap::new(), new_tasks: vec![] })
     }
 
     /// Whether an episode is already in the dataset (or was left out of it).

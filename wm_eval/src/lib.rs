@@ -1,4 +1,4 @@
-//! Offline scoring (`wm-eval`): over a recorded dataset, a world model is sent a clip's first
+//! Offline scoring of world models (`wm-eval`): over a recorded dataset, a world model is sent a clip's first
 //! frame, its state and the conditioning it asks for over its horizon (the recorded actions, or
 //! the ground-truth gripper tracks), and its predicted frames are scored against the recorded
 //! future frames with `scoring`'s protocol.
@@ -8,12 +8,10 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use libero_core::data::DataRoot;
+
 use libero_core::results::prediction::{self, Estimate, ViewMetrics};
-use libero_core::results::{RunSpec, TaskEntry};
-use libero_core::task::Task;
-use libero_dataset::collect::{Plan, record_episode};
-use libero_core::run::scenes::{SceneCache, Slot};
+
+
 use libero_core::results::stats;
 use libero_dataset::read::{ReadError, Recorded, RecordedEpisode};
 use libero_interface::{ActionChunk, Conditioning, FrameScores, Needs, Observation, PolicyError, Proprio, RgbImage, Rollout, TaskInfo, TrackSeries, WorldModel};
@@ -21,11 +19,15 @@ use libero_policies::openpi::{self, RENDER_SIZE};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::copy_last::CopyLastFrame;
-use crate::metrics::frechet_distance;
-use crate::networks::{self, Network, NetworkError};
-use crate::remote::RemoteWorldModel;
-use crate::scoring::{self, VIEWS};
+use libero_world_models::copy_last::CopyLastFrame;
+use libero_world_models::metrics::frechet_distance;
+use libero_world_models::remote::RemoteWorldModel;
+use libero_world_models::scoring::{self, VIEWS};
+
+pub mod networks;
+pub mod oracle;
+
+use networks::{Network, NetworkError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum OfflineError {
@@ -165,59 +167,6 @@ fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) 
             (view.to_string(), points)
         })
         .collect()
-}
-
-/// The oracle's frames: each episode with clips run again from its identity as `collect` ran
-/// it (the collecting policy rebuilt from the registry, the task from `task`), on `jobs`
-/// workers, the frames of the clips' futures kept as drawn, by dataset-wide index. A re-run
-/// that does not retrace the recording action for action (another build, a policy that is not
-/// deterministic) is refused.
-pub fn oracle_frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRoot, task: &(dyn Fn(&TaskEntry) -> Result<Task, String> + Sync), jobs: usize) -> Result<BTreeMap<usize, [RgbImage; 2]>, OfflineError> {
-    let bad = |why: String| OfflineError::Protocol(format!("the oracle cannot re-run {}: {why}", d.root.display()));
-    let spec: RunSpec = serde_json::from_value(d.collection["run"].clone()).map_err(|e| bad(format!("meta/libero-integral.json has no run spec ({e})")))?;
-    let layout = d.layout.as_ref().ok_or_else(|| bad("meta/libero-integral.json has no layout".into()))?;
-    let drop_noops = d.collection["drop_noops"].as_bool().unwrap_or(false);
-    let plan = Plan { tasks: &[], seeds: &[], episodes: 0, wait: spec.wait_steps, replan: spec.replan, success_only: false, drop_noops, jobs: 1, size: layout.size, joints: layout.joints };
-    let mut keep: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
-    for c in clips {
-        keep.entry(c.episode).or_default().extend(c.start + 1..=c.start + horizon);
-    }
-    // One policy to size the shared scenes' offscreen buffer, as `collect` sizes it.
-    let policy_size = crate::registry().build(&spec.policy, 0)?.needs().image_size;
-    let cache = SceneCache::new(data, layout.size.max(policy_size));
-    type Worker = (usize, Option<Slot>, Option<Box<dyn libero_interface::Policy>>);
-    let run_one = |(worker, slot, policy): &mut Worker, index: usize, frames: BTreeSet<usize>| -> Result<Vec<(usize, [RgbImage; 2])>, OfflineError> {
-        let e = d.episodes.iter().find(|e| e.index == index).ok_or_else(|| bad(format!("no episode {index}")))?;
-        let id = &e.identity;
-        let entry = spec.tasks.iter().find(|t| t.id == id.task).ok_or_else(|| bad(format!("task {} is not in the collection's spec", id.task)))?;
-        let task = task(entry).map_err(bad)?;
-        if policy.is_none() {
-            let mut p = crate::registry().build(&spec.policy, *worker)?;
-            p.connect()?;
-            *policy = Some(p);
-        }
-        let policy = policy.as_mut().expect("just built").as_mut();
-        let (rec, again) = record_episode(&cache, slot, policy, &plan, &task, id.seed, id.episode, &frames).map_err(bad)?;
-        let recorded: Vec<f32> = e.actions.iter().flatten().copied().collect();
-        if rec.action != recorded || again.success != id.success {
-            return Err(bad(format!("{} seed {} episode {} ran differently ({} frames, {} recorded)", id.task, id.seed, id.episode, rec.frames, e.len())));
-        }
-        rec.kept.into_iter().map(|(t, images)| images.try_into().map(|pair| (e.from + t, pair)).map_err(|_| bad("a frame without both cameras".into()))).collect()
-    };
-    let mut out = BTreeMap::new();
-    // Episodes in dataset order: a task's run next to each other, so a worker's slot keeps its scene.
-    libero_core::run::pool::run(
-        jobs,
-        keep,
-        |worker| (worker, None, None),
-        |w: &mut Worker, (index, frames)| run_one(w, index, frames),
-        |r| r.is_err(),
-        |r| {
-            out.extend(r?);
-            Ok::<(), OfflineError>(())
-        },
-    )?;
-    Ok(out)
 }
 
 /// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
