@@ -18,13 +18,25 @@ fn main() {
     list.sort();
     let entries: Vec<String> = list
         .iter()
-        .map(|p| format!("    ({:?}, include_bytes!({:?})),", p.strip_prefix(&parity).unwrap().to_string_lossy(), p.canonicalize().unwrap().display().to_string()))
+        .map(|p| {
+            format!(
+                "    ({:?}, include_bytes!({:?})),",
+                p.strip_prefix(&parity).unwrap().to_string_lossy(),
+                p.canonicalize().unwrap().display().to_string()
+            )
+        })
         .collect();
     let code = format!("pub const FILES: &[(&str, &[u8])] = &[\n{}\n];\n", entries.join("\n"));
     std::fs::write(PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("parity_files.rs"), code).unwrap();
 
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let head = Command::new("git").arg("-C").arg(&root).args(["rev-parse", "HEAD"]).output().ok().filter(|o| o.status.success());
+    let head = Command::new("git")
+        .arg("-C")
+        .arg(&root)
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success());
     if let Some(o) = head {
         println!("cargo:rustc-env=LIBERO_INTEGRAL_GIT={}", String::from_utf8_lossy(&o.stdout).trim());
     }

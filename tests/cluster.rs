@@ -16,8 +16,33 @@ const TASKS: &str = "libero_goal/put_the_bowl_on_the_plate,libero_goal/open_the_
 /// step cap cut so that some episodes fail.
 fn eval(out: &Path, extra: &[&str], env: &[(&str, &str)]) -> std::process::Output {
     let mut c = bin();
-    c.args(["eval", "--suite", "libero_goal", "--tasks", TASKS, "--policy", "scripted", "--episodes", "3", "--seeds", "0,1", "--max-steps", "100", "--jobs", "2", "--out"]).arg(out).args(extra);
-    for var in ["SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_MIN", "SLURM_ARRAY_TASK_COUNT", "SLURM_ARRAY_TASK_STEP", "JOB_COMPLETION_INDEX"] {
+    c.args([
+        "eval",
+        "--suite",
+        "libero_goal",
+        "--tasks",
+        TASKS,
+        "--policy",
+        "scripted",
+        "--episodes",
+        "3",
+        "--seeds",
+        "0,1",
+        "--max-steps",
+        "100",
+        "--jobs",
+        "2",
+        "--out",
+    ])
+    .arg(out)
+    .args(extra);
+    for var in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_MIN",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_STEP",
+        "JOB_COMPLETION_INDEX",
+    ] {
         c.env_remove(var);
     }
     c.envs(env.iter().copied());
@@ -30,7 +55,16 @@ fn outcomes(dir: &Path) -> Vec<(String, u64, u64, u64, bool, u64)> {
         .unwrap()
         .lines()
         .map(|l| serde_json::from_str::<Value>(l).unwrap())
-        .map(|r| (r["task"].as_str().unwrap().to_string(), r["seed"].as_u64().unwrap(), r["episode"].as_u64().unwrap(), r["init_index"].as_u64().unwrap(), r["success"].as_bool().unwrap(), r["steps"].as_u64().unwrap()))
+        .map(|r| {
+            (
+                r["task"].as_str().unwrap().to_string(),
+                r["seed"].as_u64().unwrap(),
+                r["episode"].as_u64().unwrap(),
+                r["init_index"].as_u64().unwrap(),
+                r["success"].as_bool().unwrap(),
+                r["steps"].as_u64().unwrap(),
+            )
+        })
         .collect();
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v
@@ -53,7 +87,10 @@ fn sharded_runs_merge_into_the_single_machine_run() {
     let whole = single(&root);
     let expected = outcomes(&whole);
     assert_eq!(expected.len(), 12);
-    assert!(expected.iter().any(|o| o.4) && expected.iter().any(|o| !o.4), "some episodes succeed, some fail: {expected:?}");
+    assert!(
+        expected.iter().any(|o| o.4) && expected.iter().any(|o| !o.4),
+        "some episodes succeed, some fail: {expected:?}"
+    );
     let fingerprint: Value = serde_json::from_str(&std::fs::read_to_string(whole.join("run.json")).unwrap()).unwrap();
     let f = &fingerprint["fingerprint"];
     assert_eq!(f["simulator"]["mujoco"], "3.3.7");
@@ -65,8 +102,29 @@ fn sharded_runs_merge_into_the_single_machine_run() {
     // Kubernetes Indexed Job's completion index.
     let forms: [(&str, Box<dyn Fn(usize) -> (Vec<String>, Vec<(String, String)>)>); 3] = [
         ("explicit", Box::new(|k| (vec!["--shard".into(), format!("{k}/3")], vec![]))),
-        ("slurm", Box::new(|k| (vec!["--shard".into(), "auto".into()], vec![("SLURM_ARRAY_TASK_ID".into(), (k + 9).to_string()), ("SLURM_ARRAY_TASK_MIN".into(), "10".into()), ("SLURM_ARRAY_TASK_COUNT".into(), "3".into()), ("SLURM_ARRAY_TASK_STEP".into(), "1".into())]))),
-        ("k8s", Box::new(|k| (vec!["--shard".into(), "auto".into(), "--shards".into(), "3".into()], vec![("JOB_COMPLETION_INDEX".into(), (k - 1).to_string())]))),
+        (
+            "slurm",
+            Box::new(|k| {
+                (
+                    vec!["--shard".into(), "auto".into()],
+                    vec![
+                        ("SLURM_ARRAY_TASK_ID".into(), (k + 9).to_string()),
+                        ("SLURM_ARRAY_TASK_MIN".into(), "10".into()),
+                        ("SLURM_ARRAY_TASK_COUNT".into(), "3".into()),
+                        ("SLURM_ARRAY_TASK_STEP".into(), "1".into()),
+                    ],
+                )
+            }),
+        ),
+        (
+            "k8s",
+            Box::new(|k| {
+                (
+                    vec!["--shard".into(), "auto".into(), "--shards".into(), "3".into()],
+                    vec![("JOB_COMPLETION_INDEX".into(), (k - 1).to_string())],
+                )
+            }),
+        ),
     ];
     for (name, form) in &forms {
         let mut dirs = Vec::new();
@@ -79,7 +137,11 @@ fn sharded_runs_merge_into_the_single_machine_run() {
             let o = eval(&dir, &args, &env);
             assert!(o.status.success(), "{name} shard {k}: {}", stderr(&o));
             if *name != "explicit" {
-                assert!(stderr(&o).contains(&format!("shard {k}/3 from")), "{name} says where its shard came from: {}", stderr(&o));
+                assert!(
+                    stderr(&o).contains(&format!("shard {k}/3 from")),
+                    "{name} says where its shard came from: {}",
+                    stderr(&o)
+                );
             }
             sizes.push(outcomes(&dir).len());
             dirs.push(dir);
@@ -90,11 +152,16 @@ fn sharded_runs_merge_into_the_single_machine_run() {
         let o = merge(&merged, &dirs);
         assert!(o.status.success(), "{name}: {}", stderr(&o));
         assert_eq!(outcomes(&merged), expected, "{name}: merged = single machine");
-        let summary: Value = serde_json::from_str(&std::fs::read_to_string(merged.join("summary.json")).unwrap()).unwrap();
+        let summary: Value =
+            serde_json::from_str(&std::fs::read_to_string(merged.join("summary.json")).unwrap()).unwrap();
         assert_eq!(summary["complete"], true);
     }
     // Without `auto` no variable is read: an unrelated array job does not shard itself.
-    let o = eval(&root.join("unrelated"), &[], &[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_COUNT", "4")]);
+    let o = eval(
+        &root.join("unrelated"),
+        &[],
+        &[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_COUNT", "4")],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(outcomes(&root.join("unrelated")).len(), 12);
     std::fs::remove_dir_all(&root).unwrap();
@@ -117,7 +184,11 @@ fn merge_refuses_another_protocol_and_lists_a_lost_shard_which_resume_runs() {
     let other = shard(2, &["--replan", "4"]);
     let o = merge(&root.join("m1"), &[a.clone(), other, c.clone()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("not a shard of the same run") && stderr(&o).contains("replan 5 there, 4 now"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("not a shard of the same run") && stderr(&o).contains("replan 5 there, 4 now"),
+        "{}",
+        stderr(&o)
+    );
     // A shard recorded with another libmujoco (its fingerprint edited as another machine would
     // have written it) is refused, naming the field.
     let drifted = root.join("drifted");
@@ -131,7 +202,11 @@ fn merge_refuses_another_protocol_and_lists_a_lost_shard_which_resume_runs() {
     assert!(stderr(&o).contains("simulator.library_sha256"), "{}", stderr(&o));
     // compare puts such runs side by side, with a warning naming the field.
     let o = bin().arg("compare").arg(&b).arg(&drifted).output().unwrap();
-    assert!(o.status.success() && stderr(&o).contains("warning: ") && stderr(&o).contains("simulator.library_sha256"), "{}", stderr(&o));
+    assert!(
+        o.status.success() && stderr(&o).contains("warning: ") && stderr(&o).contains("simulator.library_sha256"),
+        "{}",
+        stderr(&o)
+    );
     // Another build of the project only warns.
     let rebuilt = root.join("rebuilt");
     std::fs::create_dir_all(&rebuilt).unwrap();
@@ -140,7 +215,11 @@ fn merge_refuses_another_protocol_and_lists_a_lost_shard_which_resume_runs() {
     std::fs::write(rebuilt.join("run.json"), run.to_string()).unwrap();
     std::fs::copy(b.join("episodes.jsonl"), rebuilt.join("episodes.jsonl")).unwrap();
     let o = merge(&root.join("m3"), &[a.clone(), rebuilt, c.clone()]);
-    assert!(o.status.success() && stderr(&o).contains("warning: ") && stderr(&o).contains("project.git"), "{}", stderr(&o));
+    assert!(
+        o.status.success() && stderr(&o).contains("warning: ") && stderr(&o).contains("project.git"),
+        "{}",
+        stderr(&o)
+    );
     // Resuming it here is refused too.
     let o = eval(&drifted, &["--shard", "2/3", "--resume"], &[]);
     assert!(!o.status.success() && stderr(&o).contains("simulator.library_sha256"), "{}", stderr(&o));
@@ -187,11 +266,23 @@ fn run_ok(c: &mut std::process::Command) -> String {
 impl Slurm {
     fn start(dir: &Path) -> Slurm {
         for tool in ["munged", "slurmctld", "slurmd", "sbatch"] {
-            let found = std::process::Command::new("sh").arg("-c").arg(format!("command -v {tool}")).output().unwrap().status.success();
-            assert!(found, "the Slurm test needs {tool}: apt-get install {SLURM_PACKAGES} (Debian 12), or set LIBERO_INTEGRAL_SKIP_SLURM=1 to skip it");
+            let found = std::process::Command::new("sh")
+                .arg("-c")
+                .arg(format!("command -v {tool}"))
+                .output()
+                .unwrap()
+                .status
+                .success();
+            assert!(
+                found,
+                "the Slurm test needs {tool}: apt-get install {SLURM_PACKAGES} (Debian 12), or set LIBERO_INTEGRAL_SKIP_SLURM=1 to skip it"
+            );
         }
         let root = run_ok(std::process::Command::new("id").arg("-u")).trim() == "0";
-        assert!(root, "the Slurm test starts slurmd, which runs jobs and must be root; run it as root or set LIBERO_INTEGRAL_SKIP_SLURM=1");
+        assert!(
+            root,
+            "the Slurm test starts slurmd, which runs jobs and must be root; run it as root or set LIBERO_INTEGRAL_SKIP_SLURM=1"
+        );
         let munge = dir.join("munge");
         for d in [&munge, &dir.join("state"), &dir.join("spool")] {
             std::fs::create_dir_all(d).unwrap();
@@ -219,7 +310,11 @@ impl Slurm {
         let host = run_ok(std::process::Command::new("hostname").arg("-s")).trim().to_string();
         // The node as slurmd sees it, with less memory than it has so it is never drained for it.
         let node = run_ok(std::process::Command::new("slurmd").arg("-C")).lines().next().unwrap().to_string();
-        let node = node.split_whitespace().map(|w| if w.starts_with("RealMemory=") { "RealMemory=1000" } else { w }).collect::<Vec<_>>().join(" ");
+        let node = node
+            .split_whitespace()
+            .map(|w| if w.starts_with("RealMemory=") { "RealMemory=1000" } else { w })
+            .collect::<Vec<_>>()
+            .join(" ");
         let conf = dir.join("slurm.conf");
         let p = |name: &str| dir.join(name).display().to_string();
         std::fs::write(
@@ -247,10 +342,26 @@ impl Slurm {
         let mut slurm = Slurm { dir: dir.to_path_buf(), conf, daemons };
         slurm.wait_for(|| dir.join("munge/munge.sock").exists(), "munged's socket");
         for (daemon, out) in [("slurmctld", "slurmctld.out"), ("slurmd", "slurmd.out")] {
-            let child = std::process::Command::new(daemon).arg("-D").arg("-f").arg(&slurm.conf).stdout(log(out)).stderr(log(out)).spawn().unwrap();
+            let child = std::process::Command::new(daemon)
+                .arg("-D")
+                .arg("-f")
+                .arg(&slurm.conf)
+                .stdout(log(out))
+                .stderr(log(out))
+                .spawn()
+                .unwrap();
             slurm.daemons.push(child);
         }
-        slurm.wait_for(|| slurm.command("sinfo").args(["-h", "-o", "%T"]).output().is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "idle"), "the node to be idle");
+        slurm.wait_for(
+            || {
+                slurm
+                    .command("sinfo")
+                    .args(["-h", "-o", "%T"])
+                    .output()
+                    .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "idle")
+            },
+            "the node to be idle",
+        );
         slurm
     }
 
@@ -268,7 +379,10 @@ impl Slurm {
             }
             std::thread::sleep(std::time::Duration::from_millis(100));
         }
-        let logs: Vec<String> = ["munged.err", "slurmctld.out", "slurmd.out", "slurmctld.log", "slurmd.log"].iter().map(|f| format!("{f}: {}", std::fs::read_to_string(self.dir.join(f)).unwrap_or_default())).collect();
+        let logs: Vec<String> = ["munged.err", "slurmctld.out", "slurmd.out", "slurmctld.log", "slurmd.log"]
+            .iter()
+            .map(|f| format!("{f}: {}", std::fs::read_to_string(self.dir.join(f)).unwrap_or_default()))
+            .collect();
         panic!("timed out waiting for {what}\n{}", logs.join("\n"));
     }
 }
@@ -308,7 +422,12 @@ fn a_slurm_array_of_4_shards_and_its_afterany_merge_equal_the_single_machine_run
         .env("WAIT", "1")
         .output()
         .unwrap();
-    let logs: String = std::fs::read_dir(&work).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "out")).map(|p| format!("{}:\n{}", p.display(), std::fs::read_to_string(&p).unwrap())).collect();
+    let logs: String = std::fs::read_dir(&work)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "out"))
+        .map(|p| format!("{}:\n{}", p.display(), std::fs::read_to_string(&p).unwrap()))
+        .collect();
     assert!(o.status.success(), "{}\n{}\n{logs}", String::from_utf8_lossy(&o.stdout), stderr(&o));
     for k in 1..=4 {
         assert!(logs.contains(&format!("shard {k}/4 from a Slurm array task")), "{logs}");
@@ -325,7 +444,10 @@ fn a_slurm_array_of_4_shards_and_its_afterany_merge_equal_the_single_machine_run
 fn the_kubernetes_example_is_an_indexed_job_that_shards_by_its_completion_index() {
     use yaml_rust2::{Yaml, YamlLoader};
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/k8s");
-    let load = |name: &str| YamlLoader::load_from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let load = |name: &str| {
+        YamlLoader::load_from_str(&std::fs::read_to_string(dir.join(name)).unwrap())
+            .unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
     let docs = load("eval-indexed-job.yaml");
     assert_eq!(docs.len(), 1);
     let job = &docs[0];

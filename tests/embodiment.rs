@@ -3,9 +3,7 @@
 
 mod common;
 
-
 use libero_core::sim::env::DUMMY_ACTION;
-
 
 const TASKS: [&str; 3] = [
     "libero_goal/put_the_bowl_on_the_plate",
@@ -69,7 +67,8 @@ fn the_same_action_moves_every_robot_the_same_way() {
 #[test]
 fn ur5e_reaches_above_every_object_and_region_of_the_ur5_tasks() {
     let registry = libero_core::task::suite::Registry::builtin();
-    let tasks: Vec<_> = registry.tasks("integral").unwrap().into_iter().filter(|t| t.category.as_deref() == Some("UR5")).collect();
+    let tasks: Vec<_> =
+        registry.tasks("integral").unwrap().into_iter().filter(|t| t.category.as_deref() == Some("UR5")).collect();
     assert_eq!(tasks.len(), 10);
     let mut unreachable = Vec::new();
     for task in tasks {
@@ -77,7 +76,13 @@ fn ur5e_reaches_above_every_object_and_region_of_the_ur5_tasks() {
         let home = env.scene().embodiment.arm.home_qpos.clone();
         env.set_arm_joints(&home);
         let (_, down) = env.grip_pose();
-        let mut targets: Vec<(String, [f64; 3])> = env.scene().objects.iter().filter(|o| !o.is_fixture).map(|o| (o.name.clone(), env.object_pose(&o.name).unwrap().0)).collect();
+        let mut targets: Vec<(String, [f64; 3])> = env
+            .scene()
+            .objects
+            .iter()
+            .filter(|o| !o.is_fixture)
+            .map(|o| (o.name.clone(), env.object_pose(&o.name).unwrap().0))
+            .collect();
         for (r, ix) in env.scene().regions.iter().zip(&env.compiled.index.regions) {
             targets.push((r.name.clone(), env.data().site_xpos()[ix.site]));
         }
@@ -91,7 +96,8 @@ fn ur5e_reaches_above_every_object_and_region_of_the_ur5_tasks() {
                 (ranges[id][0]..=ranges[id][1]).contains(v)
             });
             if e_pos > 0.005 || e_ori > 0.02 || !within {
-                unreachable.push(format!("{}: {name} (error {e_pos:.3} m, {e_ori:.3} rad, within limits {within})", task.id));
+                unreachable
+                    .push(format!("{}: {name} (error {e_pos:.3} m, {e_ori:.3} rad, within limits {within})", task.id));
             }
         }
     }

@@ -10,15 +10,31 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-const SPATIAL: &str = "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
+const SPATIAL: &str =
+    "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
 const GOAL: &str = "libero_goal/put_the_bowl_on_the_plate";
 
 fn eval_args(out: &Path, policy: &str, jobs: &str) -> Vec<String> {
-    ["eval", "--suite", "libero", "--tasks", &format!("{SPATIAL},{GOAL}"), "--policy", policy, "--episodes", "2", "--seeds", "0,1", "--jobs", jobs, "--out"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([out.display().to_string()])
-        .collect()
+    [
+        "eval",
+        "--suite",
+        "libero",
+        "--tasks",
+        &format!("{SPATIAL},{GOAL}"),
+        "--policy",
+        policy,
+        "--episodes",
+        "2",
+        "--seeds",
+        "0,1",
+        "--jobs",
+        jobs,
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([out.display().to_string()])
+    .collect()
 }
 
 fn run(args: &[String]) -> Output {
@@ -90,7 +106,8 @@ fn an_interrupted_run_resumes_to_exactly_the_uninterrupted_episodes() {
     let (whole, cut) = (tmp("whole"), tmp("cut"));
     run(&eval_args(&whole, "random:5", "1"));
 
-    let mut child = bin().args(eval_args(&cut, "random:5", "1")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let mut child =
+        bin().args(eval_args(&cut, "random:5", "1")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let file = cut.join("episodes.jsonl");
     let t0 = Instant::now();
     while std::fs::read_to_string(&file).map_or(0, |s| s.lines().count()) < 2 {
@@ -117,13 +134,29 @@ fn an_interrupted_run_resumes_to_exactly_the_uninterrupted_episodes() {
 #[test]
 fn eval_records_videos_of_chosen_episodes() {
     let dir = tmp("videos");
-    let args: Vec<String> = ["eval", "--suite", "libero", "--tasks", SPATIAL, "--policy", "zero", "--episodes", "2", "--seeds", "0,1", "--videos", "1", "--out"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([dir.display().to_string()])
-        .collect();
+    let args: Vec<String> = [
+        "eval",
+        "--suite",
+        "libero",
+        "--tasks",
+        SPATIAL,
+        "--policy",
+        "zero",
+        "--episodes",
+        "2",
+        "--seeds",
+        "0,1",
+        "--videos",
+        "1",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([dir.display().to_string()])
+    .collect();
     run(&args);
-    let videos: Vec<String> = std::fs::read_dir(dir.join("videos")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    let videos: Vec<String> =
+        std::fs::read_dir(dir.join("videos")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     assert_eq!(videos, [format!("{}_s0_e0.gif", SPATIAL.replace('/', "__"))], "only episode 0 of the first seed");
 }
 
@@ -138,7 +171,8 @@ fn npz_f64(path: &Path, name: &str) -> (Vec<usize>, Vec<f64>) {
     let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
     assert!(header.contains("'descr': '<f8'"), "{name}: {header}");
     let shape = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
-    let shape: Vec<usize> = shape.split(',').filter(|d| !d.trim().is_empty()).map(|d| d.trim().parse().unwrap()).collect();
+    let shape: Vec<usize> =
+        shape.split(',').filter(|d| !d.trim().is_empty()).map(|d| d.trim().parse().unwrap()).collect();
     let values = bytes[10 + len..].chunks(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect();
     (shape, values)
 }
@@ -146,11 +180,25 @@ fn npz_f64(path: &Path, name: &str) -> (Vec<usize>, Vec<f64>) {
 #[test]
 fn eval_exports_each_episode_with_actions_state_and_tracks() {
     let dir = tmp("export");
-    let args: Vec<String> = ["eval", "--suite", "libero", "--tasks", GOAL, "--policy", "scripted", "--episodes", "1", "--seeds", "0", "--export", "--out"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([dir.display().to_string()])
-        .collect();
+    let args: Vec<String> = [
+        "eval",
+        "--suite",
+        "libero",
+        "--tasks",
+        GOAL,
+        "--policy",
+        "scripted",
+        "--episodes",
+        "1",
+        "--seeds",
+        "0",
+        "--export",
+        "--out",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([dir.display().to_string()])
+    .collect();
     run(&args);
     let (_, _, _, _, success, steps) = outcomes(&dir)[0].clone();
     assert!(success, "the expert solves {GOAL}");
@@ -165,7 +213,10 @@ fn eval_exports_each_episode_with_actions_state_and_tracks() {
         let (shape, v) = npz_f64(&file, name);
         assert_eq!(shape, [t, points, 3], "{name}");
         // Visible points lie in the 256² image.
-        assert!(v.chunks(3).filter(|p| p[2] == 1.0).all(|p| (0.0..=256.0).contains(&p[0]) && (0.0..=256.0).contains(&p[1])), "{name}");
+        assert!(
+            v.chunks(3).filter(|p| p[2] == 1.0).all(|p| (0.0..=256.0).contains(&p[0]) && (0.0..=256.0).contains(&p[1])),
+            "{name}"
+        );
         assert!(v.chunks(3).any(|p| p[2] == 1.0), "{name}: some points are visible");
     }
     let (_, eef) = npz_f64(&file, "eef_pos");
@@ -181,10 +232,18 @@ fn report_formats_and_compare() {
     let csv = String::from_utf8(csv.stdout).unwrap();
     assert!(csv.starts_with("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run,base_suite,dimension,level\n"), "{csv}");
     assert_eq!(csv.lines().count(), 3);
-    let latex = String::from_utf8(run(&["report".into(), a.display().to_string(), "--format".into(), "latex".into()]).stdout).unwrap();
+    let latex =
+        String::from_utf8(run(&["report".into(), a.display().to_string(), "--format".into(), "latex".into()]).stdout)
+            .unwrap();
     assert!(latex.contains("\\begin{tabular}") && latex.contains("libero\\_goal"));
     let svg = tmp("cmp").join("cmp.svg");
-    let cmp = run(&["compare".into(), a.display().to_string(), b.display().to_string(), "--svg".into(), svg.display().to_string()]);
+    let cmp = run(&[
+        "compare".into(),
+        a.display().to_string(),
+        b.display().to_string(),
+        "--svg".into(),
+        svg.display().to_string(),
+    ]);
     let text = String::from_utf8(cmp.stdout).unwrap();
     assert!(text.contains("| random:1 |") && text.contains("| zero |"), "{text}");
     assert!(text.contains("probability of improvement"), "{text}");
@@ -194,7 +253,24 @@ fn report_formats_and_compare() {
 /// One task, seed 0, `episodes` short episodes of the zero policy into `out`.
 fn small_eval(out: &Path, episodes: usize, extra: &[&str]) -> Output {
     bin()
-        .args(["eval", "--suite", "libero", "--tasks", GOAL, "--policy", "zero", "--seeds", "0", "--max-steps", "5", "--jobs", "1", "--episodes", &episodes.to_string(), "--out"])
+        .args([
+            "eval",
+            "--suite",
+            "libero",
+            "--tasks",
+            GOAL,
+            "--policy",
+            "zero",
+            "--seeds",
+            "0",
+            "--max-steps",
+            "5",
+            "--jobs",
+            "1",
+            "--episodes",
+            &episodes.to_string(),
+            "--out",
+        ])
         .arg(out)
         .args(extra)
         .output()
@@ -238,7 +314,10 @@ fn report_refuses_conflicting_records_and_counts_agreeing_ones_once() {
     assert!(small_eval(&out, 2, &[]).status.success());
     let l = lines(&out);
     std::fs::write(out.join("episodes.jsonl"), format!("{}\n{}\n{}\n", l[0], l[1], l[0])).unwrap();
-    let s: Value = serde_json::from_slice(&run(&["report".into(), out.display().to_string(), "--format".into(), "json".into()]).stdout).unwrap();
+    let s: Value = serde_json::from_slice(
+        &run(&["report".into(), out.display().to_string(), "--format".into(), "json".into()]).stdout,
+    )
+    .unwrap();
     assert_eq!(s["tasks"][0]["episodes"], 2);
     let flipped = l[0].replace("\"success\":false", "\"success\":true").replace("\"steps\":5", "\"steps\":3");
     std::fs::write(out.join("episodes.jsonl"), format!("{}\n{}\n{flipped}\n", l[0], l[1])).unwrap();
@@ -259,7 +338,24 @@ fn a_truncated_init_file_is_not_run_and_resume_runs_it_once_repaired() {
     let out = root.join("run");
     let eval = |extra: &[&str]| {
         bin()
-            .args(["eval", "--suite", "libero", "--tasks", GOAL, "--policy", "zero", "--seeds", "0", "--max-steps", "5", "--jobs", "1", "--episodes", "2", "--out"])
+            .args([
+                "eval",
+                "--suite",
+                "libero",
+                "--tasks",
+                GOAL,
+                "--policy",
+                "zero",
+                "--seeds",
+                "0",
+                "--max-steps",
+                "5",
+                "--jobs",
+                "1",
+                "--episodes",
+                "2",
+                "--out",
+            ])
             .arg(&out)
             .args(extra)
             .env("LIBERO_INTEGRAL_DATA", &root)

@@ -3,9 +3,9 @@
 
 mod common;
 
+use libero_core::observe::world;
 use libero_core::run::episode::{self, Protocol};
 use libero_core::task::suite::Registry;
-use libero_core::observe::world;
 use libero_interface::Policy;
 use libero_policies::Scripted;
 
@@ -14,7 +14,13 @@ fn solve(id: &str, embodiment: &str, temperature: f64, seed: u64) -> (bool, u32,
     run_expert(id, env, started, temperature, seed)
 }
 
-fn run_expert(id: &str, mut env: libero_core::sim::Env, started: libero_core::run::Started, temperature: f64, seed: u64) -> (bool, u32, Vec<[f64; 7]>) {
+fn run_expert(
+    id: &str,
+    mut env: libero_core::sim::Env,
+    started: libero_core::run::Started,
+    temperature: f64,
+    seed: u64,
+) -> (bool, u32, Vec<[f64; 7]>) {
     let task = Registry::builtin().task(id).unwrap();
     let mut policy = Scripted::new(temperature, 0);
     policy.reset(&started.info, seed).unwrap();
@@ -22,7 +28,15 @@ fn run_expert(id: &str, mut env: libero_core::sim::Env, started: libero_core::ru
     assert!(needs.privileged && needs.cameras.is_empty());
     let protocol = Protocol { wait_steps: 10, replan: 5, max_steps: task.max_steps };
     let mut actions = Vec::new();
-    let outcome = episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, episode::on_step(|_, _, a| actions.push(*a)));
+    let outcome = episode::run(
+        &mut env,
+        None,
+        &mut policy,
+        &needs,
+        &started,
+        &protocol,
+        episode::on_step(|_, _, a| actions.push(*a)),
+    );
     assert!(outcome.error.is_none(), "{id}: {:?}", outcome.error);
     (outcome.success, outcome.steps, actions)
 }
@@ -46,7 +60,9 @@ fn the_expert_solves_a_task_of_every_skill() {
 #[test]
 fn the_same_expert_solves_tasks_on_the_ur5e_and_the_iiwa() {
     for embodiment in ["ur5e", "iiwa"] {
-        for id in ["libero_goal/put_the_bowl_on_the_plate", "libero_object/pick_up_the_ketchup_and_place_it_in_the_basket"] {
+        for id in
+            ["libero_goal/put_the_bowl_on_the_plate", "libero_object/pick_up_the_ketchup_and_place_it_in_the_basket"]
+        {
             let (success, steps, _) = solve(id, embodiment, 0.0, 0);
             assert!(success, "{id} on the {embodiment}: not solved in {steps} steps");
         }
@@ -55,7 +71,8 @@ fn the_same_expert_solves_tasks_on_the_ur5e_and_the_iiwa() {
 
 #[test]
 fn the_expert_puts_a_mug_into_the_microwave_and_closes_it() {
-    let (success, steps, _) = solve("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it", "panda", 0.0, 0);
+    let (success, steps, _) =
+        solve("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it", "panda", 0.0, 0);
     assert!(success, "not solved in {steps} steps");
 }
 
@@ -112,7 +129,10 @@ fn the_expert_carries_a_mug_over_the_caddy_it_puts_it_next_to() {
     // The mug, held by its handle, goes next to the caddy's 17 cm back; carried at the height
     // the table region alone asks for, the fingers ran into the caddy and the mug swung out of
     // them (every failing episode of the task, 5/20 before the carry cleared the way).
-    solves_eval_episode("libero_90/STUDY_SCENE1_pick_up_the_yellow_and_white_mug_and_place_it_to_the_right_of_the_caddy", 0);
+    solves_eval_episode(
+        "libero_90/STUDY_SCENE1_pick_up_the_yellow_and_white_mug_and_place_it_to_the_right_of_the_caddy",
+        0,
+    );
 }
 
 #[test]

@@ -18,10 +18,25 @@ const TASK: &str = "integral/task-bowl-next-to-ramekin-plate";
 /// `eval` of `episodes` short episodes of the one test task, seed 0, one worker.
 fn eval_command(policy: &str, out: &Path, episodes: usize) -> Command {
     let mut c = bin();
-    c.args(["eval", "--suite", "integral", "--tasks", TASK, "--policy", policy, "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--episodes"])
-        .arg(episodes.to_string())
-        .arg("--out")
-        .arg(out);
+    c.args([
+        "eval",
+        "--suite",
+        "integral",
+        "--tasks",
+        TASK,
+        "--policy",
+        policy,
+        "--seeds",
+        "0",
+        "--max-steps",
+        "10",
+        "--jobs",
+        "1",
+        "--episodes",
+    ])
+    .arg(episodes.to_string())
+    .arg("--out")
+    .arg(out);
     c
 }
 
@@ -35,7 +50,11 @@ fn kind(v: &Value) -> Value {
 }
 
 fn episodes(dir: &Path) -> Vec<Value> {
-    std::fs::read_to_string(dir.join("episodes.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    std::fs::read_to_string(dir.join("episodes.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }
 
 #[test]
@@ -85,7 +104,11 @@ fn a_server_that_dies_mid_run_leaves_not_run_episodes_that_resume_runs() {
     let o = eval(&policy, &out, 3, &[]);
     // The run goes on, records every episode, and ends with a summary and a non-zero exit.
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("2 episodes were not run (connection 2)") && stderr(&o).contains("--resume"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("2 episodes were not run (connection 2)") && stderr(&o).contains("--resume"),
+        "{}",
+        stderr(&o)
+    );
     let eps = episodes(&out);
     assert_eq!(eps.len(), 3);
     assert!(eps[0]["error"].is_null() && eps[0]["steps"] == 10);
@@ -93,7 +116,10 @@ fn a_server_that_dies_mid_run_leaves_not_run_episodes_that_resume_runs() {
     assert!(lost.contains(&server.url) && lost.contains("connection was lost"), "{lost}");
     let gone = eps[2]["error"].as_str().unwrap();
     assert!(gone.contains("cannot connect within 1 s"), "{gone}");
-    assert_eq!((eps[0]["error_kind"].clone(), &eps[1]["error_kind"], &eps[2]["error_kind"]), (Value::Null, &Value::from("connection"), &Value::from("connection")));
+    assert_eq!(
+        (eps[0]["error_kind"].clone(), &eps[1]["error_kind"], &eps[2]["error_kind"]),
+        (Value::Null, &Value::from("connection"), &Value::from("connection"))
+    );
     // Not-run episodes are out of the rates: 1 finished episode, not 3.
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!((summary["tasks"][0]["episodes"].as_u64(), summary["tasks"][0]["not_run"].as_u64()), (Some(1), Some(2)));
@@ -144,7 +170,12 @@ fn a_server_traceback_becomes_the_episode_error() {
     assert!(stderr(&o).contains("1 episode was not run (server 1)"), "{}", stderr(&o));
     let error = episodes(&out)[0]["error"].as_str().unwrap().to_string();
     assert_eq!(episodes(&out)[0]["error_kind"], "server");
-    assert!(error.contains("the server failed") && error.contains("Traceback") && error.contains("inference failed on purpose"), "{error}");
+    assert!(
+        error.contains("the server failed")
+            && error.contains("Traceback")
+            && error.contains("inference failed on purpose"),
+        "{error}"
+    );
 }
 
 #[test]
@@ -177,7 +208,10 @@ fn remote_proposer_world_model_and_critic_compose_a_selection_loop() {
     let world_model = Server::start(&dir, "world-model", &["--role", "world_model"]);
     let critic = Server::start(&dir, "critic", &["--role", "critic"]);
     let out = dir.join("run");
-    let spec = format!("select:proposer=openpi:{},world_model={},critic={},k=4,condition=tracks", policy.url, world_model.url, critic.url);
+    let spec = format!(
+        "select:proposer=openpi:{},world_model={},critic={},k=4,condition=tracks",
+        policy.url, world_model.url, critic.url
+    );
     let o = eval(&spec, &out, 1, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let e = &episodes(&out)[0];
@@ -207,7 +241,12 @@ fn an_idle_client_answers_the_server_s_pings() {
     c.ensure_connected().unwrap();
     assert_eq!(wire::get(c.metadata(), "role").and_then(|v| v.as_str()), Some("policy"));
     let obs = libero_interface::Observation {
-        images: ["agentview", "wrist"].iter().map(|n| (n.to_string(), libero_interface::RgbImage { width: 256, height: 256, data: vec![0; 256 * 256 * 3] })).collect(),
+        images: ["agentview", "wrist"]
+            .iter()
+            .map(|n| {
+                (n.to_string(), libero_interface::RgbImage { width: 256, height: 256, data: vec![0; 256 * 256 * 3] })
+            })
+            .collect(),
         ..Default::default()
     };
     let request = wire::map(libero_policies::openpi::observation_entries(&obs, "pick").unwrap());

@@ -33,13 +33,26 @@ fn verify_passes_here_and_names_an_injected_texture_or_controller_fault() {
     let o = bin().args(["verify", "--tasks", FLOOR_TASK]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
-    assert!(table.contains("| tolerance |") && table.contains(&format!("| {FLOOR_TASK} | same |")) && table.contains("| ok |"), "{table}");
+    assert!(
+        table.contains("| tolerance |")
+            && table.contains(&format!("| {FLOOR_TASK} | same |"))
+            && table.contains("| ok |"),
+        "{table}"
+    );
     // The texture colour-space fix left out: the floor draws darker than Python LIBERO's.
-    let o = bin().args(["verify", "--tasks", FLOOR_TASK]).env("LIBERO_INTEGRAL_VERIFY_FAULT", "texture-colorspace").output().unwrap();
+    let o = bin()
+        .args(["verify", "--tasks", FLOOR_TASK])
+        .env("LIBERO_INTEGRAL_VERIFY_FAULT", "texture-colorspace")
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains(&format!("drift: {FLOOR_TASK}: agentview image PSNR")), "{}", stderr(&o));
     // robosuite's kp 150 made 225: the end effector leaves Python LIBERO's trajectory.
-    let o = bin().args(["verify", "--tasks", FLOOR_TASK]).env("LIBERO_INTEGRAL_VERIFY_FAULT", "controller-gain").output().unwrap();
+    let o = bin()
+        .args(["verify", "--tasks", FLOOR_TASK])
+        .env("LIBERO_INTEGRAL_VERIFY_FAULT", "controller-gain")
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains(&format!("drift: {FLOOR_TASK}: controller: end effector")), "{}", stderr(&o));
     let o = bin().args(["verify", "--tasks", "libero_goal/nope"]).output().unwrap();

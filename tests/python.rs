@@ -16,8 +16,18 @@ use common::{bin, stderr, tmp};
 
 /// Pinned so the test is the same on every machine; openpi-client with its own pins, for its
 /// LIBERO loop and the test policy server; pyarrow, pandas and PyAV to read datasets back.
-const PACKAGES: [&str; 10] =
-    ["maturin==1.16.0", "gymnasium==1.4.0", "mujoco==3.3.7", "openpi-client==0.1.2", "websockets==15.0.1", "msgpack==1.1.0", "numpy==1.26.4", "pyarrow==17.0.0", "pandas==2.2.3", "av==14.2.0"];
+const PACKAGES: [&str; 10] = [
+    "maturin==1.16.0",
+    "gymnasium==1.4.0",
+    "mujoco==3.3.7",
+    "openpi-client==0.1.2",
+    "websockets==15.0.1",
+    "msgpack==1.1.0",
+    "numpy==1.26.4",
+    "pyarrow==17.0.0",
+    "pandas==2.2.3",
+    "av==14.2.0",
+];
 
 /// A venv in the user cache with the packages above (made on first use).
 fn venv() -> PathBuf {
@@ -44,7 +54,12 @@ fn installed() -> PathBuf {
 fn install_wheel(venv: &Path) -> PathBuf {
     let wheel = std::env::var_os("LIBERO_INTEGRAL_WHEEL").map(PathBuf::from).unwrap_or_else(|| build_wheel(venv));
     assert!(wheel.file_name().unwrap().to_str().unwrap().contains("manylinux_2_35_x86_64"), "{}", wheel.display());
-    let ok = Command::new(venv.join("bin").join("python")).args(["-m", "pip", "install", "--quiet", "--force-reinstall", "--no-deps"]).arg(&wheel).status().unwrap().success();
+    let ok = Command::new(venv.join("bin").join("python"))
+        .args(["-m", "pip", "install", "--quiet", "--force-reinstall", "--no-deps"])
+        .arg(&wheel)
+        .status()
+        .unwrap()
+        .success();
     assert!(ok, "pip install {}", wheel.display());
     wheel
 }
@@ -62,7 +77,11 @@ fn build_wheel(venv: &Path) -> PathBuf {
         .output()
         .unwrap();
     assert!(o.status.success(), "maturin build: {}", stderr(&o));
-    std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().path()).find(|p| p.extension().is_some_and(|e| e == "whl")).unwrap()
+    std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "whl"))
+        .unwrap()
 }
 
 #[test]
@@ -80,7 +99,11 @@ fn the_wheel_is_a_drop_in_for_libero_loops() {
     }));
     std::fs::write(dir.join("actions.json"), serde_json::to_string(&actions).unwrap()).unwrap();
     let spec = format!("replay:{}", dir.join("actions.json").display());
-    let o = bin().args(["rollout", "--task", task, "--policy", &spec, "--wait", "0", "--size", "64", "--trace"]).arg(dir.join("trace.jsonl")).output().unwrap();
+    let o = bin()
+        .args(["rollout", "--task", task, "--policy", &spec, "--wait", "0", "--size", "64", "--trace"])
+        .arg(dir.join("trace.jsonl"))
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let o = bin().args(["render", "--task", "libero_goal/nope", "--out"]).arg(dir.join("x")).output().unwrap();
     let unknown = stderr(&o).trim_end().trim_start_matches("error: ").to_string();
@@ -98,7 +121,13 @@ fn the_wheel_is_a_drop_in_for_libero_loops() {
         .unwrap();
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("equal to rollout's") && out.contains("check_env passes") && out.contains("2 serial envs") && out.contains("CLI's message"), "{out}");
+    assert!(
+        out.contains("equal to rollout's")
+            && out.contains("check_env passes")
+            && out.contains("2 serial envs")
+            && out.contains("CLI's message"),
+        "{out}"
+    );
 }
 
 /// The test policy server on a free port, logging every request (values of small arrays, digests
@@ -109,7 +138,13 @@ impl Server {
     fn start(venv: &Path, log: PathBuf) -> Server {
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/openpi_test_server.py");
-        let child = Command::new(venv.join("bin").join("python")).arg(script).args(["--port", &port.to_string(), "--log"]).arg(&log).stdout(std::process::Stdio::null()).spawn().unwrap();
+        let child = Command::new(venv.join("bin").join("python"))
+            .arg(script)
+            .args(["--port", &port.to_string(), "--log"])
+            .arg(&log)
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
         for _ in 0..300 {
             if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
                 return Server(child, port, log);
@@ -120,7 +155,11 @@ impl Server {
     }
 
     fn requests(&self) -> Vec<serde_json::Value> {
-        std::fs::read_to_string(&self.2).unwrap_or_default().lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["keys"].clone()).collect()
+        std::fs::read_to_string(&self.2)
+            .unwrap_or_default()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["keys"].clone())
+            .collect()
     }
 }
 
@@ -138,7 +177,22 @@ fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
     let dir = tmp("python-openpi");
     let theirs = Server::start(&venv, dir.join("eval.jsonl"));
     let o = bin()
-        .args(["eval", "--suite", "libero_goal", "--tasks", task, "--episodes", "1", "--seeds", "0", "--max-steps", "10", "--jobs", "1", "--out"])
+        .args([
+            "eval",
+            "--suite",
+            "libero_goal",
+            "--tasks",
+            task,
+            "--episodes",
+            "1",
+            "--seeds",
+            "0",
+            "--max-steps",
+            "10",
+            "--jobs",
+            "1",
+            "--out",
+        ])
         .arg(dir.join("run"))
         .args(["--policy", &format!("openpi:ws://127.0.0.1:{}", theirs.1)])
         .output()
@@ -146,7 +200,11 @@ fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
     assert!(o.status.success(), "{}", stderr(&o));
     let ours = Server::start(&venv, dir.join("python.jsonl"));
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/openpi_loop.py");
-    let o = Command::new(venv.join("bin").join("python")).arg(script).args([task, &ours.1.to_string(), "10"]).output().unwrap();
+    let o = Command::new(venv.join("bin").join("python"))
+        .arg(script)
+        .args([task, &ours.1.to_string(), "10"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let (a, b) = (theirs.requests(), ours.requests());
     assert_eq!(a.len(), 2, "10 steps, replanning every 5");
@@ -156,7 +214,10 @@ fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
         for image in ["observation/image", "observation/wrist_image"] {
             assert_eq!(x[image]["sha256"], y[image]["sha256"], "request {i}: {image} byte for byte");
         }
-        let (s, t) = (x["observation/state"]["values"].as_array().unwrap(), y["observation/state"]["values"].as_array().unwrap());
+        let (s, t) = (
+            x["observation/state"]["values"].as_array().unwrap(),
+            y["observation/state"]["values"].as_array().unwrap(),
+        );
         for (u, v) in s.iter().zip(t) {
             assert!((u.as_f64().unwrap() - v.as_f64().unwrap()).abs() < 1e-9, "request {i}: state {s:?} vs {t:?}");
         }
@@ -176,10 +237,16 @@ fn a_lerobot_style_vector_loop_runs_on_rust_threads() {
 /// A small collection: 2 tasks × 2 episodes at 128², files rotating at 0.2 MB.
 fn collect(out: &Path, extra: &[&str]) -> Command {
     let mut c = bin();
-    c.args(["collect", "--suite", "libero_goal", "--tasks", "libero_goal/put_the_bowl_on_the_plate,libero_goal/open_the_middle_drawer_of_the_cabinet"])
-        .args(["--episodes", "2", "--seeds", "0", "--size", "128", "--max-file-mb", "0.2", "--out"])
-        .arg(out)
-        .args(extra);
+    c.args([
+        "collect",
+        "--suite",
+        "libero_goal",
+        "--tasks",
+        "libero_goal/put_the_bowl_on_the_plate,libero_goal/open_the_middle_drawer_of_the_cabinet",
+    ])
+    .args(["--episodes", "2", "--seeds", "0", "--size", "128", "--max-file-mb", "0.2", "--out"])
+    .arg(out)
+    .args(extra);
     c
 }
 
@@ -208,7 +275,10 @@ fn collect_writes_a_lerobot_dataset_that_independent_readers_read_back_the_same_
     let a = dir.join("a");
     let o = collect(&a, &["--jobs", "2"]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(a.join("data/chunk-000/file-001.parquet").exists() && a.join("videos/image/chunk-000/file-001.mp4").exists(), "files rotate");
+    assert!(
+        a.join("data/chunk-000/file-001.parquet").exists() && a.join("videos/image/chunk-000/file-001.mp4").exists(),
+        "files rotate"
+    );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/read_dataset.py");
     let o = Command::new(venv.join("bin").join("python")).arg(script).arg(&a).output().unwrap();
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
@@ -249,11 +319,17 @@ fn collect_writes_lerobot_v2_1_one_file_per_episode_that_independent_readers_rea
     let args = ["--format", "lerobot-v2.1", "--max-steps", "40"];
     let o = collect(&a, &[&args[..], &["--jobs", "2"]].concat()).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(a.join("data/chunk-000/episode_000003.parquet").exists() && a.join("videos/chunk-000/wrist_image/episode_000003.mp4").exists());
+    assert!(
+        a.join("data/chunk-000/episode_000003.parquet").exists()
+            && a.join("videos/chunk-000/wrist_image/episode_000003.mp4").exists()
+    );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/read_dataset.py");
     let o = Command::new(venv.join("bin").join("python")).arg(script).arg(&a).output().unwrap();
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("read v2.1 dataset") && String::from_utf8_lossy(&o.stdout).contains("simulated again"));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("read v2.1 dataset")
+            && String::from_utf8_lossy(&o.stdout).contains("simulated again")
+    );
     killed_and_resumed_equals(&a, &dir.join("c"), &[&args[..], &["--jobs", "1"]].concat());
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -29,7 +29,10 @@ fn imagined_rollouts_leave_no_trace_in_the_episode() {
     let alone = rollout("scripted", "alone");
     assert_eq!(alone.lines().count(), 41);
     for horizon in [5, 10] {
-        let selected = rollout(&format!("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,horizon={horizon}"), "selected");
+        let selected = rollout(
+            &format!("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,horizon={horizon}"),
+            "selected",
+        );
         assert!(alone == selected, "selection with horizon {horizon} changed the trajectory");
     }
 }
@@ -43,7 +46,21 @@ fn decisions_are_recorded_and_reproducible() {
         let out = dir.join(out);
         let _ = std::fs::remove_dir_all(&out);
         let o = common::bin()
-            .args(["eval", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "0", "--max-steps", "20", "--jobs", "1"])
+            .args([
+                "eval",
+                "--suite",
+                "integral",
+                "--tasks",
+                TASK,
+                "--episodes",
+                "1",
+                "--seeds",
+                "0",
+                "--max-steps",
+                "20",
+                "--jobs",
+                "1",
+            ])
             .args(["--policy", "select:proposer=scripted:0.3,world_model=oracle,critic=privileged,k=4"])
             .arg("--out")
             .arg(&out)

@@ -6,11 +6,10 @@ mod common;
 use std::sync::Arc;
 
 use libero_core::data::DataRoot;
-use libero_core::sim::{DUMMY_ACTION, Env, EnvError};
 use libero_core::sim::predicates::State;
+use libero_core::sim::{DUMMY_ACTION, Env, EnvError};
 use libero_core::task::suite::Registry;
 use rand::SeedableRng;
-
 
 fn settle(env: &mut Env, steps: usize) {
     for _ in 0..steps {
@@ -66,7 +65,11 @@ fn in_basket_true_inside_false_outside() {
     let c = site_pos(&env, "basket_1_contain_region");
     env.set_object_pose("cream_cheese_1", [c[0], c[1], c[2] + 0.05], [1.0, 0.0, 0.0, 0.0]).unwrap();
     settle(&mut env, 15);
-    assert!(holds(&env, atom), "dropped into the basket, the box is not In it: {:?} vs {c:?}", body_pos(&env, "cream_cheese_1"));
+    assert!(
+        holds(&env, atom),
+        "dropped into the basket, the box is not In it: {:?} vs {c:?}",
+        body_pos(&env, "cream_cheese_1")
+    );
     env.set_object_pose("cream_cheese_1", [c[0] + 0.3, c[1], c[2] + 0.05], [1.0, 0.0, 0.0, 0.0]).unwrap();
     settle(&mut env, 15);
     assert!(!holds(&env, atom));
@@ -113,7 +116,11 @@ fn on_stove_region_and_stove_knob() {
 
 #[test]
 fn microwave_open_and_close_follow_the_door_joint() {
-    let mut env = common::env_for("libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it", "panda", &[]);
+    let mut env = common::env_for(
+        "libero_10/KITCHEN_SCENE6_put_the_yellow_and_white_mug_in_the_microwave_and_close_it",
+        "panda",
+        &[],
+    );
     let close = "(close microwave_1)";
     // The door starts open (q = -1.579).
     assert!(!holds(&env, close));
@@ -156,9 +163,13 @@ fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task("libero_goal/put_the_bowl_on_the_plate").unwrap();
     let scene = libero_core::sim::build(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
-    let draw = |seed| libero_core::sim::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    let draw = |seed| {
+        libero_core::sim::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed)).unwrap()
+    };
     let (a, b, c) = (draw(3), draw(3), draw(4));
-    let poses = |l: &libero_core::sim::placement::Layout| l.objects.iter().chain(&l.fixtures).map(|p| (p.object, p.pos, p.quat)).collect::<Vec<_>>();
+    let poses = |l: &libero_core::sim::placement::Layout| {
+        l.objects.iter().chain(&l.fixtures).map(|p| (p.object, p.pos, p.quat)).collect::<Vec<_>>()
+    };
     assert_eq!(poses(&a), poses(&b));
     assert_ne!(poses(&a), poses(&c));
     assert_eq!(a.objects.len(), scene.objects.iter().filter(|o| !o.is_fixture).count());
@@ -193,9 +204,12 @@ fn sampled_layouts_are_seeded_inside_their_regions_and_apart() {
 #[test]
 fn unsupported_init_atoms_are_named() {
     let data = DataRoot::locate().unwrap();
-    let task = Registry::builtin().task("libero_spatial/pick_up_the_black_bowl_on_the_cookie_box_and_place_it_on_the_plate").unwrap();
+    let task = Registry::builtin()
+        .task("libero_spatial/pick_up_the_black_bowl_on_the_cookie_box_and_place_it_on_the_plate")
+        .unwrap();
     let scene = libero_core::sim::build(&data, &task.bddl, "panda", 64, &[]).unwrap().scene;
-    let err = libero_core::sim::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
+    let err =
+        libero_core::sim::placement::sample_layout(&scene, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap_err();
     assert!(err.to_string().contains("(on akita_black_bowl_1 cookies_1)"), "{err}");
 }
 
@@ -216,9 +230,13 @@ fn render_lod_changes_only_what_is_drawn() {
     let (drawn, all) = lod.face_counts(env.model().ffi());
     assert!(drawn < all * 9 / 10, "{drawn} of {all} faces");
     let exact = Renderer::new(&env, 64).unwrap().render(&mut env, "agentview").unwrap();
-    let simple = Renderer::with(&env, 64, Drawing { mesh_error_m: 0.002, ..Drawing::default() }).unwrap().render(&mut env, "agentview").unwrap();
+    let simple = Renderer::with(&env, 64, Drawing { mesh_error_m: 0.002, ..Drawing::default() })
+        .unwrap()
+        .render(&mut env, "agentview")
+        .unwrap();
     assert_eq!(faces(&env), before);
-    let mse = exact.data.iter().zip(&simple.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>() / exact.data.len() as f64;
+    let mse = exact.data.iter().zip(&simple.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>()
+        / exact.data.len() as f64;
     assert!(mse > 0.0 && 10.0 * (255.0f64.powi(2) / mse).log10() > 20.0, "PSNR of the simplified render: mse {mse}");
 }
 
@@ -258,7 +276,15 @@ fn a_chunked_policy_sees_the_frames_of_its_decision_steps() {
     let (mut env, started) = common::episode_for(id, "panda", &[]);
     watcher.reset(&started.info, 0).unwrap();
     let mut renderer = Renderer::new(&env, 64).unwrap();
-    let outcome = run(&mut env, Some(&mut renderer), &mut watcher, &needs, &started, &protocol, libero_core::run::episode::on_step(|_, _, _| {}));
+    let outcome = run(
+        &mut env,
+        Some(&mut renderer),
+        &mut watcher,
+        &needs,
+        &started,
+        &protocol,
+        libero_core::run::episode::on_step(|_, _, _| {}),
+    );
     assert_eq!((outcome.steps, outcome.error), (9, None));
     assert_eq!(watcher.seen.iter().map(|(s, _)| *s).collect::<Vec<_>>(), [0, 3, 6]);
 
@@ -326,7 +352,11 @@ fn the_static_layer_draws_the_whole_frame_on_every_problem_class_and_variation()
         env.apply(&E::Camera(view), RobotInitMode::default()).unwrap();
         env.forward();
         check(&mut env, "camera variation");
-        env.apply(&E::Light(Light { intensity: 0.5, color: [1.0, 0.8, 0.7], offset: [0.3, 0.0, 0.2] }), RobotInitMode::default()).unwrap();
+        env.apply(
+            &E::Light(Light { intensity: 0.5, color: [1.0, 0.8, 0.7], offset: [0.3, 0.0, 0.2] }),
+            RobotInitMode::default(),
+        )
+        .unwrap();
         env.forward();
         check(&mut env, "light variation");
         let draws = layered.layer_draws(&env, "agentview");
@@ -361,12 +391,21 @@ fn trajectory_digest(id: &str, embodiment: &str, steps: usize) -> u64 {
 #[test]
 fn physics_trajectories_are_bit_for_bit_those_recorded() {
     let cases = [
-        ("libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket", "panda", 0x05d48ad57d7088fe),
+        (
+            "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket",
+            "panda",
+            0x05d48ad57d7088fe,
+        ),
         ("libero_goal/put_the_bowl_on_the_plate", "panda", 0xa9d19d89786f9385),
         ("libero_object/pick_up_the_alphabet_soup_and_place_it_in_the_basket", "panda", 0xbb8764fb9dc9b052),
         ("libero_goal/put_the_bowl_on_the_plate", "ur5e", 0x449584a9b13b7296),
     ];
     let found: Vec<u64> = cases.iter().map(|(id, robot, _)| trajectory_digest(id, robot, 40)).collect();
     let expected: Vec<u64> = cases.iter().map(|c| c.2).collect();
-    assert_eq!(found, expected, "trajectories moved: {}", found.iter().map(|d| format!("{d:#018x}")).collect::<Vec<_>>().join(", "));
+    assert_eq!(
+        found,
+        expected,
+        "trajectories moved: {}",
+        found.iter().map(|d| format!("{d:#018x}")).collect::<Vec<_>>().join(", ")
+    );
 }

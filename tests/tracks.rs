@@ -2,18 +2,15 @@
 
 mod common;
 
-
 use libero_core::observe::camera::mujoco_camera;
-use libero_core::sim::env::{DUMMY_ACTION, Env};
 use libero_core::observe::tracks::{CameraModel, Tracker, pixel_hit};
+use libero_core::sim::env::{DUMMY_ACTION, Env};
 
 const SIZE: usize = 256;
-
 
 fn camera(env: &Env, name: &str) -> CameraModel {
     CameraModel::of(env, mujoco_camera(env, name).unwrap(), SIZE)
 }
-
 
 #[test]
 fn projection_round_trips_and_lands_on_the_gripper() {
@@ -35,11 +32,21 @@ fn projection_round_trips_and_lands_on_the_gripper() {
                 if t[2] == 1.0 && k != 2 {
                     // A visible keypoint (the TCP, between the fingers, excepted) sits on the
                     // gripper's pixels: the ray through its pixel first hits the hand or gripper.
-                    let (body, _) = pixel_hit(&env, &cam, t[0], t[1]).unwrap_or_else(|| panic!("{embodiment} {name} keypoint {k}: ray hits nothing"));
-                    assert!(libero_core::sim::compiled::in_subtree(env.model(), body, hand), "{embodiment} {name} keypoint {k} at ({:.1}, {:.1}) shows body {body}", t[0], t[1]);
+                    let (body, _) = pixel_hit(&env, &cam, t[0], t[1])
+                        .unwrap_or_else(|| panic!("{embodiment} {name} keypoint {k}: ray hits nothing"));
+                    assert!(
+                        libero_core::sim::compiled::in_subtree(env.model(), body, hand),
+                        "{embodiment} {name} keypoint {k} at ({:.1}, {:.1}) shows body {body}",
+                        t[0],
+                        t[1]
+                    );
                 }
             }
-            assert!(view.gripper.iter().filter(|t| t[2] == 1.0).count() >= 2, "{embodiment} {name}: most keypoints hidden: {:?}", view.gripper);
+            assert!(
+                view.gripper.iter().filter(|t| t[2] == 1.0).count() >= 2,
+                "{embodiment} {name}: most keypoints hidden: {:?}",
+                view.gripper
+            );
         }
         let k = cam_intr(&camera(&env, "agentview"));
         assert!((k - SIZE as f64 / 2.0 / (22.5f64).to_radians().tan()).abs() < 1e-9, "agentview fovy is 45°");
@@ -65,10 +72,17 @@ fn wrist_keypoints_ride_with_the_camera_agentview_ones_follow_the_hand() {
     // Keypoints inside the image in both states (the flange sits behind the wrist camera).
     let inside = |t: &[f64; 3]| (0.0..SIZE as f64).contains(&t[0]) && (0.0..SIZE as f64).contains(&t[1]);
     let shift = |a: &[[f64; 3]], b: &[[f64; 3]]| {
-        a.iter().zip(b).filter(|(x, y)| inside(x) && inside(y)).map(|(x, y)| ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2)).sqrt()).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .filter(|(x, y)| inside(x) && inside(y))
+            .map(|(x, y)| ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2)).sqrt())
+            .fold(0.0, f64::max)
     };
     assert!(shift(&before.wrist.gripper, &after.wrist.gripper) < 2.0, "wrist keypoints moved");
-    assert!(shift(&before.agentview.gripper, &after.agentview.gripper) > 10.0, "agentview keypoints did not follow the hand");
+    assert!(
+        shift(&before.agentview.gripper, &after.agentview.gripper) > 10.0,
+        "agentview keypoints did not follow the hand"
+    );
 }
 
 #[test]
@@ -82,7 +96,9 @@ fn scene_points_stay_on_static_geometry_and_move_with_objects() {
     let wrist = camera(&env, "wrist");
     // The points under each grid pixel now, and which body they are on.
     let step = SIZE as f64 / 5.0;
-    let seeds: Vec<_> = (0..25).map(|i| pixel_hit(&env, &wrist, step * ((i % 5) as f64 + 0.5), step * ((i / 5) as f64 + 0.5))).collect();
+    let seeds: Vec<_> = (0..25)
+        .map(|i| pixel_hit(&env, &wrist, step * ((i % 5) as f64 + 0.5), step * ((i / 5) as f64 + 0.5)))
+        .collect();
     for _ in 0..8 {
         env.step(&[0.4, 0.3, 0.2, 0.0, 0.0, 0.0, -1.0], |_| {}).unwrap();
     }
@@ -111,7 +127,9 @@ fn scene_points_stay_on_static_geometry_and_move_with_objects() {
     tracker.anchor_grid(&env).unwrap();
     let before = tracker.observe(&env).unwrap().wrist.grid.unwrap();
     let cam = camera(&env, "wrist");
-    let bodies: Vec<Option<usize>> = (0..25).map(|i| pixel_hit(&env, &cam, step * ((i % 5) as f64 + 0.5), step * ((i / 5) as f64 + 0.5)).map(|(b, _)| b)).collect();
+    let bodies: Vec<Option<usize>> = (0..25)
+        .map(|i| pixel_hit(&env, &cam, step * ((i % 5) as f64 + 0.5), step * ((i / 5) as f64 + 0.5)).map(|(b, _)| b))
+        .collect();
     let (p, q) = env.object_pose("akita_black_bowl_1").unwrap();
     env.set_object_pose("akita_black_bowl_1", [p[0] + 0.03, p[1], p[2]], q).unwrap();
     let after = tracker.observe(&env).unwrap().wrist.grid.unwrap();
@@ -137,7 +155,10 @@ impl libero_interface::Policy for StillPredictor {
     fn reset(&mut self, _: &libero_interface::TaskInfo, _: u64) -> Result<(), libero_interface::PolicyError> {
         Ok(())
     }
-    fn act(&mut self, obs: &libero_interface::Observation) -> Result<libero_interface::ActionChunk, libero_interface::PolicyError> {
+    fn act(
+        &mut self,
+        obs: &libero_interface::Observation,
+    ) -> Result<libero_interface::ActionChunk, libero_interface::PolicyError> {
         let t = obs.tracks.as_ref().expect("tracks were asked for");
         self.saw_tracks = true;
         let hold = |v: &libero_interface::ViewTracks| v.points().map(|p| vec![[p[0], p[1]]; 5]).collect::<Vec<_>>();
@@ -152,7 +173,15 @@ fn episodes_score_predicted_tracks() {
     let mut policy = StillPredictor { saw_tracks: false };
     let needs = libero_interface::Policy::needs(&policy);
     let protocol = libero_core::run::episode::Protocol { wait_steps: 10, replan: 5, max_steps: 20 };
-    let out = libero_core::run::episode::run(&mut env, None, &mut policy, &needs, &started, &protocol, libero_core::run::episode::on_step(|_, _, _| {}));
+    let out = libero_core::run::episode::run(
+        &mut env,
+        None,
+        &mut policy,
+        &needs,
+        &started,
+        &protocol,
+        libero_core::run::episode::on_step(|_, _, _| {}),
+    );
     assert!(policy.saw_tracks && out.error.is_none());
     let (err, delta) = out.tracks.expect("tracks were scored");
     // Holding still, the points barely move: small error, most within TAP-Vid's thresholds.

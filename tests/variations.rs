@@ -2,12 +2,11 @@
 
 mod common;
 
-
 use libero_core::data::DataRoot;
 use libero_core::observe::camera::Renderer;
+use libero_core::observe::noise::{NoiseKind, SensorNoise};
 use libero_core::sim::Env;
 use libero_core::sim::init_states::InitStates;
-use libero_core::observe::noise::{NoiseKind, SensorNoise};
 use libero_core::sim::predicates::State;
 use libero_core::task::suite::Registry;
 use libero_core::task::variation::Light;
@@ -16,7 +15,6 @@ use libero_interface::RgbImage;
 use rand::SeedableRng;
 
 const BOWL_PLATE: &str = "libero_goal/put_the_bowl_on_the_plate";
-
 
 fn agentview(env: &mut Env) -> RgbImage {
     Renderer::new(env, 64).unwrap().render(env, "agentview").unwrap()
@@ -29,7 +27,8 @@ fn mad(a: &RgbImage, b: &RgbImage) -> f64 {
 #[test]
 fn swap_exchanges_starting_places() {
     let base = common::env_for(BOWL_PLATE, "panda", &[]);
-    let swapped = common::env_for(BOWL_PLATE, "panda", &[E::Swap { a: "akita_black_bowl_1".into(), b: "plate_1".into() }.into()]);
+    let swapped =
+        common::env_for(BOWL_PLATE, "panda", &[E::Swap { a: "akita_black_bowl_1".into(), b: "plate_1".into() }.into()]);
     let (b0, p0) = (base.object_pose("akita_black_bowl_1").unwrap(), base.object_pose("plate_1").unwrap());
     let (b1, p1) = (swapped.object_pose("akita_black_bowl_1").unwrap(), swapped.object_pose("plate_1").unwrap());
     assert_eq!(&b1.0[..2], &p0.0[..2]);
@@ -40,8 +39,13 @@ fn swap_exchanges_starting_places() {
 #[test]
 fn position_moves_one_object() {
     let base = common::env_for(BOWL_PLATE, "panda", &[]);
-    let moved = common::env_for(BOWL_PLATE, "panda", &[E::Position { object: "akita_black_bowl_1".into(), dx: 0.07, dy: -0.02 }.into()]);
-    let (a, b) = (base.object_pose("akita_black_bowl_1").unwrap().0, moved.object_pose("akita_black_bowl_1").unwrap().0);
+    let moved = common::env_for(
+        BOWL_PLATE,
+        "panda",
+        &[E::Position { object: "akita_black_bowl_1".into(), dx: 0.07, dy: -0.02 }.into()],
+    );
+    let (a, b) =
+        (base.object_pose("akita_black_bowl_1").unwrap().0, moved.object_pose("akita_black_bowl_1").unwrap().0);
     assert!((b[0] - a[0] - 0.07).abs() < 1e-12 && (b[1] - a[1] + 0.02).abs() < 1e-12);
     assert_eq!(base.object_pose("plate_1").unwrap(), moved.object_pose("plate_1").unwrap());
 }
@@ -49,7 +53,8 @@ fn position_moves_one_object() {
 #[test]
 fn object_replaces_the_asset_and_keeps_names_and_goal() {
     let mut base = common::env_for(BOWL_PLATE, "panda", &[]);
-    let mut yellow = common::env_for(BOWL_PLATE, "panda", &[S::Object { from: "plate".into(), to: "yellow_plate".into() }.into()]);
+    let mut yellow =
+        common::env_for(BOWL_PLATE, "panda", &[S::Object { from: "plate".into(), to: "yellow_plate".into() }.into()]);
     let plate = yellow.scene().object("plate_1").unwrap();
     assert_eq!(plate.category, "yellow_plate");
     assert_eq!(yellow.scene().problem.goal, base.scene().problem.goal);
@@ -59,7 +64,11 @@ fn object_replaces_the_asset_and_keeps_names_and_goal() {
 #[test]
 fn task_sets_a_new_goal_and_instruction() {
     let goal = "(And (On plate_1 akita_black_bowl_1))";
-    let env = common::env_for(BOWL_PLATE, "panda", &[S::Task { instruction: "Put the plate on the bowl".into(), goal: goal.into() }.into()]);
+    let env = common::env_for(
+        BOWL_PLATE,
+        "panda",
+        &[S::Task { instruction: "Put the plate on the bowl".into(), goal: goal.into() }.into()],
+    );
     let cs = &env.compiled;
     assert_eq!(cs.scene.problem.language, "Put the plate on the bowl");
     assert_eq!(cs.scene.problem.goal[0].args, ["plate_1", "akita_black_bowl_1"]);
@@ -75,11 +84,19 @@ fn task_sets_a_new_goal_and_instruction() {
 fn light_and_background_change_the_image() {
     let mut base = common::env_for(BOWL_PLATE, "panda", &[]);
     let reference = agentview(&mut base);
-    let mut dim = common::env_for(BOWL_PLATE, "panda", &[E::Light(Light { intensity: 0.4, color: [1.0, 0.8, 0.6], offset: [0.0; 3] }).into()]);
+    let mut dim = common::env_for(
+        BOWL_PLATE,
+        "panda",
+        &[E::Light(Light { intensity: 0.4, color: [1.0, 0.8, 0.6], offset: [0.0; 3] }).into()],
+    );
     let dark = agentview(&mut dim);
     let mean = |i: &RgbImage| i.data.iter().map(|v| *v as f64).sum::<f64>() / i.data.len() as f64;
     assert!(mean(&dark) < mean(&reference) - 5.0, "dimmer light must darken the image");
-    let mut wood = common::env_for(BOWL_PLATE, "panda", &[S::Background { floor: Some("wood-plank".into()), wall: Some("dark-green".into()) }.into()]);
+    let mut wood = common::env_for(
+        BOWL_PLATE,
+        "panda",
+        &[S::Background { floor: Some("wood-plank".into()), wall: Some("dark-green".into()) }.into()],
+    );
     assert!(mad(&agentview(&mut wood), &reference) > 2.0, "new floor and wall textures must show");
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task(BOWL_PLATE).unwrap();
@@ -90,7 +107,11 @@ fn light_and_background_change_the_image() {
 
 #[test]
 fn lights_and_cameras_are_restored_at_the_next_reset() {
-    let mut env = common::env_for(BOWL_PLATE, "panda", &[E::Light(Light { intensity: 0.2, color: [1.0; 3], offset: [0.0; 3] }).into()]);
+    let mut env = common::env_for(
+        BOWL_PLATE,
+        "panda",
+        &[E::Light(Light { intensity: 0.2, color: [1.0; 3], offset: [0.0; 3] }).into()],
+    );
     let dark = agentview(&mut env);
     let data = DataRoot::locate().unwrap();
     let task = Registry::builtin().task(BOWL_PLATE).unwrap();

@@ -20,7 +20,22 @@ fn summary(out: &Path) -> Value {
 fn select_run(dir: &Path, name: &str, world_model: &str, critic: &str) -> Value {
     let out = dir.join(name);
     let o = bin()
-        .args(["eval", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "0", "--max-steps", "15", "--jobs", "1", "--policy"])
+        .args([
+            "eval",
+            "--suite",
+            "integral",
+            "--tasks",
+            TASK,
+            "--episodes",
+            "1",
+            "--seeds",
+            "0",
+            "--max-steps",
+            "15",
+            "--jobs",
+            "1",
+            "--policy",
+        ])
         .arg(format!("select:proposer=scripted:0.3,world_model={world_model},critic={critic},k=3,horizon=5,score=all"))
         .arg("--out")
         .arg(&out)
@@ -57,7 +72,10 @@ fn online_scores_are_perfect_for_the_oracle_and_lower_for_a_noisy_world_model() 
     assert!(worse["regret"]["mean"].as_f64().unwrap() >= 0.0);
     // The privileged critic reads the true state: with the oracle, no regret.
     let privileged = select_run(&dir, "privileged", "oracle", "privileged");
-    assert_eq!((privileged["selection_accuracy"]["mean"].clone(), privileged["regret"]["mean"].clone()), (1.0.into(), 0.0.into()));
+    assert_eq!(
+        (privileged["selection_accuracy"]["mean"].clone(), privileged["regret"]["mean"].clone()),
+        (1.0.into(), 0.0.into())
+    );
 }
 
 fn scores(out: &Path) -> Vec<Value> {
@@ -75,11 +93,46 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
     let dataset = dir.join("dataset");
     // Seed 1: the oracle must start each episode from the init state `collect` gave it, which
     // depends on the collection's episodes per seed (seed 0 would not tell).
-    let o = bin().args(["collect", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "1", "--max-steps", "40", "--out"]).arg(&dataset).output().unwrap();
+    let o = bin()
+        .args([
+            "collect",
+            "--suite",
+            "integral",
+            "--tasks",
+            TASK,
+            "--episodes",
+            "1",
+            "--seeds",
+            "1",
+            "--max-steps",
+            "40",
+            "--out",
+        ])
+        .arg(&dataset)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     // A second writer of the dataset is refused, naming the one that holds it.
     std::fs::write(dataset.join("lock"), format!("{} elsewhere", std::process::id())).unwrap();
-    let o = bin().args(["collect", "--suite", "integral", "--tasks", TASK, "--episodes", "1", "--seeds", "1", "--max-steps", "40", "--resume", "--out"]).arg(&dataset).output().unwrap();
+    let o = bin()
+        .args([
+            "collect",
+            "--suite",
+            "integral",
+            "--tasks",
+            TASK,
+            "--episodes",
+            "1",
+            "--seeds",
+            "1",
+            "--max-steps",
+            "40",
+            "--resume",
+            "--out",
+        ])
+        .arg(&dataset)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("in use by another writer") && stderr(&o).contains("on elsewhere"), "{}", stderr(&o));
     std::fs::remove_file(dataset.join("lock")).unwrap();
@@ -91,7 +144,12 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
         let frames = d.frames(&(e.from..e.from + e.len()).collect::<BTreeSet<_>>()).unwrap();
         for (v, view) in ["agentview", "wrist"].iter().enumerate() {
             let data: Vec<u8> = frames[v].values().flat_map(|f| f.data.iter().copied()).collect();
-            common::npy(&truth.join(format!("episode_{}_{view}.npy", e.index)), "|u1", &[e.len(), d.size, d.size, 3], &data);
+            common::npy(
+                &truth.join(format!("episode_{}_{view}.npy", e.index)),
+                "|u1",
+                &[e.len(), d.size, d.size, 3],
+                &data,
+            );
         }
     }
     let future = Server::start(&dir, "future", &["--role", "world_model", "--truth", truth.to_str().unwrap()]);
@@ -100,7 +158,19 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
     let o = bin()
         .args(["wm-eval", "--dataset"])
         .arg(&dataset)
-        .args(["--world-model", "copy-last-frame", "--world-model", &future.url, "--world-model", &last.url, "--clips", "3", "--horizon", "6", "--out"])
+        .args([
+            "--world-model",
+            "copy-last-frame",
+            "--world-model",
+            &future.url,
+            "--world-model",
+            &last.url,
+            "--clips",
+            "3",
+            "--horizon",
+            "6",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
@@ -128,7 +198,25 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
     // The oracle added to the same --out (another conditioning is another world model, not
     // another protocol): the episode run again, its frames as drawn against the encoded ones
     // (H.264's loss is all that is left), on the same clips.
-    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "ceiling=oracle", "--condition", "actions", "--jobs", "2", "--clips", "3", "--horizon", "6", "--out"]).arg(&out).output().unwrap();
+    let o = bin()
+        .args(["wm-eval", "--dataset"])
+        .arg(&dataset)
+        .args([
+            "--world-model",
+            "ceiling=oracle",
+            "--condition",
+            "actions",
+            "--jobs",
+            "2",
+            "--clips",
+            "3",
+            "--horizon",
+            "6",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let all = scores(&out);
     assert_eq!(all.len(), 4);
@@ -140,16 +228,45 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
     }
     // Resumed, the world models already scored are kept, not scored again; a second writer of
     // the same --out is refused.
-    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "ceiling=oracle", "--condition", "actions", "--clips", "3", "--horizon", "6", "--resume", "--out"]).arg(&out).output().unwrap();
+    let o = bin()
+        .args(["wm-eval", "--dataset"])
+        .arg(&dataset)
+        .args([
+            "--world-model",
+            "ceiling=oracle",
+            "--condition",
+            "actions",
+            "--clips",
+            "3",
+            "--horizon",
+            "6",
+            "--resume",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(o.status.success() && stderr(&o).contains("ceiling: already scored"), "{}", stderr(&o));
     assert_eq!(scores(&out), all);
     std::fs::write(out.join("lock"), format!("{}", std::process::id())).unwrap();
-    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "copy-last-frame", "--clips", "3", "--horizon", "6", "--out"]).arg(&out).output().unwrap();
+    let o = bin()
+        .args(["wm-eval", "--dataset"])
+        .arg(&dataset)
+        .args(["--world-model", "copy-last-frame", "--clips", "3", "--horizon", "6", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("in use by another writer"), "{}", stderr(&o));
     std::fs::remove_file(out.join("lock")).unwrap();
     // Another protocol into the same --out is refused, in one line.
-    let o = bin().args(["wm-eval", "--dataset"]).arg(&dataset).args(["--world-model", "copy-last-frame", "--horizon", "5", "--out"]).arg(&out).output().unwrap();
+    let o = bin()
+        .args(["wm-eval", "--dataset"])
+        .arg(&dataset)
+        .args(["--world-model", "copy-last-frame", "--horizon", "5", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("use another --out"), "{}", stderr(&o));
 }
@@ -158,9 +275,21 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
 fn wm_eval_refuses_what_is_not_a_dataset_in_one_line() {
     let dir = tmp("wm-bad");
     std::fs::create_dir_all(&dir).unwrap();
-    let o = bin().args(["wm-eval", "--dataset"]).arg(&dir).args(["--world-model", "copy-last-frame", "--out"]).arg(dir.join("out")).output().unwrap();
+    let o = bin()
+        .args(["wm-eval", "--dataset"])
+        .arg(&dir)
+        .args(["--world-model", "copy-last-frame", "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("is not a dataset collect wrote (no meta/info.json)"), "{}", stderr(&o));
-    let o = bin().args(["wm-eval", "--dataset"]).arg(&dir).args(["--world-model", "dream", "--horizon", "0", "--out"]).arg(dir.join("out")).output().unwrap();
+    let o = bin()
+        .args(["wm-eval", "--dataset"])
+        .arg(&dir)
+        .args(["--world-model", "dream", "--horizon", "0", "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }

@@ -8,15 +8,16 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use libero_core::data::DataRoot;
 use libero_core::bench::{StepBench, steps_per_second};
+use libero_core::data::DataRoot;
 use libero_core::results::{EpisodeResult, RunDir};
 use libero_core::run::eval::{self, Options, Progress};
 use libero_core::run::preset::{Overrides, preset};
 use libero_core::task::Registry;
 
 const STEP_TASK: &str = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket";
-const EVAL_TASK: &str = "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
+const EVAL_TASK: &str =
+    "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
 
 struct Quiet;
 
@@ -51,7 +52,11 @@ fn episodes_per_minute(data: &DataRoot, id: &str, policy: &str, episodes: usize,
     eval::run(data, &[task], &spec, &dir, &options, &make, &mut Quiet).unwrap();
     let rate = 60.0 * episodes as f64 / t0.elapsed().as_secs_f64();
     let results = RunDir::new(&dir).episodes().unwrap();
-    assert!(results.iter().all(|r| r.error.is_none()), "an episode failed: {:?}", results.iter().find_map(|r| r.error.as_ref()));
+    assert!(
+        results.iter().all(|r| r.error.is_none()),
+        "an episode failed: {:?}",
+        results.iter().find_map(|r| r.error.as_ref())
+    );
     std::fs::remove_dir_all(&dir).unwrap();
     rate
 }
@@ -73,7 +78,9 @@ fn main() {
     for (cameras, steps) in [(vec![], 200), (vec!["agentview".to_string(), "wrist".to_string()], 30)] {
         for jobs in [1, 2] {
             let bench = StepBench { cameras: cameras.clone(), size: 256, steps, jobs, drawing: Default::default() };
-            let rates = (0..runs).map(|_| steps_per_second(&task, &scene, &states, &bench, &make).unwrap().steps_per_second).collect();
+            let rates = (0..runs)
+                .map(|_| steps_per_second(&task, &scene, &states, &bench, &make).unwrap().steps_per_second)
+                .collect();
             let label = if cameras.is_empty() { "none".to_string() } else { "agentview + wrist 256²".to_string() };
             row(&format!("{label}, {jobs}"), rates);
         }
@@ -81,7 +88,9 @@ fn main() {
 
     println!("\n{eval_task}: eval episodes per minute ({runs} runs, --replan 5)\n");
     println!("| policy, jobs, episodes | runs | median |\n|---|---|---|");
-    for (policy, jobs, episodes) in [("random", 1, 2), ("random", 2, 4), ("random:0:cameras", 1, 1), ("random:0:cameras", 2, 2)] {
+    for (policy, jobs, episodes) in
+        [("random", 1, 2), ("random", 2, 4), ("random:0:cameras", 1, 1), ("random:0:cameras", 2, 2)]
+    {
         let rates = (0..runs).map(|_| episodes_per_minute(&data, &eval_task, policy, episodes, jobs)).collect();
         row(&format!("`{policy}`, {jobs}, {episodes}"), rates);
     }

@@ -20,11 +20,16 @@ pub fn auto_shard(shards: Option<usize>, var: impl Fn(&str) -> Option<String>) -
     };
     if var("SLURM_ARRAY_TASK_ID").is_some() {
         if let Some(step) = var("SLURM_ARRAY_TASK_STEP").filter(|s| s.trim() != "1") {
-            return Err(format!("--shard auto: the Slurm array has step {step}; shards need consecutive task ids (--array=1-N, no :STEP)"));
+            return Err(format!(
+                "--shard auto: the Slurm array has step {step}; shards need consecutive task ids (--array=1-N, no :STEP)"
+            ));
         }
-        let (id, min, count) = (number("SLURM_ARRAY_TASK_ID")?, number("SLURM_ARRAY_TASK_MIN")?, number("SLURM_ARRAY_TASK_COUNT")?);
+        let (id, min, count) =
+            (number("SLURM_ARRAY_TASK_ID")?, number("SLURM_ARRAY_TASK_MIN")?, number("SLURM_ARRAY_TASK_COUNT")?);
         if id < min || id - min >= count {
-            return Err(format!("--shard auto: SLURM_ARRAY_TASK_ID {id} is outside the array ({count} tasks from {min})"));
+            return Err(format!(
+                "--shard auto: SLURM_ARRAY_TASK_ID {id} is outside the array ({count} tasks from {min})"
+            ));
         }
         if let Some(n) = shards.filter(|&n| n != count) {
             return Err(format!("--shards {n} but the Slurm array has {count} tasks"));
@@ -33,7 +38,8 @@ pub fn auto_shard(shards: Option<usize>, var: impl Fn(&str) -> Option<String>) -
     }
     if var("JOB_COMPLETION_INDEX").is_some() {
         let index = number("JOB_COMPLETION_INDEX")?;
-        let count = shards.ok_or("--shard auto in a Kubernetes Indexed Job needs --shards N (the job's completions)")?;
+        let count =
+            shards.ok_or("--shard auto in a Kubernetes Indexed Job needs --shards N (the job's completions)")?;
         if index >= count {
             return Err(format!("--shard auto: JOB_COMPLETION_INDEX {index} is not below --shards {count}"));
         }
@@ -48,16 +54,30 @@ mod tests {
 
     #[test]
     fn auto_reads_slurm_and_kubernetes_and_refuses_what_would_mis_shard() {
-        let env = |pairs: &'static [(&'static str, &'static str)]| move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string());
-        const SLURM: &[(&str, &str)] = &[("SLURM_ARRAY_TASK_ID", "7"), ("SLURM_ARRAY_TASK_MIN", "5"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_STEP", "1")];
+        let env = |pairs: &'static [(&'static str, &'static str)]| {
+            move |k: &str| pairs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.to_string())
+        };
+        const SLURM: &[(&str, &str)] = &[
+            ("SLURM_ARRAY_TASK_ID", "7"),
+            ("SLURM_ARRAY_TASK_MIN", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_STEP", "1"),
+        ];
         assert_eq!(auto_shard(None, env(SLURM)), Ok((Shard { index: 3, count: 4 }, ShardSource::Slurm)));
         assert!(auto_shard(Some(8), env(SLURM)).unwrap_err().contains("--shards 8 but the Slurm array has 4"));
-        const STEPPED: &[(&str, &str)] = &[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MIN", "0"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_STEP", "2")];
+        const STEPPED: &[(&str, &str)] = &[
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+        ];
         assert!(auto_shard(None, env(STEPPED)).unwrap_err().contains("step 2"));
         const K8S: &[(&str, &str)] = &[("JOB_COMPLETION_INDEX", "0")];
         assert_eq!(auto_shard(Some(3), env(K8S)), Ok((Shard { index: 1, count: 3 }, ShardSource::Kubernetes)));
         assert!(auto_shard(None, env(K8S)).unwrap_err().contains("needs --shards N"));
-        assert!(auto_shard(Some(3), env(&[("JOB_COMPLETION_INDEX", "3")])).unwrap_err().contains("not below --shards 3"));
+        assert!(
+            auto_shard(Some(3), env(&[("JOB_COMPLETION_INDEX", "3")])).unwrap_err().contains("not below --shards 3")
+        );
         assert!(auto_shard(None, env(&[])).unwrap_err().contains("give --shard K/N"));
     }
 }

@@ -182,7 +182,15 @@ pub fn start_episode(start: &StartArgs, offscreen: usize, replan: usize) -> Resu
     libero_core::run::start::pool_entry(&task, start.variant)?;
     let loaded = load(task, offscreen)?;
     let mut env = Env::new(loaded.scene.clone());
-    let how = Start { init: start.init, variant: start.variant, extra, sample_layout: start.sample_layout, stream: start.seed, replan, robot_init: start.robot_init.into() };
+    let how = Start {
+        init: start.init,
+        variant: start.variant,
+        extra,
+        sample_layout: start.sample_layout,
+        stream: start.seed,
+        replan,
+        robot_init: start.robot_init.into(),
+    };
     let started = libero_core::run::start(&mut env, &loaded.states, &loaded.task, &how)?;
     if let Some(path) = &start.set {
         apply_set_file(&mut env, path)?;
@@ -207,7 +215,8 @@ struct SetFile {
 }
 
 fn apply_set_file(env: &mut Env, path: &Path) -> Result<()> {
-    let text = std::fs::read_to_string(path).map_err(|e| CliError::usage(format!("cannot read {}: {e}", path.display())))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| CliError::usage(format!("cannot read {}: {e}", path.display())))?;
     let set: SetFile = serde_json::from_str(&text).map_err(|e| CliError::usage(format!("{}: {e}", path.display())))?;
     for (name, p) in &set.fixtures {
         env.place_fixture(name, p.pos, p.quat).map_err(|e| CliError::usage(format!("{}: {e}", path.display())))?;
@@ -240,7 +249,9 @@ impl ImageArgs {
         check_size(self.size)?;
         let mm = self.mesh_error;
         if !(mm >= 0.0 && mm.is_finite()) {
-            return Err(CliError::usage(format!("--mesh-error must be a non-negative number of millimetres, not {mm}")));
+            return Err(CliError::usage(format!(
+                "--mesh-error must be a non-negative number of millimetres, not {mm}"
+            )));
         }
         Ok((self.size, Drawing { mesh_error_m: mm / 1000.0, whole_frames: self.whole_frames }))
     }
@@ -256,5 +267,9 @@ pub const MAX_IMAGE_SIZE: usize = 2048;
 
 /// `--size`, checked before anything is loaded.
 pub fn check_size(size: usize) -> Result<()> {
-    if (1..=MAX_IMAGE_SIZE).contains(&size) { Ok(()) } else { Err(CliError::usage(format!("--size {size}: images are 1 to {MAX_IMAGE_SIZE} pixels wide"))) }
+    if (1..=MAX_IMAGE_SIZE).contains(&size) {
+        Ok(())
+    } else {
+        Err(CliError::usage(format!("--size {size}: images are 1 to {MAX_IMAGE_SIZE} pixels wide")))
+    }
 }

@@ -55,7 +55,11 @@ pub fn steps_per_second(
                 let mut env = Env::new(scene.clone());
                 let how = Start { init: j % states.rows, stream: j as u64, replan: 1, ..Start::default() };
                 let started = start::start(&mut env, states, task, &how).map_err(|e| e.to_string())?;
-                let mut renderer = if bench.cameras.is_empty() { None } else { Some(Renderer::with(&env, bench.size, bench.drawing).map_err(|e| e.to_string())?) };
+                let mut renderer = if bench.cameras.is_empty() {
+                    None
+                } else {
+                    Some(Renderer::with(&env, bench.size, bench.drawing).map_err(|e| e.to_string())?)
+                };
                 if let Some(r) = renderer.as_mut() {
                     r.set_agentview_noise(started.agentview_noise);
                 }

@@ -89,11 +89,20 @@ mod tests {
 
     #[test]
     fn kinds_serialize_as_the_contract_names_them() {
-        for k in [ErrorKind::InvalidAction, ErrorKind::BadReply, ErrorKind::Connection, ErrorKind::Scene, ErrorKind::Internal] {
+        for k in [
+            ErrorKind::InvalidAction,
+            ErrorKind::BadReply,
+            ErrorKind::Connection,
+            ErrorKind::Scene,
+            ErrorKind::Internal,
+        ] {
             assert_eq!(serde_json::to_value(k).unwrap(), serde_json::Value::String(k.name().into()));
         }
         assert!(ErrorKind::InvalidAction.is_policy_fault() && !ErrorKind::Connection.is_policy_fault());
-        let e = EpisodeError::policy("policy failed", &PolicyError::Server { url: "ws://h:1".into(), traceback: "Traceback".into() });
+        let e = EpisodeError::policy(
+            "policy failed",
+            &PolicyError::Server { url: "ws://h:1".into(), traceback: "Traceback".into() },
+        );
         assert_eq!(e.kind, ErrorKind::Server);
         assert!(e.message.starts_with("policy failed: "));
     }

@@ -119,20 +119,34 @@ pub fn references(dir: Option<&Path>) -> Result<Vec<Reference>, VerifyError> {
     };
     let mut out = Vec::new();
     for (path, bytes) in files.iter().filter(|(p, _)| p.ends_with(".json") && !p.contains('/')) {
-        let record: Record = serde_json::from_slice(bytes).map_err(|e| VerifyError::Reference(path.clone(), e.to_string()))?;
+        let record: Record =
+            serde_json::from_slice(bytes).map_err(|e| VerifyError::Reference(path.clone(), e.to_string()))?;
         let stem = path.trim_end_matches(".json");
-        let images = match (files.get(&format!("{stem}/set.json")), files.get(&format!("{stem}/agentview.png")), files.get(&format!("{stem}/wrist.png"))) {
+        let images = match (
+            files.get(&format!("{stem}/set.json")),
+            files.get(&format!("{stem}/agentview.png")),
+            files.get(&format!("{stem}/wrist.png")),
+        ) {
             (Some(set), Some(a), Some(w)) => {
-                let set: SetFile = serde_json::from_slice(set).map_err(|e| VerifyError::Reference(format!("{stem}/set.json"), e.to_string()))?;
-                let png = |name: &str, b: &[u8]| read_png(b).map_err(|e| VerifyError::Reference(format!("{stem}/{name}"), e));
-                Some(Images { fixtures: set.fixtures, agentview: png("agentview.png", a)?, wrist: png("wrist.png", w)? })
+                let set: SetFile = serde_json::from_slice(set)
+                    .map_err(|e| VerifyError::Reference(format!("{stem}/set.json"), e.to_string()))?;
+                let png =
+                    |name: &str, b: &[u8]| read_png(b).map_err(|e| VerifyError::Reference(format!("{stem}/{name}"), e));
+                Some(Images {
+                    fixtures: set.fixtures,
+                    agentview: png("agentview.png", a)?,
+                    wrist: png("wrist.png", w)?,
+                })
             }
             _ => None,
         };
         out.push(Reference { record, images });
     }
     if out.is_empty() {
-        return Err(VerifyError::Reference(dir.map_or("the embedded references".into(), |d| d.display().to_string()), "no TASK.json reference in it".into()));
+        return Err(VerifyError::Reference(
+            dir.map_or("the embedded references".into(), |d| d.display().to_string()),
+            "no TASK.json reference in it".into(),
+        ));
     }
     Ok(out)
 }
@@ -185,7 +199,11 @@ impl TaskResult {
         if let Some(m) = &self.model {
             d.push(format!("model size {m}"));
         }
-        for (what, v) in [("settling: objects", self.settle_objects_m), ("controller: end effector", self.controller_eef_m), ("controller: objects", self.controller_objects_m)] {
+        for (what, v) in [
+            ("settling: objects", self.settle_objects_m),
+            ("controller: end effector", self.controller_eef_m),
+            ("controller: objects", self.controller_objects_m),
+        ] {
             if !(v <= tolerance::POSITION_M) {
                 d.push(format!("{what} {v:.2e} m from Python LIBERO's (tolerance {:.0e} m)", tolerance::POSITION_M));
             }
@@ -197,7 +215,11 @@ impl TaskResult {
             if let Some((psnr, ssim)) = m
                 && (!(psnr >= tolerance::PSNR_DB) || !(ssim >= tolerance::SSIM))
             {
-                d.push(format!("{camera} image PSNR {psnr:.1} dB, SSIM {ssim:.4} against Python LIBERO's (tolerance {} dB, {})", tolerance::PSNR_DB, tolerance::SSIM));
+                d.push(format!(
+                    "{camera} image PSNR {psnr:.1} dB, SSIM {ssim:.4} against Python LIBERO's (tolerance {} dB, {})",
+                    tolerance::PSNR_DB,
+                    tolerance::SSIM
+                ));
             }
         }
         d
@@ -211,11 +233,13 @@ pub fn check(data: &DataRoot, reference: &Reference) -> Result<TaskResult, Verif
     let task = Registry::with_data(data.root()).task(&r.task).map_err(|e| fail(e.to_string()))?;
     let size = reference.images.as_ref().map_or(64, |i| i.agentview.width);
     let scene = Arc::new(crate::sim::build(data, &task.bddl, "panda", size, &[]).map_err(|e| fail(e.to_string()))?);
-    let states = InitStates::load(&data.file(&task.init_states).map_err(|e| fail(e.to_string()))?).map_err(|e| fail(e.to_string()))?;
+    let states = InitStates::load(&data.file(&task.init_states).map_err(|e| fail(e.to_string()))?)
+        .map_err(|e| fail(e.to_string()))?;
     let f = scene.model.ffi();
     let model = ModelSize { nq: f.nq, nv: f.nv, nbody: f.nbody, ngeom: f.ngeom };
     let model = (model != r.model).then(|| format!("{model:?}, Python LIBERO's {:?}", r.model));
-    let settle = replay(&scene, &states, &r.settle, &vec![DUMMY_ACTION; r.settle.steps.len().saturating_sub(1)]).map_err(fail)?;
+    let settle = replay(&scene, &states, &r.settle, &vec![DUMMY_ACTION; r.settle.steps.len().saturating_sub(1)])
+        .map_err(fail)?;
     let moved = replay(&scene, &states, &r.replay, &r.replay_actions).map_err(fail)?;
     let (mut agentview, mut wrist) = (None, None);
     if let Some(images) = &reference.images {
@@ -237,7 +261,12 @@ pub fn check(data: &DataRoot, reference: &Reference) -> Result<TaskResult, Verif
 
 /// Checks every reference on `jobs` threads, in the references' order; `done` sees each result
 /// as it finishes.
-pub fn check_all(data: &DataRoot, references: &[Reference], jobs: usize, mut done: impl FnMut(&Result<TaskResult, VerifyError>)) -> Vec<Result<TaskResult, VerifyError>> {
+pub fn check_all(
+    data: &DataRoot,
+    references: &[Reference],
+    jobs: usize,
+    mut done: impl FnMut(&Result<TaskResult, VerifyError>),
+) -> Vec<Result<TaskResult, VerifyError>> {
     let mut results: Vec<Option<Result<TaskResult, VerifyError>>> = (0..references.len()).map(|_| None).collect();
     let _ = crate::run::pool::run(
         jobs,
@@ -266,7 +295,12 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 /// Replays one recorded trajectory from LIBERO's reset (its arm pose and fixture poses) and
 /// returns the largest deviations from it.
-fn replay(scene: &Arc<CompiledScene>, states: &InitStates, traj: &Trajectory, actions: &[[f64; 7]]) -> Result<Worst, String> {
+fn replay(
+    scene: &Arc<CompiledScene>,
+    states: &InitStates,
+    traj: &Trajectory,
+    actions: &[[f64; 7]],
+) -> Result<Worst, String> {
     let mut env = Env::new(scene.clone());
     env.set_home(&traj.reset_qpos);
     env.reset_to_state(states, 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).map_err(|e| e.to_string())?;
@@ -311,7 +345,8 @@ pub fn psnr(a: &RgbImage, b: &RgbImage) -> f64 {
     if (a.width, a.height) != (b.width, b.height) {
         return 0.0;
     }
-    let mse = a.data.iter().zip(&b.data).map(|(&x, &y)| (x as f64 - y as f64).powi(2)).sum::<f64>() / a.data.len() as f64;
+    let mse =
+        a.data.iter().zip(&b.data).map(|(&x, &y)| (x as f64 - y as f64).powi(2)).sum::<f64>() / a.data.len() as f64;
     if mse == 0.0 { 100.0 } else { 10.0 * (255.0f64.powi(2) / mse).log10() }
 }
 
@@ -321,7 +356,9 @@ pub fn ssim(a: &RgbImage, b: &RgbImage) -> f64 {
     if (a.width, a.height) != (b.width, b.height) || a.width < 11 || a.height < 11 {
         return 0.0;
     }
-    let luma = |im: &RgbImage| -> Vec<f64> { im.data.chunks(3).map(|p| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64).collect() };
+    let luma = |im: &RgbImage| -> Vec<f64> {
+        im.data.chunks(3).map(|p| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64).collect()
+    };
     let (x, y) = (luma(a), luma(b));
     let (w, h) = (a.width, a.height);
     let k: Vec<f64> = {

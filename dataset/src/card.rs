@@ -36,14 +36,25 @@ impl Card {
             policy = self.policy,
             seeds = self.seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
             per = self.episodes_per_task,
-            kept = if self.success_only { "successful episodes only" } else { "every episode, successful or not (`libero/success`)" },
-            noops = if self.drop_noops { "; no-op actions dropped as OpenVLA's regenerated LIBERO data drops them" } else { "" },
+            kept = if self.success_only {
+                "successful episodes only"
+            } else {
+                "every episode, successful or not (`libero/success`)"
+            },
+            noops = if self.drop_noops {
+                "; no-op actions dropped as OpenVLA's regenerated LIBERO data drops them"
+            } else {
+                ""
+            },
             version = match l.format {
                 Format::V30 => "v3.0",
                 Format::V21 => "v2.1",
             },
             identity = l.format.episodes_meta(),
-            keys = match l.keys { Keys::Openpi => "openpi", Keys::Lerobot => "lerobot" },
+            keys = match l.keys {
+                Keys::Openpi => "openpi",
+                Keys::Lerobot => "lerobot",
+            },
             size = l.size,
             fps = l.fps,
             img = names.images[0],

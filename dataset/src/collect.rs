@@ -33,7 +33,13 @@ pub enum CollectError {
 
 impl CollectError {
     fn episode(r: EpisodeResult) -> Self {
-        CollectError::Episode { task: r.task, seed: r.seed, episode: r.episode, kind: r.error_kind.map_or("internal", |k| k.name()), message: r.error.unwrap_or_default() }
+        CollectError::Episode {
+            task: r.task,
+            seed: r.seed,
+            episode: r.episode,
+            kind: r.error_kind.map_or("internal", |k| k.name()),
+            message: r.error.unwrap_or_default(),
+        }
     }
 }
 
@@ -77,14 +83,28 @@ impl Episodes for Record {
         self.settings.size
     }
 
-    fn watch<'r>(&self, cell: &Cell, env: &Env, recording: Option<&'r mut Renderer>, _started: &Started) -> Result<Recorder<'r>, EpisodeError> {
+    fn watch<'r>(
+        &self,
+        cell: &Cell,
+        env: &Env,
+        recording: Option<&'r mut Renderer>,
+        _started: &Started,
+    ) -> Result<Recorder<'r>, EpisodeError> {
         let internal = |e: String| EpisodeError::new(ErrorKind::Internal, e);
         let renderer = recording.ok_or_else(|| internal("no recording renderer".into()))?;
         let keep = self.keep.get(&(cell.task.id.clone(), cell.seed, cell.episode)).cloned().unwrap_or_default();
-        Ok(Recorder::new(env, renderer, 20.0, self.settings.joints, self.settings.drop_noops).map_err(internal)?.keeping(keep))
+        Ok(Recorder::new(env, renderer, 20.0, self.settings.joints, self.settings.drop_noops)
+            .map_err(internal)?
+            .keeping(keep))
     }
 
-    fn finish(&self, cell: &Cell, watch: Recorder<'_>, started: &Started, outcome: &Outcome) -> Result<(Recording, Identity), EpisodeError> {
+    fn finish(
+        &self,
+        cell: &Cell,
+        watch: Recorder<'_>,
+        started: &Started,
+        outcome: &Outcome,
+    ) -> Result<(Recording, Identity), EpisodeError> {
         let rec = watch.finish().map_err(|e| EpisodeError::new(ErrorKind::Internal, e))?;
         let id = Identity {
             task: cell.task.id.clone(),
@@ -156,11 +176,29 @@ impl<P: FnMut(usize, usize, &Identity)> Sink<(Recording, Identity)> for Writing<
 /// Runs `spec`'s episodes of `tasks` into `writer` on `jobs` workers, one policy per worker from
 /// `make_policy`; `progress(done, total, identity)` after each written episode.
 #[allow(clippy::too_many_arguments)]
-pub fn collect(data: &DataRoot, tasks: &[Task], spec: &RunSpec, settings: RecordSettings, success_only: bool, jobs: usize, writer: &mut DatasetWriter, make_policy: &MakePolicy, progress: impl FnMut(usize, usize, &Identity)) -> Result<Collected, CollectError> {
+pub fn collect(
+    data: &DataRoot,
+    tasks: &[Task],
+    spec: &RunSpec,
+    settings: RecordSettings,
+    success_only: bool,
+    jobs: usize,
+    writer: &mut DatasetWriter,
+    make_policy: &MakePolicy,
+    progress: impl FnMut(usize, usize, &Identity),
+) -> Result<Collected, CollectError> {
     let runner = Runner { data, spec, jobs, stop_on_error: true };
     let policies = runner.connect(make_policy)?;
     let episodes = Record { settings, keep: BTreeMap::new() };
-    let mut sink = Writing { writer, success_only, order: vec![], next: 0, waiting: BTreeMap::new(), collected: Collected::default(), progress };
+    let mut sink = Writing {
+        writer,
+        success_only,
+        order: vec![],
+        next: 0,
+        waiting: BTreeMap::new(),
+        collected: Collected::default(),
+        progress,
+    };
     let ran = runner.run(policies, runner::cells(tasks, spec), &episodes, &mut sink);
     // What was written before a failure is committed either way.
     let Writing { writer, collected, .. } = sink;

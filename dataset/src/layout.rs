@@ -101,10 +101,17 @@ impl Layout {
         features.insert(names.action.into(), json!({"dtype": "float32", "shape": [7], "names": ["dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"]}));
         for (k, key) in names.tracks.iter().enumerate() {
             let (n, point) = if k < 2 { (KEYPOINTS, "keypoint") } else { (GRID, "grid") };
-            let labels: Vec<String> = (0..n).flat_map(|p| ["u", "v", "visible"].map(|c| format!("{point}_{p}_{c}"))).collect();
+            let labels: Vec<String> =
+                (0..n).flat_map(|p| ["u", "v", "visible"].map(|c| format!("{point}_{p}_{c}"))).collect();
             features.insert((*key).into(), json!({"dtype": "float32", "shape": [n * 3], "names": labels}));
         }
-        for (key, dtype) in [("timestamp", "float32"), ("frame_index", "int64"), ("episode_index", "int64"), ("index", "int64"), ("task_index", "int64")] {
+        for (key, dtype) in [
+            ("timestamp", "float32"),
+            ("frame_index", "int64"),
+            ("episode_index", "int64"),
+            ("index", "int64"),
+            ("task_index", "int64"),
+        ] {
             features.insert(key.into(), json!({"dtype": dtype, "shape": [1], "names": null}));
         }
         features

@@ -81,19 +81,25 @@ fn files(dir: &Path, ext: &str) -> Vec<PathBuf> {
 
 fn batches(path: &Path) -> Result<Vec<RecordBatch>, ReadError> {
     let err = file_error(path);
-    let reader = ParquetRecordBatchReaderBuilder::try_new(File::open(path).map_err(|e| err(&e))?).map_err(|e| err(&e))?.build().map_err(|e| err(&e))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(File::open(path).map_err(|e| err(&e))?)
+        .map_err(|e| err(&e))?
+        .build()
+        .map_err(|e| err(&e))?;
     reader.map(|b| b.map_err(|e| err(&e))).collect()
 }
 
 fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str, path: &Path) -> Result<&'a T, ReadError> {
-    b.column_by_name(name).and_then(|c| c.as_any().downcast_ref::<T>()).ok_or_else(|| ReadError::File(path.display().to_string(), format!("no column '{name}' of the expected type")))
+    b.column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<T>())
+        .ok_or_else(|| ReadError::File(path.display().to_string(), format!("no column '{name}' of the expected type")))
 }
 
 /// A `fixed_size_list<float>[N]` column's rows.
 fn rows<const N: usize>(b: &RecordBatch, name: &str, path: &Path) -> Result<Vec<[f32; N]>, ReadError> {
     let list: &FixedSizeListArray = column(b, name, path)?;
     let values = list.values().as_any().downcast_ref::<Float32Array>().filter(|_| list.value_length() as usize == N);
-    let values = values.ok_or_else(|| ReadError::File(path.display().to_string(), format!("'{name}' is not {N} floats per row")))?;
+    let values = values
+        .ok_or_else(|| ReadError::File(path.display().to_string(), format!("'{name}' is not {N} floats per row")))?;
     Ok(values.values().chunks_exact(N).map(|c| c.try_into().expect("N values")).collect())
 }
 
@@ -101,7 +107,9 @@ impl Recorded {
     pub fn open(root: &Path) -> Result<Recorded, ReadError> {
         let not = |why: &str| ReadError::NotADataset(root.to_path_buf(), why.to_string());
         let info_path = root.join("meta/info.json");
-        let info: Value = serde_json::from_str(&std::fs::read_to_string(&info_path).map_err(|_| not("no meta/info.json"))?).map_err(|e| file_error(&info_path)(&e))?;
+        let info: Value =
+            serde_json::from_str(&std::fs::read_to_string(&info_path).map_err(|_| not("no meta/info.json"))?)
+                .map_err(|e| file_error(&info_path)(&e))?;
         let format = match info["codebase_version"].as_str() {
             Some("v3.0") => Format::V30,
             Some("v2.1") => Format::V21,
@@ -109,7 +117,9 @@ impl Recorded {
         };
         let keys = if info["features"].get("observation.state").is_some() { Keys::Lerobot } else { Keys::Openpi };
         let names = keys.names();
-        let size = info["features"][names.images[0]]["shape"][0].as_u64().ok_or_else(|| not("no image shape in info.json"))? as usize;
+        let size = info["features"][names.images[0]]["shape"][0]
+            .as_u64()
+            .ok_or_else(|| not("no image shape in info.json"))? as usize;
         let identities = identities(root, format)?;
         let mut episodes: BTreeMap<usize, RecordedEpisode> = BTreeMap::new();
         let mut index = 0;
@@ -117,11 +127,24 @@ impl Recorded {
             for b in batches(&path)? {
                 let ep: &Int64Array = column(&b, "episode_index", &path)?;
                 let (state, actions) = (rows::<8>(&b, names.state, &path)?, rows::<7>(&b, names.action, &path)?);
-                let tracks = [rows::<{ KEYPOINTS * 3 }>(&b, names.tracks[0], &path)?, rows::<{ KEYPOINTS * 3 }>(&b, names.tracks[1], &path)?];
+                let tracks = [
+                    rows::<{ KEYPOINTS * 3 }>(&b, names.tracks[0], &path)?,
+                    rows::<{ KEYPOINTS * 3 }>(&b, names.tracks[1], &path)?,
+                ];
                 for r in 0..b.num_rows() {
                     let i = ep.value(r) as usize;
-                    let identity = identities.get(&i).cloned().ok_or_else(|| not(&format!("episode {i} has frames but no metadata")))?;
-                    let e = episodes.entry(i).or_insert_with(|| RecordedEpisode { index: i, identity, from: index, state: vec![], actions: vec![], tracks: [vec![], vec![]] });
+                    let identity = identities
+                        .get(&i)
+                        .cloned()
+                        .ok_or_else(|| not(&format!("episode {i} has frames but no metadata")))?;
+                    let e = episodes.entry(i).or_insert_with(|| RecordedEpisode {
+                        index: i,
+                        identity,
+                        from: index,
+                        state: vec![],
+                        actions: vec![],
+                        tracks: [vec![], vec![]],
+                    });
                     e.state.push(state[r]);
                     e.actions.push(actions[r]);
                     for v in 0..2 {
@@ -133,11 +156,25 @@ impl Recorded {
         }
         let videos = names.images.map(|key| match format {
             Format::V30 => files(&root.join("videos").join(key), "mp4"),
-            Format::V21 => files(&root.join("videos"), "mp4").into_iter().filter(|p| p.parent().and_then(|d| d.file_name()).is_some_and(|d| d == key)).collect(),
+            Format::V21 => files(&root.join("videos"), "mp4")
+                .into_iter()
+                .filter(|p| p.parent().and_then(|d| d.file_name()).is_some_and(|d| d == key))
+                .collect(),
         });
-        let state: Value = std::fs::read_to_string(root.join("meta/libero-integral.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+        let state: Value = std::fs::read_to_string(root.join("meta/libero-integral.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
         let layout = serde_json::from_value(state["layout"].clone()).ok();
-        Ok(Recorded { root: root.to_path_buf(), format, size, episodes: episodes.into_values().collect(), collection: state["spec"].clone(), layout, videos })
+        Ok(Recorded {
+            root: root.to_path_buf(),
+            format,
+            size,
+            episodes: episodes.into_values().collect(),
+            collection: state["spec"].clone(),
+            layout,
+            videos,
+        })
     }
 
     /// The stored images (upright and mirrored, as `collect` stores them) of the frames at the
@@ -159,7 +196,10 @@ impl Recorded {
                 }
             }
             if let Some(missing) = wanted.iter().find(|i| !out[v].contains_key(i)) {
-                return Err(ReadError::File(self.root.display().to_string(), format!("frame {missing} is in no video of camera {v} ({from} frames)")));
+                return Err(ReadError::File(
+                    self.root.display().to_string(),
+                    format!("frame {missing} is in no video of camera {v} ({from} frames)"),
+                ));
             }
         }
         Ok(out)
@@ -175,12 +215,23 @@ fn identities(root: &Path, format: Format) -> Result<BTreeMap<usize, Identity>, 
             for path in files(&root.join("meta/episodes"), "parquet") {
                 for b in batches(&path)? {
                     let int = |name: &str| column::<Int64Array>(&b, name, &path);
-                    let (index, seed, episode, init, variant, success) = (int("episode_index")?, int("libero/seed")?, int("libero/episode")?, int("libero/init_index")?, int("libero/variant")?, int("libero/success")?);
+                    let (index, seed, episode, init, variant, success) = (
+                        int("episode_index")?,
+                        int("libero/seed")?,
+                        int("libero/episode")?,
+                        int("libero/init_index")?,
+                        int("libero/variant")?,
+                        int("libero/success")?,
+                    );
                     let task: &StringArray = column(&b, "libero/task", &path)?;
                     let tasks: &arrow_array::ListArray = column(&b, "tasks", &path)?;
                     for r in 0..b.num_rows() {
                         let list = tasks.value(r);
-                        let instruction = list.as_any().downcast_ref::<StringArray>().filter(|s| !s.is_empty()).map(|s| s.value(0).to_string());
+                        let instruction = list
+                            .as_any()
+                            .downcast_ref::<StringArray>()
+                            .filter(|s| !s.is_empty())
+                            .map(|s| s.value(0).to_string());
                         let identity = Identity {
                             task: task.value(r).to_string(),
                             instruction: instruction.unwrap_or_default(),
@@ -200,7 +251,10 @@ fn identities(root: &Path, format: Format) -> Result<BTreeMap<usize, Identity>, 
             let text = std::fs::read_to_string(&path).map_err(|e| file_error(&path)(&e))?;
             for line in text.lines().filter(|l| !l.trim().is_empty()) {
                 let v: Value = serde_json::from_str(line).map_err(|e| file_error(&path)(&e))?;
-                let int = |k: &str| v[k].as_u64().ok_or_else(|| ReadError::File(path.display().to_string(), format!("a line without '{k}'")));
+                let int = |k: &str| {
+                    v[k].as_u64()
+                        .ok_or_else(|| ReadError::File(path.display().to_string(), format!("a line without '{k}'")))
+                };
                 let i = int("episode_index")? as usize;
                 let identity = Identity {
                     task: v["libero/task"].as_str().unwrap_or_default().to_string(),
@@ -232,7 +286,11 @@ mod tests {
     }
 
     fn recording(frames: usize, first: f32) -> Recording {
-        let mut r = Recording { frames, images: vec![ImageSampler::default(), ImageSampler::default()], ..Recording::default() };
+        let mut r = Recording {
+            frames,
+            images: vec![ImageSampler::default(), ImageSampler::default()],
+            ..Recording::default()
+        };
         for (k, shade) in [40u8, 200].into_iter().enumerate() {
             let mut e = EpisodeEncoder::new(32, 32, 20.0).unwrap();
             for t in 0..frames {
@@ -257,15 +315,36 @@ mod tests {
         for format in [Format::V30, Format::V21] {
             let root = std::env::temp_dir().join(format!("read-{}-{format:?}", std::process::id()));
             let _ = std::fs::remove_dir_all(&root);
-            let layout = Layout { format, keys: Keys::Openpi, size: 32, fps: 20, joints: 7, robot_type: "panda".into(), data_mb: 100.0, video_mb: 100.0 };
-            let mut w = DatasetWriter::open(&root, layout, serde_json::json!({"run": 1}), Card::default(), false).unwrap();
-            let id = |episode: usize| Identity { task: "libero_10/t".into(), instruction: "put it there".into(), seed: 7, episode, init_index: episode + 3, variant: 0, success: episode == 1 };
+            let layout = Layout {
+                format,
+                keys: Keys::Openpi,
+                size: 32,
+                fps: 20,
+                joints: 7,
+                robot_type: "panda".into(),
+                data_mb: 100.0,
+                video_mb: 100.0,
+            };
+            let mut w =
+                DatasetWriter::open(&root, layout, serde_json::json!({"run": 1}), Card::default(), false).unwrap();
+            let id = |episode: usize| Identity {
+                task: "libero_10/t".into(),
+                instruction: "put it there".into(),
+                seed: 7,
+                episode,
+                init_index: episode + 3,
+                variant: 0,
+                success: episode == 1,
+            };
             w.append(&recording(4, 0.0), &id(0)).unwrap();
             w.append(&recording(3, 100.0), &id(1)).unwrap();
             w.commit().unwrap();
             let d = Recorded::open(&root).unwrap();
             assert_eq!((d.format, d.size, d.episodes.len()), (format, 32, 2));
-            assert_eq!((d.collection.clone(), d.layout.as_ref().map(|l| l.joints)), (serde_json::json!({"run": 1}), Some(7)));
+            assert_eq!(
+                (d.collection.clone(), d.layout.as_ref().map(|l| l.joints)),
+                (serde_json::json!({"run": 1}), Some(7))
+            );
             let e = &d.episodes[1];
             assert_eq!((e.index, e.from, e.len(), &e.identity), (1, 4, 3, &id(1)));
             assert_eq!(e.state[2][1], 102.1);
@@ -273,10 +352,14 @@ mod tests {
             assert_eq!(e.tracks[0][1][2], [7.0, 8.0, 9.0]);
             let frames = d.frames(&BTreeSet::from([1, 5])).unwrap();
             let psnr = |a: &RgbImage, b: &RgbImage| {
-                let mse = a.data.iter().zip(&b.data).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>() / a.data.len() as f64;
+                let mse = a.data.iter().zip(&b.data).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>()
+                    / a.data.len() as f64;
                 10.0 * (255.0f64.powi(2) / mse.max(1e-9)).log10()
             };
-            assert!(psnr(&frames[0][&1], &image(1, 40)) > 35.0 && psnr(&frames[1][&5], &image(1, 200)) > 35.0, "{format:?}");
+            assert!(
+                psnr(&frames[0][&1], &image(1, 40)) > 35.0 && psnr(&frames[1][&5], &image(1, 200)) > 35.0,
+                "{format:?}"
+            );
             assert!(d.frames(&BTreeSet::from([7])).is_err());
             std::fs::remove_dir_all(&root).unwrap();
         }

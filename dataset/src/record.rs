@@ -92,13 +92,22 @@ fn points(points: &[TrackPoint], size: usize, n: usize) -> Vec<f32> {
 
 impl<'r> Recorder<'r> {
     /// Records at the renderer's size.
-    pub fn new(env: &Env, renderer: &'r mut Renderer, fps: f32, joints: usize, drop_noops: bool) -> Result<Self, String> {
+    pub fn new(
+        env: &Env,
+        renderer: &'r mut Renderer,
+        fps: f32,
+        joints: usize,
+        drop_noops: bool,
+    ) -> Result<Self, String> {
         let size = renderer.size();
         // Recorded images are clean; LIBERO-Plus's sensor noise is for the policy's.
         renderer.set_agentview_noise(None);
         let mut tracker = Tracker::new(env, size).map_err(|e| e.to_string())?;
         tracker.anchor_grid(env).map_err(|e| e.to_string())?;
-        let encoders = (0..2).map(|_| EpisodeEncoder::new(size, size, fps)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+        let encoders = (0..2)
+            .map(|_| EpisodeEncoder::new(size, size, fps))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())?;
         Ok(Recorder {
             renderer,
             tracker,
@@ -133,7 +142,11 @@ impl<'r> Recorder<'r> {
         let t = self.tracker.observe(env).map_err(|e| e.to_string())?;
         let grid = t.wrist.grid.clone().unwrap_or_default();
         let size = self.renderer.size();
-        let tracks = [points(&t.agentview.gripper, size, KEYPOINTS), points(&t.wrist.gripper, size, KEYPOINTS), points(&grid, size, GRID)];
+        let tracks = [
+            points(&t.agentview.gripper, size, KEYPOINTS),
+            points(&t.wrist.gripper, size, KEYPOINTS),
+            points(&grid, size, GRID),
+        ];
         Ok(Pending { state, joints, tracks, images })
     }
 
@@ -155,7 +168,8 @@ impl Watcher for Recorder<'_> {
         }
         // The wrist grid starts afresh every horizon, as `rollout --tracks` and policies' chunks do.
         let index = self.out.frames + self.current.is_some() as usize;
-        if index > 0 && index % HORIZON as usize == 0
+        if index > 0
+            && index % HORIZON as usize == 0
             && let Err(e) = self.tracker.anchor_grid(env)
         {
             self.error = Some(e.to_string());

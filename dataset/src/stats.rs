@@ -23,9 +23,17 @@ pub struct Stats {
 impl Stats {
     /// Over `rows` rows of `width` components each.
     pub fn of(values: &[f32], width: usize) -> Stats {
-        let mut s = Stats { min: vec![], max: vec![], mean: vec![], std: vec![], count: vec![], quantiles: vec![vec![]; QUANTILES.len()] };
+        let mut s = Stats {
+            min: vec![],
+            max: vec![],
+            mean: vec![],
+            std: vec![],
+            count: vec![],
+            quantiles: vec![vec![]; QUANTILES.len()],
+        };
         for c in 0..width {
-            let mut col: Vec<f64> = values.iter().skip(c).step_by(width).map(|&v| v as f64).filter(|v| v.is_finite()).collect();
+            let mut col: Vec<f64> =
+                values.iter().skip(c).step_by(width).map(|&v| v as f64).filter(|v| v.is_finite()).collect();
             col.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
             let n = col.len();
             let mean = if n == 0 { f64::NAN } else { col.iter().sum::<f64>() / n as f64 };
@@ -63,7 +71,9 @@ impl Stats {
                 continue;
             }
             let mean = (n1 * self.mean[c] + n2 * o.mean[c]) / n;
-            let var = (n1 * (self.std[c].powi(2) + (self.mean[c] - mean).powi(2)) + n2 * (o.std[c].powi(2) + (o.mean[c] - mean).powi(2))) / n;
+            let var = (n1 * (self.std[c].powi(2) + (self.mean[c] - mean).powi(2))
+                + n2 * (o.std[c].powi(2) + (o.mean[c] - mean).powi(2)))
+                / n;
             s.min[c] = self.min[c].min(o.min[c]);
             s.max[c] = self.max[c].max(o.max[c]);
             s.mean[c] = mean;
@@ -82,7 +92,13 @@ impl Stats {
         // A component with no finite value (a track point never seen) has no statistics: 0, so
         // that the file stays JSON and a normaliser reads numbers.
         let finite = |x: &f64| if x.is_finite() { *x } else { 0.0 };
-        let shape = |v: &[f64]| -> Value { if image { json!(v.iter().map(|x| json!([[finite(x)]])).collect::<Vec<_>>()) } else { json!(v.iter().map(finite).collect::<Vec<_>>()) } };
+        let shape = |v: &[f64]| -> Value {
+            if image {
+                json!(v.iter().map(|x| json!([[finite(x)]])).collect::<Vec<_>>())
+            } else {
+                json!(v.iter().map(finite).collect::<Vec<_>>())
+            }
+        };
         let mut m = serde_json::Map::new();
         m.insert("min".into(), shape(&self.min));
         m.insert("max".into(), shape(&self.max));
@@ -154,7 +170,11 @@ mod tests {
         let (x, y) = (Stats::of(&a[..4], 2), Stats::of(&a[4..], 2));
         let m = x.merge(&y);
         for c in 0..2 {
-            assert!((m.mean[c] - s.mean[c]).abs() < 1e-12 && (m.std[c] - s.std[c]).abs() < 1e-12 && m.count[c] == s.count[c]);
+            assert!(
+                (m.mean[c] - s.mean[c]).abs() < 1e-12
+                    && (m.std[c] - s.std[c]).abs() < 1e-12
+                    && m.count[c] == s.count[c]
+            );
         }
     }
 }

@@ -27,7 +27,10 @@ pub enum Column {
     F32(Vec<f32>),
     I64(Vec<i64>),
     /// `width` values per row.
-    F32s { width: usize, values: Vec<f32> },
+    F32s {
+        width: usize,
+        values: Vec<f32>,
+    },
     /// A variable-length list of doubles per row (episode statistics).
     F64Lists(Vec<Vec<f64>>),
     Str(Vec<String>),
@@ -52,11 +55,18 @@ impl Column {
             Column::I64(v) => (DataType::Int64, Arc::new(Int64Array::from(v.clone()))),
             Column::F32s { width, values } => {
                 let item = Arc::new(Field::new("item", DataType::Float32, true));
-                let a = FixedSizeListArray::new(item.clone(), *width as i32, Arc::new(Float32Array::from(values.clone())), None);
+                let a = FixedSizeListArray::new(
+                    item.clone(),
+                    *width as i32,
+                    Arc::new(Float32Array::from(values.clone())),
+                    None,
+                );
                 (DataType::FixedSizeList(item, *width as i32), Arc::new(a))
             }
             Column::F64Lists(rows) => {
-                let a = ListArray::from_iter_primitive::<arrow_array::types::Float64Type, _, _>(rows.iter().map(|r| Some(r.iter().map(|v| Some(*v)).collect::<Vec<_>>())));
+                let a = ListArray::from_iter_primitive::<arrow_array::types::Float64Type, _, _>(
+                    rows.iter().map(|r| Some(r.iter().map(|v| Some(*v)).collect::<Vec<_>>())),
+                );
                 (a.data_type().clone(), Arc::new(a))
             }
             Column::Str(v) => (DataType::Utf8, Arc::new(StringArray::from(v.clone()))),
@@ -98,7 +108,8 @@ impl Table {
             fields.push(Field::new(name, t, true));
             arrays.push(a);
         }
-        RecordBatch::try_new(Arc::new(Schema::new_with_metadata(fields, metadata.clone())), arrays).map_err(|e| e.to_string())
+        RecordBatch::try_new(Arc::new(Schema::new_with_metadata(fields, metadata.clone())), arrays)
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -188,10 +199,14 @@ mod tests {
         f.append(&table(0)).unwrap();
         f.append(&table(2)).unwrap();
         f.finish().unwrap();
-        let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(File::open(&path).unwrap()).unwrap();
+        let reader =
+            parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(File::open(&path).unwrap()).unwrap();
         assert_eq!(reader.metadata().num_row_groups(), 2);
         let schema = reader.schema().clone();
-        assert_eq!(schema.field_with_name("action").unwrap().data_type(), &DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, true)), 3));
+        assert_eq!(
+            schema.field_with_name("action").unwrap().data_type(),
+            &DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, true)), 3)
+        );
         let rows: usize = reader.build().unwrap().map(|b| b.unwrap().num_rows()).sum();
         assert_eq!(rows, 4);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -145,14 +145,31 @@ pub struct VideoFile {
 impl VideoFile {
     /// Starts a file for episodes encoded like `first`.
     pub fn create(path: &Path, first: &Encoded, fps: u32) -> Result<Self, VideoError> {
-        let err = |e: &dyn std::fmt::Display| VideoError::File { path: path.display().to_string(), detail: e.to_string() };
+        let err =
+            |e: &dyn std::fmt::Display| VideoError::File { path: path.display().to_string(), detail: e.to_string() };
         let file = File::create(path).map_err(|e| err(&e))?;
-        let brands = ["isom", "iso2", "avc1", "mp41"].iter().map(|b| b.parse::<FourCC>().expect("four letters")).collect();
-        let config = Mp4Config { major_brand: "isom".parse().expect("four letters"), minor_version: 512, compatible_brands: brands, timescale: 1000 };
+        let brands =
+            ["isom", "iso2", "avc1", "mp41"].iter().map(|b| b.parse::<FourCC>().expect("four letters")).collect();
+        let config = Mp4Config {
+            major_brand: "isom".parse().expect("four letters"),
+            minor_version: 512,
+            compatible_brands: brands,
+            timescale: 1000,
+        };
         let mut writer = Mp4Writer::write_start(BufWriter::new(file), &config).map_err(|e| err(&e))?;
-        let avc = AvcConfig { width: first.width as u16, height: first.height as u16, seq_param_set: first.sps.clone(), pic_param_set: first.pps.clone() };
+        let avc = AvcConfig {
+            width: first.width as u16,
+            height: first.height as u16,
+            seq_param_set: first.sps.clone(),
+            pic_param_set: first.pps.clone(),
+        };
         writer
-            .add_track(&TrackConfig { track_type: TrackType::Video, timescale: fps * TICKS_PER_FRAME, language: "und".into(), media_conf: MediaConfig::AvcConfig(avc) })
+            .add_track(&TrackConfig {
+                track_type: TrackType::Video,
+                timescale: fps * TICKS_PER_FRAME,
+                language: "und".into(),
+                media_conf: MediaConfig::AvcConfig(avc),
+            })
             .map_err(|e| err(&e))?;
         Ok(VideoFile { writer, sps: first.sps.clone(), pps: first.pps.clone(), frames: 0, path: path.to_path_buf() })
     }
@@ -166,8 +183,16 @@ impl VideoFile {
     pub fn append(&mut self, e: &Encoded) -> Result<u64, VideoError> {
         let from = self.frames;
         for (bytes, key) in &e.frames {
-            let sample = Mp4Sample { start_time: self.frames * TICKS_PER_FRAME as u64, duration: TICKS_PER_FRAME, rendering_offset: 0, is_sync: *key, bytes: Bytes::copy_from_slice(bytes) };
-            self.writer.write_sample(1, &sample).map_err(|e| VideoError::File { path: self.path.display().to_string(), detail: e.to_string() })?;
+            let sample = Mp4Sample {
+                start_time: self.frames * TICKS_PER_FRAME as u64,
+                duration: TICKS_PER_FRAME,
+                rendering_offset: 0,
+                is_sync: *key,
+                bytes: Bytes::copy_from_slice(bytes),
+            };
+            self.writer
+                .write_sample(1, &sample)
+                .map_err(|e| VideoError::File { path: self.path.display().to_string(), detail: e.to_string() })?;
             self.frames += 1;
         }
         Ok(from)
@@ -175,7 +200,9 @@ impl VideoFile {
 
     /// Writes the index (`moov`): the file is readable from here on.
     pub fn finish(mut self) -> Result<(), VideoError> {
-        self.writer.write_end().map_err(|e| VideoError::File { path: self.path.display().to_string(), detail: e.to_string() })
+        self.writer
+            .write_end()
+            .map_err(|e| VideoError::File { path: self.path.display().to_string(), detail: e.to_string() })
     }
 }
 
@@ -191,15 +218,24 @@ pub fn read_frames(path: &Path) -> Result<Vec<RgbImage>, VideoError> {
 
 /// Decodes an MP4 file's video track frame by frame, handing each (with its index in the file)
 /// to `take`, so that a file of many episodes is never held decoded whole.
-pub fn decode_frames(path: &Path, mut take: impl FnMut(usize, RgbImage) -> Result<(), VideoError>) -> Result<usize, VideoError> {
+pub fn decode_frames(
+    path: &Path,
+    mut take: impl FnMut(usize, RgbImage) -> Result<(), VideoError>,
+) -> Result<usize, VideoError> {
     let err = |e: &dyn std::fmt::Display| VideoError::File { path: path.display().to_string(), detail: e.to_string() };
     let file = File::open(path).map_err(|e| err(&e))?;
     let size = file.metadata().map_err(|e| err(&e))?.len();
     let mut reader = mp4::Mp4Reader::read_header(BufReader::new(file), size).map_err(|e| err(&e))?;
-    let (&id, track) = reader.tracks().iter().find(|(_, t)| t.track_type().ok() == Some(TrackType::Video)).ok_or_else(|| err(&"no video track"))?;
+    let (&id, track) = reader
+        .tracks()
+        .iter()
+        .find(|(_, t)| t.track_type().ok() == Some(TrackType::Video))
+        .ok_or_else(|| err(&"no video track"))?;
     let (w, h) = (track.width() as usize, track.height() as usize);
     let mut prefix = Vec::new();
-    for ps in [track.sequence_parameter_set().map_err(|e| err(&e))?, track.picture_parameter_set().map_err(|e| err(&e))?] {
+    for ps in
+        [track.sequence_parameter_set().map_err(|e| err(&e))?, track.picture_parameter_set().map_err(|e| err(&e))?]
+    {
         prefix.extend_from_slice(&[0, 0, 0, 1]);
         prefix.extend_from_slice(ps);
     }
@@ -212,7 +248,8 @@ pub fn decode_frames(path: &Path, mut take: impl FnMut(usize, RgbImage) -> Resul
     };
     let mut n = 0;
     for s in 1..=count {
-        let sample = reader.read_sample(id, s).map_err(|e| err(&e))?.ok_or_else(|| err(&format!("sample {s} missing")))?;
+        let sample =
+            reader.read_sample(id, s).map_err(|e| err(&e))?.ok_or_else(|| err(&format!("sample {s} missing")))?;
         let mut packet = if sample.is_sync { prefix.clone() } else { Vec::new() };
         let mut at = 0;
         while at + 4 <= sample.bytes.len() {
@@ -271,7 +308,8 @@ mod tests {
         assert_eq!(frames.len(), 12);
         for (t, f) in frames.iter().enumerate() {
             let want = frame(t);
-            let mse = f.data.iter().zip(&want.data).map(|(&x, &y)| (x as f64 - y as f64).powi(2)).sum::<f64>() / want.data.len() as f64;
+            let mse = f.data.iter().zip(&want.data).map(|(&x, &y)| (x as f64 - y as f64).powi(2)).sum::<f64>()
+                / want.data.len() as f64;
             let psnr = 10.0 * (255.0f64.powi(2) / mse.max(1e-9)).log10();
             assert!(psnr > 35.0, "frame {t}: {psnr:.1} dB");
         }

@@ -7,8 +7,10 @@ use serde::{Deserialize, Serialize};
 
 mod selection;
 
-pub use selection::{Conditioning, Critic, Decision, FrameScores, PredictionScores, Rollout, SampleRequest, Simulator, TrueFutures, WorldModel};
-
+pub use selection::{
+    Conditioning, Critic, Decision, FrameScores, PredictionScores, Rollout, SampleRequest, Simulator, TrueFutures,
+    WorldModel,
+};
 
 /// What the benchmark tells a policy when an episode starts.
 #[derive(Debug, Clone, Default)]
@@ -335,7 +337,12 @@ pub trait Policy: Send {
 
     /// `request.k` candidate chunks for a selection loop. The default asks [`Policy::act`] `k`
     /// times, which gives distinct samples only for a stochastic policy.
-    fn sample(&mut self, obs: &Observation, request: &SampleRequest, _sim: Option<&mut dyn Simulator>) -> Result<Vec<ActionChunk>, PolicyError> {
+    fn sample(
+        &mut self,
+        obs: &Observation,
+        request: &SampleRequest,
+        _sim: Option<&mut dyn Simulator>,
+    ) -> Result<Vec<ActionChunk>, PolicyError> {
         (0..request.k).map(|_| self.act(obs)).collect()
     }
 

@@ -109,13 +109,19 @@ pub struct Replay {
 
 impl Replay {
     pub fn from_file(path: &Path) -> Result<Self, PolicyError> {
-        let text = std::fs::read_to_string(path).map_err(|e| PolicyError::Spec(format!("replay file {}: {e}", path.display())))?;
-        let raw: Vec<Vec<f64>> = serde_json::from_str(&text)
-            .map_err(|e| PolicyError::Spec(format!("replay file {}: expected a JSON array of 7-vectors: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| PolicyError::Spec(format!("replay file {}: {e}", path.display())))?;
+        let raw: Vec<Vec<f64>> = serde_json::from_str(&text).map_err(|e| {
+            PolicyError::Spec(format!("replay file {}: expected a JSON array of 7-vectors: {e}", path.display()))
+        })?;
         let mut actions = Vec::with_capacity(raw.len());
         for (i, a) in raw.iter().enumerate() {
             let a: [f64; 7] = a.as_slice().try_into().map_err(|_| {
-                PolicyError::Spec(format!("replay file {}: action {i} has {} values, expected 7", path.display(), a.len()))
+                PolicyError::Spec(format!(
+                    "replay file {}: action {i} has {} values, expected 7",
+                    path.display(),
+                    a.len()
+                ))
             })?;
             actions.push(a);
         }
@@ -141,10 +147,30 @@ impl Policy for Replay {
 /// The built-in policies. `libero_world_models::registry()` adds `select`.
 pub fn registry() -> Registry {
     Registry::new(vec![
-        Entry { name: "scripted", syntax: "scripted[:TEMPERATURE]", help: "the privileged scripted expert; TEMPERATURE scales seeded action noise", build: scripted },
-        Entry { name: "zero", syntax: "zero", help: "holds still with the gripper open (LIBERO's dummy action)", build: |spec, arg, _| no_arg(spec, arg, || Box::new(Zero)) },
-        Entry { name: "random", syntax: "random[:SEED][:cameras]", help: "uniform random actions in chunks of 10; `cameras` also asks for both 256² images", build: random },
-        Entry { name: "replay", syntax: "replay:FILE", help: "plays a JSON array of 7-D actions, then ends the episode", build: replay },
+        Entry {
+            name: "scripted",
+            syntax: "scripted[:TEMPERATURE]",
+            help: "the privileged scripted expert; TEMPERATURE scales seeded action noise",
+            build: scripted,
+        },
+        Entry {
+            name: "zero",
+            syntax: "zero",
+            help: "holds still with the gripper open (LIBERO's dummy action)",
+            build: |spec, arg, _| no_arg(spec, arg, || Box::new(Zero)),
+        },
+        Entry {
+            name: "random",
+            syntax: "random[:SEED][:cameras]",
+            help: "uniform random actions in chunks of 10; `cameras` also asks for both 256² images",
+            build: random,
+        },
+        Entry {
+            name: "replay",
+            syntax: "replay:FILE",
+            help: "plays a JSON array of 7-D actions, then ends the episode",
+            build: replay,
+        },
         Entry {
             name: "openpi",
             syntax: "openpi:ws://HOST:PORT[+ws://...][?prompt=libero&timeout=S&connect_timeout=S]",
@@ -157,7 +183,11 @@ pub fn registry() -> Registry {
     ])
 }
 
-fn no_arg(spec: &str, arg: Option<&str>, build: impl FnOnce() -> Box<dyn Policy>) -> Result<Box<dyn Policy>, PolicyError> {
+fn no_arg(
+    spec: &str,
+    arg: Option<&str>,
+    build: impl FnOnce() -> Box<dyn Policy>,
+) -> Result<Box<dyn Policy>, PolicyError> {
     match arg {
         None => Ok(build()),
         Some(_) => Err(PolicyError::Spec(format!("policy '{spec}' takes no arguments"))),
@@ -167,11 +197,9 @@ fn no_arg(spec: &str, arg: Option<&str>, build: impl FnOnce() -> Box<dyn Policy>
 fn scripted(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
     let t = match arg {
         None => 0.0,
-        Some(a) => a
-            .parse()
-            .ok()
-            .filter(|t: &f64| t.is_finite() && *t >= 0.0)
-            .ok_or_else(|| PolicyError::Spec(format!("policy '{spec}': expected scripted[:TEMPERATURE], a non-negative noise scale")))?,
+        Some(a) => a.parse().ok().filter(|t: &f64| t.is_finite() && *t >= 0.0).ok_or_else(|| {
+            PolicyError::Spec(format!("policy '{spec}': expected scripted[:TEMPERATURE], a non-negative noise scale"))
+        })?,
     };
     Ok(Box::new(Scripted::new(t, 0)))
 }
@@ -183,7 +211,9 @@ fn random(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, Po
         Some(_) => return Err(PolicyError::Spec(format!("policy '{spec}': expected random[:SEED][:cameras]"))),
         None => (arg, false),
     };
-    let seed = seed.parse().map_err(|_| PolicyError::Spec(format!("policy '{spec}': the seed must be a non-negative integer")))?;
+    let seed = seed
+        .parse()
+        .map_err(|_| PolicyError::Spec(format!("policy '{spec}': the seed must be a non-negative integer")))?;
     let policy = Random::new(seed);
     Ok(Box::new(if cameras { policy.with_cameras() } else { policy }))
 }
@@ -204,7 +234,13 @@ mod tests {
     }
 
     fn task() -> TaskInfo {
-        TaskInfo { id: "t".into(), instruction: String::new(), embodiment: "panda".into(), max_steps: 10, ..Default::default() }
+        TaskInfo {
+            id: "t".into(),
+            instruction: String::new(),
+            embodiment: "panda".into(),
+            max_steps: 10,
+            ..Default::default()
+        }
     }
 
     #[test]

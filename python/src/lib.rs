@@ -136,7 +136,14 @@ fn in_gripper_frame(eef_pos: [f64; 3], eef: [f64; 4], pos: [f64; 3], quat: [f64;
 }
 
 impl Episode {
-    fn new(task_id: &str, size: usize, cameras: Option<Vec<String>>, embodiment: Option<&str>, suite: Option<&str>, tracks: bool) -> Result<Self> {
+    fn new(
+        task_id: &str,
+        size: usize,
+        cameras: Option<Vec<String>>,
+        embodiment: Option<&str>,
+        suite: Option<&str>,
+        tracks: bool,
+    ) -> Result<Self> {
         if !(1..=MAX_SIZE).contains(&size) {
             return Err(bad(format!("size {size}: images are 1 to {MAX_SIZE} pixels wide")));
         }
@@ -146,7 +153,8 @@ impl Episode {
         }
         let task = find_task(task_id, suite, embodiment)?;
         let data = data()?;
-        let (scene, states) = libero_core::run::load(&data, &task, size).map_err(|e| if e.kind() == libero_core::error::ErrorKind::Scene { bad(&e) } else { broken(&e) })?;
+        let (scene, states) = libero_core::run::load(&data, &task, size)
+            .map_err(|e| if e.kind() == libero_core::error::ErrorKind::Scene { bad(&e) } else { broken(&e) })?;
         let env = SimEnv::new(Arc::new(scene));
         let renderer = if cameras.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(broken)?) };
         let tracker = if tracks { Some(Tracker::new(&env, size).map_err(broken)?) } else { None };
@@ -186,10 +194,19 @@ impl Episode {
         v.push(("robot0_joint_pos_cos".into(), p.joint_pos.iter().map(|q| q.cos()).collect()));
         v.push(("robot0_joint_pos_sin".into(), p.joint_pos.iter().map(|q| q.sin()).collect()));
         // robosuite's concatenation, in its key order.
-        let proprio = ["robot0_joint_pos", "robot0_joint_pos_cos", "robot0_joint_pos_sin", "robot0_joint_vel", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "robot0_gripper_qvel"]
-            .iter()
-            .flat_map(|k| v.iter().find(|(n, _)| n == k).map(|(_, x)| x.clone()).unwrap_or_default())
-            .collect();
+        let proprio = [
+            "robot0_joint_pos",
+            "robot0_joint_pos_cos",
+            "robot0_joint_pos_sin",
+            "robot0_joint_vel",
+            "robot0_eef_pos",
+            "robot0_eef_quat",
+            "robot0_gripper_qpos",
+            "robot0_gripper_qvel",
+        ]
+        .iter()
+        .flat_map(|k| v.iter().find(|(n, _)| n == k).map(|(_, x)| x.clone()).unwrap_or_default())
+        .collect();
         v.push(("robot0_proprio-state".into(), proprio));
         let cs = &self.env.compiled;
         let data = self.env.data();
@@ -200,7 +217,12 @@ impl Episode {
             let pos = data.xpos()[ix.body].to_vec();
             let (rel_pos, rel_quat) = in_gripper_frame(p.eef_pos, p.eef_quat, [pos[0], pos[1], pos[2]], q);
             // LIBERO's `_create_obj_sensors`, in its order: pos, quat, to_eef_pos, to_eef_quat.
-            for (suffix, value) in [("pos", pos), ("quat", xyzw(q)), ("to_robot0_eef_pos", rel_pos.to_vec()), ("to_robot0_eef_quat", xyzw(rel_quat))] {
+            for (suffix, value) in [
+                ("pos", pos),
+                ("quat", xyzw(q)),
+                ("to_robot0_eef_pos", rel_pos.to_vec()),
+                ("to_robot0_eef_quat", xyzw(rel_quat)),
+            ] {
                 object_state.extend(&value);
                 v.push((format!("{}_{suffix}", o.name), value));
             }
@@ -218,7 +240,11 @@ impl Episode {
         let (states, init) = match state {
             Some(row) => {
                 if row.len() != self.states.cols {
-                    return Err(bad(format!("set_init_state: a state of {} numbers, but this task's states have {} ([time, qpos, qvel])", row.len(), self.states.cols)));
+                    return Err(bad(format!(
+                        "set_init_state: a state of {} numbers, but this task's states have {} ([time, qpos, qvel])",
+                        row.len(),
+                        self.states.cols
+                    )));
                 }
                 given = InitStates::from_rows(&self.states.file, &[row]);
                 (&given, 0)
@@ -229,7 +255,8 @@ impl Episode {
             return Err(bad(format!("init state {init} does not exist (the task has {})", states.rows)));
         }
         let how = Start { init, variant, stream: seed, ..Start::default() };
-        let started = libero_core::run::start(&mut self.env, states, &self.task, &how).map_err(|e| if e.kind() == libero_core::error::ErrorKind::Data { broken(&e) } else { bad(&e) })?;
+        let started = libero_core::run::start(&mut self.env, states, &self.task, &how)
+            .map_err(|e| if e.kind() == libero_core::error::ErrorKind::Data { broken(&e) } else { bad(&e) })?;
         if let Some(r) = self.renderer.as_mut() {
             r.set_agentview_noise(started.agentview_noise);
         }
@@ -287,7 +314,14 @@ impl Env {
     /// the id up in (a suite file); `tracks` to add the ground-truth tracks.
     #[new]
     #[pyo3(signature = (task_id, size=256, cameras=None, embodiment=None, suite=None, tracks=false))]
-    fn new(task_id: &str, size: usize, cameras: Option<Vec<String>>, embodiment: Option<String>, suite: Option<String>, tracks: bool) -> PyResult<Self> {
+    fn new(
+        task_id: &str,
+        size: usize,
+        cameras: Option<Vec<String>>,
+        embodiment: Option<String>,
+        suite: Option<String>,
+        tracks: bool,
+    ) -> PyResult<Self> {
         Ok(Env(Episode::new(task_id, size, cameras, embodiment.as_deref(), suite.as_deref(), tracks)?))
     }
 
@@ -295,7 +329,14 @@ impl Env {
     /// `[time, qpos, qvel]` layout, as LIBERO's `set_init_state` takes it), with the episode
     /// stream `seed` and variant-pool entry `variant`; returns the first observation.
     #[pyo3(signature = (init=0, state=None, seed=0, variant=0))]
-    fn start<'py>(&mut self, py: Python<'py>, init: usize, state: Option<Vec<f64>>, seed: u64, variant: usize) -> PyResult<Bound<'py, PyDict>> {
+    fn start<'py>(
+        &mut self,
+        py: Python<'py>,
+        init: usize,
+        state: Option<Vec<f64>>,
+        seed: u64,
+        variant: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let obs = self.0.start(init, state, seed, variant)?;
         to_dict(py, &obs)
     }
@@ -327,7 +368,10 @@ impl Env {
     #[getter]
     fn instruction(&self) -> String {
         let e = &self.0;
-        e.started.as_ref().map_or_else(|| e.task.paraphrase().unwrap_or(&e.env.scene().problem.language).to_string(), |s| s.info.instruction.clone())
+        e.started.as_ref().map_or_else(
+            || e.task.paraphrase().unwrap_or(&e.env.scene().problem.language).to_string(),
+            |s| s.info.instruction.clone(),
+        )
     }
 
     /// LIBERO's `task.language`, what openpi's LIBERO client sends.
@@ -384,7 +428,14 @@ pub struct VecEnv {
 impl VecEnv {
     #[new]
     #[pyo3(signature = (task_ids, size=256, cameras=None, embodiment=None, suite=None))]
-    fn new(py: Python<'_>, task_ids: Vec<String>, size: usize, cameras: Option<Vec<String>>, embodiment: Option<String>, suite: Option<String>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        task_ids: Vec<String>,
+        size: usize,
+        cameras: Option<Vec<String>>,
+        embodiment: Option<String>,
+        suite: Option<String>,
+    ) -> PyResult<Self> {
         if task_ids.is_empty() {
             return Err(bad("a vector environment needs at least one task").into());
         }
@@ -396,17 +447,24 @@ impl VecEnv {
             let (hello, welcome) = mpsc::channel::<Result<(u32, String, usize)>>();
             let (id, cameras, embodiment, suite) = (id.clone(), cameras.clone(), embodiment.clone(), suite.clone());
             let thread = std::thread::spawn(move || {
-                let mut episode = match Episode::new(&id, size, cameras, embodiment.as_deref(), suite.as_deref(), false) {
+                let mut episode = match Episode::new(&id, size, cameras, embodiment.as_deref(), suite.as_deref(), false)
+                {
                     Ok(e) => e,
                     Err(e) => {
                         let _ = hello.send(Err(e));
                         return;
                     }
                 };
-                let _ = hello.send(Ok((episode.task.max_steps, episode.task.paraphrase().unwrap_or(&episode.env.scene().problem.language).to_string(), episode.states.rows)));
+                let _ = hello.send(Ok((
+                    episode.task.max_steps,
+                    episode.task.paraphrase().unwrap_or(&episode.env.scene().problem.language).to_string(),
+                    episode.states.rows,
+                )));
                 for command in inbox {
                     let reply = match command {
-                        Command::Start { init, seed, variant } => episode.start(init, None, seed, variant).map(|o| (o, false)),
+                        Command::Start { init, seed, variant } => {
+                            episode.start(init, None, seed, variant).map(|o| (o, false))
+                        }
                         Command::Step(action) => episode.step(&action),
                     };
                     if outbox.send(reply).is_err() {
@@ -417,7 +475,9 @@ impl VecEnv {
             workers.push(Worker { commands, replies: std::sync::Mutex::new(replies), thread: Some(thread) });
             ready.push(welcome);
         }
-        let hellos: Vec<Result<(u32, String, usize)>> = py.allow_threads(move || ready.iter().map(|w| w.recv().unwrap_or_else(|_| Err(broken("a worker thread ended")))).collect());
+        let hellos: Vec<Result<(u32, String, usize)>> = py.allow_threads(move || {
+            ready.iter().map(|w| w.recv().unwrap_or_else(|_| Err(broken("a worker thread ended")))).collect()
+        });
         let mut max_steps = Vec::new();
         let mut instructions = Vec::new();
         let mut init_counts = Vec::new();
@@ -433,14 +493,22 @@ impl VecEnv {
     /// Per environment, `("start", init, seed, variant)`, `("step", action)` or `("hold", [])`
     /// (left as it is: an episode that ended and waits for a reset); returns each one's
     /// observation and success, `None` for those held.
-    fn run<'py>(&mut self, py: Python<'py>, commands: Vec<(String, Vec<f64>)>) -> PyResult<Vec<Option<(Bound<'py, PyDict>, bool)>>> {
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        commands: Vec<(String, Vec<f64>)>,
+    ) -> PyResult<Vec<Option<(Bound<'py, PyDict>, bool)>>> {
         if commands.len() != self.workers.len() {
             return Err(bad(format!("{} commands for {} environments", commands.len(), self.workers.len())).into());
         }
         let mut sent = Vec::new();
         for (w, (kind, args)) in self.workers.iter().zip(commands) {
             let command = match kind.as_str() {
-                "start" => Command::Start { init: args.first().copied().unwrap_or(0.0) as usize, seed: args.get(1).copied().unwrap_or(0.0) as u64, variant: args.get(2).copied().unwrap_or(0.0) as usize },
+                "start" => Command::Start {
+                    init: args.first().copied().unwrap_or(0.0) as usize,
+                    seed: args.get(1).copied().unwrap_or(0.0) as u64,
+                    variant: args.get(2).copied().unwrap_or(0.0) as usize,
+                },
                 "step" => Command::Step(args),
                 "hold" => {
                     sent.push(false);
@@ -453,9 +521,30 @@ impl VecEnv {
         }
         let workers = &self.workers;
         let replies: Vec<Option<Result<(Obs, bool)>>> = py.allow_threads(|| {
-            workers.iter().zip(&sent).map(|(w, &sent)| sent.then(|| w.replies.lock().unwrap_or_else(|e| e.into_inner()).recv().unwrap_or_else(|_| Err(broken("a worker thread ended"))))).collect()
+            workers
+                .iter()
+                .zip(&sent)
+                .map(|(w, &sent)| {
+                    sent.then(|| {
+                        w.replies
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .recv()
+                            .unwrap_or_else(|_| Err(broken("a worker thread ended")))
+                    })
+                })
+                .collect()
         });
-        replies.into_iter().map(|r| r.map(|r| { let (o, s) = r?; Ok((to_dict(py, &o)?, s)) }).transpose()).collect()
+        replies
+            .into_iter()
+            .map(|r| {
+                r.map(|r| {
+                    let (o, s) = r?;
+                    Ok((to_dict(py, &o)?, s))
+                })
+                .transpose()
+            })
+            .collect()
     }
 
     #[getter]

@@ -35,7 +35,8 @@ pub fn venv(name: &str, packages: &[&str]) -> PathBuf {
     if std::fs::read_to_string(&marker).ok().as_deref() != Some(packages.join(" ").as_str()) {
         let _ = std::fs::remove_dir_all(&venv);
         assert!(Command::new("python3").args(["-m", "venv"]).arg(&venv).status().unwrap().success(), "python3 -m venv");
-        let ok = Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(packages).status().unwrap().success();
+        let ok =
+            Command::new(&python).args(["-m", "pip", "install", "--quiet"]).args(packages).status().unwrap().success();
         assert!(ok, "cannot install {packages:?} into {}", venv.display());
         std::fs::write(&marker, packages.join(" ")).unwrap();
     }
@@ -45,7 +46,10 @@ pub fn venv(name: &str, packages: &[&str]) -> PathBuf {
 /// A `.npy` file as NumPy writes version 1.0.
 pub fn npy(path: &Path, descr: &str, shape: &[usize], data: &[u8]) {
     let dims = shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ");
-    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({dims}{}), }}", if shape.len() == 1 { "," } else { "" });
+    let mut header = format!(
+        "{{'descr': '{descr}', 'fortran_order': False, 'shape': ({dims}{}), }}",
+        if shape.len() == 1 { "," } else { "" }
+    );
     header.push_str(&" ".repeat((64 - (10 + header.len() + 1) % 64) % 64));
     header.push('\n');
     let mut out = b"\x93NUMPY\x01\x00".to_vec();

@@ -55,11 +55,19 @@ impl Server {
             .unwrap();
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        assert!(line.starts_with("serving"), "the test server did not start: {}", std::fs::read_to_string(&errors).unwrap_or_default());
+        assert!(
+            line.starts_with("serving"),
+            "the test server did not start: {}",
+            std::fs::read_to_string(&errors).unwrap_or_default()
+        );
         Server { child, url: format!("ws://127.0.0.1:{port}"), log }
     }
 
     pub fn requests(&self) -> Vec<Value> {
-        std::fs::read_to_string(&self.log).unwrap_or_default().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+        std::fs::read_to_string(&self.log)
+            .unwrap_or_default()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
     }
 }

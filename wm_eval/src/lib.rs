@@ -8,13 +8,14 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-
 use libero_core::results::prediction::{self, Estimate, ViewMetrics};
-
 
 use libero_core::results::stats;
 use libero_dataset::read::{ReadError, Recorded, RecordedEpisode};
-use libero_interface::{ActionChunk, Conditioning, FrameScores, Needs, Observation, PolicyError, Proprio, RgbImage, Rollout, TaskInfo, TrackSeries, WorldModel};
+use libero_interface::{
+    ActionChunk, Conditioning, FrameScores, Needs, Observation, PolicyError, Proprio, RgbImage, Rollout, TaskInfo,
+    TrackSeries, WorldModel,
+};
 use libero_policies::openpi::{self, RENDER_SIZE};
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -162,7 +163,12 @@ fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) 
         .enumerate()
         .map(|(v, view)| {
             let points = (0..e.tracks[v][0].len())
-                .map(|k| (1..=horizon).map(|t| e.tracks[v][clip.start + t][k]).map(|[u, y, _]| [(size as f64 - u as f64) * scale, y as f64 * scale]).collect())
+                .map(|k| {
+                    (1..=horizon)
+                        .map(|t| e.tracks[v][clip.start + t][k])
+                        .map(|[u, y, _]| [(size as f64 - u as f64) * scale, y as f64 * scale])
+                        .collect()
+                })
                 .collect();
             (view.to_string(), points)
         })
@@ -170,8 +176,22 @@ fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) 
 }
 
 /// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
-pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, conditioning: Conditioning, name: &str, model: &mut Model, nets: &mut Networks, mut progress: impl FnMut(usize, usize)) -> Result<Scores, OfflineError> {
-    let episode = |i: usize| d.episodes.iter().find(|e| e.index == i).ok_or_else(|| OfflineError::Protocol(format!("the dataset has no episode {i}")));
+pub fn evaluate(
+    d: &Recorded,
+    clips: &[Clip],
+    p: &Protocol,
+    conditioning: Conditioning,
+    name: &str,
+    model: &mut Model,
+    nets: &mut Networks,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Scores, OfflineError> {
+    let episode = |i: usize| {
+        d.episodes
+            .iter()
+            .find(|e| e.index == i)
+            .ok_or_else(|| OfflineError::Protocol(format!("the dataset has no episode {i}")))
+    };
     let mut wanted = BTreeSet::new();
     for c in clips {
         let e = episode(c.episode)?;
@@ -197,30 +217,53 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, conditioning: Condit
             tracks: Some(future_tracks(e, c, p.horizon, d.size)),
             ..ActionChunk::default()
         };
-        let truth: BTreeMap<String, Vec<RgbImage>> = VIEWS.iter().enumerate().map(|(v, view)| (view.to_string(), (1..=p.horizon).map(|t| upright(v, at + t)).collect())).collect();
+        let truth: BTreeMap<String, Vec<RgbImage>> = VIEWS
+            .iter()
+            .enumerate()
+            .map(|(v, view)| (view.to_string(), (1..=p.horizon).map(|t| upright(v, at + t)).collect()))
+            .collect();
         let predicted = match model {
-            Model::CopyLastFrame => CopyLastFrame.predict(&obs, &[chunk], conditioning, &Needs::default(), None)?.remove(0),
+            Model::CopyLastFrame => {
+                CopyLastFrame.predict(&obs, &[chunk], conditioning, &Needs::default(), None)?.remove(0)
+            }
             Model::Remote(remote) => {
                 if task.as_ref() != Some(&e.identity.task) {
-                    let info = TaskInfo { id: e.identity.task.clone(), instruction: e.identity.instruction.clone(), libero_language: e.identity.instruction.clone(), ..TaskInfo::default() };
+                    let info = TaskInfo {
+                        id: e.identity.task.clone(),
+                        instruction: e.identity.instruction.clone(),
+                        libero_language: e.identity.instruction.clone(),
+                        ..TaskInfo::default()
+                    };
                     remote.reset(&info, e.identity.seed)?;
                     task = Some(e.identity.task.clone());
                 }
                 remote.set_clip(c.episode, c.start);
                 let mut r = remote.predict(&obs, &[chunk], conditioning, &Needs::default(), None)?;
                 if r.len() != 1 {
-                    return Err(OfflineError::Protocol(format!("the world model answered {} rollouts for one clip", r.len())));
+                    return Err(OfflineError::Protocol(format!(
+                        "the world model answered {} rollouts for one clip",
+                        r.len()
+                    )));
                 }
                 r.remove(0)
             }
             Model::Oracle(resim) => Rollout {
-                frames: VIEWS.iter().enumerate().map(|(v, view)| (view.to_string(), (1..=p.horizon).map(|t| openpi::mirror(&resim[&(at + t)][v])).collect())).collect(),
+                frames: VIEWS
+                    .iter()
+                    .enumerate()
+                    .map(|(v, view)| {
+                        (view.to_string(), (1..=p.horizon).map(|t| openpi::mirror(&resim[&(at + t)][v])).collect())
+                    })
+                    .collect(),
                 ..Rollout::default()
             },
         };
-        let sized = |frames: &BTreeMap<String, Vec<RgbImage>>| -> BTreeMap<String, Vec<RgbImage>> { frames.iter().map(|(v, f)| (v.clone(), f.iter().map(scoring::at_scoring_size).collect())).collect() };
+        let sized = |frames: &BTreeMap<String, Vec<RgbImage>>| -> BTreeMap<String, Vec<RgbImage>> {
+            frames.iter().map(|(v, f)| (v.clone(), f.iter().map(scoring::at_scoring_size).collect())).collect()
+        };
         let (predicted, truth) = (sized(&predicted.frames), sized(&truth));
-        let mut views = scoring::score_views(&predicted, &truth).map_err(|err| OfflineError::Protocol(format!("clip {} of episode {}: {err}", c.start, c.episode)))?;
+        let mut views = scoring::score_views(&predicted, &truth)
+            .map_err(|err| OfflineError::Protocol(format!("clip {} of episode {}: {err}", c.start, c.episode)))?;
         for (view, s) in views.iter_mut() {
             let steps = s.psnr.len();
             let (pv, tv) = (&predicted[view][..steps], &truth[view][..steps]);
@@ -241,7 +284,10 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, conditioning: Condit
             }
         }
         if views.is_empty() {
-            return Err(OfflineError::Protocol(format!("the world model predicted no agentview or wrist frames for clip {} of episode {}", c.start, c.episode)));
+            return Err(OfflineError::Protocol(format!(
+                "the world model predicted no agentview or wrist frames for clip {} of episode {}",
+                c.start, c.episode
+            )));
         }
         out.push(ClipScores { clip: c.clone(), views });
         progress(n + 1, clips.len());
@@ -251,11 +297,23 @@ pub fn evaluate(d: &Recorded, clips: &[Clip], p: &Protocol, conditioning: Condit
     let mut distribution = ViewMetrics::new();
     for (metric, sets) in [("fid", fid), ("fvd", fvd)] {
         for (view, (a, b)) in sets {
-            let v = frechet_distance(&a, &b).map_err(|e| OfflineError::Protocol(format!("{} of {view}: {e} (score more clips)", metric.to_uppercase())))?;
+            let v = frechet_distance(&a, &b).map_err(|e| {
+                OfflineError::Protocol(format!("{} of {view}: {e} (score more clips)", metric.to_uppercase()))
+            })?;
             distribution.entry(view).or_insert_with(BTreeMap::new).insert(metric.to_string(), v);
         }
     }
-    Ok(Scores { world_model: name.to_string(), dataset: d.root.display().to_string(), protocol: p.clone(), condition: conditioning, scoring_size: openpi::MODEL_SIZE, metrics, per_step, distribution, clips: out })
+    Ok(Scores {
+        world_model: name.to_string(),
+        dataset: d.root.display().to_string(),
+        protocol: p.clone(),
+        condition: conditioning,
+        scoring_size: openpi::MODEL_SIZE,
+        metrics,
+        per_step,
+        distribution,
+        clips: out,
+    })
 }
 
 /// One clip's mean of a metric in a view.
@@ -279,21 +337,45 @@ pub fn report(all: &[Scores]) -> String {
         first.protocol.clips_per_task,
         first.protocol.horizon,
         first.protocol.seed,
-        all.iter().filter(|s| !matches!(s.world_model.as_str(), "copy-last-frame" | "oracle")).map(|s| format!("{} {}", s.world_model, s.condition.name())).collect::<Vec<_>>().join(", "),
+        all.iter()
+            .filter(|s| !matches!(s.world_model.as_str(), "copy-last-frame" | "oracle"))
+            .map(|s| format!("{} {}", s.world_model, s.condition.name()))
+            .collect::<Vec<_>>()
+            .join(", "),
         s = first.scoring_size
     );
     out.push_str(&prediction::paper_table(&all.iter().map(|s| (s.world_model.clone(), s.means())).collect::<Vec<_>>()));
-    let _ = writeln!(out, "\nPSNR, SSIM and LPIPS: means over every predicted frame (PSNR of identical frames is written as 100 dB); FID over every predicted frame against every true one, FVD over the clips (docs: which networks).\n");
-    out.push_str(&prediction::interval_table(&all.iter().map(|s| (s.world_model.as_str(), &s.metrics, &s.per_step)).collect::<Vec<_>>(), "clips"));
-    let paired: Vec<&Scores> = all[1..].iter().filter(|s| s.protocol == first.protocol && s.clips.iter().map(|c| &c.clip).eq(first.clips.iter().map(|c| &c.clip))).collect();
+    let _ = writeln!(
+        out,
+        "\nPSNR, SSIM and LPIPS: means over every predicted frame (PSNR of identical frames is written as 100 dB); FID over every predicted frame against every true one, FVD over the clips (docs: which networks).\n"
+    );
+    out.push_str(&prediction::interval_table(
+        &all.iter().map(|s| (s.world_model.as_str(), &s.metrics, &s.per_step)).collect::<Vec<_>>(),
+        "clips",
+    ));
+    let paired: Vec<&Scores> = all[1..]
+        .iter()
+        .filter(|s| {
+            s.protocol == first.protocol && s.clips.iter().map(|c| &c.clip).eq(first.clips.iter().map(|c| &c.clip))
+        })
+        .collect();
     if !paired.is_empty() {
-        let _ = writeln!(out, "\n## Paired against {}\n\nThe same clips scored for both; differences of clip means, 95% bootstrap intervals over clips.\n", first.world_model);
+        let _ = writeln!(
+            out,
+            "\n## Paired against {}\n\nThe same clips scored for both; differences of clip means, 95% bootstrap intervals over clips.\n",
+            first.world_model
+        );
         let _ = writeln!(out, "| World model | View | Metric | Difference | 95% interval |");
         let _ = writeln!(out, "|---|---|---|---|---|");
         for s in paired {
             for view in VIEWS {
                 for metric in prediction::METRICS {
-                    let pairs: Vec<(f64, f64)> = s.clips.iter().zip(&first.clips).filter_map(|(a, b)| Some((clip_mean(a, view, metric)?, clip_mean(b, view, metric)?))).collect();
+                    let pairs: Vec<(f64, f64)> = s
+                        .clips
+                        .iter()
+                        .zip(&first.clips)
+                        .filter_map(|(a, b)| Some((clip_mean(a, view, metric)?, clip_mean(b, view, metric)?)))
+                        .collect();
                     if pairs.is_empty() {
                         continue;
                     }
@@ -301,7 +383,15 @@ pub fn report(all: &[Scores]) -> String {
                     let diff = a.iter().zip(&b).map(|(x, y)| x - y).sum::<f64>() / a.len() as f64;
                     let [lo, hi] = stats::paired_mean_bootstrap(&a, &b, prediction::BOOTSTRAP_REPS, 0);
                     let v = |x: f64| prediction::value(metric, x);
-                    let _ = writeln!(out, "| {} − {} | {view} | {metric} | {} | [{}, {}] |", s.world_model, first.world_model, v(diff), v(lo), v(hi));
+                    let _ = writeln!(
+                        out,
+                        "| {} − {} | {view} | {metric} | {} | [{}, {}] |",
+                        s.world_model,
+                        first.world_model,
+                        v(diff),
+                        v(lo),
+                        v(hi)
+                    );
                 }
             }
         }

@@ -73,10 +73,15 @@ impl Network {
             for (i, s) in shapes.iter().enumerate() {
                 model = model.with_input_fact(i, f32::fact(s).into()).map_err(|e| model_error(&self.path, e))?;
             }
-            let plan = model.into_optimized().and_then(|m| m.into_runnable()).map_err(|e| model_error(&self.path, e))?;
+            let plan =
+                model.into_optimized().and_then(|m| m.into_runnable()).map_err(|e| model_error(&self.path, e))?;
             self.plans.insert(shapes.clone(), plan);
         }
-        let tensors: TVec<TValue> = inputs.into_iter().map(|(s, v)| Tensor::from_shape(&s, &v).map(|t| t.into_tvalue())).collect::<TractResult<_>>().map_err(|e| model_error(&self.path, e))?;
+        let tensors: TVec<TValue> = inputs
+            .into_iter()
+            .map(|(s, v)| Tensor::from_shape(&s, &v).map(|t| t.into_tvalue()))
+            .collect::<TractResult<_>>()
+            .map_err(|e| model_error(&self.path, e))?;
         let out = self.plans[&shapes].run(tensors).map_err(|e| model_error(&self.path, e))?;
         let first = out.first().ok_or_else(|| model_error(&self.path, "the network has no output"))?;
         let view = first.to_plain_array_view::<f32>().map_err(|e| model_error(&self.path, e))?;

@@ -35,16 +35,27 @@ impl Sink<(Recording, Identity)> for Keeper<'_> {
     fn accept(&mut self, f: Finished<'_, (Recording, Identity)>) -> Result<(), OfflineError> {
         let (task, seed, episode) = (f.cell.task.id.clone(), f.cell.seed, f.cell.episode);
         let Some((rec, again)) = f.output else {
-            return Err((self.bad)(format!("{task} seed {seed} episode {episode} could not be run: {}", f.result.error.unwrap_or_default())));
+            return Err((self.bad)(format!(
+                "{task} seed {seed} episode {episode} could not be run: {}",
+                f.result.error.unwrap_or_default()
+            )));
         };
         let e = self.episodes[&(task, seed, episode)];
         let recorded: Vec<f32> = e.actions.iter().flatten().copied().collect();
         let id = &e.identity;
         if rec.action != recorded || again.success != id.success {
-            return Err((self.bad)(format!("{} seed {} episode {} ran differently ({} frames, {} recorded)", id.task, id.seed, id.episode, rec.frames, e.len())));
+            return Err((self.bad)(format!(
+                "{} seed {} episode {} ran differently ({} frames, {} recorded)",
+                id.task,
+                id.seed,
+                id.episode,
+                rec.frames,
+                e.len()
+            )));
         }
         for (t, images) in rec.kept {
-            let pair: [RgbImage; 2] = images.try_into().map_err(|_| (self.bad)("a frame without both cameras".into()))?;
+            let pair: [RgbImage; 2] =
+                images.try_into().map_err(|_| (self.bad)("a frame without both cameras".into()))?;
             self.frames.insert(e.from + t, pair);
         }
         Ok(())
@@ -53,9 +64,17 @@ impl Sink<(Recording, Identity)> for Keeper<'_> {
 
 /// The oracle's frames: each episode of `d` with clips run again on `jobs` workers, the task of
 /// each from `task` (the collection's entry for it), the collecting policy from the registry.
-pub fn frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRoot, task: &(dyn Fn(&TaskEntry) -> Result<Task, String> + Sync), jobs: usize) -> Result<BTreeMap<usize, [RgbImage; 2]>, OfflineError> {
+pub fn frames(
+    d: &Recorded,
+    clips: &[Clip],
+    horizon: usize,
+    data: &DataRoot,
+    task: &(dyn Fn(&TaskEntry) -> Result<Task, String> + Sync),
+    jobs: usize,
+) -> Result<BTreeMap<usize, [RgbImage; 2]>, OfflineError> {
     let bad = |why: String| OfflineError::Protocol(format!("the oracle cannot re-run {}: {why}", d.root.display()));
-    let collection: Collection = serde_json::from_value(d.collection.clone()).map_err(|e| bad(format!("meta/libero-integral.json holds no collection ({e})")))?;
+    let collection: Collection = serde_json::from_value(d.collection.clone())
+        .map_err(|e| bad(format!("meta/libero-integral.json holds no collection ({e})")))?;
     let layout = d.layout.as_ref().ok_or_else(|| bad("meta/libero-integral.json has no layout".into()))?;
     let spec = &collection.run;
     let mut wanted: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
@@ -71,7 +90,11 @@ pub fn frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRoot, tas
         let e = d.episodes.iter().find(|e| e.index == index).ok_or_else(|| bad(format!("no episode {index}")))?;
         let id = &e.identity;
         if !tasks.iter().any(|t| t.id == id.task) {
-            let entry = spec.tasks.iter().find(|t| t.id == id.task).ok_or_else(|| bad(format!("task {} is not in the collection's spec", id.task)))?;
+            let entry = spec
+                .tasks
+                .iter()
+                .find(|t| t.id == id.task)
+                .ok_or_else(|| bad(format!("task {} is not in the collection's spec", id.task)))?;
             tasks.push(task(entry).map_err(bad)?);
         }
         let key = (id.task.clone(), id.seed, id.episode);
@@ -82,12 +105,20 @@ pub fn frames(d: &Recorded, clips: &[Clip], horizon: usize, data: &DataRoot, tas
     let cells = order
         .iter()
         .enumerate()
-        .map(|(index, (t, seed, episode))| Cell { index, task: tasks.iter().find(|x| x.id == *t).expect("pushed above"), seed: *seed, episode: *episode })
+        .map(|(index, (t, seed, episode))| Cell {
+            index,
+            task: tasks.iter().find(|x| x.id == *t).expect("pushed above"),
+            seed: *seed,
+            episode: *episode,
+        })
         .collect();
     let runner = Runner { data, spec, jobs, stop_on_error: false };
     let registry = libero_world_models::registry();
     let policies = runner.connect(&|worker| registry.build(&spec.policy, worker))?;
-    let record = Record { settings: RecordSettings { size: layout.size, joints: layout.joints, drop_noops: collection.drop_noops }, keep };
+    let record = Record {
+        settings: RecordSettings { size: layout.size, joints: layout.joints, drop_noops: collection.drop_noops },
+        keep,
+    };
     let mut keeper = Keeper { episodes, frames: BTreeMap::new(), bad: &bad };
     runner.run(policies, cells, &record, &mut keeper)?;
     Ok(keeper.frames)

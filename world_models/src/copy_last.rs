@@ -6,10 +6,24 @@ use libero_interface::{ActionChunk, Conditioning, Needs, Observation, PolicyErro
 pub struct CopyLastFrame;
 
 impl WorldModel for CopyLastFrame {
-    fn predict(&mut self, obs: &Observation, candidates: &[ActionChunk], _: Conditioning, _: &Needs, _: Option<&mut dyn Simulator>) -> Result<Vec<Rollout>, PolicyError> {
+    fn predict(
+        &mut self,
+        obs: &Observation,
+        candidates: &[ActionChunk],
+        _: Conditioning,
+        _: &Needs,
+        _: Option<&mut dyn Simulator>,
+    ) -> Result<Vec<Rollout>, PolicyError> {
         Ok(candidates
             .iter()
-            .map(|c| Rollout { frames: obs.images.iter().map(|(view, img)| (view.clone(), vec![img.clone(); c.actions.len()])).collect(), ..Rollout::default() })
+            .map(|c| Rollout {
+                frames: obs
+                    .images
+                    .iter()
+                    .map(|(view, img)| (view.clone(), vec![img.clone(); c.actions.len()]))
+                    .collect(),
+                ..Rollout::default()
+            })
             .collect())
     }
 }

@@ -53,16 +53,32 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
         if !seen.insert(key) {
             return Err(bad(format!("'{key}' is given twice")));
         }
-        let count = || value.parse::<usize>().ok().filter(|n| *n > 0).ok_or_else(|| bad(format!("{key} must be a positive integer")));
+        let count = || {
+            value
+                .parse::<usize>()
+                .ok()
+                .filter(|n| *n > 0)
+                .ok_or_else(|| bad(format!("{key} must be a positive integer")))
+        };
         match key {
             "proposer" => proposer = Some(libero_policies::registry().build(value, worker)?),
             "world_model" => world_model = Some(world_model_from_spec(value, worker)?),
             "critic" => critic = Some(critic_from_spec(value, worker)?),
             "k" => request.k = count()?,
             "horizon" => request.horizon = count()?,
-            "noise" => request.noise_scale = value.parse().ok().filter(|n: &f64| n.is_finite() && *n >= 0.0).ok_or_else(|| bad("noise must be a non-negative number".into()))?,
-            "condition" => conditioning = Conditioning::parse(value).ok_or_else(|| bad("condition is tracks or actions".into()))?,
-            "score" => score = Some(scoring::Score::parse(value).ok_or_else(|| bad("score is executed or all".into()))?),
+            "noise" => {
+                request.noise_scale = value
+                    .parse()
+                    .ok()
+                    .filter(|n: &f64| n.is_finite() && *n >= 0.0)
+                    .ok_or_else(|| bad("noise must be a non-negative number".into()))?
+            }
+            "condition" => {
+                conditioning = Conditioning::parse(value).ok_or_else(|| bad("condition is tracks or actions".into()))?
+            }
+            "score" => {
+                score = Some(scoring::Score::parse(value).ok_or_else(|| bad("score is executed or all".into()))?)
+            }
             _ => return Err(bad(format!("unknown key '{key}'"))),
         }
     }
@@ -80,16 +96,24 @@ pub fn world_model_from_spec(spec: &str, worker: usize) -> Result<Box<dyn WorldM
     match spec {
         "oracle" => Ok(Box::new(oracle::Oracle)),
         "copy-last-frame" => Ok(Box::new(copy_last::CopyLastFrame)),
-        remote if remote.starts_with("ws://") => Ok(Box::new(remote::RemoteWorldModel::new(Remote::parse(remote)?, worker)?)),
-        other => Err(PolicyError::Spec(format!("unknown world model '{other}' (oracle, copy-last-frame, or ws://HOST:PORT for a remote one)"))),
+        remote if remote.starts_with("ws://") => {
+            Ok(Box::new(remote::RemoteWorldModel::new(Remote::parse(remote)?, worker)?))
+        }
+        other => Err(PolicyError::Spec(format!(
+            "unknown world model '{other}' (oracle, copy-last-frame, or ws://HOST:PORT for a remote one)"
+        ))),
     }
 }
 
 pub fn critic_from_spec(spec: &str, worker: usize) -> Result<Box<dyn Critic>, PolicyError> {
     match spec {
         "privileged" => Ok(Box::new(privileged::Privileged)),
-        remote if remote.starts_with("ws://") => Ok(Box::new(remote::RemoteCritic::new(Remote::parse(remote)?, worker)?)),
-        other => Err(PolicyError::Spec(format!("unknown critic '{other}' (privileged, or ws://HOST:PORT for a remote one)"))),
+        remote if remote.starts_with("ws://") => {
+            Ok(Box::new(remote::RemoteCritic::new(Remote::parse(remote)?, worker)?))
+        }
+        other => {
+            Err(PolicyError::Spec(format!("unknown critic '{other}' (privileged, or ws://HOST:PORT for a remote one)")))
+        }
     }
 }
 
@@ -104,11 +128,23 @@ mod tests {
         assert!(needs.simulator && needs.privileged);
         let err = |s: &str| registry().build(s, 0).err().unwrap().to_string();
         assert!(err("select:proposer=scripted,world_model=oracle").contains("no critic"));
-        assert!(err("select:proposer=scripted,world_model=dream,critic=privileged").contains("unknown world model 'dream'"));
-        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=0").contains("k must be a positive integer"));
-        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,condition=vibes").contains("tracks or actions"));
-        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,k=5").contains("'k' is given twice"));
-        assert!(err("select:proposer=scripted,world_model=oracle,critic=privileged,score=some").contains("executed or all"));
+        assert!(
+            err("select:proposer=scripted,world_model=dream,critic=privileged").contains("unknown world model 'dream'")
+        );
+        assert!(
+            err("select:proposer=scripted,world_model=oracle,critic=privileged,k=0")
+                .contains("k must be a positive integer")
+        );
+        assert!(
+            err("select:proposer=scripted,world_model=oracle,critic=privileged,condition=vibes")
+                .contains("tracks or actions")
+        );
+        assert!(
+            err("select:proposer=scripted,world_model=oracle,critic=privileged,k=3,k=5").contains("'k' is given twice")
+        );
+        assert!(
+            err("select:proposer=scripted,world_model=oracle,critic=privileged,score=some").contains("executed or all")
+        );
         assert!(registry().build("select:proposer=scripted,world_model=oracle,critic=privileged,score=all", 0).is_ok());
         assert!(registry().build("zero", 0).is_ok());
         assert!(registry().help().lines().any(|l| l.starts_with("select:proposer=")));

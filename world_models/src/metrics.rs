@@ -30,7 +30,8 @@ fn same_size(a: &RgbImage, b: &RgbImage) -> Result<(), MetricError> {
 /// Peak signal-to-noise ratio in dB over all pixels and channels, 255 the peak.
 pub fn psnr(a: &RgbImage, b: &RgbImage) -> Result<f64, MetricError> {
     same_size(a, b)?;
-    let mse = a.data.iter().zip(&b.data).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>() / a.data.len() as f64;
+    let mse =
+        a.data.iter().zip(&b.data).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>() / a.data.len() as f64;
     Ok(if mse == 0.0 { IDENTICAL_DB } else { 10.0 * (255.0f64 * 255.0 / mse).log10() })
 }
 
@@ -83,13 +84,19 @@ pub fn ssim(a: &RgbImage, b: &RgbImage) -> Result<f64, MetricError> {
         let y: Vec<f64> = b.data.iter().skip(c).step_by(3).map(|&v| v as f64).collect();
         let product = |p: &[f64], q: &[f64]| p.iter().zip(q).map(|(u, v)| u * v).collect::<Vec<f64>>();
         let (ux, uy) = (blur(&x, w, h, &k), blur(&y, w, h, &k));
-        let (uxx, uyy, uxy) = (blur(&product(&x, &x), w, h, &k), blur(&product(&y, &y), w, h, &k), blur(&product(&x, &y), w, h, &k));
+        let (uxx, uyy, uxy) =
+            (blur(&product(&x, &x), w, h, &k), blur(&product(&y, &y), w, h, &k), blur(&product(&x, &y), w, h, &k));
         let mut sum = 0.0;
         for py in RADIUS..h - RADIUS {
             for px in RADIUS..w - RADIUS {
                 let i = py * w + px;
-                let (vx, vy, vxy) = (cov_norm * (uxx[i] - ux[i] * ux[i]), cov_norm * (uyy[i] - uy[i] * uy[i]), cov_norm * (uxy[i] - ux[i] * uy[i]));
-                sum += ((2.0 * ux[i] * uy[i] + c1) * (2.0 * vxy + c2)) / ((ux[i] * ux[i] + uy[i] * uy[i] + c1) * (vx + vy + c2));
+                let (vx, vy, vxy) = (
+                    cov_norm * (uxx[i] - ux[i] * ux[i]),
+                    cov_norm * (uyy[i] - uy[i] * uy[i]),
+                    cov_norm * (uxy[i] - ux[i] * uy[i]),
+                );
+                sum += ((2.0 * ux[i] * uy[i] + c1) * (2.0 * vxy + c2))
+                    / ((ux[i] * ux[i] + uy[i] * uy[i] + c1) * (vx + vy + c2));
             }
         }
         total += sum / ((w - 2 * RADIUS) * (h - 2 * RADIUS)) as f64;
@@ -111,7 +118,8 @@ pub fn frechet_distance(a: &[Vec<f64>], b: &[Vec<f64>]) -> Result<f64, MetricErr
     let (mu_b, cov_b) = gaussian(b, d);
     let root_a = psd_sqrt(&cov_a);
     let m = &root_a * &cov_b * &root_a;
-    let trace_root: f64 = nalgebra::SymmetricEigen::new((&m + m.transpose()) * 0.5).eigenvalues.iter().map(|l| l.max(0.0).sqrt()).sum();
+    let trace_root: f64 =
+        nalgebra::SymmetricEigen::new((&m + m.transpose()) * 0.5).eigenvalues.iter().map(|l| l.max(0.0).sqrt()).sum();
     Ok((mu_a - mu_b).norm_squared() + cov_a.trace() + cov_b.trace() - 2.0 * trace_root)
 }
 
@@ -145,11 +153,14 @@ mod tests {
     #[test]
     fn psnr_and_ssim_are_scikit_images() {
         let a = image(32, 24, |i, _, _, _| ((i * 37 + (i * i) % 251) % 256) as u8);
-        let b = image(32, 24, |i, _, _, _| (((i * 37 + (i * i) % 251) % 256) as i64 + ((i * 7919) % 41) as i64 - 20).clamp(0, 255) as u8);
+        let b = image(32, 24, |i, _, _, _| {
+            (((i * 37 + (i * i) % 251) % 256) as i64 + ((i * 7919) % 41) as i64 - 20).clamp(0, 255) as u8
+        });
         assert!((ssim(&a, &b).unwrap() - 0.9870046452788781).abs() < 1e-6);
         assert!((psnr(&a, &b).unwrap() - 26.832453455059863).abs() < 1e-9);
         let c = image(32, 24, |_, x, y, ch| [(x * 8) % 256, (y * 10) % 256, ((x + y) * 4) % 256][ch] as u8);
-        let d = image(32, 24, |_, x, y, ch| ([(x * 8) % 256, (y * 10) % 256, ((x + y) * 4) % 256][ch] + 12).min(255) as u8);
+        let d =
+            image(32, 24, |_, x, y, ch| ([(x * 8) % 256, (y * 10) % 256, ((x + y) * 4) % 256][ch] + 12).min(255) as u8);
         assert!((ssim(&c, &d).unwrap() - 0.9926076852799174).abs() < 1e-6);
         assert!((psnr(&c, &d).unwrap() - 26.57712688884722).abs() < 1e-9);
         assert_eq!(psnr(&a, &a).unwrap(), IDENTICAL_DB);
@@ -165,7 +176,8 @@ mod tests {
         // One dimension: (μ₁ − μ₂)² + (σ₁ − σ₂)². Samples {0, 2} and {3, 7}: μ 1 and 5, σ² 2 and 8.
         let d = frechet_distance(&[vec![0.0], vec![2.0]], &[vec![3.0], vec![7.0]]).unwrap();
         assert!((d - (16.0 + (2.0f64.sqrt() - 8.0f64.sqrt()).powi(2))).abs() < 1e-12, "{d}");
-        let x: Vec<Vec<f64>> = (0..20).map(|i| vec![(i as f64).sin(), (i as f64 * 0.7).cos(), i as f64 / 10.0]).collect();
+        let x: Vec<Vec<f64>> =
+            (0..20).map(|i| vec![(i as f64).sin(), (i as f64 * 0.7).cos(), i as f64 / 10.0]).collect();
         assert!(frechet_distance(&x, &x).unwrap().abs() < 1e-9);
         assert_eq!(frechet_distance(&x[..1], &x), Err(MetricError::Features(1, 20)));
     }

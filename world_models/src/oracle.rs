@@ -10,8 +10,16 @@ impl WorldModel for Oracle {
     /// Executes every candidate's actions (under either conditioning: a candidate's tracks are
     /// where its actions are meant to take the gripper, and the oracle knows where they do),
     /// rendering what `want` asks for after each step and keeping the final world state.
-    fn predict(&mut self, _: &Observation, candidates: &[ActionChunk], _: Conditioning, want: &Needs, sim: Option<&mut dyn Simulator>) -> Result<Vec<Rollout>, PolicyError> {
-        let sim = sim.ok_or_else(|| PolicyError::Failed("the oracle world model needs the episode's simulator".into()))?;
+    fn predict(
+        &mut self,
+        _: &Observation,
+        candidates: &[ActionChunk],
+        _: Conditioning,
+        want: &Needs,
+        sim: Option<&mut dyn Simulator>,
+    ) -> Result<Vec<Rollout>, PolicyError> {
+        let sim =
+            sim.ok_or_else(|| PolicyError::Failed("the oracle world model needs the episode's simulator".into()))?;
         let mut rollouts = Vec::with_capacity(candidates.len());
         for c in candidates {
             sim.rewind()?;

@@ -19,7 +19,11 @@ impl Critic for Privileged {
         rollouts
             .iter()
             .map(|r| {
-                r.world.as_ref().map(progress).ok_or_else(|| PolicyError::Failed("the privileged critic reads the true state, which only the oracle world model predicts".into()))
+                r.world.as_ref().map(progress).ok_or_else(|| {
+                    PolicyError::Failed(
+                        "the privileged critic reads the true state, which only the oracle world model predicts".into(),
+                    )
+                })
             })
             .collect()
     }
@@ -32,7 +36,9 @@ pub fn progress(world: &World) -> f64 {
 
 fn closeness(world: &World, atom: &GoalAtom) -> f64 {
     let near = |d: f64, scale: f64| 1.0 / (1.0 + d / scale);
-    let position = |name: &str| world.objects.get(name).map(|o| o.frame.pos).or_else(|| world.regions.get(name).map(|r| r.frame.pos));
+    let position = |name: &str| {
+        world.objects.get(name).map(|o| o.frame.pos).or_else(|| world.regions.get(name).map(|r| r.frame.pos))
+    };
     let Some(object) = atom.args.first().and_then(|a| position(a)) else { return 0.0 };
     let reach = near(distance(world.grip.pos, object), REACH_SCALE);
     match (atom.predicate.as_str(), atom.args.get(1).and_then(|t| position(t))) {

@@ -8,13 +8,18 @@
 //! the images it was sent. The critic is sent those frames (224², K×T×224×224×3) and answers
 //! `scores`: K numbers, higher is better.
 
-use libero_interface::{ActionChunk, Conditioning, Critic, Needs, Observation, PolicyError, RgbImage, Rollout, Simulator, TaskInfo, WorldModel};
+use libero_interface::{
+    ActionChunk, Conditioning, Critic, Needs, Observation, PolicyError, RgbImage, Rollout, Simulator, TaskInfo,
+    WorldModel,
+};
 use libero_policies::openpi::wire::{self, NdArray};
 use libero_policies::openpi::{self, Connection, Remote, failed};
 use rmpv::Value;
 
-const VIEWS: [(&str, &str, &str); 2] =
-    [("agentview", "candidates/tracks/agentview", "frames/agentview"), ("wrist", "candidates/tracks/wrist", "frames/wrist")];
+const VIEWS: [(&str, &str, &str); 2] = [
+    ("agentview", "candidates/tracks/agentview", "frames/agentview"),
+    ("wrist", "candidates/tracks/wrist", "frames/wrist"),
+];
 
 /// Both cameras at LIBERO's 256², as openpi's client renders them: what remote stages are sent
 /// of the observation, and what the remote critic reads of rollouts.
@@ -82,7 +87,14 @@ impl WorldModel for RemoteWorldModel {
         self.client.reset(task)
     }
 
-    fn predict(&mut self, obs: &Observation, candidates: &[ActionChunk], conditioning: Conditioning, _: &Needs, _: Option<&mut dyn Simulator>) -> Result<Vec<Rollout>, PolicyError> {
+    fn predict(
+        &mut self,
+        obs: &Observation,
+        candidates: &[ActionChunk],
+        conditioning: Conditioning,
+        _: &Needs,
+        _: Option<&mut dyn Simulator>,
+    ) -> Result<Vec<Rollout>, PolicyError> {
         let k = candidates.len();
         let mut extra = vec![];
         if let Some((episode, frame)) = self.clip {
@@ -108,8 +120,14 @@ impl WorldModel for RemoteWorldModel {
                     if per.iter().any(|v| v.len() != n) {
                         return Err(failed(format!("the candidates' {view} tracks have different numbers of points")));
                     }
-                    let flat: Vec<f64> =
-                        per.iter().flat_map(|v| v.iter().flat_map(|track| track[..h].iter().flat_map(|p| openpi::to_model_pixel(*p, openpi::RENDER_SIZE)))).collect();
+                    let flat: Vec<f64> = per
+                        .iter()
+                        .flat_map(|v| {
+                            v.iter().flat_map(|track| {
+                                track[..h].iter().flat_map(|p| openpi::to_model_pixel(*p, openpi::RENDER_SIZE))
+                            })
+                        })
+                        .collect();
                     extra.push((key, NdArray::f32(vec![k, n, h, 2], &flat).to_value()));
                 }
             }
@@ -125,7 +143,9 @@ impl WorldModel for RemoteWorldModel {
                 return Err(self.client.error(format!("'{key}' has shape {:?}, expected [K, T, H, W, 3]", a.shape)));
             };
             if kk != k || a.dtype != "|u1" {
-                return Err(self.client.error(format!("'{key}' is {}{:?}, expected |u1 with {k} candidates", a.dtype, a.shape)));
+                return Err(self
+                    .client
+                    .error(format!("'{key}' is {}{:?}, expected |u1 with {k} candidates", a.dtype, a.shape)));
             }
             for (i, r) in rollouts.iter_mut().enumerate() {
                 let frames = (0..t).map(|s| {

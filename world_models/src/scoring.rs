@@ -46,7 +46,10 @@ pub fn at_scoring_size(img: &RgbImage) -> RgbImage {
 
 /// PSNR and SSIM per view for the steps both sides have (a world model may predict fewer or
 /// more steps than were executed); views only one side has are left out.
-pub fn score_views(predicted: &BTreeMap<String, Vec<RgbImage>>, truth: &BTreeMap<String, Vec<RgbImage>>) -> Result<BTreeMap<String, FrameScores>, MetricError> {
+pub fn score_views(
+    predicted: &BTreeMap<String, Vec<RgbImage>>,
+    truth: &BTreeMap<String, Vec<RgbImage>>,
+) -> Result<BTreeMap<String, FrameScores>, MetricError> {
     let mut out = BTreeMap::new();
     for view in VIEWS {
         let (Some(p), Some(t)) = (predicted.get(view), truth.get(view)) else { continue };
@@ -74,9 +77,13 @@ mod tests {
 
     #[test]
     fn frames_meet_at_the_scoring_size_and_only_shared_steps_count() {
-        let truth = BTreeMap::from([("agentview".to_string(), vec![frame(256, 10), frame(256, 20)]), ("wrist".to_string(), vec![frame(256, 0)])]);
+        let truth = BTreeMap::from([
+            ("agentview".to_string(), vec![frame(256, 10), frame(256, 20)]),
+            ("wrist".to_string(), vec![frame(256, 0)]),
+        ]);
         // The same frames at 224² (as a world model sent 224² images would return them) are perfect.
-        let same: BTreeMap<String, Vec<RgbImage>> = truth.iter().map(|(k, v)| (k.clone(), v.iter().map(at_scoring_size).collect())).collect();
+        let same: BTreeMap<String, Vec<RgbImage>> =
+            truth.iter().map(|(k, v)| (k.clone(), v.iter().map(at_scoring_size).collect())).collect();
         let s = score_views(&same, &truth).unwrap();
         assert_eq!(s["agentview"].psnr, vec![metrics::IDENTICAL_DB; 2]);
         assert!(s["agentview"].ssim.iter().all(|v| (v - 1.0).abs() < 1e-12));

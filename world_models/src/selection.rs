@@ -2,7 +2,10 @@
 //! candidate chunks, the world model predicts each one's outcome, the critic scores the
 //! predictions, and the best-scored chunk is executed. Every stage is a trait object.
 
-use libero_interface::{ActionChunk, Conditioning, Critic, Decision, Needs, Observation, Policy, PolicyError, PredictionScores, Rollout, SampleRequest, Simulator, TaskInfo, TrueFutures, WorldModel};
+use libero_interface::{
+    ActionChunk, Conditioning, Critic, Decision, Needs, Observation, Policy, PolicyError, PredictionScores, Rollout,
+    SampleRequest, Simulator, TaskInfo, TrueFutures, WorldModel,
+};
 use libero_policies::openpi::RENDER_SIZE;
 
 use crate::oracle::Oracle;
@@ -22,11 +25,16 @@ pub struct Selection {
 impl Selection {
     fn decide(&mut self, obs: &Observation, mut sim: Option<&mut dyn Simulator>) -> Result<ActionChunk, PolicyError> {
         if self.score.is_some() && sim.is_none() {
-            return Err(PolicyError::Failed("score= compares predictions with the simulator's future, and this caller lent no simulator".into()));
+            return Err(PolicyError::Failed(
+                "score= compares predictions with the simulator's future, and this caller lent no simulator".into(),
+            ));
         }
         let candidates = self.proposer.sample(obs, &self.request, reborrow(&mut sim))?;
         if candidates.is_empty() || candidates.iter().any(|c| c.actions.is_empty()) {
-            return Err(PolicyError::Failed(format!("the proposer returned {} candidates, some empty", candidates.len())));
+            return Err(PolicyError::Failed(format!(
+                "the proposer returned {} candidates, some empty",
+                candidates.len()
+            )));
         }
         let mut want = self.critic.needs();
         if self.score.is_some() {
@@ -34,11 +42,19 @@ impl Selection {
         }
         let rollouts = self.world_model.predict(obs, &candidates, self.conditioning, &want, reborrow(&mut sim))?;
         if rollouts.len() != candidates.len() {
-            return Err(PolicyError::Failed(format!("the world model predicted {} rollouts for {} candidates", rollouts.len(), candidates.len())));
+            return Err(PolicyError::Failed(format!(
+                "the world model predicted {} rollouts for {} candidates",
+                rollouts.len(),
+                candidates.len()
+            )));
         }
         let scores = self.critic.score(obs, &rollouts)?;
         if scores.len() != candidates.len() || scores.iter().any(|s| s.is_nan()) {
-            return Err(PolicyError::Failed(format!("the critic returned {} scores (NaN included?) for {} candidates", scores.len(), candidates.len())));
+            return Err(PolicyError::Failed(format!(
+                "the critic returned {} scores (NaN included?) for {} candidates",
+                scores.len(),
+                candidates.len()
+            )));
         }
         // The first of equal scores, so ties do not depend on anything but order.
         let chosen = Decision::argmax(&scores);
@@ -62,16 +78,28 @@ impl Selection {
     /// The scored candidates' true futures, from the simulator as the oracle world model gets
     /// them (and so rewound bit for bit before the episode goes on), compared with the
     /// predictions; with `score=all`, the critic over the true futures and their true progress.
-    fn score_decision(&mut self, d: &mut Decision, score: Score, obs: &Observation, candidates: &[ActionChunk], rollouts: &[Rollout], sim: &mut dyn Simulator) -> Result<(), PolicyError> {
+    fn score_decision(
+        &mut self,
+        d: &mut Decision,
+        score: Score,
+        obs: &Observation,
+        candidates: &[ActionChunk],
+        rollouts: &[Rollout],
+        sim: &mut dyn Simulator,
+    ) -> Result<(), PolicyError> {
         let scored: Vec<usize> = match score {
             Score::Executed => vec![d.chosen],
             Score::All => (0..candidates.len()).collect(),
         };
-        let picked: Vec<ActionChunk> = scored.iter().map(|&i| ActionChunk { actions: candidates[i].actions.clone(), ..ActionChunk::default() }).collect();
+        let picked: Vec<ActionChunk> = scored
+            .iter()
+            .map(|&i| ActionChunk { actions: candidates[i].actions.clone(), ..ActionChunk::default() })
+            .collect();
         let want = Needs { privileged: true, ..self.scored_views(self.critic.needs()) };
         let truths = Oracle.predict(obs, &picked, self.conditioning, &want, Some(sim))?;
         for (&i, truth) in scored.iter().zip(&truths) {
-            let views = scoring::score_views(&rollouts[i].frames, &truth.frames).map_err(|e| PolicyError::Failed(format!("scoring candidate {i}'s predicted frames: {e}")))?;
+            let views = scoring::score_views(&rollouts[i].frames, &truth.frames)
+                .map_err(|e| PolicyError::Failed(format!("scoring candidate {i}'s predicted frames: {e}")))?;
             d.predictions.push(PredictionScores { candidate: i, views });
         }
         if score == Score::All {

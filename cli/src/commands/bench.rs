@@ -6,11 +6,14 @@ use libero_core::observe::camera;
 use serde_json::json;
 
 use crate::common::{ImageArgs, find_task, load, policy_help};
-use crate::error::{CliError, Class, Result};
+use crate::error::{Class, CliError, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
-    #[arg(long, default_value = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket")]
+    #[arg(
+        long,
+        default_value = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket"
+    )]
     task: String,
     #[arg(long, default_value_t = 200)]
     steps: u32,
@@ -31,10 +34,13 @@ pub struct Args {
 
 pub fn exec(args: Args) -> Result<()> {
     let (size, drawing) = args.image.checked()?;
-    let cams: Vec<String> = if args.cameras == "none" { vec![] } else { args.cameras.split(',').map(str::to_string).collect() };
+    let cams: Vec<String> =
+        if args.cameras == "none" { vec![] } else { args.cameras.split(',').map(str::to_string).collect() };
     for c in &cams {
         if !camera::CAMERAS.contains(&c.as_str()) {
-            return Err(CliError::usage(format!("--cameras: unknown camera '{c}' (cameras: agentview, wrist, or none)")));
+            return Err(CliError::usage(format!(
+                "--cameras: unknown camera '{c}' (cameras: agentview, wrist, or none)"
+            )));
         }
     }
     if args.jobs == 0 {
@@ -47,12 +53,20 @@ pub fn exec(args: Args) -> Result<()> {
     let setup = t0.elapsed().as_secs_f64();
     let bench = StepBench { cameras: cams.clone(), size, steps: args.steps, jobs: args.jobs, drawing };
     let make = |j: usize| registry.build(&args.policy, j).map_err(|e| e.to_string());
-    let StepRate { steps_per_second: rate, seconds: wall } = steps_per_second(&loaded.task, &Arc::clone(&loaded.scene), &loaded.states, &bench, &make).map_err(|e| CliError::new(Class::Infrastructure, e))?;
+    let StepRate { steps_per_second: rate, seconds: wall } =
+        steps_per_second(&loaded.task, &Arc::clone(&loaded.scene), &loaded.states, &bench, &make)
+            .map_err(|e| CliError::new(Class::Infrastructure, e))?;
     let (id, steps, jobs) = (&args.task, args.steps, args.jobs);
     if args.json {
-        println!("{}", json!({"task": id, "steps": steps, "cameras": cams, "size": size, "jobs": jobs, "steps_per_second": rate, "seconds": wall, "setup_seconds": setup}));
+        println!(
+            "{}",
+            json!({"task": id, "steps": steps, "cameras": cams, "size": size, "jobs": jobs, "steps_per_second": rate, "seconds": wall, "setup_seconds": setup})
+        );
     } else {
-        println!("{id}: {rate:.1} control steps/s ({jobs} job(s) × {steps} steps, cameras: {}, {size}²; setup {setup:.1} s)", if cams.is_empty() { "none".to_string() } else { cams.join(",") });
+        println!(
+            "{id}: {rate:.1} control steps/s ({jobs} job(s) × {steps} steps, cameras: {}, {size}²; setup {setup:.1} s)",
+            if cams.is_empty() { "none".to_string() } else { cams.join(",") }
+        );
     }
     Ok(())
 }

@@ -31,6 +31,9 @@ pub fn exec(args: Args) -> Result<()> {
     let start = env.scene().embodiment.arm.home_qpos.clone();
     let s = solve_arm_ik(&mut env, pos, mat, &start);
     println!("home_qpos = [{}]", s.joints.iter().map(|v| format!("{v:.6}")).collect::<Vec<_>>().join(", "));
-    eprintln!("grip site {:.2e} m and {:.2e} rad from the Panda's home pose {pos:.4?}", s.position_error, s.orientation_error);
+    eprintln!(
+        "grip site {:.2e} m and {:.2e} rad from the Panda's home pose {pos:.4?}",
+        s.position_error, s.orientation_error
+    );
     Ok(())
 }

@@ -5,7 +5,7 @@ use libero_core::run::Start;
 use libero_core::sim::{DUMMY_ACTION, Env};
 
 use crate::common::{SampleArgs, find_task, load, selected_tasks};
-use crate::error::{CliError, Class, Result};
+use crate::error::{Class, CliError, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -32,7 +32,10 @@ pub fn exec(args: Args) -> Result<()> {
         return Err(CliError::usage("--jobs must be at least 1"));
     }
     let tasks: Vec<_> = if args.tasks.is_empty() {
-        selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?.into_iter().filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f))).collect()
+        selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?
+            .into_iter()
+            .filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f)))
+            .collect()
     } else {
         args.tasks.iter().map(|id| find_task(id, None, args.embodiment.as_deref())).collect::<Result<_>>()?
     };
@@ -55,7 +58,9 @@ pub fn exec(args: Args) -> Result<()> {
                 let mut env = Env::new(loaded.scene.clone());
                 for variant in 0..task.pool.len().max(1) {
                     libero_core::run::start(&mut env, &loaded.states, &task, &Start { variant, ..Start::default() })
-                        .map_err(|e| crate::error::CliError::new(crate::error::Class::Failed, format!("variant {variant}: {e}")))?;
+                        .map_err(|e| {
+                            crate::error::CliError::new(crate::error::Class::Failed, format!("variant {variant}: {e}"))
+                        })?;
                 }
                 env.step(&DUMMY_ACTION, |_| {})?;
                 let f = loaded.scene.model.ffi();
@@ -66,7 +71,9 @@ pub fn exec(args: Args) -> Result<()> {
         |_| false,
         |(i, id, seconds, outcome)| -> Result<()> {
             match outcome {
-                Ok((nq, nbody)) => println!("[{:>3}/{total}] ok    {id} (nq {nq}, {nbody} bodies, {seconds:.1} s)", i + 1),
+                Ok((nq, nbody)) => {
+                    println!("[{:>3}/{total}] ok    {id} (nq {nq}, {nbody} bodies, {seconds:.1} s)", i + 1)
+                }
                 Err(e) => {
                     println!("[{:>3}/{total}] FAIL  {id}: {e}", i + 1);
                     failures.push(id);
@@ -79,6 +86,9 @@ pub fn exec(args: Args) -> Result<()> {
         println!("all {total} tasks build and step");
         Ok(())
     } else {
-        Err(CliError::new(Class::Failed, format!("{} of {total} tasks failed: {}", failures.len(), failures.join(", "))))
+        Err(CliError::new(
+            Class::Failed,
+            format!("{} of {total} tasks failed: {}", failures.len(), failures.join(", ")),
+        ))
     }
 }

@@ -94,15 +94,22 @@ mod built {
 
     use super::{Args, Format, KeyNames};
     use crate::common::{cap_steps, check_size, only_tasks, selected_tasks};
-    use crate::error::{CliError, Class, Result};
+    use crate::error::{Class, CliError, Result};
 
     pub fn exec(args: Args) -> Result<()> {
         check_size(args.size)?;
         if args.size % 2 == 1 {
             return Err(CliError::usage(format!("--size {}: H.264 video (yuv420p) needs an even size", args.size)));
         }
-        if args.episodes == 0 || args.seeds.is_empty() || args.fps == 0 || !(args.max_file_mb > 0.0) || args.jobs == Some(0) {
-            return Err(CliError::usage("--episodes, --fps, --max-file-mb and --jobs must be at least 1, and --seeds must name a seed"));
+        if args.episodes == 0
+            || args.seeds.is_empty()
+            || args.fps == 0
+            || !(args.max_file_mb > 0.0)
+            || args.jobs == Some(0)
+        {
+            return Err(CliError::usage(
+                "--episodes, --fps, --max-file-mb and --jobs must be at least 1, and --seeds must name a seed",
+            ));
         }
         let registry = libero_world_models::registry();
         let probe = registry.build(&args.policy, 0)?;
@@ -118,7 +125,8 @@ mod built {
             }
         }
         let data = DataRoot::locate()?;
-        let overrides = Overrides { episodes: Some(args.episodes), seeds: Some(args.seeds.clone()), ..Overrides::default() };
+        let overrides =
+            Overrides { episodes: Some(args.episodes), seeds: Some(args.seeds.clone()), ..Overrides::default() };
         let spec = preset("openpi").expect("the openpi preset").spec(&args.policy, &args.suite, &tasks, overrides);
         let fingerprint = Fingerprint::of(&data, &spec, &probe.needs(), probe.preprocessing());
         drop(probe);
@@ -138,7 +146,12 @@ mod built {
             data_mb: args.max_file_mb,
             video_mb: 2.0 * args.max_file_mb,
         };
-        let identity = serde_json::to_value(Collection { run: spec.clone(), success_only: args.success_only, drop_noops: args.drop_noops }).expect("a collection serializes");
+        let identity = serde_json::to_value(Collection {
+            run: spec.clone(),
+            success_only: args.success_only,
+            drop_noops: args.drop_noops,
+        })
+        .expect("a collection serializes");
         let card = Card {
             suite: args.suite.clone(),
             policy: args.policy.clone(),
@@ -149,22 +162,39 @@ mod built {
             fingerprint: fingerprint.markdown(),
             command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
         };
-        let mut writer = DatasetWriter::open(&args.out, layout, identity, card, args.resume).map_err(|e| CliError::usage(e))?;
+        let mut writer =
+            DatasetWriter::open(&args.out, layout, identity, card, args.resume).map_err(|e| CliError::usage(e))?;
         if args.fps != 20 {
             eprintln!("note: --fps {} only relabels meta/info.json; frames stay the 20 Hz control steps", args.fps);
         }
         let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         let settings = RecordSettings { size: args.size, joints, drop_noops: args.drop_noops };
         let t0 = Instant::now();
-        let bar = indicatif::ProgressBar::new(0).with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "));
+        let bar = indicatif::ProgressBar::new(0).with_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
         let make = |w| registry.build(&args.policy, w);
-        let result = collect(&data, &tasks, &spec, settings, args.success_only, jobs, &mut writer, &make, |done, total, id| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-            bar.set_message(format!("{} s{} e{}: {}", id.task.rsplit('/').next().unwrap_or(&id.task), id.seed, id.episode, if id.success { "success" } else { "failure" }));
-        });
+        let result =
+            collect(&data, &tasks, &spec, settings, args.success_only, jobs, &mut writer, &make, |done, total, id| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+                bar.set_message(format!(
+                    "{} s{} e{}: {}",
+                    id.task.rsplit('/').next().unwrap_or(&id.task),
+                    id.seed,
+                    id.episode,
+                    if id.success { "success" } else { "failure" }
+                ));
+            });
         bar.finish_and_clear();
-        let c = result.map_err(|e| CliError::new(Class::Infrastructure, format!("{e}; the episodes before it are in {}, continue with --resume", args.out.display())))?;
+        let c = result.map_err(|e| {
+            CliError::new(
+                Class::Infrastructure,
+                format!("{e}; the episodes before it are in {}, continue with --resume", args.out.display()),
+            )
+        })?;
         let secs = t0.elapsed().as_secs_f64();
         eprintln!(
             "collected {} episodes ({} frames) into {}{}{}; {:.1} episodes/min, {:.0} frames/s encoded",

@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use libero_core::results::{compare, report};
 
-use crate::error::{CliError, Class, Result};
+use crate::error::{Class, CliError, Result};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum Format {
@@ -67,7 +67,8 @@ pub fn exec(args: Args) -> Result<()> {
     }
     print!("{text}");
     if let Some(path) = &args.svg {
-        std::fs::write(path, report::svg_chart(&runs)).map_err(|e| CliError::new(Class::Infrastructure, format!("cannot write {}: {e}", path.display())))?;
+        std::fs::write(path, report::svg_chart(&runs))
+            .map_err(|e| CliError::new(Class::Infrastructure, format!("cannot write {}: {e}", path.display())))?;
     }
     Ok(())
 }

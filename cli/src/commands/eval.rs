@@ -12,7 +12,7 @@ use libero_core::task::Task;
 
 use crate::cluster::{ShardSource, auto_shard};
 use crate::common::{RobotInitArg, SampleArgs, cap_steps, only_tasks, policy_help, selected_tasks};
-use crate::error::{CliError, Class, Result};
+use crate::error::{Class, CliError, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -113,7 +113,10 @@ impl Progress for Bar {
         let rate = (finished as f64 - self.0.position() as f64 + 1.0).max(1.0) / minutes.max(1e-9);
         self.0.inc(1);
         let task = r.task.rsplit('/').next().unwrap_or(&r.task);
-        self.0.set_message(format!("success {successes}/{finished} | {rate:.1} episodes/min | {}", &task[..task.len().min(48)]));
+        self.0.set_message(format!(
+            "success {successes}/{finished} | {rate:.1} episodes/min | {}",
+            &task[..task.len().min(48)]
+        ));
     }
     fn finish(&mut self) {
         self.0.finish_and_clear();
@@ -137,7 +140,9 @@ fn shard(args: &Args) -> Result<Option<Shard>> {
     }
     let (s, source) = auto_shard(args.shards, |k| std::env::var(k).ok()).map_err(CliError::usage)?;
     let from = match source {
-        ShardSource::Slurm => "a Slurm array task (SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN + 1 of SLURM_ARRAY_TASK_COUNT)",
+        ShardSource::Slurm => {
+            "a Slurm array task (SLURM_ARRAY_TASK_ID − SLURM_ARRAY_TASK_MIN + 1 of SLURM_ARRAY_TASK_COUNT)"
+        }
         ShardSource::Kubernetes => "a Kubernetes Indexed Job (JOB_COMPLETION_INDEX + 1 of --shards)",
     };
     eprintln!("shard {s} from {from}");
@@ -159,7 +164,13 @@ pub fn exec(args: Args) -> Result<()> {
         t.max_steps = preset.max_steps(t);
     }
     cap_steps(&mut tasks, args.max_steps)?;
-    let overrides = Overrides { episodes: args.episodes, seeds: args.seeds.clone(), wait: args.wait, replan: args.replan, robot_init: args.robot_init.map(Into::into) };
+    let overrides = Overrides {
+        episodes: args.episodes,
+        seeds: args.seeds.clone(),
+        wait: args.wait,
+        replan: args.replan,
+        robot_init: args.robot_init.map(Into::into),
+    };
     let spec = RunSpec { shard: shard(&args)?, ..preset.spec(&args.policy, &args.suite, &tasks, overrides) };
     let (episodes, seeds) = (spec.episodes_per_task, &spec.seeds);
     if episodes == 0 || seeds.is_empty() {
@@ -181,7 +192,9 @@ pub fn exec(args: Args) -> Result<()> {
         }
     }
     for (e, n) in &missing {
-        eprintln!("warning: {n} task(s) need embodiment '{e}', which is not available yet; their episodes are recorded as errors");
+        eprintln!(
+            "warning: {n} task(s) need embodiment '{e}', which is not available yet; their episodes are recorded as errors"
+        );
     }
     if spec.shard.is_some() && libero_core::results::grid::Grid::new(&spec).is_empty() {
         eprintln!("shard {} holds no episode of this run (more shards than episodes)", spec.shard.expect("checked"));
@@ -197,10 +210,19 @@ pub fn exec(args: Args) -> Result<()> {
         );
     }
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let bar = indicatif::ProgressBar::new(0)
-        .with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}").expect("valid template").progress_chars("=> "));
+    let bar = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
     let make = |worker| registry.build(&args.policy, worker);
-    let options = Options { jobs, resume: args.resume, videos: args.videos, export: args.export, stop_on_error: args.stop_on_error };
+    let options = Options {
+        jobs,
+        resume: args.resume,
+        videos: args.videos,
+        export: args.export,
+        stop_on_error: args.stop_on_error,
+    };
     let outcome = eval::run(&data, &tasks, &spec, &args.out, &options, &make, &mut Bar(bar, Instant::now()))?;
     let summary = report::write(&args.out)?;
     print!("{}", report::comparison(std::slice::from_ref(&summary), false));
@@ -210,7 +232,11 @@ pub fn exec(args: Args) -> Result<()> {
         let kinds: Vec<String> = outcome.not_run.iter().map(|(k, n)| format!("{} {n}", k.name())).collect();
         return Err(CliError::new(
             Class::Infrastructure,
-            format!("{} not run ({}), left out of the rates; their errors are in episodes.jsonl; fix the cause and continue with --resume", if n == 1 { "1 episode was".to_string() } else { format!("{n} episodes were") }, kinds.join(", ")),
+            format!(
+                "{} not run ({}), left out of the rates; their errors are in episodes.jsonl; fix the cause and continue with --resume",
+                if n == 1 { "1 episode was".to_string() } else { format!("{n} episodes were") },
+                kinds.join(", ")
+            ),
         ));
     }
     Ok(())

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use libero_core::results::merge::{self, MergeError};
 use libero_core::results::report;
 
-use crate::error::{CliError, Class, Result};
+use crate::error::{Class, CliError, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -29,7 +29,12 @@ pub fn exec(args: Args) -> Result<()> {
     }
     let summary = report::write(&args.out)?;
     print!("{}", report::comparison(std::slice::from_ref(&summary), false));
-    eprintln!("merged {} runs into {}: {} episode records; wrote run.json, episodes.jsonl, summary.json, report.md", args.dirs.len(), args.out.display(), m.records);
+    eprintln!(
+        "merged {} runs into {}: {} episode records; wrote run.json, episodes.jsonl, summary.json, report.md",
+        args.dirs.len(),
+        args.out.display(),
+        m.records
+    );
     if m.missing.is_empty() {
         return Ok(());
     }
@@ -41,6 +46,10 @@ pub fn exec(args: Args) -> Result<()> {
     }
     Err(CliError::new(
         Class::Infrastructure,
-        format!("{} episodes of the run are missing (listed above); run them with the run's own eval arguments, without --shard, and --resume --out {}", m.missing.len(), args.out.display()),
+        format!(
+            "{} episodes of the run are missing (listed above); run them with the run's own eval arguments, without --shard, and --resume --out {}",
+            m.missing.len(),
+            args.out.display()
+        ),
     ))
 }

@@ -25,7 +25,11 @@ pub fn exec(args: Args) -> Result<()> {
     let text = match args.format {
         Format::Md => report::markdown(&s),
         Format::Csv => report::csv(&s),
-        Format::Latex => report::comparison(std::slice::from_ref(&s), true) + "\n" + &libero_core::results::breakdown::tables(&s, true),
+        Format::Latex => {
+            report::comparison(std::slice::from_ref(&s), true)
+                + "\n"
+                + &libero_core::results::breakdown::tables(&s, true)
+        }
         Format::Svg => report::svg_chart(std::slice::from_ref(&s)),
         Format::Json => serde_json::to_string_pretty(&s)?,
     };

@@ -9,7 +9,7 @@ use libero_core::observe::video::Recorder;
 use libero_core::run::{Protocol, episode};
 
 use crate::common::{StartArgs, policy_help, start_episode};
-use crate::error::{CliError, Class, Result};
+use crate::error::{Class, CliError, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -50,7 +50,9 @@ pub fn exec(args: Args) -> Result<()> {
     policy.reset(&started.info, started.stream)?;
     let mut renderer = if needs.cameras.is_empty() { None } else { Some(Renderer::new(&env, needs.image_size)?) };
 
-    let cannot_write = |e: &dyn std::fmt::Display| CliError::new(Class::Infrastructure, format!("cannot write {}: {e}", args.trace.display()));
+    let cannot_write = |e: &dyn std::fmt::Display| {
+        CliError::new(Class::Infrastructure, format!("cannot write {}: {e}", args.trace.display()))
+    };
     let file = std::fs::File::create(&args.trace).map_err(|e| cannot_write(&e))?;
     let mut out = BufWriter::new(file);
     let mut tracker = if args.tracks { Some(Tracker::new(&env, args.size)?) } else { None };
@@ -70,41 +72,53 @@ pub fn exec(args: Args) -> Result<()> {
     if let Some(v) = video.as_mut() {
         v.frame(&mut env, tracks0.as_ref())?;
     }
-    let cams: BTreeMap<&str, camera::CameraInfo> = camera::CAMERAS.iter().map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i))).collect::<std::result::Result<_, _>>()?;
+    let cams: BTreeMap<&str, camera::CameraInfo> = camera::CAMERAS
+        .iter()
+        .map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i)))
+        .collect::<std::result::Result<_, _>>()?;
     line0["cameras"] = serde_json::to_value(cams)?;
     writeln!(out, "{line0}").map_err(|e| cannot_write(&e))?;
 
-    let protocol = Protocol { wait_steps: args.wait, replan: args.replan, max_steps: args.steps.unwrap_or(loaded.task.max_steps) };
+    let protocol =
+        Protocol { wait_steps: args.wait, replan: args.replan, max_steps: args.steps.unwrap_or(loaded.task.max_steps) };
     let mut write_err: Option<String> = None;
-    let outcome = episode::run(&mut env, renderer.as_mut(), policy.as_mut(), &needs, &started, &protocol, episode::on_step(|e, step, action| {
-        let mut line = trace_line(e, step, Some(action));
-        let mut observed_tracks = None;
-        if let Some(t) = tracker.as_mut() {
-            match t.observe(e) {
-                Ok(tr) => {
-                    line["tracks"] = serde_json::to_value(&tr).expect("tracks serialize");
-                    observed_tracks = Some(tr);
+    let outcome = episode::run(
+        &mut env,
+        renderer.as_mut(),
+        policy.as_mut(),
+        &needs,
+        &started,
+        &protocol,
+        episode::on_step(|e, step, action| {
+            let mut line = trace_line(e, step, Some(action));
+            let mut observed_tracks = None;
+            if let Some(t) = tracker.as_mut() {
+                match t.observe(e) {
+                    Ok(tr) => {
+                        line["tracks"] = serde_json::to_value(&tr).expect("tracks serialize");
+                        observed_tracks = Some(tr);
+                    }
+                    Err(err) => {
+                        write_err.get_or_insert(err.to_string());
+                    }
                 }
-                Err(err) => {
+                // The wrist grid starts afresh at every horizon, like a policy's chunk.
+                if step % tracks::HORIZON == 0
+                    && let Err(err) = t.anchor_grid(e)
+                {
                     write_err.get_or_insert(err.to_string());
                 }
             }
-            // The wrist grid starts afresh at every horizon, like a policy's chunk.
-            if step % tracks::HORIZON == 0
-                && let Err(err) = t.anchor_grid(e)
+            if let Some(v) = video.as_mut()
+                && let Err(err) = v.frame(e, observed_tracks.as_ref())
             {
                 write_err.get_or_insert(err.to_string());
             }
-        }
-        if let Some(v) = video.as_mut()
-            && let Err(err) = v.frame(e, observed_tracks.as_ref())
-        {
-            write_err.get_or_insert(err.to_string());
-        }
-        if let Err(err) = writeln!(out, "{line}") {
-            write_err.get_or_insert(err.to_string());
-        }
-    }));
+            if let Err(err) = writeln!(out, "{line}") {
+                write_err.get_or_insert(err.to_string());
+            }
+        }),
+    );
     if let Some(err) = write_err {
         return Err(cannot_write(&err));
     }

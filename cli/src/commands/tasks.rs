@@ -38,18 +38,30 @@ pub fn exec(args: Args) -> Result<()> {
     } else {
         let mut out = std::io::stdout().lock();
         let width = tasks.iter().map(|t| t.id.len()).max().unwrap_or(2);
-        writeln!(out, "{:<5} {:<12} {:<5} {:<6} {:<9} {:<width$} language", "#", "category", "level", "robot", "max_steps", "id")?;
+        writeln!(
+            out,
+            "{:<5} {:<12} {:<5} {:<6} {:<9} {:<width$} language",
+            "#", "category", "level", "robot", "max_steps", "id"
+        )?;
         for (i, t) in tasks.iter().enumerate() {
             let category = t.category.as_deref().or(t.dimension.as_deref()).unwrap_or("-");
             let category = category.split_whitespace().next().unwrap_or(category);
             let level = t.level.map_or("-".to_string(), |l| l.to_string());
-            let missing = if t.available { String::new() } else { format!("  [unavailable: {}]", t.missing.join("; ")) };
-            writeln!(out, "{:<5} {:<12} {:<5} {:<6} {:<9} {:<width$} {}{missing}", i, category, level, t.embodiment, t.max_steps, t.id, t.language)?;
+            let missing =
+                if t.available { String::new() } else { format!("  [unavailable: {}]", t.missing.join("; ")) };
+            writeln!(
+                out,
+                "{:<5} {:<12} {:<5} {:<6} {:<9} {:<width$} {}{missing}",
+                i, category, level, t.embodiment, t.max_steps, t.id, t.language
+            )?;
         }
     }
     let unavailable = tasks.iter().filter(|t| !t.available).count();
     if unavailable > 0 {
-        eprintln!("{unavailable} of {} tasks cannot run here: their data is not installed (`missing` in --json says what each lacks)", tasks.len());
+        eprintln!(
+            "{unavailable} of {} tasks cannot run here: their data is not installed (`missing` in --json says what each lacks)",
+            tasks.len()
+        );
     }
     Ok(())
 }

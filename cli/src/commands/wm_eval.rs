@@ -76,7 +76,7 @@ mod built {
 
     use super::{Args, Condition};
     use crate::common::find_task;
-    use crate::error::{CliError, Class, Result};
+    use crate::error::{Class, CliError, Result};
 
     fn model(spec: &str, d: &Recorded, clips: &[offline::Clip], horizon: usize, jobs: usize) -> Result<Model> {
         match spec {
@@ -89,14 +89,19 @@ mod built {
                     Ok(t)
                 };
                 eprintln!("oracle: running the clips' episodes again from their identities");
-                Ok(Model::Oracle(libero_wm_eval::oracle::frames(d, clips, horizon, &data, &task, jobs).map_err(|e| CliError::new(Class::Usage, e))?))
+                Ok(Model::Oracle(
+                    libero_wm_eval::oracle::frames(d, clips, horizon, &data, &task, jobs)
+                        .map_err(|e| CliError::new(Class::Usage, e))?,
+                ))
             }
             remote if remote.starts_with("ws://") => {
                 let mut m = RemoteWorldModel::new(Remote::parse(remote)?, 0)?;
                 libero_interface::WorldModel::connect(&mut m)?;
                 Ok(Model::Remote(Box::new(m)))
             }
-            other => Err(CliError::usage(format!("--world-model '{other}': expected copy-last-frame, oracle or ws://HOST:PORT"))),
+            other => Err(CliError::usage(format!(
+                "--world-model '{other}': expected copy-last-frame, oracle or ws://HOST:PORT"
+            ))),
         }
     }
 
@@ -107,9 +112,16 @@ mod built {
         let all: Vec<Scores> = serde_json::from_str::<serde_json::Value>(&text)
             .ok()
             .and_then(|v| serde_json::from_value(v["world_models"].clone()).ok())
-            .ok_or_else(|| CliError::usage(format!("{} is not a wm-eval scores file; use another --out", path.display())))?;
+            .ok_or_else(|| {
+                CliError::usage(format!("{} is not a wm-eval scores file; use another --out", path.display()))
+            })?;
         if let Some(s) = all.iter().find(|s| s.dataset != dataset || &s.protocol != protocol) {
-            return Err(CliError::usage(format!("{} holds scores of {} with {:?}; use another --out for {dataset} with {protocol:?}", path.display(), s.dataset, s.protocol)));
+            return Err(CliError::usage(format!(
+                "{} holds scores of {} with {:?}; use another --out for {dataset} with {protocol:?}",
+                path.display(),
+                s.dataset,
+                s.protocol
+            )));
         }
         Ok(all)
     }
@@ -133,7 +145,10 @@ mod built {
     /// renamed into place, so an interrupted run leaves the last complete pair.
     fn write(out: &Path, all: &[Scores]) -> Result<String> {
         let report = offline::report(all);
-        for (file, text) in [("scores.json", serde_json::to_string_pretty(&serde_json::json!({"world_models": all}))?), ("report.md", report.clone())] {
+        for (file, text) in [
+            ("scores.json", serde_json::to_string_pretty(&serde_json::json!({"world_models": all}))?),
+            ("report.md", report.clone()),
+        ] {
             let part = out.join(format!("{file}.part"));
             std::fs::write(&part, text)?;
             std::fs::rename(&part, out.join(file))?;
@@ -147,7 +162,8 @@ mod built {
         }
         let mut nets = metric_networks(&args.metric_models)?;
         // One spelling of the dataset, so that scores added to `--out` later find it the same.
-        let d = Recorded::open(&std::fs::canonicalize(&args.dataset).unwrap_or_else(|_| args.dataset.clone())).map_err(CliError::usage)?;
+        let d = Recorded::open(&std::fs::canonicalize(&args.dataset).unwrap_or_else(|_| args.dataset.clone()))
+            .map_err(CliError::usage)?;
         let protocol = Protocol { horizon: args.horizon, clips_per_task: args.clips, seed: args.seed };
         let condition = match args.condition {
             Condition::Tracks => Conditioning::Tracks,
@@ -155,12 +171,20 @@ mod built {
         };
         let clips = offline::clips(&d, &protocol);
         if clips.is_empty() {
-            return Err(CliError::usage(format!("{}: no episode has more than {} frames; lower --horizon", args.dataset.display(), args.horizon)));
+            return Err(CliError::usage(format!(
+                "{}: no episode has more than {} frames; lower --horizon",
+                args.dataset.display(),
+                args.horizon
+            )));
         }
         let dataset = d.root.display().to_string();
         let _lock = DirLock::take(&args.out).map_err(CliError::usage)?;
         let mut all = existing(&args.out, &dataset, &protocol)?;
-        let bar = indicatif::ProgressBar::new(clips.len() as u64).with_style(indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} clips | {msg}").expect("valid template").progress_chars("=> "));
+        let bar = indicatif::ProgressBar::new(clips.len() as u64).with_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} clips | {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
         for named in &args.world_models {
             // `NAME=SPEC`; a name has no `:`, `/` or `?`, so an address's query is not one.
             let (name, spec) = match named.split_once('=') {
@@ -175,7 +199,10 @@ mod built {
             let mut m = model(spec, &d, &clips, args.horizon, jobs)?;
             bar.reset();
             bar.set_message(name.to_string());
-            let scores = offline::evaluate(&d, &clips, &protocol, condition, name, &mut m, &mut nets, |done, _| bar.set_position(done as u64)).map_err(|e| match e {
+            let scores = offline::evaluate(&d, &clips, &protocol, condition, name, &mut m, &mut nets, |done, _| {
+                bar.set_position(done as u64)
+            })
+            .map_err(|e| match e {
                 offline::OfflineError::Model(p) => CliError::from(p),
                 offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
                 e => CliError::usage(e),
@@ -187,7 +214,11 @@ mod built {
         bar.finish_and_clear();
         let report = write(&args.out, &all)?;
         print!("{report}");
-        eprintln!("scored {} clips; wrote {}", clips.len(), ["scores.json", "report.md"].map(|f| args.out.join(f).display().to_string()).join(", "));
+        eprintln!(
+            "scored {} clips; wrote {}",
+            clips.len(),
+            ["scores.json", "report.md"].map(|f| args.out.join(f).display().to_string()).join(", ")
+        );
         Ok(())
     }
 }

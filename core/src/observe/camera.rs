@@ -8,12 +8,12 @@ use libero_interface::RgbImage;
 use mujoco_rs::prelude::*;
 use serde::Serialize;
 
-use crate::sim::env::Env;
-use crate::observe::noise::{EpisodeNoise, NoiseStream};
 use crate::observe::cull;
 use crate::observe::gl::{GlContext, GlError};
 use crate::observe::layers::Layers;
+use crate::observe::noise::{EpisodeNoise, NoiseStream};
 use crate::observe::render_lod::RenderLod;
+use crate::sim::env::Env;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
@@ -140,16 +140,23 @@ impl Renderer {
         let viewport = MjrRectangle::new(0, 0, self.size as i32, self.size as i32);
         // A camera on a body that moves (the wrist's) sees no static part twice alike.
         let model = env.model();
-        let in_world = model.cam_mode()[id] == MjtCamLight::mjCAMLIGHT_FIXED && model.body_weldid()[model.cam_bodyid()[id] as usize] == 0;
+        let in_world = model.cam_mode()[id] == MjtCamLight::mjCAMLIGHT_FIXED
+            && model.body_weldid()[model.cam_bodyid()[id] as usize] == 0;
         // SAFETY: this renderer's context was made current above; the scene is of its model.
-        let layered = in_world && self.layers.as_mut().is_some_and(|l| unsafe { l.render(id, viewport, self.scene.ffi_mut(), self.context.ffi()) });
+        let layered = in_world
+            && self
+                .layers
+                .as_mut()
+                .is_some_and(|l| unsafe { l.render(id, viewport, self.scene.ffi_mut(), self.context.ffi()) });
         if !layered {
             self.scene.render(&viewport, &self.context);
         }
         self.context.read_pixels(Some(&mut self.rgb), None, &viewport);
         // LIBERO-Plus corrupts the image as robosuite returns it, in OpenGL's row order.
         let noisy = match &mut self.agentview_noise {
-            Some(noise) if name == "agentview" => Some(noise.apply(&RgbImage { width: self.size, height: self.size, data: self.rgb.clone() }).data),
+            Some(noise) if name == "agentview" => {
+                Some(noise.apply(&RgbImage { width: self.size, height: self.size, data: self.rgb.clone() }).data)
+            }
             _ => None,
         };
         let raw = noisy.as_deref().unwrap_or(&self.rgb);

@@ -5,7 +5,7 @@
 //! frame) lies outside one plane of the view frustum draws no fragment, so leaving it out changes
 //! no pixel.
 
-use mujoco_rs::mujoco_c::{mjtGeom, mjtRndFlag, mjvGeom, mjvGLCamera, mjvScene};
+use mujoco_rs::mujoco_c::{mjtGeom, mjtRndFlag, mjvGLCamera, mjvGeom, mjvScene};
 
 fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -21,8 +21,13 @@ pub(crate) fn outside(cam: &mjvGLCamera, aspect: f32, center: [f32; 3], radius: 
     let d = [0, 1, 2].map(|k| center[k] - cam.pos[k]);
     let right = cross(cam.forward, cam.up);
     let (x, y, z) = (dot(d, right), dot(d, cam.up), dot(d, cam.forward));
-    let half = if cam.frustum_width != 0.0 { cam.frustum_width } else { 0.5 * aspect * (cam.frustum_top - cam.frustum_bottom) };
-    let (left, right, bottom, top) = (cam.frustum_center - half, cam.frustum_center + half, cam.frustum_bottom, cam.frustum_top);
+    let half = if cam.frustum_width != 0.0 {
+        cam.frustum_width
+    } else {
+        0.5 * aspect * (cam.frustum_top - cam.frustum_bottom)
+    };
+    let (left, right, bottom, top) =
+        (cam.frustum_center - half, cam.frustum_center + half, cam.frustum_bottom, cam.frustum_top);
     // A margin for rounding: only what is clearly outside is left out.
     let r = radius * 1.01 + 1e-3;
     if z + r < cam.frustum_near || z - r > cam.frustum_far {
@@ -41,7 +46,11 @@ pub(crate) fn outside(cam: &mjvGLCamera, aspect: f32, center: [f32; 3], radius: 
 /// reflectance, the reflection flag on): the reflection shows every geom, in view or not, and
 /// the moving ones on the reflecting surface.
 pub(crate) fn reflects(scn: &mjvScene, geoms: &[mjvGeom]) -> bool {
-    let reflective = |g: &mjvGeom| (g.type_ == mjtGeom::mjGEOM_PLANE as i32 || g.type_ == mjtGeom::mjGEOM_BOX as i32) && g.reflectance > 0.0 && g.rgba[3] >= 0.995;
+    let reflective = |g: &mjvGeom| {
+        (g.type_ == mjtGeom::mjGEOM_PLANE as i32 || g.type_ == mjtGeom::mjGEOM_BOX as i32)
+            && g.reflectance > 0.0
+            && g.rgba[3] >= 0.995
+    };
     scn.flags[mjtRndFlag::mjRND_REFLECTION as usize] != 0 && geoms.iter().any(reflective)
 }
 
@@ -57,7 +66,9 @@ pub(crate) unsafe fn cull(scn: &mut mjvScene, aspect: f32) {
         return;
     }
     let cam = scn.camera[0].clone();
-    let keep = |g: &mjvGeom| g.type_ == mjtGeom::mjGEOM_PLANE as i32 || g.modelrbound <= 0.0 || !outside(&cam, aspect, g.pos, g.modelrbound);
+    let keep = |g: &mjvGeom| {
+        g.type_ == mjtGeom::mjGEOM_PLANE as i32 || g.modelrbound <= 0.0 || !outside(&cam, aspect, g.pos, g.modelrbound)
+    };
     let mut n = 0;
     for i in 0..geoms.len() {
         if keep(&geoms[i]) {
@@ -77,7 +88,18 @@ mod tests {
     #[test]
     fn spheres_outside_any_plane_of_the_frustum_are_outside() {
         // Looking along +x from the origin, z up, 90° vertical field of view, near 0.1, far 10.
-        let cam = mjvGLCamera { pos: [0.0; 3], forward: [1.0, 0.0, 0.0], up: [0.0, 0.0, 1.0], frustum_center: 0.0, frustum_width: 0.0, frustum_bottom: -0.1, frustum_top: 0.1, frustum_near: 0.1, frustum_far: 10.0, orthographic: 0 };
+        let cam = mjvGLCamera {
+            pos: [0.0; 3],
+            forward: [1.0, 0.0, 0.0],
+            up: [0.0, 0.0, 1.0],
+            frustum_center: 0.0,
+            frustum_width: 0.0,
+            frustum_bottom: -0.1,
+            frustum_top: 0.1,
+            frustum_near: 0.1,
+            frustum_far: 10.0,
+            orthographic: 0,
+        };
         let out = |c: [f32; 3], r: f32| outside(&cam, 1.0, c, r);
         assert!(!out([2.0, 0.0, 0.0], 0.1));
         assert!(out([-1.0, 0.0, 0.0], 0.5), "behind the camera");

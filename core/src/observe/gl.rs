@@ -40,7 +40,8 @@ pub fn set_worker(w: usize) {
 /// The EGL device worker `worker` renders on, from the two variables' values (`None`: the first
 /// that works).
 pub fn device_for(worker: usize, gpus: Option<&str>, mujoco: Option<&str>) -> Result<Option<usize>, String> {
-    let parse = |var: &str, s: &str| s.trim().parse::<usize>().map_err(|_| format!("{var}: '{s}' is not an EGL device index"));
+    let parse =
+        |var: &str, s: &str| s.trim().parse::<usize>().map_err(|_| format!("{var}: '{s}' is not an EGL device index"));
     if let Some(list) = gpus.filter(|s| !s.trim().is_empty()) {
         let devices: Vec<usize> = list.split(',').map(|s| parse(GPUS_VAR, s)).collect::<Result<_, _>>()?;
         return Ok(Some(devices[worker % devices.len()]));
@@ -71,7 +72,15 @@ pub fn devices() -> Result<Vec<DeviceInfo>, String> {
         .enumerate()
         .map(|(index, d)| DeviceInfo {
             index,
-            name: Some([d.vendor(), d.name(), d.drm_render_device_node_path().and_then(|p| p.to_str())].into_iter().flatten().collect::<Vec<_>>().join(" ")).filter(|n| !n.is_empty()).unwrap_or_else(|| "(unnamed)".into()),
+            name: Some(
+                [d.vendor(), d.name(), d.drm_render_device_node_path().and_then(|p| p.to_str())]
+                    .into_iter()
+                    .flatten()
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            )
+            .filter(|n| !n.is_empty())
+            .unwrap_or_else(|| "(unnamed)".into()),
             software: d.extensions().contains("EGL_MESA_device_software"),
         })
         .collect())
@@ -90,7 +99,9 @@ impl GlContext {
     /// A context for `size`² images on this thread's device, made current.
     pub fn new(size: usize) -> Result<GlContext, GlError> {
         let worker = WORKER.get();
-        let chosen = device_for(worker, std::env::var(GPUS_VAR).ok().as_deref(), std::env::var(MUJOCO_VAR).ok().as_deref()).map_err(GlError::Device)?;
+        let chosen =
+            device_for(worker, std::env::var(GPUS_VAR).ok().as_deref(), std::env::var(MUJOCO_VAR).ok().as_deref())
+                .map_err(GlError::Device)?;
         let devices: Vec<Device> = Device::query_devices().map_err(|e| GlError::Egl(e.to_string()))?.collect();
         if devices.is_empty() {
             return Err(GlError::Egl("EGL lists no device".into()));
@@ -104,7 +115,9 @@ impl GlContext {
             match Self::on(d, size) {
                 Ok(c) => {
                     if !failures.is_empty() {
-                        FALLBACK_NOTICE.call_once(|| eprintln!("note: {}; rendering on EGL device {i} instead", failures.join("; ")));
+                        FALLBACK_NOTICE.call_once(|| {
+                            eprintln!("note: {}; rendering on EGL device {i} instead", failures.join("; "))
+                        });
                     }
                     return Ok(c);
                 }
@@ -118,18 +131,33 @@ impl GlContext {
         let side = NonZero::new(size as u32).expect("size checked by the renderer");
         // SAFETY: the device comes from EGL's own list; no native display is shared.
         let display = unsafe { Display::with_device(device, None)? };
-        let template = ConfigTemplateBuilder::new().with_surface_type(ConfigSurfaceTypes::PBUFFER).with_alpha_size(0).with_depth_size(24).with_stencil_size(8).build();
+        let template = ConfigTemplateBuilder::new()
+            .with_surface_type(ConfigSurfaceTypes::PBUFFER)
+            .with_alpha_size(0)
+            .with_depth_size(24)
+            .with_stencil_size(8)
+            .build();
         // SAFETY: configs of the display just made.
-        let config = unsafe { display.find_configs(template)? }.next().ok_or(glutin::error::ErrorKind::NotSupported("no pbuffer config with depth and stencil"))?;
-        let attrs = ContextAttributesBuilder::new().with_profile(GlProfile::Compatibility).with_context_api(ContextApi::OpenGl(Some(Version::new(2, 0)))).build(None);
+        let config = unsafe { display.find_configs(template)? }
+            .next()
+            .ok_or(glutin::error::ErrorKind::NotSupported("no pbuffer config with depth and stencil"))?;
+        let attrs = ContextAttributesBuilder::new()
+            .with_profile(GlProfile::Compatibility)
+            .with_context_api(ContextApi::OpenGl(Some(Version::new(2, 0))))
+            .build(None);
         // SAFETY: the config belongs to the display.
         let context = unsafe { display.create_context(&config, &attrs)? };
-        let surface = unsafe { display.create_pbuffer_surface(&config, &SurfaceAttributesBuilder::<PbufferSurface>::new().build(side, side))? };
+        let surface = unsafe {
+            display
+                .create_pbuffer_surface(&config, &SurfaceAttributesBuilder::<PbufferSurface>::new().build(side, side))?
+        };
         let context = context.make_current(&surface)?;
         // OpenGL entry points, for the static layer's own drawing (`observe::layers`). With
         // libglvnd they dispatch on the current context, so one table serves every context.
         static LOADED: Once = Once::new();
-        LOADED.call_once(|| gl::load_with(|name| CString::new(name).map_or(std::ptr::null(), |n| display.get_proc_address(&n))));
+        LOADED.call_once(|| {
+            gl::load_with(|name| CString::new(name).map_or(std::ptr::null(), |n| display.get_proc_address(&n)))
+        });
         Ok(GlContext { context, surface })
     }
 

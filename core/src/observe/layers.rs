@@ -22,7 +22,7 @@ use std::mem::offset_of;
 
 use gl::types::{GLenum, GLint, GLuint};
 use mujoco_rs::mujoco_c::{
-    mjr_render, mjrContext, mjrRect, mjtGeom, mjtObj, mjtRndFlag, mjvGeom, mjvGLCamera, mjvLight, mjvScene,
+    mjr_render, mjrContext, mjrRect, mjtGeom, mjtObj, mjtRndFlag, mjvGLCamera, mjvGeom, mjvLight, mjvScene,
 };
 use mujoco_rs::prelude::MjModel;
 
@@ -123,13 +123,22 @@ impl Layers {
     ///
     /// # Safety
     /// The context `con` belongs to is current, and `scn` was made for its model.
-    pub(crate) unsafe fn render(&mut self, camera: usize, viewport: mjrRect, scn: &mut mjvScene, con: &mjrContext) -> bool {
+    pub(crate) unsafe fn render(
+        &mut self,
+        camera: usize,
+        viewport: mjrRect,
+        scn: &mut mjvScene,
+        con: &mjrContext,
+    ) -> bool {
         let Some(program) = self.program else { return false };
         let geoms = unsafe { std::slice::from_raw_parts_mut(scn.geoms, scn.ngeom as usize) };
         let translucent = |g: &mjvGeom| g.rgba[3] < 0.995 && g.rgba[3] > 0.0;
         let head = average(&scn.camera);
         // mjr_render's rule: a plane seen from behind is drawn translucent.
-        let behind = |g: &mjvGeom| g.type_ == mjtGeom::mjGEOM_PLANE as i32 && (0..3).map(|k| (head[k] - g.pos[k]) * g.mat[2 + 3 * k]).sum::<f32>() < 0.0;
+        let behind = |g: &mjvGeom| {
+            g.type_ == mjtGeom::mjGEOM_PLANE as i32
+                && (0..3).map(|k| (head[k] - g.pos[k]) * g.mat[2 + 3 * k]).sum::<f32>() < 0.0
+        };
         let lights = &scn.lights[..scn.nlight.clamp(0, 100) as usize];
         let flag = |f: mjtRndFlag| scn.flags[f as usize] != 0;
         let welded = |g: &mjvGeom| model_geom(g).is_some_and(|id| self.welded[id]);
@@ -203,7 +212,8 @@ impl Layers {
             let mut n = 0;
             for g in &self.dynamic {
                 let id = model_geom(g);
-                let still = id.is_some_and(|id| layer.last[id].as_ref().is_some_and(|(_, f)| *f >= 1)) && g.rgba[3] > 0.0;
+                let still =
+                    id.is_some_and(|id| layer.last[id].as_ref().is_some_and(|(_, f)| *f >= 1)) && g.rgba[3] > 0.0;
                 if welded(g) || still {
                     if let Some(id) = id.filter(|_| !welded(g)) {
                         layer.members.push((id, geom_key(g)));
@@ -231,7 +241,12 @@ impl Layers {
 
         // Geoms of alpha 0 change no pixel (blended with weight 0, depth not written): left out.
         self.dynamic.clear();
-        self.dynamic.extend(geoms.iter().filter(|g| !welded(g) && !model_geom(g).is_some_and(|id| member[id]) && g.rgba[3] > 0.0).cloned());
+        self.dynamic.extend(
+            geoms
+                .iter()
+                .filter(|g| !welded(g) && !model_geom(g).is_some_and(|id| member[id]) && g.rgba[3] > 0.0)
+                .cloned(),
+        );
         let n = self.dynamic.len();
         for (slot, g) in geoms.iter_mut().zip(self.dynamic.drain(..)) {
             *slot = g;
@@ -285,10 +300,25 @@ impl Layer {
             gl::GenFramebuffers(1, &mut fbo);
             gl::BindFramebuffer(gl::FRAMEBUFFER, fbo);
             gl::FramebufferTexture2D(gl::FRAMEBUFFER, gl::COLOR_ATTACHMENT0, gl::TEXTURE_2D_MULTISAMPLE, t[0], 0);
-            gl::FramebufferTexture2D(gl::FRAMEBUFFER, gl::DEPTH_STENCIL_ATTACHMENT, gl::TEXTURE_2D_MULTISAMPLE, t[1], 0);
+            gl::FramebufferTexture2D(
+                gl::FRAMEBUFFER,
+                gl::DEPTH_STENCIL_ATTACHMENT,
+                gl::TEXTURE_2D_MULTISAMPLE,
+                t[1],
+                0,
+            );
             let status = gl::CheckFramebufferStatus(gl::FRAMEBUFFER);
             gl::BindFramebuffer(gl::FRAMEBUFFER, con.offFBO);
-            let layer = Layer { camera, fbo, color: t[0], depth: t[1], key: Vec::new(), members: Vec::new(), last: vec![None; ngeom], draws: 0 };
+            let layer = Layer {
+                camera,
+                fbo,
+                color: t[0],
+                depth: t[1],
+                key: Vec::new(),
+                members: Vec::new(),
+                last: vec![None; ngeom],
+                draws: 0,
+            };
             if status != gl::FRAMEBUFFER_COMPLETE || gl::GetError() != gl::NO_ERROR {
                 gl::DeleteFramebuffers(1, &layer.fbo);
                 gl::DeleteTextures(2, t.as_ptr());
@@ -337,7 +367,10 @@ unsafe fn compile() -> Result<GLuint, String> {
                 let mut len = 0;
                 gl::GetShaderInfoLog(s, log.len() as i32, &mut len, log.as_mut_ptr().cast());
                 gl::DeleteShader(s);
-                return Err(format!("the compositing shader does not compile here: {}", String::from_utf8_lossy(&log[..len.max(0) as usize]).trim()));
+                return Err(format!(
+                    "the compositing shader does not compile here: {}",
+                    String::from_utf8_lossy(&log[..len.max(0) as usize]).trim()
+                ));
             }
             Ok(s)
         }
@@ -421,7 +454,9 @@ mod tests {
         assert!(moved.data.iter().any(|&v| v > 0));
 
         // With a translucent geom in view (MuJoCo blends those last), frames are drawn whole.
-        let plate = (0..env.model().ffi().ngeom as usize).find(|&g| env.model().geom_bodyid()[g] == env.compiled.index.objects[1].body as i32).unwrap();
+        let plate = (0..env.model().ffi().ngeom as usize)
+            .find(|&g| env.model().geom_bodyid()[g] == env.compiled.index.objects[1].body as i32)
+            .unwrap();
         // SAFETY: as above.
         unsafe { *(*env.model_ptr()).geom_rgba.add(4 * plate + 3) = 0.5 };
         assert_eq!(layered.render(&mut env, "agentview").unwrap(), whole.render(&mut env, "agentview").unwrap());

@@ -49,7 +49,10 @@ pub struct NoiseStream {
 
 impl EpisodeNoise {
     pub fn stream(self) -> NoiseStream {
-        NoiseStream { noise: self.noise, rng: rand_chacha::ChaCha8Rng::seed_from_u64(self.seed ^ 0x6e6f_6973_655f_7631) }
+        NoiseStream {
+            noise: self.noise,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(self.seed ^ 0x6e6f_6973_655f_7631),
+        }
     }
 }
 
@@ -96,7 +99,11 @@ fn gaussian(p: &Planes, sigma: f64) -> Planes {
                 for ch in 0..3 {
                     let mut acc = 0.0;
                     for (k, w) in (-radius..=radius).zip(&weights) {
-                        let (rr, cc) = if along_rows { ((r as i64 + k).clamp(0, src.h as i64 - 1) as usize, c) } else { (r, (c as i64 + k).clamp(0, src.w as i64 - 1) as usize) };
+                        let (rr, cc) = if along_rows {
+                            ((r as i64 + k).clamp(0, src.h as i64 - 1) as usize, c)
+                        } else {
+                            (r, (c as i64 + k).clamp(0, src.w as i64 - 1) as usize)
+                        };
                         acc += w * src.at(rr, cc, ch);
                     }
                     out.v[(r * src.w + c) * 3 + ch] = acc;
@@ -112,13 +119,17 @@ fn gaussian(p: &Planes, sigma: f64) -> Planes {
 /// a one-sided Gaussian trail of `2·ceil(radius)+1` taps along `angle`, edge pixels repeated.
 fn motion_blur(img: &RgbImage, radius: f64, sigma: f64, angle: f64) -> RgbImage {
     let width = (2.0 * radius.ceil() + 1.0) as usize;
-    let mut kernel: Vec<f64> = (0..width).map(|i| (-((i * i) as f64) / (2.0 * sigma * sigma)).exp() / ((2.0 * std::f64::consts::PI).sqrt() * sigma)).collect();
+    let mut kernel: Vec<f64> = (0..width)
+        .map(|i| (-((i * i) as f64) / (2.0 * sigma * sigma)).exp() / ((2.0 * std::f64::consts::PI).sqrt() * sigma))
+        .collect();
     let total: f64 = kernel.iter().sum();
     kernel.iter_mut().for_each(|k| *k /= total);
     let (sin, cos) = angle.to_radians().sin_cos();
     let (px, py) = (width as f64 * sin, width as f64 * cos);
     let norm = px.hypot(py);
-    let offsets: Vec<(i64, i64)> = (0..width).map(|i| (((i as f64 * py) / norm - 0.5).ceil() as i64, ((i as f64 * px) / norm - 0.5).ceil() as i64)).collect();
+    let offsets: Vec<(i64, i64)> = (0..width)
+        .map(|i| (((i as f64 * py) / norm - 0.5).ceil() as i64, ((i as f64 * px) / norm - 0.5).ceil() as i64))
+        .collect();
     let (h, w) = (img.height as i64, img.width as i64);
     let mut data = Vec::with_capacity(img.data.len());
     for y in 0..h {
@@ -204,7 +215,8 @@ fn plasma_fractal(size: usize, decay: f64, draws: &mut dyn Draws) -> Vec<f64> {
         let mut top = vec![0.0; n * n];
         for i in 0..n {
             for j in 0..n {
-                top[i * n + j] = dr(&map, i, j) + dr(&map, (i + n - 1) % n, j) + ul(&map, i, j) + ul(&map, i, (j + 1) % n);
+                top[i * n + j] =
+                    dr(&map, i, j) + dr(&map, (i + n - 1) % n, j) + ul(&map, i, j) + ul(&map, i, (j + 1) % n);
             }
         }
         for i in 0..n {
@@ -215,7 +227,8 @@ fn plasma_fractal(size: usize, decay: f64, draws: &mut dyn Draws) -> Vec<f64> {
         let mut left = vec![0.0; n * n];
         for i in 0..n {
             for j in 0..n {
-                left[i * n + j] = dr(&map, i, j) + dr(&map, i, (j + n - 1) % n) + ul(&map, i, j) + ul(&map, (i + 1) % n, j);
+                left[i * n + j] =
+                    dr(&map, i, j) + dr(&map, i, (j + n - 1) % n) + ul(&map, i, j) + ul(&map, (i + 1) % n, j);
             }
         }
         for i in 0..n {
@@ -239,12 +252,34 @@ impl SensorNoise {
         let s = self.severity.clamp(1, 10) as usize - 1;
         match self.kind {
             NoiseKind::MotionBlur => {
-                let (radius, sigma) = [(5.0, 2.0), (8.0, 3.0), (10.0, 4.0), (12.0, 5.0), (15.0, 6.0), (18.0, 8.0), (20.0, 10.0), (25.0, 12.0), (30.0, 15.0), (35.0, 20.0)][s];
+                let (radius, sigma) = [
+                    (5.0, 2.0),
+                    (8.0, 3.0),
+                    (10.0, 4.0),
+                    (12.0, 5.0),
+                    (15.0, 6.0),
+                    (18.0, 8.0),
+                    (20.0, 10.0),
+                    (25.0, 12.0),
+                    (30.0, 15.0),
+                    (35.0, 20.0),
+                ][s];
                 motion_blur(raw, radius, sigma, draws.uniform(-45.0, 45.0))
             }
             NoiseKind::GaussianBlur => gaussian(&Planes::from(raw), (s + 1) as f64).to_image(),
             NoiseKind::ZoomBlur => {
-                let zooms = [(1.11, 0.01), (1.16, 0.01), (1.21, 0.02), (1.26, 0.02), (1.31, 0.03), (1.36, 0.01), (1.41, 0.01), (1.46, 0.02), (1.51, 0.02), (1.56, 0.03)][s];
+                let zooms = [
+                    (1.11, 0.01),
+                    (1.16, 0.01),
+                    (1.21, 0.02),
+                    (1.26, 0.02),
+                    (1.31, 0.03),
+                    (1.36, 0.01),
+                    (1.41, 0.01),
+                    (1.46, 0.02),
+                    (1.51, 0.02),
+                    (1.56, 0.03),
+                ][s];
                 // LIBERO-Plus crops squares by the image height: images here are square.
                 let (h, w) = (raw.height, raw.width);
                 assert_eq!(h, w, "zoom blur takes square images");
@@ -261,7 +296,18 @@ impl SensorNoise {
                 RgbImage { width: w, height: h, data }
             }
             NoiseKind::Fog => {
-                let (a, decay) = [(0.5, 3.0), (1.0, 2.8), (1.5, 2.5), (2.0, 2.2), (2.5, 2.0), (3.0, 1.8), (3.5, 1.6), (4.0, 1.5), (4.5, 1.4), (5.0, 1.3)][s];
+                let (a, decay) = [
+                    (0.5, 3.0),
+                    (1.0, 2.8),
+                    (1.5, 2.5),
+                    (2.0, 2.2),
+                    (2.5, 2.0),
+                    (3.0, 1.8),
+                    (3.5, 1.6),
+                    (4.0, 1.5),
+                    (4.5, 1.4),
+                    (5.0, 1.3),
+                ][s];
                 let mut p = Planes::from(raw);
                 let max = p.v.iter().cloned().fold(0.0, f64::max);
                 let size = raw.height.max(raw.width).next_power_of_two().max(256);
@@ -277,7 +323,18 @@ impl SensorNoise {
                 p.to_image()
             }
             NoiseKind::GlassBlur => {
-                let (sigma, delta, iterations) = [(0.5, 1, 3), (0.7, 1, 3), (0.9, 2, 3), (1.0, 2, 2), (1.1, 3, 2), (1.3, 3, 2), (1.5, 4, 2), (1.8, 4, 2), (2.2, 5, 1), (2.5, 5, 1)][s];
+                let (sigma, delta, iterations) = [
+                    (0.5, 1, 3),
+                    (0.7, 1, 3),
+                    (0.9, 2, 3),
+                    (1.0, 2, 2),
+                    (1.1, 3, 2),
+                    (1.3, 3, 2),
+                    (1.5, 4, 2),
+                    (1.8, 4, 2),
+                    (2.2, 5, 1),
+                    (2.5, 5, 1),
+                ][s];
                 let mut x = gaussian(&Planes::from(raw), sigma).to_image();
                 let limit = (224 * raw.height.min(raw.width) / 256) as i64;
                 let w = raw.width as i64;
@@ -319,8 +376,12 @@ mod tests {
     #[test]
     fn every_kind_changes_the_image_more_at_higher_severity() {
         let img = pattern(256);
-        let mad = |a: &RgbImage, b: &RgbImage| a.data.iter().zip(&b.data).map(|(x, y)| (*x as f64 - *y as f64).abs()).sum::<f64>() / a.data.len() as f64;
-        for kind in [NoiseKind::MotionBlur, NoiseKind::GaussianBlur, NoiseKind::ZoomBlur, NoiseKind::Fog, NoiseKind::GlassBlur] {
+        let mad = |a: &RgbImage, b: &RgbImage| {
+            a.data.iter().zip(&b.data).map(|(x, y)| (*x as f64 - *y as f64).abs()).sum::<f64>() / a.data.len() as f64
+        };
+        for kind in
+            [NoiseKind::MotionBlur, NoiseKind::GaussianBlur, NoiseKind::ZoomBlur, NoiseKind::Fog, NoiseKind::GlassBlur]
+        {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
             let weak = SensorNoise { kind, severity: 1 }.apply(&img, &mut rng);
             let strong = SensorNoise { kind, severity: 10 }.apply(&img, &mut rng);

@@ -34,7 +34,8 @@ unsafe fn read<T: Copy>(p: *const T, at: usize, n: usize) -> Vec<T> {
 impl RenderLod {
     /// Simplifies every mesh of `model` to `error` metres (0 keeps them exact).
     pub fn build(model: &mjModel, error: f32) -> Self {
-        let meshes = (0..model.nmesh as usize).map(|k| (error > 0.0).then(|| simplify(model, k, error)).flatten()).collect();
+        let meshes =
+            (0..model.nmesh as usize).map(|k| (error > 0.0).then(|| simplify(model, k, error)).flatten()).collect();
         RenderLod { meshes }
     }
 
@@ -42,7 +43,9 @@ impl RenderLod {
     pub fn face_counts(&self, model: &mjModel) -> (usize, usize) {
         let original: usize = (0..model.nmesh as usize).map(|k| unsafe { *model.mesh_facenum.add(k) } as usize).sum();
         let drawn = (0..model.nmesh as usize)
-            .map(|k| self.meshes[k].as_ref().map_or(unsafe { *model.mesh_facenum.add(k) } as usize, |f| f.vert.len() / 3))
+            .map(|k| {
+                self.meshes[k].as_ref().map_or(unsafe { *model.mesh_facenum.add(k) } as usize, |f| f.vert.len() / 3)
+            })
             .sum();
         (drawn, original)
     }
@@ -61,7 +64,13 @@ impl RenderLod {
             unsafe {
                 let (adr, num) = (3 * *m.mesh_faceadr.add(k) as usize, *m.mesh_facenum.add(k) as usize);
                 let has_tex = *m.mesh_texcoordadr.add(k) >= 0;
-                saved.push((k, num, read(m.mesh_face, adr, 3 * num), read(m.mesh_facenormal, adr, 3 * num), has_tex.then(|| read(m.mesh_facetexcoord, adr, 3 * num))));
+                saved.push((
+                    k,
+                    num,
+                    read(m.mesh_face, adr, 3 * num),
+                    read(m.mesh_facenormal, adr, 3 * num),
+                    has_tex.then(|| read(m.mesh_facetexcoord, adr, 3 * num)),
+                ));
                 std::ptr::copy_nonoverlapping(f.vert.as_ptr(), m.mesh_face.add(adr), f.vert.len());
                 std::ptr::copy_nonoverlapping(f.normal.as_ptr(), m.mesh_facenormal.add(adr), f.normal.len());
                 if has_tex {

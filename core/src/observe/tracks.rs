@@ -64,7 +64,9 @@ fn cast(env: &Env, from: Vector3<f64>, dir: Vector3<f64>) -> Option<(f64, usize)
     let groups: [u8; 6] = [0, 1, 0, 0, 0, 0];
     let mut geom = -1i32;
     // SAFETY: plain MuJoCo query on this environment's model and data.
-    let dist = unsafe { mj_ray(env.model().ffi(), env.data().ffi(), from.as_ptr(), dir.as_ptr(), groups.as_ptr(), 1, -1, &mut geom) };
+    let dist = unsafe {
+        mj_ray(env.model().ffi(), env.data().ffi(), from.as_ptr(), dir.as_ptr(), groups.as_ptr(), 1, -1, &mut geom)
+    };
     (geom >= 0).then_some((dist, geom as usize))
 }
 
@@ -84,7 +86,10 @@ fn visible_point(env: &Env, cam: &CameraModel, p: Vector3<f64>, hand: Option<usi
     let dist = (p - cam.pos).norm();
     let seen = inside
         && cast(env, cam.pos, (p - cam.pos) / dist).is_none_or(|(hit, geom)| {
-            hit >= dist - 0.005 || (hand.is_some_and(|h| crate::sim::compiled::in_subtree(env.model(), env.model().geom_bodyid()[geom] as usize, h)) && hit >= dist - 0.05)
+            hit >= dist - 0.005
+                || (hand.is_some_and(|h| {
+                    crate::sim::compiled::in_subtree(env.model(), env.model().geom_bodyid()[geom] as usize, h)
+                }) && hit >= dist - 0.05)
         });
     [u, v, if seen { 1.0 } else { 0.0 }]
 }
@@ -168,7 +173,9 @@ impl Tracker {
     /// Tracks of the current state.
     pub fn observe(&self, env: &Env) -> Result<Tracks, TrackError> {
         let points = self.keypoint_positions(env);
-        let view = |name: &str| -> Result<CameraModel, TrackError> { Ok(CameraModel::of(env, crate::observe::camera::mujoco_camera(env, name)?, self.size)) };
+        let view = |name: &str| -> Result<CameraModel, TrackError> {
+            Ok(CameraModel::of(env, crate::observe::camera::mujoco_camera(env, name)?, self.size))
+        };
         let (agent, wrist) = (view("agentview")?, view("wrist")?);
         let grid = self
             .grid

@@ -14,7 +14,8 @@ use crate::observe::tracks::{TrackPoint, Tracks};
 use crate::sim::Env;
 
 /// Keypoint colours: flange, palm, TCP, finger bases, fingertips.
-const COLORS: [[u8; 3]; 7] = [[230, 25, 75], [245, 130, 48], [255, 225, 25], [60, 180, 75], [70, 240, 240], [0, 130, 200], [240, 50, 230]];
+const COLORS: [[u8; 3]; 7] =
+    [[230, 25, 75], [245, 130, 48], [255, 225, 25], [60, 180, 75], [70, 240, 240], [0, 130, 200], [240, 50, 230]];
 const TRAIL: usize = 10;
 
 fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
@@ -84,7 +85,11 @@ pub enum RecordError {
 impl<'r> Recorder<'r> {
     /// A video at the renderer's size; `agentview_noise` is the episode's (it is set on the
     /// renderer, `None` clearing the last episode's).
-    pub fn create(renderer: &'r mut Renderer, path: &Path, agentview_noise: Option<EpisodeNoise>) -> Result<Self, RecordError> {
+    pub fn create(
+        renderer: &'r mut Renderer,
+        path: &Path,
+        agentview_noise: Option<EpisodeNoise>,
+    ) -> Result<Self, RecordError> {
         renderer.set_agentview_noise(agentview_noise);
         let size = renderer.size();
         Ok(Recorder { gif: Gif::create(path, size, size)?, renderer, trail: Trail::default() })
@@ -131,7 +136,8 @@ impl Gif {
     pub fn create(path: &Path, width: usize, height: usize) -> Result<Self, VideoError> {
         let err = |detail: String| VideoError { path: path.display().to_string(), detail };
         let file = File::create(path).map_err(|e| err(e.to_string()))?;
-        let mut encoder = gif::Encoder::new(BufWriter::new(file), width as u16, height as u16, &[]).map_err(|e| err(e.to_string()))?;
+        let mut encoder = gif::Encoder::new(BufWriter::new(file), width as u16, height as u16, &[])
+            .map_err(|e| err(e.to_string()))?;
         encoder.set_repeat(gif::Repeat::Infinite).map_err(|e| err(e.to_string()))?;
         Ok(Gif { encoder })
     }

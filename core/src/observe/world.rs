@@ -20,7 +20,13 @@ pub fn snapshot(env: &Env) -> World {
     let body_frame = |b: usize| frame(xpos[b], xmat[b]);
     let body_name = |b: usize| model.id_to_name(MjtObj::mjOBJ_BODY, b as i32).unwrap_or_default().to_string();
     let state = predicates::State { cs, data };
-    let goal = cs.scene.problem.goal.iter().map(|a| GoalAtom { predicate: a.predicate.clone(), args: a.args.clone(), holds: state.holds(a) }).collect();
+    let goal = cs
+        .scene
+        .problem
+        .goal
+        .iter()
+        .map(|a| GoalAtom { predicate: a.predicate.clone(), args: a.args.clone(), holds: state.holds(a) })
+        .collect();
 
     // A collision geom as its bounding box in the geom's own frame (`geom_aabb`).
     let part = |g: usize| {
@@ -75,7 +81,10 @@ pub fn snapshot(env: &Env) -> World {
         .zip(&cs.index.regions)
         .map(|(r, index)| {
             let site = frame(data.site_xpos()[index.site], data.site_xmat()[index.site]);
-            (r.name.clone(), WorldRegion { frame: site, size: r.size, parent: r.parent.clone(), joints: r.joints.clone() })
+            (
+                r.name.clone(),
+                WorldRegion { frame: site, size: r.size, parent: r.parent.clone(), joints: r.joints.clone() },
+            )
         })
         .collect();
     let grip = cs.index.grip_site;
@@ -84,7 +93,9 @@ pub fn snapshot(env: &Env) -> World {
         .keypoints
         .iter()
         .zip(&cs.scene.embodiment.keypoints)
-        .map(|((body, offset), k)| (k.name.clone(), crate::observe::tracks::body_point(env, *body, &(*offset).into()).into()))
+        .map(|((body, offset), k)| {
+            (k.name.clone(), crate::observe::tracks::body_point(env, *body, &(*offset).into()).into())
+        })
         .collect();
     let hand = cs.index.hand_geoms.iter().copied().map(part).collect();
     let base = body_frame(cs.index.base_body).pos;
@@ -101,7 +112,10 @@ mod tests {
         let mut env = fixture::env(0.2);
         env.set_joint("cabinet_1_drawer_joint", -0.16).unwrap();
         let w = super::snapshot(&env);
-        assert_eq!(w.goal.iter().map(|a| (a.predicate.as_str(), a.holds)).collect::<Vec<_>>(), [("on", false), ("open", true)]);
+        assert_eq!(
+            w.goal.iter().map(|a| (a.predicate.as_str(), a.holds)).collect::<Vec<_>>(),
+            [("on", false), ("open", true)]
+        );
         assert_eq!(w.objects.keys().collect::<Vec<_>>(), ["bowl_1", "cabinet_1", "plate_1"]);
         let (bowl, cabinet) = (&w.objects["bowl_1"], &w.objects["cabinet_1"]);
         assert!(bowl.movable && !cabinet.movable);
@@ -113,6 +127,11 @@ mod tests {
         assert_eq!((w.grip.pos, w.grip.mat), (pos, mat));
         assert_eq!(w.keypoints.keys().collect::<Vec<_>>(), ["flange", "tcp"]);
         assert_eq!(w.base, [0.0, 0.0, 0.8], "the fixture's robot0_base");
-        assert!(!w.hand.is_empty() && w.hand.iter().all(|p| p.body.starts_with("robot0_") || p.body.starts_with("gripper0_")), "{:?}", w.hand);
+        assert!(
+            !w.hand.is_empty()
+                && w.hand.iter().all(|p| p.body.starts_with("robot0_") || p.body.starts_with("gripper0_")),
+            "{:?}",
+            w.hand
+        );
     }
 }

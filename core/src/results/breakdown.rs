@@ -66,7 +66,12 @@ fn pct(c: Option<&CategorySummary>, counts: bool) -> String {
 fn write_table(out: &mut String, latex: bool, header: &[String], rows: &[Vec<String>]) {
     if latex {
         let esc = |s: &String| s.replace('_', "\\_").replace('%', "\\%");
-        let _ = writeln!(out, "\\begin{{tabular}}{{l{}}}\n\\toprule\n{} \\\\\n\\midrule", "c".repeat(header.len() - 1), header.iter().map(esc).collect::<Vec<_>>().join(" & "));
+        let _ = writeln!(
+            out,
+            "\\begin{{tabular}}{{l{}}}\n\\toprule\n{} \\\\\n\\midrule",
+            "c".repeat(header.len() - 1),
+            header.iter().map(esc).collect::<Vec<_>>().join(" & ")
+        );
         for r in rows {
             let _ = writeln!(out, "{} \\\\", r.iter().map(esc).collect::<Vec<_>>().join(" & "));
         }
@@ -86,7 +91,9 @@ fn level_rows(s: &Summary) -> Vec<Vec<String>> {
         .iter()
         .map(|dim| {
             let row = &s.by_level[dim];
-            std::iter::once(label(dim).to_string()).chain((1..=5).map(|l| pct(row.get(&format!("L{l}")), true))).collect()
+            std::iter::once(label(dim).to_string())
+                .chain((1..=5).map(|l| pct(row.get(&format!("L{l}")), true)))
+                .collect()
         })
         .collect()
 }
@@ -128,7 +135,10 @@ pub fn tables(s: &Summary, latex: bool) -> String {
         let header: Vec<String> = ["Dimension", "L1", "L2", "L3", "L4", "L5"].map(String::from).to_vec();
         write_table(&mut out, latex, &header, &level_rows(s));
         if !latex {
-            let _ = writeln!(out, "Success rate in % (successes/episodes); levels are LIBERO-Plus's difficulty labels (LIBERO-PRO position shifts: the shift × 10).\n");
+            let _ = writeln!(
+                out,
+                "Success rate in % (successes/episodes); levels are LIBERO-Plus's difficulty labels (LIBERO-PRO position shifts: the shift × 10).\n"
+            );
         }
     }
     if !s.by_base_suite.is_empty() {
@@ -160,7 +170,8 @@ mod tests {
     fn columns_follow_the_papers() {
         let names: Vec<String> = ["UR5", "Camera", "Swap", "Task", "RobotInit", "Object"].map(String::from).to_vec();
         assert_eq!(order(&names), ["Swap", "Object", "Task", "Camera", "RobotInit", "UR5"]);
-        let plus: Vec<String> = ["Sensor Noise", "Objects Layout", "Camera Viewpoints", "Robot Initial States"].map(String::from).to_vec();
+        let plus: Vec<String> =
+            ["Sensor Noise", "Objects Layout", "Camera Viewpoints", "Robot Initial States"].map(String::from).to_vec();
         assert_eq!(order(&plus).iter().map(|n| label(n)).collect::<Vec<_>>(), ["Camera", "Robot", "Noise", "Layout"]);
         let pro: Vec<String> = ["Task", "Distractor", "Semantic", "Position", "Object"].map(String::from).to_vec();
         assert_eq!(order(&pro), ["Object", "Position", "Semantic", "Task", "Distractor"]);

@@ -24,8 +24,10 @@ impl Run {
     /// The run's outcomes on the episodes (task, seed, episode) that `other` finished too, so
     /// a paired comparison pairs each episode with itself.
     fn cells_shared_with(&self, other: &Run) -> Cells {
-        let theirs: HashSet<(&str, u64, usize)> = other.records.iter().filter(|r| r.finished()).map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
-        let shared: Vec<EpisodeResult> = self.records.iter().filter(|r| theirs.contains(&(r.task.as_str(), r.seed, r.episode))).cloned().collect();
+        let theirs: HashSet<(&str, u64, usize)> =
+            other.records.iter().filter(|r| r.finished()).map(|r| (r.task.as_str(), r.seed, r.episode)).collect();
+        let shared: Vec<EpisodeResult> =
+            self.records.iter().filter(|r| theirs.contains(&(r.task.as_str(), r.seed, r.episode))).cloned().collect();
         summary::cells(&self.spec, &shared)
     }
 }
@@ -43,7 +45,12 @@ pub enum References {
 /// The category table (Markdown or LaTeX) with any published rows, per-task rates where the
 /// published rows have them, and, for every run after the first, a line with its paired
 /// difference to the first. `names` relabels the runs (default: each run's policy).
-pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool, refs: References) -> Result<(String, Vec<Summary>), RunDirError> {
+pub fn compare(
+    dirs: &[PathBuf],
+    names: &[String],
+    latex: bool,
+    refs: References,
+) -> Result<(String, Vec<Summary>), RunDirError> {
     let mut runs = Vec::new();
     for (i, d) in dirs.iter().enumerate() {
         let run = RunDir::new(d);
@@ -61,13 +68,23 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool, refs: References
         References::Paper => reference::benchmark_of(&runs[0].spec.suite),
         References::Of(b) => Some(b),
     };
-    let published: Vec<Summary> = benchmark.map(reference::references).unwrap_or_default().iter().map(|r| r.summary()).collect();
+    let published: Vec<Summary> =
+        benchmark.map(reference::references).unwrap_or_default().iter().map(|r| r.summary()).collect();
     let mut summaries: Vec<Summary> = runs.iter().map(|r| r.summary.clone()).collect();
     summaries.extend(published.iter().cloned());
     let mut out = report::comparison(&summaries, latex);
     if let Some(b) = benchmark {
-        let sources: Vec<String> = reference::references(b).into_iter().map(|r| r.source).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
-        let _ = writeln!(out, "\nPublished rows: {}.", if sources.is_empty() { "none for this benchmark".into() } else { sources.join("; ") });
+        let sources: Vec<String> = reference::references(b)
+            .into_iter()
+            .map(|r| r.source)
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        let _ = writeln!(
+            out,
+            "\nPublished rows: {}.",
+            if sources.is_empty() { "none for this benchmark".into() } else { sources.join("; ") }
+        );
     }
     if published.iter().any(|p| !p.tasks.is_empty()) {
         out.push_str(&per_task(&summaries));
@@ -77,9 +94,15 @@ pub fn compare(dirs: &[PathBuf], names: &[String], latex: bool, refs: References
     for run in &runs[1..] {
         let (a, b) = (run.cells_shared_with(base), base.cells_shared_with(run));
         let ids = |s: &RunSpec| s.tasks.iter().map(|t| t.id.clone()).collect::<Vec<_>>();
-        let same_grid = ids(&run.spec) == ids(&base.spec) && run.spec.seeds == base.spec.seeds && run.spec.episodes_per_task == base.spec.episodes_per_task;
+        let same_grid = ids(&run.spec) == ids(&base.spec)
+            && run.spec.seeds == base.spec.seeds
+            && run.spec.episodes_per_task == base.spec.episodes_per_task;
         if !same_grid || a.iter().flatten().all(Vec::is_empty) {
-            let _ = writeln!(out, "\n{} vs {}: different tasks, seeds or episodes; no paired comparison", run.summary.policy, base.summary.policy);
+            let _ = writeln!(
+                out,
+                "\n{} vs {}: different tasks, seeds or episodes; no paired comparison",
+                run.summary.policy, base.summary.policy
+            );
             continue;
         }
         let p = stats::paired(&a, &b, BOOTSTRAP_REPS, 0);
@@ -107,9 +130,16 @@ fn per_task(rows: &[Summary]) -> String {
             }
         }
     }
-    let mut out = format!("\n| Task | {} |\n|---|{}\n", rows.iter().map(|r| r.policy.as_str()).collect::<Vec<_>>().join(" | "), "---|".repeat(rows.len()));
+    let mut out = format!(
+        "\n| Task | {} |\n|---|{}\n",
+        rows.iter().map(|r| r.policy.as_str()).collect::<Vec<_>>().join(" | "),
+        "---|".repeat(rows.len())
+    );
     for id in ids {
-        let cells: Vec<String> = rows.iter().map(|r| r.tasks.iter().find(|t| t.id == id).map_or("–".into(), |t| format!("{:.1}", 100.0 * t.rate))).collect();
+        let cells: Vec<String> = rows
+            .iter()
+            .map(|r| r.tasks.iter().find(|t| t.id == id).map_or("–".into(), |t| format!("{:.1}", 100.0 * t.rate)))
+            .collect();
         let _ = writeln!(out, "| {id} | {} |", cells.join(" | "));
     }
     out

@@ -41,7 +41,11 @@ impl<'a> Grid<'a> {
     /// Every cell of the whole run, whatever its shard, in the order `eval` walks them.
     pub fn all(&self) -> impl Iterator<Item = Cell<'a>> + 'a {
         let spec = self.spec;
-        spec.tasks.iter().flat_map(move |task| spec.seeds.iter().flat_map(move |&seed| (0..spec.episodes_per_task).map(move |episode| Cell { task, seed, episode })))
+        spec.tasks.iter().flat_map(move |task| {
+            spec.seeds
+                .iter()
+                .flat_map(move |&seed| (0..spec.episodes_per_task).map(move |episode| Cell { task, seed, episode }))
+        })
     }
 
     /// The cells this run holds: all of them, or its shard's.
@@ -97,7 +101,15 @@ mod tests {
         let tasks = caps
             .iter()
             .enumerate()
-            .map(|(i, &max_steps)| TaskEntry { id: format!("t{i}"), category: None, embodiment: "panda".into(), max_steps, base_suite: None, dimension: None, level: None })
+            .map(|(i, &max_steps)| TaskEntry {
+                id: format!("t{i}"),
+                category: None,
+                embodiment: "panda".into(),
+                max_steps,
+                base_suite: None,
+                dimension: None,
+                level: None,
+            })
             .collect();
         RunSpec {
             policy: "zero".into(),
@@ -126,7 +138,10 @@ mod tests {
             let mut loads = Vec::new();
             for k in 1..=n {
                 let s = sharded(&whole, k, n);
-                let cells: Vec<_> = Grid::new(&s).cells().map(|c| ((c.task.id.clone(), c.seed, c.episode), c.task.max_steps + 10)).collect();
+                let cells: Vec<_> = Grid::new(&s)
+                    .cells()
+                    .map(|c| ((c.task.id.clone(), c.seed, c.episode), c.task.max_steps + 10))
+                    .collect();
                 loads.push(cells.iter().map(|(_, c)| *c as f64).sum::<f64>());
                 union.extend(cells.into_iter().map(|(c, _)| c));
             }
@@ -144,6 +159,10 @@ mod tests {
         let b: Vec<usize> = (1..=5).map(|k| Grid::new(&sharded(&whole, k, 5)).len()).collect();
         assert_eq!(a, b);
         assert_eq!(a.iter().sum::<usize>(), 2);
-        assert!(Grid::new(&whole).holds("t1", 0, 0) && !Grid::new(&whole).holds("t1", 0, 1) && !Grid::new(&whole).holds("t9", 0, 0));
+        assert!(
+            Grid::new(&whole).holds("t1", 0, 0)
+                && !Grid::new(&whole).holds("t1", 0, 1)
+                && !Grid::new(&whole).holds("t9", 0, 0)
+        );
     }
 }

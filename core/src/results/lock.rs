@@ -12,7 +12,9 @@ pub const LOCK_FILE: &str = "lock";
 
 #[derive(Debug, thiserror::Error)]
 pub enum LockError {
-    #[error("{dir} is in use by another writer (process {pid} on {host}, see {dir}/{LOCK_FILE}); wait for it, or delete that file if the process is gone")]
+    #[error(
+        "{dir} is in use by another writer (process {pid} on {host}, see {dir}/{LOCK_FILE}); wait for it, or delete that file if the process is gone"
+    )]
     Held { dir: PathBuf, host: String, pid: String },
     #[error("{path}: {detail}")]
     Io { path: PathBuf, detail: String },
@@ -26,7 +28,11 @@ pub struct DirLock {
 
 /// This machine's name, as the lock records it.
 fn host() -> String {
-    fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_string()).ok().filter(|h| !h.is_empty()).unwrap_or_else(|| "localhost".into())
+    fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .ok()
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "localhost".into())
 }
 
 impl DirLock {
@@ -42,7 +48,9 @@ impl DirLock {
         for _ in 0..2 {
             match OpenOptions::new().write(true).create_new(true).open(&path) {
                 Ok(mut f) => {
-                    f.write_all(format!("{} {here}\n", std::process::id()).as_bytes()).and_then(|_| f.sync_data()).map_err(io(&path))?;
+                    f.write_all(format!("{} {here}\n", std::process::id()).as_bytes())
+                        .and_then(|_| f.sync_data())
+                        .map_err(io(&path))?;
                     return Ok(DirLock { path });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {

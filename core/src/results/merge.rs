@@ -25,7 +25,9 @@ pub enum MergeError {
     NotSameRun { dir: PathBuf, first: PathBuf, detail: String },
     #[error("{dir} was recorded on another simulator, data or protocol than {first}: {detail}")]
     Drift { dir: PathBuf, first: PathBuf, detail: String },
-    #[error("{first} and {second} record different outcomes of {task}, seed {seed}, episode {episode}; remove the wrong one")]
+    #[error(
+        "{first} and {second} record different outcomes of {task}, seed {seed}, episode {episode}; remove the wrong one"
+    )]
     Conflict { first: PathBuf, second: PathBuf, task: String, seed: u64, episode: usize },
 }
 
@@ -69,7 +71,11 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<Merged, MergeError> {
             None => base = Some((whole, fingerprint.clone())),
             Some((b, bf)) => {
                 if *b != whole {
-                    return Err(MergeError::NotSameRun { dir: dir.clone(), first: first_dir.clone(), detail: differences(b, &whole) });
+                    return Err(MergeError::NotSameRun {
+                        dir: dir.clone(),
+                        first: first_dir.clone(),
+                        detail: differences(b, &whole),
+                    });
                 }
                 match (bf, &fingerprint) {
                     (Some(a), Some(f)) => {
@@ -88,7 +94,13 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<Merged, MergeError> {
             let key = (r.task.clone(), r.seed, r.episode);
             match kept.get(&key) {
                 Some((j, old)) if old.finished() && r.finished() && !same_outcome(old, &r) => {
-                    return Err(MergeError::Conflict { first: dirs[*j].clone(), second: dir.clone(), task: r.task, seed: r.seed, episode: r.episode });
+                    return Err(MergeError::Conflict {
+                        first: dirs[*j].clone(),
+                        second: dir.clone(),
+                        task: r.task,
+                        seed: r.seed,
+                        episode: r.episode,
+                    });
                 }
                 Some((_, old)) if old.finished() || !r.finished() => {}
                 _ => {
@@ -105,7 +117,8 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<Merged, MergeError> {
         let key = (c.task.id.clone(), c.seed, c.episode);
         let why = match kept.remove(&key) {
             Some((_, r)) => {
-                let why = (!r.finished()).then(|| format!("not run ({})", r.error_kind.map_or("unknown", |k| k.name())));
+                let why =
+                    (!r.finished()).then(|| format!("not run ({})", r.error_kind.map_or("unknown", |k| k.name())));
                 records.push(r);
                 why
             }
@@ -135,8 +148,29 @@ mod tests {
     use crate::task::variation::RobotInitMode;
 
     fn spec(shard: Option<Shard>) -> RunSpec {
-        let tasks = (0..3).map(|i| TaskEntry { id: format!("t{i}"), category: None, embodiment: "panda".into(), max_steps: 100 * (i + 1), base_suite: None, dimension: None, level: None }).collect();
-        RunSpec { policy: "zero".into(), suite: "s".into(), tasks, seeds: vec![0, 1], episodes_per_task: 2, wait_steps: 10, replan: 5, protocol: "openpi".into(), robot_init: RobotInitMode::Perturbed, shard }
+        let tasks = (0..3)
+            .map(|i| TaskEntry {
+                id: format!("t{i}"),
+                category: None,
+                embodiment: "panda".into(),
+                max_steps: 100 * (i + 1),
+                base_suite: None,
+                dimension: None,
+                level: None,
+            })
+            .collect();
+        RunSpec {
+            policy: "zero".into(),
+            suite: "s".into(),
+            tasks,
+            seeds: vec![0, 1],
+            episodes_per_task: 2,
+            wait_steps: 10,
+            replan: 5,
+            protocol: "openpi".into(),
+            robot_init: RobotInitMode::Perturbed,
+            shard,
+        }
     }
 
     fn tmp(name: &str) -> PathBuf {
@@ -147,7 +181,13 @@ mod tests {
 
     fn outcome(task: &str, seed: u64, episode: usize) -> EpisodeResult {
         let success = (seed as usize + episode + task.len()) % 2 == 0;
-        EpisodeResult { success, steps: 5, error: None, error_kind: None, ..EpisodeResult::failed(task, seed, episode, episode, EpisodeError::new(ErrorKind::Internal, "")) }
+        EpisodeResult {
+            success,
+            steps: 5,
+            error: None,
+            error_kind: None,
+            ..EpisodeResult::failed(task, seed, episode, episode, EpisodeError::new(ErrorKind::Internal, ""))
+        }
     }
 
     /// Shard `k` of 3 recorded as a run directory, with every one of its episodes.
@@ -171,12 +211,16 @@ mod tests {
         assert!(m.missing.is_empty() && m.warnings.is_empty());
         let merged = RunDir::new(&root.join("merged"));
         assert_eq!(merged.spec().unwrap(), spec(None));
-        let whole: Vec<EpisodeResult> = Grid::new(&spec(None)).all().map(|c| outcome(&c.task.id, c.seed, c.episode)).collect();
+        let whole: Vec<EpisodeResult> =
+            Grid::new(&spec(None)).all().map(|c| outcome(&c.task.id, c.seed, c.episode)).collect();
         assert_eq!(merged.records(&spec(None)).unwrap(), whole);
         assert!(matches!(merge(&root.join("merged"), &dirs), Err(MergeError::OutExists(_))));
         // Shard 2 lost: its episodes are listed as having no record.
         let m = merge(&root.join("partial"), &[dirs[0].clone(), dirs[2].clone()]).unwrap();
-        let lost: Vec<(String, u64, usize)> = Grid::new(&spec(Some(Shard { index: 2, count: 3 }))).cells().map(|c| (c.task.id.clone(), c.seed, c.episode)).collect();
+        let lost: Vec<(String, u64, usize)> = Grid::new(&spec(Some(Shard { index: 2, count: 3 })))
+            .cells()
+            .map(|c| (c.task.id.clone(), c.seed, c.episode))
+            .collect();
         assert_eq!(m.missing.iter().map(|x| (x.task.clone(), x.seed, x.episode)).collect::<Vec<_>>(), lost);
         assert!(m.missing.iter().all(|x| x.why == "no record"));
         std::fs::remove_dir_all(&root).unwrap();
@@ -187,7 +231,9 @@ mod tests {
         let root = tmp("refused");
         let a = shard(&root, 1, 0);
         let other = root.join("other");
-        RunDir::new(&other).prepare(&RunSpec { replan: 8, ..spec(Some(Shard { index: 2, count: 3 })) }, None, false).unwrap();
+        RunDir::new(&other)
+            .prepare(&RunSpec { replan: 8, ..spec(Some(Shard { index: 2, count: 3 })) }, None, false)
+            .unwrap();
         let err = merge(&root.join("m1"), &[a.clone(), other]).unwrap_err().to_string();
         assert!(err.contains("not a shard of the same run") && err.contains("replan 5 there, 8 now"), "{err}");
         // The same shard run twice with a different outcome for one episode.
@@ -197,7 +243,10 @@ mod tests {
         std::fs::copy(b.join("run.json"), again.join("run.json")).unwrap();
         let one = spec(Some(Shard { index: 1, count: 3 }));
         let c = Grid::new(&one).cells().next().unwrap();
-        let flipped = EpisodeResult { success: !outcome(&c.task.id, c.seed, c.episode).success, ..outcome(&c.task.id, c.seed, c.episode) };
+        let flipped = EpisodeResult {
+            success: !outcome(&c.task.id, c.seed, c.episode).success,
+            ..outcome(&c.task.id, c.seed, c.episode)
+        };
         RunDir::new(&again).appender().unwrap().append(&flipped).unwrap();
         let err = merge(&root.join("m2"), &[b, again]).unwrap_err().to_string();
         assert!(err.contains("record different outcomes of t0, seed 0, episode 0"), "{err}");

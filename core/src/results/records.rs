@@ -108,7 +108,8 @@ impl EpisodeResult {
 
     /// Whether two records of one episode tell the same outcome.
     pub(super) fn agrees(&self, other: &EpisodeResult) -> bool {
-        (self.success, self.steps, self.init_index, self.error_kind) == (other.success, other.steps, other.init_index, other.error_kind)
+        (self.success, self.steps, self.init_index, self.error_kind)
+            == (other.success, other.steps, other.init_index, other.error_kind)
     }
 
     /// An episode that ended before it ran (or with nothing but an error).
@@ -144,7 +145,8 @@ impl Shard {
     pub fn parse(text: &str) -> Result<Shard, String> {
         let bad = || format!("--shard {text}: expected K/N with 1 ≤ K ≤ N (e.g. 2/8), or auto");
         let (k, n) = text.split_once('/').ok_or_else(bad)?;
-        let (index, count) = (k.trim().parse::<usize>().map_err(|_| bad())?, n.trim().parse::<usize>().map_err(|_| bad())?);
+        let (index, count) =
+            (k.trim().parse::<usize>().map_err(|_| bad())?, n.trim().parse::<usize>().map_err(|_| bad())?);
         if index == 0 || index > count {
             return Err(bad());
         }

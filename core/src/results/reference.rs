@@ -121,10 +121,14 @@ mod tests {
     #[test]
     fn every_benchmark_has_its_published_rows() {
         let integral = references("integral");
-        assert_eq!(integral.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(), ["pi0.5 (TrAct paper)", "VLAT (TrAct paper)", "VLAT+AWM (TrAct paper)", "TrAct (TrAct paper)"]);
+        assert_eq!(
+            integral.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(),
+            ["pi0.5 (TrAct paper)", "VLAT (TrAct paper)", "VLAT+AWM (TrAct paper)", "TrAct (TrAct paper)"]
+        );
         let tract = &integral[3];
         assert_eq!((tract.overall, tract.categories["UR5"], tract.tasks.len()), (0.55, 0.5, 20));
-        let ids: Vec<String> = crate::task::Registry::builtin().tasks("integral").unwrap().into_iter().map(|t| t.id).collect();
+        let ids: Vec<String> =
+            crate::task::Registry::builtin().tasks("integral").unwrap().into_iter().map(|t| t.id).collect();
         assert!(tract.tasks.keys().all(|k| ids.contains(k)), "per-task rows name LIBERO-INTEGRAL's ids");
         let plus = references("plus");
         assert_eq!(plus.len(), 11);

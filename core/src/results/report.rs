@@ -5,9 +5,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::results::{breakdown, prediction};
 use crate::results::run_dir::{RunDir, RunDirError};
 use crate::results::summary::{self, Summary};
+use crate::results::{breakdown, prediction};
 
 fn pct(v: f64) -> String {
     if v.is_nan() { "–".into() } else { format!("{:.1}", 100.0 * v) }
@@ -31,10 +31,22 @@ pub fn markdown(s: &Summary) -> String {
     );
     let _ = writeln!(out, "## By category\n");
     let names = breakdown::order(s.categories.keys());
-    let _ = writeln!(out, "| Policy | {} | Overall |", names.iter().map(|n| breakdown::label(n)).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(
+        out,
+        "| Policy | {} | Overall |",
+        names.iter().map(|n| breakdown::label(n)).collect::<Vec<_>>().join(" | ")
+    );
     let _ = writeln!(out, "|---|{}---|", "---|".repeat(names.len()));
-    let cells: Vec<String> = names.iter().map(|n| &s.categories[n]).map(|c| if s.seeds.len() > 1 { format!("{} ± {}", pct(c.rate), pct(c.se)) } else { pct(c.rate) }).collect();
-    let overall = if s.seeds.len() > 1 { format!("{} ± {}", pct(s.overall.rate), pct(s.overall.se)) } else { pct(s.overall.rate) };
+    let cells: Vec<String> = names
+        .iter()
+        .map(|n| &s.categories[n])
+        .map(|c| if s.seeds.len() > 1 { format!("{} ± {}", pct(c.rate), pct(c.se)) } else { pct(c.rate) })
+        .collect();
+    let overall = if s.seeds.len() > 1 {
+        format!("{} ± {}", pct(s.overall.rate), pct(s.overall.se))
+    } else {
+        pct(s.overall.rate)
+    };
     let _ = writeln!(out, "| {} | {} | {} |\n", s.policy, cells.join(" | "), overall);
     let _ = writeln!(out, "Success rate in %, mean ± standard error across seeds.\n");
     let _ = writeln!(
@@ -59,12 +71,18 @@ pub fn markdown(s: &Summary) -> String {
         let _ = writeln!(out, "Episodes that ended in an error, by kind: {}.\n", kinds.join(", "));
     }
     if let (Some(all), Some(server)) = (s.seconds_per_episode, s.server_seconds_per_episode) {
-        let _ = writeln!(out, "Time per episode: {all:.1} s, of which the policy server inferred {server:.1} s (its `server_timing`).\n");
+        let _ = writeln!(
+            out,
+            "Time per episode: {all:.1} s, of which the policy server inferred {server:.1} s (its `server_timing`).\n"
+        );
     }
     let not_run: usize = s.tasks.iter().map(|t| t.not_run).sum();
     if not_run > 0 {
         let what = if not_run == 1 { "1 episode was".to_string() } else { format!("{not_run} episodes were") };
-        let _ = writeln!(out, "**{what} not run** (the infrastructure failed: see the kinds above); left out of every rate; `eval --resume` runs them.\n");
+        let _ = writeln!(
+            out,
+            "**{what} not run** (the infrastructure failed: see the kinds above); left out of every rate; `eval --resume` runs them.\n"
+        );
     }
     out.push_str(&breakdown::tables(s, false));
     if let Some(p) = &s.world_model {
@@ -73,7 +91,8 @@ pub fn markdown(s: &Summary) -> String {
         out.push_str(&prediction::markdown(name, p));
     }
     let _ = writeln!(out, "## By task\n");
-    let _ = writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors | Not run |");
+    let _ =
+        writeln!(out, "| Task | Category | Embodiment | Successes | Rate | Wilson 95% | Per seed | Errors | Not run |");
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
     for t in &s.tasks {
         let _ = writeln!(
@@ -98,7 +117,9 @@ pub fn markdown(s: &Summary) -> String {
 }
 
 pub fn csv(s: &Summary) -> String {
-    let mut out = String::from("task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run,base_suite,dimension,level\n");
+    let mut out = String::from(
+        "task,category,embodiment,successes,episodes,rate,wilson_lo,wilson_hi,errors,not_run,base_suite,dimension,level\n",
+    );
     for t in &s.tasks {
         let _ = writeln!(
             out,
@@ -129,7 +150,10 @@ fn latex_escape(s: &str) -> String {
 pub fn comparison(runs: &[Summary], latex: bool) -> String {
     let names = breakdown::order(runs.iter().flat_map(|s| s.categories.keys()));
     let value = |s: &Summary, name: &str| s.categories.get(name).map(|c| (c.rate, c.se));
-    let best: Vec<f64> = names.iter().map(|n| runs.iter().filter_map(|s| value(s, n).map(|v| v.0)).fold(f64::NEG_INFINITY, f64::max)).collect();
+    let best: Vec<f64> = names
+        .iter()
+        .map(|n| runs.iter().filter_map(|s| value(s, n).map(|v| v.0)).fold(f64::NEG_INFINITY, f64::max))
+        .collect();
     let best_overall = runs.iter().map(|s| s.overall.rate).fold(f64::NEG_INFINITY, f64::max);
     let fmt = |v: Option<(f64, f64)>, best: f64, seeds: usize| -> String {
         let Some((r, se)) = v else { return "–".into() };
@@ -144,9 +168,17 @@ pub fn comparison(runs: &[Summary], latex: bool) -> String {
     let mut out = String::new();
     if latex {
         let _ = writeln!(out, "\\begin{{tabular}}{{l{}c}}\n\\toprule", "c".repeat(names.len()));
-        let _ = writeln!(out, "Policy & {} & Overall \\\\\n\\midrule", names.iter().map(|n| latex_escape(breakdown::label(n))).collect::<Vec<_>>().join(" & "));
+        let _ = writeln!(
+            out,
+            "Policy & {} & Overall \\\\\n\\midrule",
+            names.iter().map(|n| latex_escape(breakdown::label(n))).collect::<Vec<_>>().join(" & ")
+        );
     } else {
-        let _ = writeln!(out, "| Policy | {} | Overall |", names.iter().map(|n| breakdown::label(n)).collect::<Vec<_>>().join(" | "));
+        let _ = writeln!(
+            out,
+            "| Policy | {} | Overall |",
+            names.iter().map(|n| breakdown::label(n)).collect::<Vec<_>>().join(" | ")
+        );
         let _ = writeln!(out, "|---|{}---|", "---|".repeat(names.len()));
     }
     for s in runs {
@@ -172,11 +204,22 @@ pub fn svg_chart(runs: &[Summary]) -> String {
     let (w, h, left, bottom, top) = (120.0 * names.len() as f64 + 80.0, 360.0, 60.0, 60.0, 40.0);
     let plot_h = h - bottom - top;
     let y = |v: f64| top + plot_h * (1.0 - v.clamp(0.0, 1.0));
-    let mut out = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n");
+    let mut out = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n"
+    );
     let _ = writeln!(out, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
     for tick in 0..=5 {
         let v = tick as f64 / 5.0;
-        let _ = writeln!(out, "<line x1=\"{left}\" x2=\"{}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}%</text>", w - 20.0, y(v), y(v), left - 6.0, y(v) + 4.0, tick * 20);
+        let _ = writeln!(
+            out,
+            "<line x1=\"{left}\" x2=\"{}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}%</text>",
+            w - 20.0,
+            y(v),
+            y(v),
+            left - 6.0,
+            y(v) + 4.0,
+            tick * 20
+        );
     }
     let group = 120.0;
     let bar = (group - 30.0) / runs.len().max(1) as f64;
@@ -194,19 +237,55 @@ pub fn svg_chart(runs: &[Summary]) -> String {
                 continue;
             }
             let x = x0 + bar * j as f64;
-            let _ = writeln!(out, "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{}\"/>", y(r), bar - 4.0, y(0.0) - y(r), COLORS[j % COLORS.len()]);
+            let _ = writeln!(
+                out,
+                "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{}\"/>",
+                y(r),
+                bar - 4.0,
+                y(0.0) - y(r),
+                COLORS[j % COLORS.len()]
+            );
             let cx = x + (bar - 4.0) / 2.0;
-            let _ = writeln!(out, "<line x1=\"{cx:.1}\" x2=\"{cx:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\"/>", y(ci[0]), y(ci[1]));
+            let _ = writeln!(
+                out,
+                "<line x1=\"{cx:.1}\" x2=\"{cx:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\"/>",
+                y(ci[0]),
+                y(ci[1])
+            );
             for v in ci {
-                let _ = writeln!(out, "<line x1=\"{:.1}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\"/>", cx - 4.0, cx + 4.0, y(v), y(v));
+                let _ = writeln!(
+                    out,
+                    "<line x1=\"{:.1}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\"/>",
+                    cx - 4.0,
+                    cx + 4.0,
+                    y(v),
+                    y(v)
+                );
             }
         }
-        let _ = writeln!(out, "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>", x0 + (group - 30.0) / 2.0, h - bottom + 18.0, breakdown::label(name));
+        let _ = writeln!(
+            out,
+            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>",
+            x0 + (group - 30.0) / 2.0,
+            h - bottom + 18.0,
+            breakdown::label(name)
+        );
     }
     for (j, s) in runs.iter().enumerate() {
-        let _ = writeln!(out, "<rect x=\"{:.1}\" y=\"10\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{:.1}\" y=\"21\">{}</text>", left + 160.0 * j as f64, COLORS[j % COLORS.len()], left + 16.0 + 160.0 * j as f64, s.policy);
+        let _ = writeln!(
+            out,
+            "<rect x=\"{:.1}\" y=\"10\" width=\"12\" height=\"12\" fill=\"{}\"/><text x=\"{:.1}\" y=\"21\">{}</text>",
+            left + 160.0 * j as f64,
+            COLORS[j % COLORS.len()],
+            left + 16.0 + 160.0 * j as f64,
+            s.policy
+        );
     }
-    let _ = writeln!(out, "<text x=\"{left}\" y=\"{:.1}\">Success by category; whiskers: Wilson 95% (Overall: bootstrap 95%)</text>", h - 12.0);
+    let _ = writeln!(
+        out,
+        "<text x=\"{left}\" y=\"{:.1}\">Success by category; whiskers: Wilson 95% (Overall: bootstrap 95%)</text>",
+        h - 12.0
+    );
     out.push_str("</svg>\n");
     out
 }

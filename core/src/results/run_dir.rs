@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::records::{EpisodeResult, RunSpec};
 use super::fingerprint::Fingerprint;
 use super::grid::Grid;
 use super::lock::{DirLock, LockError};
+use super::records::{EpisodeResult, RunSpec};
 
 pub const EPISODES_FILE: &str = "episodes.jsonl";
 pub const RUN_FILE: &str = "run.json";
@@ -34,7 +34,9 @@ pub enum RunDirError {
     Corrupt { path: PathBuf, line: usize, detail: String },
     #[error("{path}:{line}: {detail}, which is not in this run's grid (run.json)")]
     OutOfGrid { path: PathBuf, line: usize, detail: String },
-    #[error("{path}: lines {first} and {second} record different outcomes of {task}, seed {seed}, episode {episode}; remove the wrong one")]
+    #[error(
+        "{path}: lines {first} and {second} record different outcomes of {task}, seed {seed}, episode {episode}; remove the wrong one"
+    )]
     Conflict { path: PathBuf, first: usize, second: usize, task: String, seed: u64, episode: usize },
     #[error(transparent)]
     Locked(#[from] LockError),
@@ -96,7 +98,8 @@ impl RunDir {
     pub fn write_spec(&self, spec: &RunSpec, fingerprint: Option<&Fingerprint>) -> Result<(), RunDirError> {
         fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
         let path = self.dir.join(RUN_FILE);
-        let text = serde_json::to_string_pretty(&RunFile { spec: spec.clone(), fingerprint: fingerprint.cloned() }).expect("run file serializes");
+        let text = serde_json::to_string_pretty(&RunFile { spec: spec.clone(), fingerprint: fingerprint.cloned() })
+            .expect("run file serializes");
         write_synced(&path, text.as_bytes()).map_err(io(&path))
     }
 
@@ -128,7 +131,11 @@ impl RunDir {
             if line.iter().all(u8::is_ascii_whitespace) {
                 continue;
             }
-            let record = serde_json::from_slice(line).map_err(|e| RunDirError::Corrupt { path: path.clone(), line: i + 1, detail: e.to_string() })?;
+            let record = serde_json::from_slice(line).map_err(|e| RunDirError::Corrupt {
+                path: path.clone(),
+                line: i + 1,
+                detail: e.to_string(),
+            })?;
             out.push((i + 1, record));
         }
         Ok((out, torn))
@@ -174,7 +181,14 @@ impl RunDir {
                     if !old.finished() {
                         kept[k] = (line, r);
                     } else if r.finished() && !old.agrees(&r) {
-                        return Err(RunDirError::Conflict { path, first: *first, second: line, task: r.task, seed: r.seed, episode: r.episode });
+                        return Err(RunDirError::Conflict {
+                            path,
+                            first: *first,
+                            second: line,
+                            task: r.task,
+                            seed: r.seed,
+                            episode: r.episode,
+                        });
                     }
                 }
             }
@@ -186,7 +200,12 @@ impl RunDir {
     /// last line of `episodes.jsonl` aside (to [`TORN_FILE`], so nothing is ever appended to a
     /// fragment) and returns the episodes recorded so far (only with `resume`; results of any
     /// other run, or of the same run on another simulator, data or protocol, are refused).
-    pub fn prepare(&self, spec: &RunSpec, fingerprint: Option<&Fingerprint>, resume: bool) -> Result<Prepared, RunDirError> {
+    pub fn prepare(
+        &self,
+        spec: &RunSpec,
+        fingerprint: Option<&Fingerprint>,
+        resume: bool,
+    ) -> Result<Prepared, RunDirError> {
         fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
         let run_path = self.dir.join(RUN_FILE);
         let (lines, torn) = self.lines()?;
@@ -223,7 +242,10 @@ impl RunDir {
         let cut = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
         let torn_path = self.dir.join(TORN_FILE);
         let mut torn = OpenOptions::new().create(true).append(true).open(&torn_path).map_err(io(&torn_path))?;
-        torn.write_all(&bytes[cut..]).and_then(|_| torn.write_all(b"\n")).and_then(|_| torn.sync_data()).map_err(io(&torn_path))?;
+        torn.write_all(&bytes[cut..])
+            .and_then(|_| torn.write_all(b"\n"))
+            .and_then(|_| torn.sync_data())
+            .map_err(io(&torn_path))?;
         let file = OpenOptions::new().write(true).open(&path).map_err(io(&path))?;
         file.set_len(cut as u64).and_then(|_| file.sync_data()).map_err(io(&path))
     }
@@ -303,13 +325,32 @@ pub(crate) fn differences(old: &RunSpec, new: &RunSpec) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::results::records::TaskEntry;
     use crate::error::{EpisodeError, ErrorKind};
+    use crate::results::records::TaskEntry;
     use crate::task::variation::RobotInitMode;
 
     fn spec() -> RunSpec {
-        let task = TaskEntry { id: "t".into(), category: None, embodiment: "panda".into(), max_steps: 10, base_suite: None, dimension: None, level: None };
-        RunSpec { policy: "zero".into(), suite: "s".into(), tasks: vec![task], seeds: vec![0], episodes_per_task: 2, wait_steps: 10, replan: 5, protocol: "openpi".into(), robot_init: RobotInitMode::Perturbed, shard: None }
+        let task = TaskEntry {
+            id: "t".into(),
+            category: None,
+            embodiment: "panda".into(),
+            max_steps: 10,
+            base_suite: None,
+            dimension: None,
+            level: None,
+        };
+        RunSpec {
+            policy: "zero".into(),
+            suite: "s".into(),
+            tasks: vec![task],
+            seeds: vec![0],
+            episodes_per_task: 2,
+            wait_steps: 10,
+            replan: 5,
+            protocol: "openpi".into(),
+            robot_init: RobotInitMode::Perturbed,
+            shard: None,
+        }
     }
 
     fn dir(name: &str) -> RunDir {
@@ -319,7 +360,13 @@ mod tests {
     }
 
     fn done(episode: usize, success: bool) -> EpisodeResult {
-        EpisodeResult { success, steps: 7, error: None, error_kind: None, ..EpisodeResult::failed("t", 0, episode, 0, EpisodeError::new(ErrorKind::Internal, "")) }
+        EpisodeResult {
+            success,
+            steps: 7,
+            error: None,
+            error_kind: None,
+            ..EpisodeResult::failed("t", 0, episode, 0, EpisodeError::new(ErrorKind::Internal, ""))
+        }
     }
 
     fn append_raw(run: &RunDir, bytes: &[u8]) {
@@ -359,12 +406,19 @@ mod tests {
         a.append(&done(1, false)).unwrap();
         a.append(&done(1, false)).unwrap();
         let records = run.records(&spec()).unwrap();
-        assert_eq!(records.iter().map(|r| (r.episode, r.success, r.finished())).collect::<Vec<_>>(), [(0, true, true), (1, false, true)]);
+        assert_eq!(
+            records.iter().map(|r| (r.episode, r.success, r.finished())).collect::<Vec<_>>(),
+            [(0, true, true), (1, false, true)]
+        );
         a.append(&done(1, true)).unwrap();
         let err = run.records(&spec()).unwrap_err().to_string();
         assert!(err.contains("lines 3 and 5 record different outcomes of t, seed 0, episode 1"), "{err}");
         a.append(&EpisodeResult { seed: 9, ..done(0, true) }).unwrap();
-        fs::write(run.dir.join(EPISODES_FILE), serde_json::to_string(&EpisodeResult { seed: 9, ..done(0, true) }).unwrap() + "\n").unwrap();
+        fs::write(
+            run.dir.join(EPISODES_FILE),
+            serde_json::to_string(&EpisodeResult { seed: 9, ..done(0, true) }).unwrap() + "\n",
+        )
+        .unwrap();
         let err = run.records(&spec()).unwrap_err().to_string();
         assert!(err.contains(":1: seed 9, which is not in this run's grid"), "{err}");
         fs::remove_dir_all(&run.dir).unwrap();
@@ -376,7 +430,10 @@ mod tests {
         run.prepare(&spec(), None, false).unwrap();
         run.appender().unwrap().append(&done(0, true)).unwrap();
         // /dev/full fails every write with ENOSPC, as a full disk does.
-        let mut full = Appender { path: PathBuf::from("/dev/full"), file: OpenOptions::new().append(true).open("/dev/full").unwrap() };
+        let mut full = Appender {
+            path: PathBuf::from("/dev/full"),
+            file: OpenOptions::new().append(true).open("/dev/full").unwrap(),
+        };
         let err = full.append(&done(1, true)).unwrap_err().to_string();
         assert!(err.starts_with("/dev/full: ") && err.contains("No space left"), "{err}");
         let Prepared { existing, torn, .. } = run.prepare(&spec(), None, true).unwrap();

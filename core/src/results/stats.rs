@@ -23,8 +23,8 @@ pub fn wilson(k: usize, n: usize) -> [f64; 2] {
 /// Two-sided 95% Student t quantile for `df` degrees of freedom.
 pub fn t95(df: usize) -> f64 {
     const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101,
-        2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
     ];
     match df {
         0 => f64::INFINITY,
@@ -36,7 +36,8 @@ pub fn t95(df: usize) -> f64 {
             let g1 = (z.powi(3) + z) / 4.0;
             let g2 = (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / 96.0;
             let g3 = (3.0 * z.powi(7) + 19.0 * z.powi(5) + 17.0 * z.powi(3) - 15.0 * z) / 384.0;
-            let g4 = (79.0 * z.powi(9) + 776.0 * z.powi(7) + 1482.0 * z.powi(5) - 1920.0 * z.powi(3) - 945.0 * z) / 92160.0;
+            let g4 =
+                (79.0 * z.powi(9) + 776.0 * z.powi(7) + 1482.0 * z.powi(5) - 1920.0 * z.powi(3) - 945.0 * z) / 92160.0;
             z + g1 / v + g2 / v.powi(2) + g3 / v.powi(3) + g4 / v.powi(4)
         }
     }
@@ -217,12 +218,31 @@ pub fn paired(a: &Cells, b: &Cells, reps: usize, seed: u64) -> Paired {
         .filter_map(|(ta, tb)| {
             let xa: Vec<f64> = ta.iter().filter(|c| !c.is_empty()).map(|c| cell_rate(c)).collect();
             let xb: Vec<f64> = tb.iter().filter(|c| !c.is_empty()).map(|c| cell_rate(c)).collect();
-            let u: f64 = xa.iter().map(|x| xb.iter().map(|y| if x > y { 1.0 } else if x == y { 0.5 } else { 0.0 }).sum::<f64>()).sum();
+            let u: f64 = xa
+                .iter()
+                .map(|x| {
+                    xb.iter()
+                        .map(|y| {
+                            if x > y {
+                                1.0
+                            } else if x == y {
+                                0.5
+                            } else {
+                                0.0
+                            }
+                        })
+                        .sum::<f64>()
+                })
+                .sum();
             (!xa.is_empty() && !xb.is_empty()).then(|| u / (xa.len() * xb.len()) as f64)
         })
         .collect();
     let poi = per_task.iter().sum::<f64>() / per_task.len().max(1) as f64;
-    Paired { difference: suite_mean(a) - suite_mean(b), ci95: [percentile(&diffs, 0.025), percentile(&diffs, 0.975)], probability_of_improvement: poi }
+    Paired {
+        difference: suite_mean(a) - suite_mean(b),
+        ci95: [percentile(&diffs, 0.025), percentile(&diffs, 0.975)],
+        probability_of_improvement: poi,
+    }
 }
 
 #[cfg(test)]
@@ -257,7 +277,14 @@ mod tests {
     #[test]
     fn wilson_matches_reference_values() {
         // shared/research/protocols.md §4.2
-        for (k, n, lo, hi) in [(49, 50, 0.8950, 0.9965), (50, 50, 0.9287, 1.0), (45, 50, 0.7864, 0.9565), (0, 50, 0.0, 0.0713), (9, 10, 0.5958, 0.9821), (462, 500, 0.8974, 0.9441)] {
+        for (k, n, lo, hi) in [
+            (49, 50, 0.8950, 0.9965),
+            (50, 50, 0.9287, 1.0),
+            (45, 50, 0.7864, 0.9565),
+            (0, 50, 0.0, 0.0713),
+            (9, 10, 0.5958, 0.9821),
+            (462, 500, 0.8974, 0.9441),
+        ] {
             let [l, h] = wilson(k, n);
             assert!(close(l, lo, 5e-5) && close(h, hi, 5e-5), "{k}/{n}: [{l:.4}, {h:.4}]");
         }

@@ -6,9 +6,9 @@ use std::collections::{BTreeMap, HashMap};
 
 use serde::{Deserialize, Serialize};
 
-use crate::results::records::{EpisodeResult, RunSpec, TaskEntry};
 use crate::results::fingerprint::Fingerprint;
 use crate::results::prediction::{self, PredictionSummary};
+use crate::results::records::{EpisodeResult, RunSpec, TaskEntry};
 use crate::results::stats::{self, Cells};
 
 pub const BOOTSTRAP_REPS: usize = 10_000;
@@ -131,7 +131,9 @@ pub fn cells(spec: &RunSpec, episodes: &[EpisodeResult]) -> Cells {
         .map(|t| {
             spec.seeds
                 .iter()
-                .map(|&s| (0..spec.episodes_per_task).filter_map(|e| by_key.get(&(t.id.as_str(), s, e)).copied()).collect())
+                .map(|&s| {
+                    (0..spec.episodes_per_task).filter_map(|e| by_key.get(&(t.id.as_str(), s, e)).copied()).collect()
+                })
                 .collect()
         })
         .collect()
@@ -149,7 +151,12 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
     let not_run = count(&|r| !r.finished());
     // LIBERO-INTEGRAL's categories; else LIBERO-Plus's dimensions and LIBERO-PRO's perturbations;
     // else the suite.
-    let category_of = |t: &TaskEntry| t.category.clone().or_else(|| t.dimension.clone()).unwrap_or_else(|| t.id.split('/').next().unwrap_or("").to_string());
+    let category_of = |t: &TaskEntry| {
+        t.category
+            .clone()
+            .or_else(|| t.dimension.clone())
+            .unwrap_or_else(|| t.id.split('/').next().unwrap_or("").to_string())
+    };
     let mut tasks = Vec::new();
     for (t, seeds) in spec.tasks.iter().zip(&grid) {
         let all: Vec<bool> = seeds.concat();
@@ -163,7 +170,10 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
             rate: rate(k, all.len()),
             wilson95: stats::wilson(k, all.len()),
             // A seed with no episode of the task (an incomplete run) has no rate: NaN, `null` in JSON.
-            per_seed: seeds.iter().map(|c| if c.is_empty() { f64::NAN } else { rate(c.iter().filter(|s| **s).count(), c.len()) }).collect(),
+            per_seed: seeds
+                .iter()
+                .map(|c| if c.is_empty() { f64::NAN } else { rate(c.iter().filter(|s| **s).count(), c.len()) })
+                .collect(),
             errors: errors.get(t.id.as_str()).copied().unwrap_or(0),
             not_run: not_run.get(t.id.as_str()).copied().unwrap_or(0),
             track_error: mean_of(episodes.iter().filter(|r| r.task == t.id).filter_map(|r| r.track_error)),
@@ -190,7 +200,14 @@ pub fn summarize(spec: &RunSpec, episodes: &[EpisodeResult]) -> Summary {
         let (k, n) = members.iter().fold((0, 0), |(k, n), t| (k + t.successes, n + t.episodes));
         let per_seed = per_seed_mean(members);
         let s = stats::seed_summary(&per_seed);
-        CategorySummary { rate: rate(k, n), successes: k, episodes: n, wilson95: stats::wilson(k, n), per_seed, se: s.se }
+        CategorySummary {
+            rate: rate(k, n),
+            successes: k,
+            episodes: n,
+            wilson95: stats::wilson(k, n),
+            per_seed,
+            se: s.se,
+        }
     };
     let categories = categories.into_iter().map(|(name, members)| (name, group(&members))).collect();
     let (by_level, by_base_suite) = by_dimension(&tasks, &group);
@@ -236,7 +253,8 @@ type Table = BTreeMap<String, BTreeMap<String, CategorySummary>>;
 /// Success by dimension × level (`L1` … `L5`), and by base suite × dimension, for tasks that have
 /// a dimension but no LIBERO-INTEGRAL category; `summarize` turns a group of tasks into a cell.
 fn by_dimension(tasks: &[TaskSummary], summarize: &dyn Fn(&[&TaskSummary]) -> CategorySummary) -> (Table, Table) {
-    let variants: Vec<&TaskSummary> = tasks.iter().filter(|t| t.dimension.is_some() && t.dimension.as_deref() == Some(t.category.as_str())).collect();
+    let variants: Vec<&TaskSummary> =
+        tasks.iter().filter(|t| t.dimension.is_some() && t.dimension.as_deref() == Some(t.category.as_str())).collect();
     let mut levels: BTreeMap<(String, String), Vec<&TaskSummary>> = BTreeMap::new();
     let mut suites: BTreeMap<(String, String), Vec<&TaskSummary>> = BTreeMap::new();
     for t in &variants {

@@ -124,7 +124,14 @@ pub fn run(
 ) -> Outcome {
     let task = &started.info;
     let mut decisions = Vec::new();
-    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>| Outcome { success: false, steps, error: Some(e), tracks: None, decisions, server_seconds: None };
+    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>| Outcome {
+        success: false,
+        steps,
+        error: Some(e),
+        tracks: None,
+        decisions,
+        server_seconds: None,
+    };
     let mut server_seconds: Option<f64> = None;
     let internal = |e: &dyn std::fmt::Display| EpisodeError::new(ErrorKind::Internal, e);
     if let Some(r) = renderer.as_deref_mut() {
@@ -134,7 +141,11 @@ pub fn run(
         Ok(t) => t,
         Err(e) => return fail(0, internal(&e), decisions),
     };
-    let mut sandbox = match needs.simulator.then(|| Tracker::new(env, if needs.image_size > 0 { needs.image_size } else { 256 })).transpose() {
+    let mut sandbox = match needs
+        .simulator
+        .then(|| Tracker::new(env, if needs.image_size > 0 { needs.image_size } else { 256 }))
+        .transpose()
+    {
         Ok(t) => t.map(|tracker| SandboxTools { renderer: None, tracker, agentview_noise: started.agentview_noise }),
         Err(e) => return fail(0, internal(&e), decisions),
     };
@@ -242,7 +253,14 @@ pub fn run(
         watcher.step(env, step, &action);
         let cs = &env.compiled;
         if (predicates::State { cs, data: env.data() }).all(&cs.scene.problem.goal) {
-            return Outcome { success: true, steps: step, error: None, tracks: score.result(), decisions, server_seconds };
+            return Outcome {
+                success: true,
+                steps: step,
+                error: None,
+                tracks: score.result(),
+                decisions,
+                server_seconds,
+            };
         }
     }
     Outcome { success: false, steps: step, error: None, tracks: score.result(), decisions, server_seconds }
@@ -258,8 +276,11 @@ mod tests {
             agentview: libero_interface::ViewTracks { gripper: vec![[10.0, 10.0, 1.0], [0.0, 0.0, 0.0]], grid: None },
             wrist: libero_interface::ViewTracks { gripper: vec![[50.0, 50.0, 1.0]], grid: Some(vec![[5.0, 5.0, 1.0]]) },
         };
-        let pred: TrackSeries =
-            [("agentview".to_string(), vec![vec![[13.0, 14.0]], vec![[100.0, 100.0]]]), ("wrist".to_string(), vec![vec![[50.0, 50.0]], vec![[5.0, 35.0]]])].into();
+        let pred: TrackSeries = [
+            ("agentview".to_string(), vec![vec![[13.0, 14.0]], vec![[100.0, 100.0]]]),
+            ("wrist".to_string(), vec![vec![[50.0, 50.0]], vec![[5.0, 35.0]]]),
+        ]
+        .into();
         let mut s = TrackScore::new(256);
         s.add(&pred, 0, &truth);
         // Errors 5, 0 and 30 px on the three visible points (the hidden one is not scored).

@@ -29,7 +29,9 @@ pub enum EvalError {
     RunDir(#[from] RunDirError),
     #[error(transparent)]
     Policy(#[from] PolicyError),
-    #[error("stopped: {task}, seed {seed}, episode {episode} could not be run: {message}; the finished episodes are in {dir}, continue with --resume")]
+    #[error(
+        "stopped: {task}, seed {seed}, episode {episode} could not be run: {message}; the finished episodes are in {dir}, continue with --resume"
+    )]
     Stopped { task: String, seed: u64, episode: usize, message: String, dir: PathBuf },
 }
 
@@ -66,7 +68,15 @@ pub struct RunOutcome {
 /// Runs every missing episode of `spec` into `dir`, with one policy per worker from `make_policy`.
 /// Every worker's policy is built and connected before the first episode, so a server that is
 /// not there stops the run with nothing recorded.
-pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options: &Options, make_policy: &MakePolicy, progress: &mut dyn Progress) -> Result<RunOutcome, EvalError> {
+pub fn run(
+    data: &DataRoot,
+    tasks: &[Task],
+    spec: &RunSpec,
+    dir: &Path,
+    options: &Options,
+    make_policy: &MakePolicy,
+    progress: &mut dyn Progress,
+) -> Result<RunOutcome, EvalError> {
     let run_dir = RunDir::new(dir);
     let _lock = run_dir.lock()?;
     let runner = Runner { data, spec, jobs: options.jobs.max(1), stop_on_error: options.stop_on_error };
@@ -74,7 +84,11 @@ pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options:
     let fingerprint = Fingerprint::of(data, spec, &policies.needs, policies.preprocessing.clone());
     let Prepared { existing, torn, warnings } = run_dir.prepare(spec, Some(&fingerprint), options.resume)?;
     if torn {
-        progress.warn(&format!("{}: its last line was torn (a crash or a full disk mid-write); moved it to {}", dir.join(crate::results::run_dir::EPISODES_FILE).display(), crate::results::run_dir::TORN_FILE));
+        progress.warn(&format!(
+            "{}: its last line was torn (a crash or a full disk mid-write); moved it to {}",
+            dir.join(crate::results::run_dir::EPISODES_FILE).display(),
+            crate::results::run_dir::TORN_FILE
+        ));
     }
     for w in warnings {
         progress.warn(&format!("{}: resuming a run recorded by another build ({w})", dir.display()));
@@ -96,7 +110,13 @@ pub fn run(data: &DataRoot, tasks: &[Task], spec: &RunSpec, dir: &Path, options:
     let ran = runner.run(policies, runner::cells(tasks, spec), &outputs, &mut sink)?;
     sink.progress.finish();
     if let Some(r) = ran.stopped {
-        return Err(EvalError::Stopped { task: r.task, seed: r.seed, episode: r.episode, message: r.error.unwrap_or_default(), dir: dir.to_path_buf() });
+        return Err(EvalError::Stopped {
+            task: r.task,
+            seed: r.seed,
+            episode: r.episode,
+            message: r.error.unwrap_or_default(),
+            dir: dir.to_path_buf(),
+        });
     }
     let mut outcome = RunOutcome::default();
     for r in run_dir.records(spec)? {
@@ -161,7 +181,10 @@ impl Outputs {
     }
 
     fn video(&self, cell: &Cell) -> Option<PathBuf> {
-        self.videos.as_ref().filter(|_| cell.seed == self.first_seed && cell.episode < self.first_videos).map(|d| d.join(format!("{}.gif", Self::name(cell))))
+        self.videos
+            .as_ref()
+            .filter(|_| cell.seed == self.first_seed && cell.episode < self.first_videos)
+            .map(|d| d.join(format!("{}.gif", Self::name(cell))))
     }
 }
 
@@ -200,16 +223,28 @@ impl Episodes for Outputs {
         if self.videos.is_some() { VIDEO_SIZE } else { 0 }
     }
 
-    fn watch<'r>(&self, cell: &Cell, env: &Env, recording: Option<&'r mut Renderer>, started: &Started) -> Result<Watch<'r>, EpisodeError> {
+    fn watch<'r>(
+        &self,
+        cell: &Cell,
+        env: &Env,
+        recording: Option<&'r mut Renderer>,
+        started: &Started,
+    ) -> Result<Watch<'r>, EpisodeError> {
         let internal = |e: String| EpisodeError::new(ErrorKind::Internal, e);
         let video = match self.video(cell).zip(recording) {
             Some((path, r)) => Some(Recorder {
-                video: crate::observe::video::Recorder::create(r, &path, started.agentview_noise).map_err(|e| internal(e.to_string()))?,
+                video: crate::observe::video::Recorder::create(r, &path, started.agentview_noise)
+                    .map_err(|e| internal(e.to_string()))?,
                 tracker: crate::observe::tracks::Tracker::new(env, VIDEO_SIZE).map_err(|e| internal(e.to_string()))?,
             }),
             None => None,
         };
-        let log = self.export.as_ref().map(|_| EpisodeLog::new(env, crate::run::export::IMAGE_SIZE)).transpose().map_err(|e| internal(e.to_string()))?;
+        let log = self
+            .export
+            .as_ref()
+            .map(|_| EpisodeLog::new(env, crate::run::export::IMAGE_SIZE))
+            .transpose()
+            .map_err(|e| internal(e.to_string()))?;
         Ok(Watch { video, log, error: None })
     }
 

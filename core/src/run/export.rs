@@ -13,8 +13,8 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::sim::env::Env;
 use crate::observe::tracks::{HORIZON, TrackError, Tracker};
+use crate::sim::env::Env;
 
 /// Track pixels are of LIBERO's 256 × 256 camera images.
 pub const IMAGE_SIZE: usize = 256;
@@ -115,7 +115,10 @@ impl EpisodeLog {
             ("joint_pos", Array::f64s(vec![t, per_step(&self.joint_pos)], self.joint_pos.iter().copied())),
             ("gripper_qpos", Array::f64s(vec![t, per_step(&self.gripper_qpos)], self.gripper_qpos.iter().copied())),
             ("state", Array::f64s(vec![t, 8], self.state.iter().copied())),
-            ("tracks_agentview_gripper", Array::f64s(vec![t, per_step(&self.agentview) / 3, 3], self.agentview.iter().copied())),
+            (
+                "tracks_agentview_gripper",
+                Array::f64s(vec![t, per_step(&self.agentview) / 3, 3], self.agentview.iter().copied()),
+            ),
             ("tracks_wrist_gripper", Array::f64s(vec![t, per_step(&self.wrist) / 3, 3], self.wrist.iter().copied())),
             ("tracks_wrist_grid", Array::f64s(vec![t, per_step(&self.grid) / 3, 3], self.grid.iter().copied())),
             ("image_size", Array { descr: "<i8", shape: vec![], data: (self.size as i64).to_le_bytes().to_vec() }),
@@ -148,7 +151,9 @@ mod tests {
         let len = u16::from_le_bytes([a[8], a[9]]) as usize;
         assert_eq!((10 + len) % 64, 0);
         let header = std::str::from_utf8(&a[10..10 + len]).unwrap();
-        assert!(header.starts_with("{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }") && header.ends_with('\n'));
+        assert!(
+            header.starts_with("{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }") && header.ends_with('\n')
+        );
         assert_eq!(a.len(), 10 + len + 48);
         let scalar = Array { descr: "|b1", shape: vec![], data: vec![1] }.npy();
         assert!(std::str::from_utf8(&scalar[10..scalar.len() - 1]).unwrap().contains("'shape': ()"));

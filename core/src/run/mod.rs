@@ -3,8 +3,8 @@
 //! across tasks ([`scenes`]), the one episode runner with its sinks ([`runner`]), evaluation on
 //! it ([`eval`]) and per-episode exports ([`export`]).
 
-pub mod episode;
 pub mod availability;
+pub mod episode;
 pub mod eval;
 pub mod export;
 pub mod pool;

@@ -82,13 +82,20 @@ mod tests {
     #[test]
     fn every_item_is_done_once_with_per_worker_state() {
         let mut seen = Vec::new();
-        run(3, 0..100, |w| (w, 0usize), |s, i| {
-            s.1 += 1;
-            (i, s.0)
-        }, |_| false, |(i, _)| -> Result<(), ()> {
-            seen.push(i);
-            Ok(())
-        })
+        run(
+            3,
+            0..100,
+            |w| (w, 0usize),
+            |s, i| {
+                s.1 += 1;
+                (i, s.0)
+            },
+            |_| false,
+            |(i, _)| -> Result<(), ()> {
+                seen.push(i);
+                Ok(())
+            },
+        )
         .unwrap();
         seen.sort();
         assert_eq!(seen, (0..100).collect::<Vec<_>>());
@@ -97,10 +104,17 @@ mod tests {
     #[test]
     fn a_stop_result_ends_the_queue_and_a_sink_error_is_returned() {
         let mut n = 0;
-        run(1, 0..100, |_| (), |_, i| i, |i| *i == 4, |_| -> Result<(), ()> {
-            n += 1;
-            Ok(())
-        })
+        run(
+            1,
+            0..100,
+            |_| (),
+            |_, i| i,
+            |i| *i == 4,
+            |_| -> Result<(), ()> {
+                n += 1;
+                Ok(())
+            },
+        )
         .unwrap();
         assert_eq!(n, 5);
         assert_eq!(run(2, 0..10, |_| (), |_, i| i, |_| false, |i| if i == 3 { Err(i) } else { Ok(()) }), Err(3));

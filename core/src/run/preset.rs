@@ -28,9 +28,33 @@ pub struct Preset {
 }
 
 pub const PRESETS: [Preset; 3] = [
-    Preset { name: "openpi", episodes: None, seeds: &[0, 1, 2], wait: 10, replan: 5, robot_init: RobotInitMode::Perturbed, plus_caps: false },
-    Preset { name: "plus", episodes: Some(1), seeds: &[0], wait: 10, replan: 5, robot_init: RobotInitMode::AsLiberoPlusRuns, plus_caps: true },
-    Preset { name: "tract", episodes: Some(10), seeds: &[0], wait: 10, replan: 16, robot_init: RobotInitMode::Perturbed, plus_caps: false },
+    Preset {
+        name: "openpi",
+        episodes: None,
+        seeds: &[0, 1, 2],
+        wait: 10,
+        replan: 5,
+        robot_init: RobotInitMode::Perturbed,
+        plus_caps: false,
+    },
+    Preset {
+        name: "plus",
+        episodes: Some(1),
+        seeds: &[0],
+        wait: 10,
+        replan: 5,
+        robot_init: RobotInitMode::AsLiberoPlusRuns,
+        plus_caps: true,
+    },
+    Preset {
+        name: "tract",
+        episodes: Some(10),
+        seeds: &[0],
+        wait: 10,
+        replan: 16,
+        robot_init: RobotInitMode::Perturbed,
+        plus_caps: false,
+    },
 ];
 
 pub fn preset(name: &str) -> Option<Preset> {
@@ -57,7 +81,11 @@ impl Preset {
             suite: suite.to_string(),
             tasks: tasks.iter().map(TaskEntry::of).collect(),
             seeds: o.seeds.unwrap_or_else(|| self.seeds.to_vec()),
-            episodes_per_task: o.episodes.or(self.episodes).or_else(|| tasks.iter().find_map(|t| t.episodes)).unwrap_or(10),
+            episodes_per_task: o
+                .episodes
+                .or(self.episodes)
+                .or_else(|| tasks.iter().find_map(|t| t.episodes))
+                .unwrap_or(10),
             wait_steps: o.wait.unwrap_or(self.wait),
             replan: o.replan.unwrap_or(self.replan),
             protocol: self.name.to_string(),
@@ -88,7 +116,8 @@ mod tests {
     #[test]
     fn presets_set_what_their_papers_ran() {
         let r = Registry::builtin();
-        let spatial = r.task("libero_spatial_swap/pick_up_the_black_bowl_on_the_ramekin_and_place_it_on_the_plate").unwrap();
+        let spatial =
+            r.task("libero_spatial_swap/pick_up_the_black_bowl_on_the_ramekin_and_place_it_on_the_plate").unwrap();
         let plus = preset("plus").unwrap();
         assert_eq!((plus.episodes, plus.seeds, plus.max_steps(&spatial)), (Some(1), &[0u64][..], 280));
         assert_eq!(preset("openpi").unwrap().max_steps(&spatial), 220);

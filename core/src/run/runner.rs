@@ -51,9 +51,21 @@ pub trait Episodes: Sync {
     fn max_recording_size(&self) -> usize {
         0
     }
-    fn watch<'r>(&self, cell: &Cell, env: &Env, recording: Option<&'r mut Renderer>, started: &Started) -> Result<Self::Watch<'r>, EpisodeError>;
+    fn watch<'r>(
+        &self,
+        cell: &Cell,
+        env: &Env,
+        recording: Option<&'r mut Renderer>,
+        started: &Started,
+    ) -> Result<Self::Watch<'r>, EpisodeError>;
     /// After the episode: what it leaves. An error makes the episode not run (an internal one).
-    fn finish(&self, cell: &Cell, watch: Self::Watch<'_>, started: &Started, outcome: &Outcome) -> Result<Self::Output, EpisodeError>;
+    fn finish(
+        &self,
+        cell: &Cell,
+        watch: Self::Watch<'_>,
+        started: &Started,
+        outcome: &Outcome,
+    ) -> Result<Self::Output, EpisodeError>;
 }
 
 /// A watcher that sees nothing, for runs that keep only result lines.
@@ -113,7 +125,11 @@ pub fn cells<'t>(tasks: &'t [Task], spec: &RunSpec) -> Vec<Cell<'t>> {
     let grid = Grid::new(spec);
     by_scene(tasks)
         .into_iter()
-        .flat_map(|task| spec.seeds.iter().flat_map(move |&seed| (0..spec.episodes_per_task).map(move |episode| (task, seed, episode))))
+        .flat_map(|task| {
+            spec.seeds
+                .iter()
+                .flat_map(move |&seed| (0..spec.episodes_per_task).map(move |episode| (task, seed, episode)))
+        })
         .filter(|(task, seed, e)| grid.holds(&task.id, *seed, *e))
         .enumerate()
         .map(|(index, (task, seed, episode))| Cell { index, task, seed, episode })
@@ -166,19 +182,32 @@ impl Runner<'_> {
     }
 
     /// Runs `cells` that `sink` does not hold yet, each watched by `episodes`.
-    pub fn run<'t, E: Episodes, S: Sink<E::Output>>(&self, policies: Policies, cells: Vec<Cell<'t>>, episodes: &E, sink: &mut S) -> Result<Ran, S::Error> {
+    pub fn run<'t, E: Episodes, S: Sink<E::Output>>(
+        &self,
+        policies: Policies,
+        cells: Vec<Cell<'t>>,
+        episodes: &E,
+        sink: &mut S,
+    ) -> Result<Ran, S::Error> {
         let Policies { slots, needs, .. } = policies;
         let total = cells.len();
         let todo: Vec<Cell> = cells.into_iter().filter(|c| !sink.has(c)).collect();
         sink.start(&todo, total - todo.len());
-        let offscreen = needs.image_size.max(episodes.max_recording_size()).max(if needs.simulator { crate::run::sandbox::ORACLE_SIZE } else { 1 });
+        let offscreen = needs.image_size.max(episodes.max_recording_size()).max(if needs.simulator {
+            crate::run::sandbox::ORACLE_SIZE
+        } else {
+            1
+        });
         let cache = SceneCache::new(self.data, offscreen);
         let mut ran = Ran::default();
         let stops = |f: &Finished<E::Output>| self.stop_on_error && !f.result.finished();
         crate::run::pool::run(
             slots.len(),
             todo,
-            |worker| Worker { policy: slots[worker].lock().unwrap().take().expect("one policy per worker"), slot: None },
+            |worker| Worker {
+                policy: slots[worker].lock().unwrap().take().expect("one policy per worker"),
+                slot: None,
+            },
             |w: &mut Worker, cell| {
                 let (result, output) = self.episode(&cell, &cache, &mut w.slot, w.policy.as_mut(), &needs, episodes);
                 Finished { cell, result, output }
@@ -200,7 +229,15 @@ impl Runner<'_> {
 
     /// One episode on a worker's slot: its result line, and what `episodes` made of it when it
     /// ran to a verdict.
-    fn episode<E: Episodes>(&self, cell: &Cell, cache: &SceneCache, slot: &mut Option<Slot>, policy: &mut dyn Policy, needs: &Needs, episodes: &E) -> (EpisodeResult, Option<E::Output>) {
+    fn episode<E: Episodes>(
+        &self,
+        cell: &Cell,
+        cache: &SceneCache,
+        slot: &mut Option<Slot>,
+        policy: &mut dyn Policy,
+        needs: &Needs,
+        episodes: &E,
+    ) -> (EpisodeResult, Option<E::Output>) {
         let Cell { task, seed, episode: e, .. } = *cell;
         let failed = |init, error| (EpisodeResult::failed(&task.id, seed, e, init, error), None);
         if let Err(err) = cache.prepare(slot, task) {
@@ -208,17 +245,21 @@ impl Runner<'_> {
         }
         let s = slot.as_mut().expect("slot was just prepared");
         let policy_size = (!needs.cameras.is_empty()).then_some(needs.image_size);
-        let Parts { env, states, policy: renderer, recording, setup_seconds } = match s.parts(policy_size, episodes.recording_size(cell)) {
-            Ok(p) => p,
-            Err(err) => return failed(0, err),
-        };
+        let Parts { env, states, policy: renderer, recording, setup_seconds } =
+            match s.parts(policy_size, episodes.recording_size(cell)) {
+                Ok(p) => p,
+                Err(err) => return failed(0, err),
+            };
         // From here a failure still reports the set-up it came after.
         let failed = |init, error| {
             let (r, o) = failed(init, error);
             (EpisodeResult { setup_seconds, ..r }, o)
         };
         let t0 = Instant::now();
-        let how = Start { robot_init: self.spec.robot_init, ..Start::for_eval(task, seed, e, self.spec.episodes_per_task, states.rows, self.spec.replan) };
+        let how = Start {
+            robot_init: self.spec.robot_init,
+            ..Start::for_eval(task, seed, e, self.spec.episodes_per_task, states.rows, self.spec.replan)
+        };
         let init = how.init;
         let started = match start::start(env, states, task, &how) {
             Ok(st) => st,
@@ -231,7 +272,8 @@ impl Runner<'_> {
             Ok(w) => w,
             Err(err) => return failed(init, err),
         };
-        let protocol = Protocol { wait_steps: self.spec.wait_steps, replan: self.spec.replan, max_steps: task.max_steps };
+        let protocol =
+            Protocol { wait_steps: self.spec.wait_steps, replan: self.spec.replan, max_steps: task.max_steps };
         let out = episode::run(env, renderer, policy, needs, &started, &protocol, &mut watch);
         let (output, output_err) = match out.error.as_ref().filter(|e| !e.kind.is_policy_fault()) {
             // Not run: what it left is not kept.
@@ -270,8 +312,19 @@ mod tests {
     #[test]
     fn tasks_of_one_scene_run_next_to_each_other_in_the_order_scenes_first_come() {
         let base = Registry::builtin().task("libero_goal/turn_on_the_stove").unwrap();
-        let task = |id: &str, bddl: &str, robot: &str| Task { id: id.into(), bddl: bddl.into(), embodiment: robot.into(), ..base.clone() };
-        let tasks = [task("a1", "a.bddl", "panda"), task("b1", "b.bddl", "panda"), task("a2", "a.bddl", "panda"), task("a-ur5e", "a.bddl", "ur5e"), task("b2", "b.bddl", "panda")];
+        let task = |id: &str, bddl: &str, robot: &str| Task {
+            id: id.into(),
+            bddl: bddl.into(),
+            embodiment: robot.into(),
+            ..base.clone()
+        };
+        let tasks = [
+            task("a1", "a.bddl", "panda"),
+            task("b1", "b.bddl", "panda"),
+            task("a2", "a.bddl", "panda"),
+            task("a-ur5e", "a.bddl", "ur5e"),
+            task("b2", "b.bddl", "panda"),
+        ];
         let order: Vec<&str> = by_scene(&tasks).iter().map(|t| t.id.as_str()).collect();
         assert_eq!(order, ["a1", "a2", "b1", "b2", "a-ur5e"]);
     }

@@ -30,7 +30,13 @@ pub(crate) struct SandboxTools {
 }
 
 /// Renders `cameras` into `images`; a failure is kept in `err`.
-pub(crate) fn render_cameras(renderer: Option<&mut Renderer>, env: &mut Env, cameras: &[String], images: &mut BTreeMap<String, RgbImage>, err: &mut Option<String>) {
+pub(crate) fn render_cameras(
+    renderer: Option<&mut Renderer>,
+    env: &mut Env,
+    cameras: &[String],
+    images: &mut BTreeMap<String, RgbImage>,
+    err: &mut Option<String>,
+) {
     let Some(r) = renderer else { return };
     for c in cameras {
         match r.render(env, c) {
@@ -53,11 +59,17 @@ impl Simulator for Sandbox<'_> {
         let mut images = BTreeMap::new();
         let mut render_err = None;
         let renderer = &mut self.tools.renderer;
-        self.env.step(action, |e| render_cameras(renderer.as_mut(), e, &needs.cameras, &mut images, &mut render_err)).map_err(|e| failed(e.to_string()))?;
+        self.env
+            .step(action, |e| render_cameras(renderer.as_mut(), e, &needs.cameras, &mut images, &mut render_err))
+            .map_err(|e| failed(e.to_string()))?;
         if let Some(e) = render_err {
             return Err(failed(e));
         }
-        let tracks = needs.tracks.then(|| self.tools.tracker.observe(self.env)).transpose().map_err(|e| failed(e.to_string()))?;
+        let tracks = needs
+            .tracks
+            .then(|| self.tools.tracker.observe(self.env))
+            .transpose()
+            .map_err(|e| failed(e.to_string()))?;
         Ok(Observation {
             step: 0,
             images,
@@ -73,4 +85,3 @@ impl Simulator for Sandbox<'_> {
         Ok(())
     }
 }
-

@@ -62,7 +62,8 @@ impl<'a> SceneCache<'a> {
         };
         // A second worker on the same scene waits here for the first one's compile.
         cell.get_or_init(|| {
-            let scene = start::load_scene(self.data, task, self.offscreen).map_err(|e| EpisodeError::new(e.kind(), format!("cannot load the task: {e}")))?;
+            let scene = start::load_scene(self.data, task, self.offscreen)
+                .map_err(|e| EpisodeError::new(e.kind(), format!("cannot load the task: {e}")))?;
             Ok(Arc::new(scene))
         });
         cell
@@ -79,11 +80,19 @@ impl<'a> SceneCache<'a> {
             *slot = None;
             let cell = self.get(task, &key);
             let scene = cell.get().expect("the cache initializes the cell").clone()?;
-            *slot = Some(Slot { key, env: Env::new(scene), renderers: [None, None], states: None, setup: 0.0, _scene: cell });
+            *slot = Some(Slot {
+                key,
+                env: Env::new(scene),
+                renderers: [None, None],
+                states: None,
+                setup: 0.0,
+                _scene: cell,
+            });
         }
         let s = slot.as_mut().expect("slot was just filled");
         if s.states.as_ref().is_none_or(|(file, _)| *file != task.init_states) {
-            let states = start::load_states(self.data, task).map_err(|e| EpisodeError::new(e.kind(), format!("cannot load the task: {e}")))?;
+            let states = start::load_states(self.data, task)
+                .map_err(|e| EpisodeError::new(e.kind(), format!("cannot load the task: {e}")))?;
             s.states = Some((task.init_states.clone(), states));
         }
         setup += t0.elapsed().as_secs_f64();
@@ -133,7 +142,10 @@ impl Slot {
             let r = &mut self.renderers[role as usize];
             if r.as_ref().is_none_or(|r| r.size() != size) {
                 *r = None;
-                *r = Some(Renderer::new(&self.env, size).map_err(|e| EpisodeError::new(ErrorKind::Internal, e.to_string()))?);
+                *r = Some(
+                    Renderer::new(&self.env, size)
+                        .map_err(|e| EpisodeError::new(ErrorKind::Internal, e.to_string()))?,
+                );
             }
         }
         let setup_seconds = std::mem::take(&mut self.setup) + t0.elapsed().as_secs_f64();

@@ -31,7 +31,10 @@ pub enum LoadError {
 impl LoadError {
     pub fn kind(&self) -> ErrorKind {
         match self {
-            LoadError::Scene(BuildError::Data(_)) | LoadError::Data(_) | LoadError::InitStates(_) | LoadError::Unavailable { .. } => ErrorKind::Data,
+            LoadError::Scene(BuildError::Data(_))
+            | LoadError::Data(_)
+            | LoadError::InitStates(_)
+            | LoadError::Unavailable { .. } => ErrorKind::Data,
             LoadError::Scene(_) => ErrorKind::Scene,
         }
     }
@@ -51,7 +54,9 @@ pub enum StartError {
 impl StartError {
     pub fn kind(&self) -> ErrorKind {
         match self {
-            StartError::Reset(EnvError::InitState(crate::sim::init_states::InitStateError::Read { .. }) | EnvError::InitLayout { .. }) => ErrorKind::Data,
+            StartError::Reset(
+                EnvError::InitState(crate::sim::init_states::InitStateError::Read { .. }) | EnvError::InitLayout { .. },
+            ) => ErrorKind::Data,
             _ => ErrorKind::Scene,
         }
     }
@@ -155,7 +160,11 @@ pub fn pool_entry(task: &Task, variant: usize) -> Result<Option<&EpisodeVariatio
     if task.pool.is_empty() {
         return Ok(None);
     }
-    task.pool.get(variant).map(Some).ok_or_else(|| StartError::NoVariant { variant, task: task.id.clone(), count: task.pool.len() })
+    task.pool.get(variant).map(Some).ok_or_else(|| StartError::NoVariant {
+        variant,
+        task: task.id.clone(),
+        count: task.pool.len(),
+    })
 }
 
 /// Resets `env` (on `task`'s scene, whose init states are `states`) and applies the episode's
@@ -174,7 +183,8 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
     for v in &variations {
         env.apply(v, how.robot_init).map_err(|source| StartError::Variation { variation: v.name(), source })?;
     }
-    let instruction = variations.iter().find_map(|v| v.instruction()).unwrap_or(&env.scene().problem.language).to_string();
+    let instruction =
+        variations.iter().find_map(|v| v.instruction()).unwrap_or(&env.scene().problem.language).to_string();
     let info = TaskInfo {
         id: task.id.clone(),
         instruction,

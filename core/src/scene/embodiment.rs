@@ -170,8 +170,10 @@ pub fn available() -> Vec<String> {
 
 /// Reads and parses a TOML file.
 fn read<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, EmbodimentError> {
-    let text = std::fs::read_to_string(file).map_err(|e| EmbodimentError::Spec { file: file.to_path_buf(), message: e.to_string() })?;
-    toml::from_str(&text).map_err(|e| EmbodimentError::Spec { file: file.to_path_buf(), message: e.message().to_string() })
+    let text = std::fs::read_to_string(file)
+        .map_err(|e| EmbodimentError::Spec { file: file.to_path_buf(), message: e.to_string() })?;
+    toml::from_str(&text)
+        .map_err(|e| EmbodimentError::Spec { file: file.to_path_buf(), message: e.message().to_string() })
 }
 
 /// `KIND/NAME.toml` (`grippers`, `mounts`) in the project's assets or next to an extra
@@ -179,9 +181,13 @@ fn read<T: serde::de::DeserializeOwned>(file: &Path) -> Result<T, EmbodimentErro
 fn part_file(kind: &str, name: &str, from: &Path) -> Result<PathBuf, EmbodimentError> {
     let mut dirs = vec![PathBuf::from(ASSETS).join(kind)];
     dirs.extend(spec_dirs().iter().skip(1).map(|d| d.join(kind)));
-    dirs.into_iter().rev().map(|d| d.join(format!("{name}.toml"))).find(|f| f.is_file()).ok_or_else(|| EmbodimentError::Spec {
-        file: from.to_path_buf(),
-        message: format!("no {kind} file '{name}.toml' (in assets/{kind}/ or a {kind}/ folder beside {EMBODIMENTS_ENV}'s)"),
+    dirs.into_iter().rev().map(|d| d.join(format!("{name}.toml"))).find(|f| f.is_file()).ok_or_else(|| {
+        EmbodimentError::Spec {
+            file: from.to_path_buf(),
+            message: format!(
+                "no {kind} file '{name}.toml' (in assets/{kind}/ or a {kind}/ folder beside {EMBODIMENTS_ENV}'s)"
+            ),
+        }
     })
 }
 
@@ -191,8 +197,20 @@ impl EmbodimentSpec {
         let e: EmbodimentFile = read(file)?;
         let gripper: GripperFile = read(&part_file("grippers", &e.gripper, file)?)?;
         let mounts: MountsFile = read(&part_file("mounts", &e.mounts, file)?)?;
-        let keypoints = e.keypoints.into_iter().map(|k| k.on("arm")).chain(gripper.keypoints.into_iter().map(|k| k.on("gripper"))).collect();
-        let spec = EmbodimentSpec { name: e.name, description: e.description, arm: e.arm, gripper: gripper.gripper, families: mounts.families, keypoints };
+        let keypoints = e
+            .keypoints
+            .into_iter()
+            .map(|k| k.on("arm"))
+            .chain(gripper.keypoints.into_iter().map(|k| k.on("gripper")))
+            .collect();
+        let spec = EmbodimentSpec {
+            name: e.name,
+            description: e.description,
+            arm: e.arm,
+            gripper: gripper.gripper,
+            families: mounts.families,
+            keypoints,
+        };
         spec.check(file)?;
         Ok(spec)
     }
@@ -241,17 +259,27 @@ mod tests {
 
     #[test]
     fn robots_are_composed_from_arm_gripper_and_mount_files() {
-        let (ur5e, iiwa, panda) = (EmbodimentSpec::builtin("ur5e").unwrap(), EmbodimentSpec::builtin("iiwa").unwrap(), EmbodimentSpec::builtin("panda").unwrap());
+        let (ur5e, iiwa, panda) = (
+            EmbodimentSpec::builtin("ur5e").unwrap(),
+            EmbodimentSpec::builtin("iiwa").unwrap(),
+            EmbodimentSpec::builtin("panda").unwrap(),
+        );
         // Seven keypoints: the arm's flange, then the gripper's six.
-        let names = |e: &EmbodimentSpec| e.keypoints.iter().map(|k| (k.name.clone(), k.part.clone())).collect::<Vec<_>>();
+        let names =
+            |e: &EmbodimentSpec| e.keypoints.iter().map(|k| (k.name.clone(), k.part.clone())).collect::<Vec<_>>();
         assert_eq!(names(&ur5e).len(), 7);
-        assert_eq!(names(&ur5e)[..2], [("flange".to_string(), "arm".to_string()), ("palm".to_string(), "gripper".to_string())]);
+        assert_eq!(
+            names(&ur5e)[..2],
+            [("flange".to_string(), "arm".to_string()), ("palm".to_string(), "gripper".to_string())]
+        );
         // The IIWA names the UR5e's gripper and so has the same gripper and keypoints.
         assert_eq!(names(&iiwa), names(&ur5e));
         assert_eq!((iiwa.gripper.xml.clone(), iiwa.gripper.joints.len()), (ur5e.gripper.xml.clone(), 6));
         assert_eq!(panda.gripper.direction, [-1.0, 1.0]);
         for e in [&ur5e, &iiwa, &panda] {
-            assert!(e.family("mounted").unwrap().base_xpos("kitchen", 1.0).is_some() && e.family("on_the_ground").is_ok());
+            assert!(
+                e.family("mounted").unwrap().base_xpos("kitchen", 1.0).is_some() && e.family("on_the_ground").is_ok()
+            );
         }
     }
 

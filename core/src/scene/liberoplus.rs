@@ -84,7 +84,9 @@ impl Catalog {
     fn load(data: &DataRoot) -> Catalog {
         let dir = data.root().join(crate::task::plus::DIR);
         let mut catalog = Catalog::default();
-        let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("problems")).map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect()).unwrap_or_default();
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("problems"))
+            .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+            .unwrap_or_default();
         files.sort();
         for file in files {
             let Ok(text) = std::fs::read_to_string(&file) else { continue };
@@ -132,9 +134,15 @@ impl Catalog {
     /// `name="CATEGORY"` ... `f"assets/new_objects/.../X.xml"` per object class.
     fn add_objects(&mut self, text: &str) {
         for block in text.split("\nclass ").skip(1) {
-            let (Some(name), Some(xml)) = (quoted_after(block, "name="), block.find("\"assets/").map(|at| &block[at + 1..])) else { continue };
+            let (Some(name), Some(xml)) =
+                (quoted_after(block, "name="), block.find("\"assets/").map(|at| &block[at + 1..]))
+            else {
+                continue;
+            };
             let Some(end) = xml.find('"') else { continue };
-            self.objects.entry(name.to_string()).or_insert_with(|| xml[..end].trim_start_matches("assets/").to_string());
+            self.objects
+                .entry(name.to_string())
+                .or_insert_with(|| xml[..end].trim_start_matches("assets/").to_string());
         }
     }
 
@@ -150,7 +158,9 @@ impl Catalog {
 /// LIBERO-Plus's asset folder, from `LIBERO_PLUS_ASSETS`, made absolute (the scene XML names its
 /// textures relative to itself, so paths written into it must not depend on the working folder).
 pub fn assets_dir() -> Option<PathBuf> {
-    std::env::var_os(ASSETS_ENV).filter(|v| !v.is_empty()).map(|v| std::path::absolute(&v).unwrap_or_else(|_| PathBuf::from(v)))
+    std::env::var_os(ASSETS_ENV)
+        .filter(|v| !v.is_empty())
+        .map(|v| std::path::absolute(&v).unwrap_or_else(|_| PathBuf::from(v)))
 }
 
 /// What `problem` needs from LIBERO-Plus's asset folder that is not there: its scene XML if its
@@ -175,8 +185,15 @@ pub fn missing(catalog: &Catalog, problem: &Problem, objects: &Registry) -> Vec<
         return vec![];
     }
     match assets_dir() {
-        None => vec![format!("{} (set {ASSETS_ENV} to LIBERO-Plus's assets folder, from huggingface.co/datasets/Sylvest/LIBERO-plus assets.zip)", needed.join(", "))],
-        Some(dir) => needed.into_iter().filter(|n| !dir.join(n).is_file()).map(|n| format!("{} ({ASSETS_ENV})", dir.join(n).display())).collect(),
+        None => vec![format!(
+            "{} (set {ASSETS_ENV} to LIBERO-Plus's assets folder, from huggingface.co/datasets/Sylvest/LIBERO-plus assets.zip)",
+            needed.join(", ")
+        )],
+        Some(dir) => needed
+            .into_iter()
+            .filter(|n| !dir.join(n).is_file())
+            .map(|n| format!("{} ({ASSETS_ENV})", dir.join(n).display()))
+            .collect(),
     }
 }
 
@@ -201,7 +218,13 @@ pub fn resolve(catalog: &Catalog, problem: &mut Problem, objects: &mut Registry)
     };
     let (floor_style, floor_texture) = split(class.floor_style, true);
     let (wall_style, wall_texture) = split(class.wall_style, false);
-    Some(Resolved { scene_xml: class.scene_xml.map(|x| dir.join(x)), floor_style, wall_style, floor_texture, wall_texture })
+    Some(Resolved {
+        scene_xml: class.scene_xml.map(|x| dir.join(x)),
+        floor_style,
+        wall_style,
+        floor_texture,
+        wall_texture,
+    })
 }
 
 #[cfg(test)]
@@ -216,8 +239,14 @@ mod tests {
         );
         let class = c.class("libero_kitchen_tabletop_manipulation_liv_table_x").unwrap();
         assert_eq!(class.base.name, "libero_kitchen_tabletop_manipulation");
-        assert_eq!((class.scene_xml.as_deref(), class.floor_style.as_deref()), (Some("scenes/kitchen_table_X.xml"), Some("gray-ceramic")));
-        c.floors = python_dict("FLOOR_STYLE = {\n    \"dark\": \"dark_floor_texture.png\",\n\"CarbonFiber001_COL_6K\": \"CarbonFiber001_COL_6K.png\",\n}\nWALL_STYLE = {\n}", "FLOOR_STYLE");
+        assert_eq!(
+            (class.scene_xml.as_deref(), class.floor_style.as_deref()),
+            (Some("scenes/kitchen_table_X.xml"), Some("gray-ceramic"))
+        );
+        c.floors = python_dict(
+            "FLOOR_STYLE = {\n    \"dark\": \"dark_floor_texture.png\",\n\"CarbonFiber001_COL_6K\": \"CarbonFiber001_COL_6K.png\",\n}\nWALL_STYLE = {\n}",
+            "FLOOR_STYLE",
+        );
         assert_eq!(c.texture("CarbonFiber001_COL_6K", true).as_deref(), Some("textures/CarbonFiber001_COL_6K.png"));
         assert_eq!(c.texture("gray-ceramic", true), None, "LIBERO's own styles stay LIBERO's");
         assert!(c.class("libero_kitchen_tabletop_manipulation").is_none(), "LIBERO's own classes stay LIBERO's");

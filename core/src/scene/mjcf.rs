@@ -141,9 +141,34 @@ fn escape(v: &str) -> String {
 
 /// Attributes that hold names, which robosuite prefixes (`mjcf_utils.MUJOCO_NAMED_ATTRIBUTES`).
 const NAMED_ATTRIBUTES: &[&str] = &[
-    "class", "childclass", "name", "objname", "material", "texture", "joint", "joint1", "joint2",
-    "jointinparent", "geom", "geom1", "geom2", "mesh", "fixed", "actuator", "tendon", "tendon1",
-    "tendon2", "slidesite", "cranksite", "body", "body1", "body2", "hfield", "target", "prefix", "site",
+    "class",
+    "childclass",
+    "name",
+    "objname",
+    "material",
+    "texture",
+    "joint",
+    "joint1",
+    "joint2",
+    "jointinparent",
+    "geom",
+    "geom1",
+    "geom2",
+    "mesh",
+    "fixed",
+    "actuator",
+    "tendon",
+    "tendon1",
+    "tendon2",
+    "slidesite",
+    "cranksite",
+    "body",
+    "body1",
+    "body2",
+    "hfield",
+    "target",
+    "prefix",
+    "site",
 ];
 
 /// A loaded MJCF file, edited the way robosuite's `MujocoXML.__init__` edits it.
@@ -158,7 +183,8 @@ const MERGED_SECTIONS: &[&str] = &["actuator", "sensor", "tendon", "equality", "
 
 impl MujocoXml {
     pub fn load(file: &Path) -> Result<Self, MjcfError> {
-        let text = std::fs::read_to_string(file).map_err(|source| MjcfError::Io { file: file.to_path_buf(), source })?;
+        let text =
+            std::fs::read_to_string(file).map_err(|source| MjcfError::Io { file: file.to_path_buf(), source })?;
         let root = Element::parse(&text, file)?;
         Ok(Self::from_root(root, file))
     }
@@ -236,9 +262,10 @@ impl MujocoXml {
             None => self.worldbody_mut(),
             Some(name) => {
                 let file = self.file.clone();
-                self.worldbody_mut()
-                    .find_named_mut("body", name)
-                    .ok_or_else(|| MjcfError::Structure { file, message: format!("no body named '{name}' to merge into") })?
+                self.worldbody_mut().find_named_mut("body", name).ok_or_else(|| MjcfError::Structure {
+                    file,
+                    message: format!("no body named '{name}' to merge into"),
+                })?
             }
         };
         target.children.extend(other.worldbody().children.iter().cloned());

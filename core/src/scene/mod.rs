@@ -135,7 +135,14 @@ pub struct Styles<'a> {
     pub wall_texture: Option<&'a Path>,
 }
 
-pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &EmbodimentSpec, registry: &Registry, styles: Styles) -> Result<Scene, SceneError> {
+pub fn assemble(
+    data: &DataRoot,
+    bddl: &Path,
+    problem: &Problem,
+    embodiment: &EmbodimentSpec,
+    registry: &Registry,
+    styles: Styles,
+) -> Result<Scene, SceneError> {
     let class = problem_class(&problem.problem_class).ok_or_else(|| SceneError::ProblemClass {
         bddl: bddl.to_path_buf(),
         class: problem.problem_class.clone(),
@@ -176,9 +183,10 @@ pub fn assemble(data: &DataRoot, bddl: &Path, problem: &Problem, embodiment: &Em
             body.children.push(zone.site);
             regions.push(zone.region);
         } else if let Some(idx) = objects.iter().position(|o| o.name == region.target)
-            && let Some(r) = object_site_region(key, &object_trees[idx].0, &region.target) {
-                regions.push(r);
-            }
+            && let Some(r) = object_site_region(key, &object_trees[idx].0, &region.target)
+        {
+            regions.push(r);
+        }
     }
 
     let mut model = base_model(data);
@@ -218,7 +226,10 @@ fn base_model(data: &DataRoot) -> MujocoXml {
         tag: "mujoco".into(),
         attrs: vec![("model".into(), "base".into())],
         children: vec![
-            Element::new("compiler").with("angle", "radian").with("meshdir", "meshes/").with("inertiagrouprange", "0 0"),
+            Element::new("compiler")
+                .with("angle", "radian")
+                .with("meshdir", "meshes/")
+                .with("inertiagrouprange", "0 0"),
             Element::new("option")
                 .with("impratio", "20")
                 .with("cone", "elliptic")
@@ -274,16 +285,26 @@ fn build_arena(data: &DataRoot, class: &ProblemClass, styles: Styles) -> Result<
     }
     let floor = styles.floor.unwrap_or(class.floor_style);
     let wall = styles.wall.unwrap_or(class.wall_style);
-    for (texture, table, style, file) in [("texplane", FLOOR_STYLE, floor, styles.floor_texture), ("tex-wall", WALL_STYLE, wall, styles.wall_texture)] {
+    for (texture, table, style, file) in
+        [("texplane", FLOOR_STYLE, floor, styles.floor_texture), ("tex-wall", WALL_STYLE, wall, styles.wall_texture)]
+    {
         if let Some(file) = file {
-            if let Some(tex) = arena.section_mut("asset").children.iter_mut().find(|t| t.tag == "texture" && t.get("name") == Some(texture)) {
+            if let Some(tex) = arena
+                .section_mut("asset")
+                .children
+                .iter_mut()
+                .find(|t| t.tag == "texture" && t.get("name") == Some(texture))
+            {
                 tex.set("file", file.to_string_lossy().into_owned());
             }
             continue;
         }
         let Some(file_name) = table.iter().find(|(s, _)| *s == style).map(|(_, f)| *f) else {
             let known = table.iter().map(|(s, _)| *s).collect::<Vec<_>>().join(", ");
-            return Err(SceneError::Problem { bddl: PathBuf::new(), message: format!("unknown style '{style}' (known: {known})") });
+            return Err(SceneError::Problem {
+                bddl: PathBuf::new(),
+                message: format!("unknown style '{style}' (known: {known})"),
+            });
         };
         let asset = arena.section_mut("asset");
         if let Some(tex) = asset.children.iter_mut().find(|t| t.tag == "texture" && t.get("name") == Some(texture)) {
@@ -298,7 +319,9 @@ fn build_arena(data: &DataRoot, class: &ProblemClass, styles: Styles) -> Result<
                 cam.set("pos", fmt_vec(pos));
                 cam.set("quat", fmt_vec(quat));
             }
-            None => wb.children.push(Element::new("camera").with("name", *name).with("pos", fmt_vec(pos)).with("quat", fmt_vec(quat))),
+            None => wb
+                .children
+                .push(Element::new("camera").with("name", *name).with("pos", fmt_vec(pos)).with("quat", fmt_vec(quat))),
         }
     }
     Ok(arena)
@@ -397,12 +420,21 @@ fn object_site_region(key: &str, file: &MujocoXml, parent: &str) -> Option<Scene
         }
         if let Some(site) = sites.iter().find(|s| s.get("name") == Some(key)) {
             let size = site.get("size").and_then(parse_vec).unwrap_or_default();
-            let joints = part.children.iter().filter(|c| c.tag == "joint").filter_map(|j| j.get("name").map(str::to_string)).collect();
+            let joints = part
+                .children
+                .iter()
+                .filter(|c| c.tag == "joint")
+                .filter_map(|j| j.get("name").map(str::to_string))
+                .collect();
             found = Some((size, joints));
         }
     }
     let (size, joints) = found?;
-    let size = [size.first().copied().unwrap_or(0.0), size.get(1).copied().unwrap_or(0.0), size.get(2).copied().unwrap_or(0.0)];
+    let size = [
+        size.first().copied().unwrap_or(0.0),
+        size.get(1).copied().unwrap_or(0.0),
+        size.get(2).copied().unwrap_or(0.0),
+    ];
     Some(SceneRegion { name: key.to_string(), parent: Some(parent.to_string()), size, joints })
 }
 
@@ -414,7 +446,13 @@ struct LoadedObject {
 
 /// robosuite's `MujocoXMLObject` as LIBERO instantiates it (`obj_type="all"`, no duplicated
 /// collision geoms; movable objects get a damped free joint, fixtures none).
-fn load_object(data: &DataRoot, name: &str, category_name: &str, category: &Category, is_fixture: bool) -> Result<LoadedObject, SceneError> {
+fn load_object(
+    data: &DataRoot,
+    name: &str,
+    category_name: &str,
+    category: &Category,
+    is_fixture: bool,
+) -> Result<LoadedObject, SceneError> {
     let path = data.file(Path::new("assets").join(&category.xml))?;
     let mut file = MujocoXml::load(&path)?;
     let mut body = file
@@ -428,7 +466,9 @@ fn load_object(data: &DataRoot, name: &str, category_name: &str, category: &Cate
     filter_geoms(&mut body, &mut index);
     if !is_fixture {
         let damping = category.free_joint_damping.unwrap_or(0.0005);
-        body.children.push(Element::new("joint").with("type", "free").with("damping", mjcf::py_float(damping)).with("name", "joint0"));
+        body.children.push(
+            Element::new("joint").with("type", "free").with("damping", mjcf::py_float(damping)).with("name", "joint0"),
+        );
     }
     body.children.push(
         Element::new("site")
@@ -446,15 +486,18 @@ fn load_object(data: &DataRoot, name: &str, category_name: &str, category: &Cate
     let mut joints = Vec::new();
     body.walk(&mut |e| {
         if e.tag == "joint"
-            && let Some(n) = e.get("name") {
-                joints.push(n.to_string());
-            }
+            && let Some(n) = e.get("name")
+        {
+            joints.push(n.to_string());
+        }
     });
     let site_pos = |site: &str| -> [f64; 3] {
         let v = file
             .worldbody()
             .child("body")
-            .and_then(|b| b.children.iter().find(|c| c.tag == "site" && c.get("name") == Some(&format!("{prefix}{site}"))))
+            .and_then(|b| {
+                b.children.iter().find(|c| c.tag == "site" && c.get("name") == Some(&format!("{prefix}{site}")))
+            })
             .and_then(|s| s.get("pos"))
             .and_then(parse_vec)
             .unwrap_or_else(|| vec![0.0; 3]);

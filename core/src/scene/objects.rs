@@ -30,7 +30,17 @@ impl Category {
     /// A movable object with LIBERO's defaults, its model at `xml` (LIBERO-Plus's
     /// `CustomObjects`; episodes start from its stored state, so no placement rotation is needed).
     pub fn custom(xml: PathBuf) -> Category {
-        Category { xml, rotation: vec![], init_quat: None, free_joint_damping: Some(0.0005), open: None, close: None, turnon: None, turnoff: None, visual_change_sites: vec![] }
+        Category {
+            xml,
+            rotation: vec![],
+            init_quat: None,
+            free_joint_damping: Some(0.0005),
+            open: None,
+            close: None,
+            turnon: None,
+            turnoff: None,
+            visual_change_sites: vec![],
+        }
     }
 }
 
@@ -68,7 +78,8 @@ pub struct Registry {
 
 impl Registry {
     pub fn builtin() -> Self {
-        let categories: BTreeMap<String, Category> = toml::from_str(OBJECTS_TOML).expect("assets/objects.toml is valid");
+        let categories: BTreeMap<String, Category> =
+            toml::from_str(OBJECTS_TOML).expect("assets/objects.toml is valid");
         for (name, c) in &categories {
             for t in [&c.open, &c.close, &c.turnon, &c.turnoff].into_iter().flatten() {
                 assert!(matches!(t.op.as_str(), "<" | "<=" | ">" | ">="), "objects.toml [{name}]: bad op {}", t.op);

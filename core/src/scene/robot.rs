@@ -9,23 +9,21 @@ use crate::scene::mjcf::{self, MjcfError, MujocoXml, fmt_vec, parse_vec};
 use crate::scene::problem_class::ProblemClass;
 use crate::scene::{RobotNames, SceneError, load_model, root_body_name, site_names};
 
-
 const ROBOT_COLLISION_RGBA: &str = "0 0.5 0 1";
 const MOUNT_COLLISION_RGBA: &str = "0.5 0.5 0 1";
 const GRIPPER_COLLISION_RGBA: &str = "0 0 0.5 1";
 
-
-pub(super) fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &ProblemClass) -> Result<(MujocoXml, RobotNames, Vec<String>), SceneError> {
+pub(super) fn build_robot(
+    data: &DataRoot,
+    spec: &EmbodimentSpec,
+    class: &ProblemClass,
+) -> Result<(MujocoXml, RobotNames, Vec<String>), SceneError> {
     let family = spec.family(class.family)?;
     let mut robot = load_model(&data.file(&spec.arm.xml)?, "robot0_", ROBOT_COLLISION_RGBA)?;
     let mut hidden = site_names(robot.worldbody());
     let root = root_body_name(&robot)?;
-    let base_offset = robot
-        .worldbody()
-        .child("body")
-        .and_then(|b| b.get("pos"))
-        .and_then(parse_vec)
-        .unwrap_or_else(|| vec![0.0; 3]);
+    let base_offset =
+        robot.worldbody().child("body").and_then(|b| b.get("pos")).and_then(parse_vec).unwrap_or_else(|| vec![0.0; 3]);
 
     // robosuite's RobotModel defaults, applied where the robot XML sets nothing.
     let mut index = 0usize;
@@ -43,7 +41,10 @@ pub(super) fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &Proble
     if let Some(damping) = &spec.arm.joint_damping {
         for (joint, d) in spec.arm.joints.iter().zip(damping) {
             let name = format!("robot0_{joint}");
-            let j = robot.worldbody_mut().find_named_mut("joint", &name).ok_or_else(|| robot_missing("joint", &name, spec))?;
+            let j = robot
+                .worldbody_mut()
+                .find_named_mut("joint", &name)
+                .ok_or_else(|| robot_missing("joint", &name, spec))?;
             j.set("damping", mjcf::py_float(*d));
         }
     }
@@ -51,7 +52,8 @@ pub(super) fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &Proble
     // robosuite's RobotModel.add_mount and bottom_offset.
     let mount = &family.mount;
     let mut m = load_model(&data.file(&mount.xml)?, "mount0_", MOUNT_COLLISION_RGBA)?;
-    let mount_root = m.worldbody_mut().children.iter_mut().find(|c| c.tag == "body").ok_or_else(|| m_err(&mount.xml))?;
+    let mount_root =
+        m.worldbody_mut().children.iter_mut().find(|c| c.tag == "body").ok_or_else(|| m_err(&mount.xml))?;
     let mount_base = mount_root.get("pos").and_then(parse_vec).unwrap_or_else(|| vec![0.0; 3]);
     let offset: Vec<f64> = (0..3).map(|i| base_offset[i] - mount.top_offset[i]).collect();
     mount_root.set("pos", fmt_vec(&offset));
@@ -63,14 +65,18 @@ pub(super) fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &Proble
     let hand = format!("robot0_{}", spec.arm.hand_body);
     robot.merge(&gripper, Some(&hand))?;
 
-    let xpos = family.base_xpos(class.arena.key(), class.table_full_size[0]).ok_or_else(|| {
-        EmbodimentError::Spec {
-            file: PathBuf::from(format!("assets/embodiments/{}.toml", spec.name)),
-            message: format!("no base placement for arena '{}' in [families.{}.base]", class.arena.key(), class.family),
-        }
+    let xpos = family.base_xpos(class.arena.key(), class.table_full_size[0]).ok_or_else(|| EmbodimentError::Spec {
+        file: PathBuf::from(format!("assets/embodiments/{}.toml", spec.name)),
+        message: format!("no base placement for arena '{}' in [families.{}.base]", class.arena.key(), class.family),
     })?;
     let pos: Vec<f64> = (0..3).map(|i| xpos[i] - bottom_offset[i]).collect();
-    robot.worldbody_mut().children.iter_mut().find(|c| c.tag == "body").expect("robot has a root body").set("pos", fmt_vec(&pos));
+    robot
+        .worldbody_mut()
+        .children
+        .iter_mut()
+        .find(|c| c.tag == "body")
+        .expect("robot has a root body")
+        .set("pos", fmt_vec(&pos));
 
     let names = RobotNames {
         arm_joints: spec.arm.joints.iter().map(|j| format!("robot0_{j}")).collect(),
@@ -81,7 +87,13 @@ pub(super) fn build_robot(data: &DataRoot, spec: &EmbodimentSpec, class: &Proble
         hand_body: hand,
         wrist_camera: format!("robot0_{}", spec.arm.wrist_camera),
     };
-    for (kind, name) in names.arm_joints.iter().map(|n| ("joint", n)).chain(names.gripper_joints.iter().map(|n| ("joint", n))).chain([("site", &names.grip_site), ("camera", &names.wrist_camera)]) {
+    for (kind, name) in names
+        .arm_joints
+        .iter()
+        .map(|n| ("joint", n))
+        .chain(names.gripper_joints.iter().map(|n| ("joint", n)))
+        .chain([("site", &names.grip_site), ("camera", &names.wrist_camera)])
+    {
         if robot.worldbody().find_named(kind, name).is_none() {
             return Err(robot_missing(kind, name, spec));
         }

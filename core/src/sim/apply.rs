@@ -15,7 +15,11 @@ impl Env {
         match variation {
             EpisodeVariation::Camera(view) => {
                 let class = self.scene().class;
-                let (_, pos, quat) = class.cameras.iter().find(|(n, _, _)| *n == "agentview").expect("every problem class sets agentview");
+                let (_, pos, quat) = class
+                    .cameras
+                    .iter()
+                    .find(|(n, _, _)| *n == "agentview")
+                    .expect("every problem class sets agentview");
                 let (p, q) = view.apply(*pos, *quat);
                 // SAFETY: this Env's own model copy (see `edit`).
                 unsafe { edit::set_camera_pose(self.model_ptr(), self.compiled.index.agentview_camera, p, q) };

@@ -26,13 +26,25 @@ pub enum BuildError {
 
 /// Builds the scene of `bddl` (relative to the data root) on `embodiment`; `offscreen` is the
 /// largest image size renderers of this scene may use.
-pub fn build(data: &DataRoot, bddl: &Path, embodiment: &str, offscreen: usize, variations: &[SceneVariation]) -> Result<CompiledScene, BuildError> {
+pub fn build(
+    data: &DataRoot,
+    bddl: &Path,
+    embodiment: &str,
+    offscreen: usize,
+    variations: &[SceneVariation],
+) -> Result<CompiledScene, BuildError> {
     let file = data.file(bddl)?;
     let mut problem = crate::task::bddl::parse_file(&file)?;
     let mut objects = Registry::builtin();
     // LIBERO-Plus's light, background and layout scenes (only looked up for what LIBERO lacks).
-    let unknown = crate::scene::problem_class(&problem.problem_class).is_none() || problem.objects.iter().chain(&problem.fixtures).any(|i| objects.get(&i.category).is_none());
-    let plus = if unknown { liberoplus::resolve(&liberoplus::Catalog::shared(data), &mut problem, &mut objects) } else { None }.unwrap_or_default();
+    let unknown = crate::scene::problem_class(&problem.problem_class).is_none()
+        || problem.objects.iter().chain(&problem.fixtures).any(|i| objects.get(&i.category).is_none());
+    let plus = if unknown {
+        liberoplus::resolve(&liberoplus::Catalog::shared(data), &mut problem, &mut objects)
+    } else {
+        None
+    }
+    .unwrap_or_default();
     let mut styles = Styles {
         floor: plus.floor_style.as_deref(),
         wall: plus.wall_style.as_deref(),

@@ -118,7 +118,8 @@ impl SceneIndex {
         let mut geom_owner = vec![None; model.ffi().ngeom as usize];
         let mut objects = Vec::new();
         for (k, obj) in scene.objects.iter().enumerate() {
-            let body = id_of(model, MjtObj::mjOBJ_BODY, &obj.root_body).ok_or_else(|| missing("body", &obj.root_body))?;
+            let body =
+                id_of(model, MjtObj::mjOBJ_BODY, &obj.root_body).ok_or_else(|| missing("body", &obj.root_body))?;
             for (g, owner) in geom_owner.iter_mut().enumerate() {
                 if model.geom_group()[g] == 0 && in_subtree(model, model.geom_bodyid()[g] as usize, body) {
                     *owner = Some(k);
@@ -129,16 +130,26 @@ impl SceneIndex {
                 .iter()
                 .find(|&&j| model.jnt_type()[j] == MjtJoint::mjJNT_FREE)
                 .map(|&j| (qposadr[j] as usize, dofadr[j] as usize));
-            let visual_sites =
-                obj.info.visual_change_sites.iter().filter_map(|s| id_of(model, MjtObj::mjOBJ_SITE, &format!("{}_{s}", obj.name))).collect();
+            let visual_sites = obj
+                .info
+                .visual_change_sites
+                .iter()
+                .filter_map(|s| id_of(model, MjtObj::mjOBJ_SITE, &format!("{}_{s}", obj.name)))
+                .collect();
             let hinged = joints.iter().filter(|&&j| model.jnt_type()[j] != MjtJoint::mjJNT_FREE);
-            objects.push(ObjectIndex { body, joint_qpos: hinged.map(|&j| qposadr[j] as usize).collect(), free, visual_sites });
+            objects.push(ObjectIndex {
+                body,
+                joint_qpos: hinged.map(|&j| qposadr[j] as usize).collect(),
+                free,
+                visual_sites,
+            });
         }
         let mut regions = Vec::new();
         for r in &scene.regions {
             let site = id_of(model, MjtObj::mjOBJ_SITE, &r.name).ok_or_else(|| missing("site", &r.name))?;
             let parent = r.parent.as_ref().and_then(|p| scene.objects.iter().position(|o| &o.name == p));
-            let joint_qpos = r.joints.iter().map(|n| joint(n).map(|j| qposadr[j] as usize)).collect::<Result<_, _>>()?;
+            let joint_qpos =
+                r.joints.iter().map(|n| joint(n).map(|j| qposadr[j] as usize)).collect::<Result<_, _>>()?;
             regions.push(RegionIndex { site, parent, joint_qpos });
         }
 
@@ -164,9 +175,12 @@ impl SceneIndex {
             }
         }
 
-        let hand_body = id_of(model, MjtObj::mjOBJ_BODY, &scene.robot.hand_body).ok_or_else(|| missing("body", &scene.robot.hand_body))?;
+        let hand_body = id_of(model, MjtObj::mjOBJ_BODY, &scene.robot.hand_body)
+            .ok_or_else(|| missing("body", &scene.robot.hand_body))?;
         let collides = |g: usize| model.geom_contype()[g] != 0 || model.geom_conaffinity()[g] != 0;
-        let hand_geoms = (0..geom_owner.len()).filter(|&g| collides(g) && in_subtree(model, model.geom_bodyid()[g] as usize, hand_body)).collect();
+        let hand_geoms = (0..geom_owner.len())
+            .filter(|&g| collides(g) && in_subtree(model, model.geom_bodyid()[g] as usize, hand_body))
+            .collect();
 
         let camera = |name: &str| id_of(model, MjtObj::mjOBJ_CAMERA, name).ok_or_else(|| missing("camera", name));
         let keypoints = scene
@@ -175,7 +189,9 @@ impl SceneIndex {
             .iter()
             .map(|k| {
                 let body = format!("{}0_{}", if k.part == "arm" { "robot" } else { "gripper" }, k.body);
-                id_of(model, MjtObj::mjOBJ_BODY, &body).map(|b| (b, k.offset)).ok_or_else(|| missing("keypoint body", &body))
+                id_of(model, MjtObj::mjOBJ_BODY, &body)
+                    .map(|b| (b, k.offset))
+                    .ok_or_else(|| missing("keypoint body", &body))
             })
             .collect::<Result<_, _>>()?;
 
@@ -192,7 +208,8 @@ impl SceneIndex {
             gripper_dof: gripper_joints.iter().map(|&j| dofadr[j] as usize).collect(),
             gripper_ranges: gripper_act.iter().map(|&a| (ranges[a][0], ranges[a][1])).collect(),
             gripper_act,
-            grip_site: id_of(model, MjtObj::mjOBJ_SITE, &scene.robot.grip_site).ok_or_else(|| missing("site", &scene.robot.grip_site))?,
+            grip_site: id_of(model, MjtObj::mjOBJ_SITE, &scene.robot.grip_site)
+                .ok_or_else(|| missing("site", &scene.robot.grip_site))?,
             hand_body,
             hand_geoms,
             base_body: id_of(model, MjtObj::mjOBJ_BODY, "robot0_base").ok_or_else(|| missing("body", "robot0_base"))?,
@@ -250,14 +267,26 @@ mod tests {
         let (ix, m) = (&cs.index, &cs.model);
         assert_eq!(ix.arm_qpos.len(), 3);
         assert_eq!((ix.gripper_qpos.len(), ix.gripper_act.len()), (1, 1));
-        assert_eq!(m.id_to_name(mujoco_rs::prelude::MjtObj::mjOBJ_BODY, ix.hand_body as i32), Some("robot0_right_hand"));
-        assert_eq!(m.id_to_name(mujoco_rs::prelude::MjtObj::mjOBJ_CAMERA, ix.wrist_camera as i32), Some("robot0_eye_in_hand"));
-        assert_eq!(m.id_to_name(mujoco_rs::prelude::MjtObj::mjOBJ_CAMERA, ix.agentview_camera as i32), Some("agentview"));
+        assert_eq!(
+            m.id_to_name(mujoco_rs::prelude::MjtObj::mjOBJ_BODY, ix.hand_body as i32),
+            Some("robot0_right_hand")
+        );
+        assert_eq!(
+            m.id_to_name(mujoco_rs::prelude::MjtObj::mjOBJ_CAMERA, ix.wrist_camera as i32),
+            Some("robot0_eye_in_hand")
+        );
+        assert_eq!(
+            m.id_to_name(mujoco_rs::prelude::MjtObj::mjOBJ_CAMERA, ix.agentview_camera as i32),
+            Some("agentview")
+        );
         // Movable objects have a free joint; the cabinet's drawer is a hinged (slide) joint.
         assert!(ix.objects[0].free.is_some() && ix.objects[1].free.is_some() && ix.objects[2].free.is_none());
         assert_eq!(ix.objects[2].joint_qpos.len(), 1);
         // The drawer's region site belongs to the cabinet and follows the drawer joint.
-        assert_eq!((ix.regions[1].parent, ix.regions[1].joint_qpos.clone()), (Some(2), ix.objects[2].joint_qpos.clone()));
+        assert_eq!(
+            (ix.regions[1].parent, ix.regions[1].joint_qpos.clone()),
+            (Some(2), ix.objects[2].joint_qpos.clone())
+        );
         assert_eq!(ix.keypoints.len(), 2);
         // Each collision geom of an object is owned by it; the robot's are nobody's.
         let bowl_geom = m.name_to_id(mujoco_rs::prelude::MjtObj::mjOBJ_GEOM, "bowl_1_g0") as usize;

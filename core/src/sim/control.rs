@@ -177,7 +177,13 @@ impl Gripper {
     /// Advances the internal command by one substep and writes one control per actuator, each
     /// mapped from [-1, 1] onto its `(low, high)` range.
     pub fn step(&mut self, command: f64, ranges: &[(f64, f64)], ctrl: &mut [f64]) {
-        let sign = if command > 0.0 { 1.0 } else if command < 0.0 { -1.0 } else { 0.0 };
+        let sign = if command > 0.0 {
+            1.0
+        } else if command < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
         for ((s, d), (c, (lo, hi))) in self.state.iter_mut().zip(&self.direction).zip(ctrl.iter_mut().zip(ranges)) {
             *s = (*s + d * self.speed * sign).clamp(-1.0, 1.0);
             *c = 0.5 * (hi + lo) + 0.5 * (hi - lo) * *s;

@@ -131,8 +131,18 @@ pub fn scene() -> Scene {
             object("cabinet_1", "wooden_cabinet", true, &["cabinet_1_drawer_joint"]),
         ],
         regions: vec![
-            SceneRegion { name: "main_table_front_region".into(), parent: None, size: [0.1, 0.1, 0.01], joints: vec![] },
-            SceneRegion { name: "cabinet_1_drawer_region".into(), parent: Some("cabinet_1".into()), size: [0.02, 0.08, 0.05], joints: vec!["cabinet_1_drawer_joint".into()] },
+            SceneRegion {
+                name: "main_table_front_region".into(),
+                parent: None,
+                size: [0.1, 0.1, 0.01],
+                joints: vec![],
+            },
+            SceneRegion {
+                name: "cabinet_1_drawer_region".into(),
+                parent: Some("cabinet_1".into()),
+                size: [0.02, 0.08, 0.05],
+                joints: vec!["cabinet_1_drawer_joint".into()],
+            },
         ],
         robot: RobotNames {
             arm_joints: names("robot0_", &["j1", "j2", "j3"]),
@@ -154,7 +164,13 @@ pub fn compiled() -> Arc<CompiledScene> {
 /// One stored state in LIBERO's layout: the Panda's 9 robot slots (absent here, so skipped),
 /// then the bowl, the plate and the drawer; the bowl `bowl_dx` from the plate's centre in x.
 pub fn states(bowl_dx: f64) -> InitStates {
-    let qpos = [vec![0.0; 9], vec![0.5 + bowl_dx, 0.25, 0.835, 1.0, 0.0, 0.0, 0.0], vec![0.5, 0.25, 0.815, 1.0, 0.0, 0.0, 0.0], vec![0.0]].concat();
+    let qpos = [
+        vec![0.0; 9],
+        vec![0.5 + bowl_dx, 0.25, 0.835, 1.0, 0.0, 0.0, 0.0],
+        vec![0.5, 0.25, 0.815, 1.0, 0.0, 0.0, 0.0],
+        vec![0.0],
+    ]
+    .concat();
     let qvel = vec![0.0; 9 + 6 + 6 + 1];
     InitStates::from_rows(Path::new("fixture.npz"), &[[vec![0.0], qpos, qvel].concat()])
 }
@@ -163,6 +179,7 @@ pub fn states(bowl_dx: f64) -> InitStates {
 pub fn env(bowl_dx: f64) -> Env {
     use rand::SeedableRng;
     let mut env = Env::new(compiled());
-    env.reset_to_state(&states(bowl_dx), 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).expect("the fixture's state loads");
+    env.reset_to_state(&states(bowl_dx), 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))
+        .expect("the fixture's state loads");
     env
 }

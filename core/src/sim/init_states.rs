@@ -69,12 +69,17 @@ fn parse_npy_f64_2d(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>), String> {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
         _ => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
     };
-    let header = std::str::from_utf8(bytes.get(start..start + header_len).ok_or("truncated header")?).map_err(|e| e.to_string())?;
+    let header = std::str::from_utf8(bytes.get(start..start + header_len).ok_or("truncated header")?)
+        .map_err(|e| e.to_string())?;
     if !header.contains("'descr': '<f8'") || header.contains("'fortran_order': True") {
         return Err(format!("expected a C-ordered float64 array, header is {header}"));
     }
     let shape = header.split("'shape': (").nth(1).and_then(|s| s.split(')').next()).ok_or("no shape")?;
-    let dims: Vec<usize> = shape.split(',').filter(|s| !s.trim().is_empty()).map(|s| s.trim().parse().map_err(|_| "bad shape")).collect::<Result<_, _>>()?;
+    let dims: Vec<usize> = shape
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse().map_err(|_| "bad shape"))
+        .collect::<Result<_, _>>()?;
     let [rows, cols] = dims[..] else { return Err(format!("expected a 2-D array, shape is ({shape})")) };
     let data = &bytes[start + header_len..];
     if data.len() != rows * cols * 8 {

@@ -39,8 +39,8 @@ fn run(data: &[u8]) -> Result<Value, String> {
     loop {
         let op = take(data, &mut at, 1)?[0];
         match op {
-            0x80 => at += 1,             // PROTO
-            0x95 => at += 8,             // FRAME
+            0x80 => at += 1,                // PROTO
+            0x95 => at += 8,                // FRAME
             b'.' => return pop(&mut stack), // STOP
             b'c' => {
                 // GLOBAL "module\nname\n"
@@ -63,7 +63,8 @@ fn run(data: &[u8]) -> Result<Value, String> {
             }
             0x94 => memo.push(stack.last().cloned().ok_or("MEMOIZE on an empty stack")?),
             b'h' | b'j' => {
-                let i = if op == b'h' { take(data, &mut at, 1)?[0] as usize } else { le(take(data, &mut at, 4)?) as usize };
+                let i =
+                    if op == b'h' { take(data, &mut at, 1)?[0] as usize } else { le(take(data, &mut at, 4)?) as usize };
                 stack.push(memo.get(i).cloned().ok_or("BINGET of an unknown memo entry")?);
             }
             b'K' => stack.push(Value::Int(take(data, &mut at, 1)?[0] as i64)),
@@ -72,11 +73,14 @@ fn run(data: &[u8]) -> Result<Value, String> {
             b'N' => stack.push(Value::None),
             0x88 | 0x89 => stack.push(Value::Bool(op == 0x88)),
             b'X' | 0x8c => {
-                let n = if op == b'X' { le(take(data, &mut at, 4)?) as usize } else { take(data, &mut at, 1)?[0] as usize };
-                stack.push(Value::Text(String::from_utf8(take(data, &mut at, n)?.to_vec()).map_err(|e| e.to_string())?));
+                let n =
+                    if op == b'X' { le(take(data, &mut at, 4)?) as usize } else { take(data, &mut at, 1)?[0] as usize };
+                stack
+                    .push(Value::Text(String::from_utf8(take(data, &mut at, n)?.to_vec()).map_err(|e| e.to_string())?));
             }
             b'B' | b'C' => {
-                let n = if op == b'B' { le(take(data, &mut at, 4)?) as usize } else { take(data, &mut at, 1)?[0] as usize };
+                let n =
+                    if op == b'B' { le(take(data, &mut at, 4)?) as usize } else { take(data, &mut at, 1)?[0] as usize };
                 stack.push(Value::Bytes(take(data, &mut at, n)?.to_vec()));
             }
             b'(' => stack.push(Value::Mark),
@@ -120,7 +124,10 @@ fn raw_bytes(v: &Value) -> Result<Vec<u8>, String> {
         Value::Bytes(b) => Ok(b.clone()),
         Value::Call(f, args) if **f == Value::Global("_codecs.encode".into()) => match &**args {
             Value::Tuple(a) => match a.first() {
-                Some(Value::Text(t)) => t.chars().map(|c| u8::try_from(c as u32).map_err(|_| "a latin-1 array buffer holds a non-byte".to_string())).collect(),
+                Some(Value::Text(t)) => t
+                    .chars()
+                    .map(|c| u8::try_from(c as u32).map_err(|_| "a latin-1 array buffer holds a non-byte".to_string()))
+                    .collect(),
                 _ => Err("unexpected _codecs.encode arguments".into()),
             },
             _ => Err("unexpected _codecs.encode arguments".into()),
@@ -131,21 +138,32 @@ fn raw_bytes(v: &Value) -> Result<Vec<u8>, String> {
 
 /// A float64 array from a `torch.save` file: `(shape, values)` in C order.
 pub fn read_torch_array(bytes: &[u8]) -> Result<(Vec<usize>, Vec<f64>), String> {
-    let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| format!("not a torch.save archive: {e}"))?;
-    let name = zip.file_names().find(|n| n.ends_with("/data.pkl") || *n == "data.pkl").map(str::to_string).ok_or("no data.pkl in the archive")?;
+    let mut zip =
+        zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(|e| format!("not a torch.save archive: {e}"))?;
+    let name = zip
+        .file_names()
+        .find(|n| n.ends_with("/data.pkl") || *n == "data.pkl")
+        .map(str::to_string)
+        .ok_or("no data.pkl in the archive")?;
     let mut pickle = Vec::new();
     zip.by_name(&name).map_err(|e| e.to_string())?.read_to_end(&mut pickle).map_err(|e| e.to_string())?;
     let Value::Built(array, state) = run(&pickle)? else { return Err("the pickle is not a NumPy array".into()) };
-    if !matches!(&*array, Value::Call(f, _) if **f == Value::Global("numpy.core.multiarray._reconstruct".into()) || **f == Value::Global("numpy._core.multiarray._reconstruct".into())) {
+    if !matches!(&*array, Value::Call(f, _) if **f == Value::Global("numpy.core.multiarray._reconstruct".into()) || **f == Value::Global("numpy._core.multiarray._reconstruct".into()))
+    {
         return Err("the pickle is not a NumPy array".into());
     }
     let Value::Tuple(state) = *state else { return Err("unexpected array state".into()) };
-    let [_, Value::Tuple(shape), dtype, Value::Bool(fortran), data] = &state[..] else { return Err("unexpected array state".into()) };
+    let [_, Value::Tuple(shape), dtype, Value::Bool(fortran), data] = &state[..] else {
+        return Err("unexpected array state".into());
+    };
     let is_f8 = matches!(dtype, Value::Built(d, _) if matches!(&**d, Value::Call(_, a) if matches!(&**a, Value::Tuple(t) if t.first() == Some(&Value::Text("f8".into())))));
     if !is_f8 {
         return Err("expected a float64 array".into());
     }
-    let shape: Vec<usize> = shape.iter().map(|v| if let Value::Int(n) = v { Ok(*n as usize) } else { Err("bad shape".to_string()) }).collect::<Result<_, _>>()?;
+    let shape: Vec<usize> = shape
+        .iter()
+        .map(|v| if let Value::Int(n) = v { Ok(*n as usize) } else { Err("bad shape".to_string()) })
+        .collect::<Result<_, _>>()?;
     let raw = raw_bytes(data)?;
     let count: usize = shape.iter().product();
     if raw.len() != count * 8 {
@@ -199,7 +217,10 @@ mod tests {
         let values = [1.5, -2.0, 0.1, 233.0 / 255.0, f64::from_bits(0x80e9_0000_0000_0001), 7.0];
         let (shape, got) = read_torch_array(&torch_zip(&protocol2(&values, &[2, 3]))).unwrap();
         assert_eq!(shape, [2, 3]);
-        assert_eq!(got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), values.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            values.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
         let (shape, _) = read_torch_array(&torch_zip(&protocol2(&values, &[6]))).unwrap();
         assert_eq!(shape, [6]);
     }

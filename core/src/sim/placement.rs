@@ -10,7 +10,9 @@ use crate::scene::{Arena, Scene};
 pub enum PlacementError {
     #[error("{bddl}: cannot place {object} without overlap after 5000 tries (LIBERO's RandomizationError)")]
     Exhausted { bddl: String, object: String },
-    #[error("{bddl}: init atom {atom} is not sampled yet (only On/In targets on the workspace and joint states are); use a stored init state")]
+    #[error(
+        "{bddl}: init atom {atom} is not sampled yet (only On/In targets on the workspace and joint states are); use a stored init state"
+    )]
     Unsupported { bddl: String, atom: String },
 }
 
@@ -66,7 +68,10 @@ pub fn sample_fixtures(scene: &Scene, rng: &mut impl Rng) -> Vec<Placement> {
     let class = scene.class;
     let mut out = Vec::new();
     for atom in &scene.problem.init {
-        let (Some(k), Some(r)) = (on_workspace(scene, atom), atom.args.get(1).and_then(|r| scene.problem.region(r))) else { continue };
+        let (Some(k), Some(r)) = (on_workspace(scene, atom), atom.args.get(1).and_then(|r| scene.problem.region(r)))
+        else {
+            continue;
+        };
         if !scene.objects[k].is_fixture {
             continue;
         }
@@ -98,11 +103,14 @@ fn on_workspace(scene: &Scene, atom: &crate::task::bddl::Atom) -> Option<usize> 
 pub fn sample_layout(scene: &Scene, rng: &mut impl Rng) -> Result<Layout, PlacementError> {
     let bddl = scene.bddl.display().to_string();
     let mut layout = Layout::default();
-    let unsupported = |atom: &crate::task::bddl::Atom| PlacementError::Unsupported { bddl: bddl.clone(), atom: atom.to_string() };
+    let unsupported =
+        |atom: &crate::task::bddl::Atom| PlacementError::Unsupported { bddl: bddl.clone(), atom: atom.to_string() };
 
     // Joint states first, as `_reset_internal` runs the property samplers before placement.
     for atom in &scene.problem.init {
-        let Some(state) = ["open", "close", "turnon", "turnoff"].iter().find(|s| **s == atom.predicate) else { continue };
+        let Some(state) = ["open", "close", "turnon", "turnoff"].iter().find(|s| **s == atom.predicate) else {
+            continue;
+        };
         let target = &atom.args[0];
         let (owner, joints) = if let Some(o) = scene.object(target) {
             (o, o.joints.iter().filter(|j| Some(*j) != o.free_joint.as_ref()).cloned().collect::<Vec<_>>())
@@ -162,7 +170,8 @@ pub fn sample_layout(scene: &Scene, rng: &mut impl Rng) -> Result<Layout, Placem
             let y = uniform(rng, rect[1] + margin, rect[3] - margin) + o[1];
             let z = 0.01 + o[2] - bottom;
             let clash = placed.iter().any(|p| {
-                ((x - p.pos[0]).powi(2) + (y - p.pos[1]).powi(2)).sqrt() <= p.radius + radius && z - p.pos[2] <= p.top - bottom
+                ((x - p.pos[0]).powi(2) + (y - p.pos[1]).powi(2)).sqrt() <= p.radius + radius
+                    && z - p.pos[2] <= p.top - bottom
             });
             if !clash {
                 chosen = Some([x, y, z]);

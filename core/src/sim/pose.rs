@@ -12,7 +12,10 @@ impl Env {
     fn object_index(&self, name: &str, fixture: bool) -> Result<usize, EnvError> {
         let objects = &self.compiled.scene.objects;
         objects.iter().position(|o| o.name == name && (o.is_fixture || !fixture)).ok_or_else(|| {
-            EnvError::UnknownObject(name.to_string(), objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "))
+            EnvError::UnknownObject(
+                name.to_string(),
+                objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", "),
+            )
         })
     }
 
@@ -50,7 +53,8 @@ impl Env {
     /// Sets one hinge or slide joint by name (a door, drawer or knob) and zeroes its velocity.
     pub fn set_joint(&mut self, name: &str, q: f64) -> Result<(), EnvError> {
         let model = self.model().clone();
-        let id = id_of(&model, MjtObj::mjOBJ_JOINT, name).ok_or_else(|| EnvError::UnknownObject(name.to_string(), "joints of the scene".into()))?;
+        let id = id_of(&model, MjtObj::mjOBJ_JOINT, name)
+            .ok_or_else(|| EnvError::UnknownObject(name.to_string(), "joints of the scene".into()))?;
         let (qa, da) = (model.jnt_qposadr()[id] as usize, model.jnt_dofadr()[id] as usize);
         self.data_mut().qpos_mut()[qa] = q;
         self.data_mut().qvel_mut()[da] = 0.0;

@@ -9,8 +9,8 @@ use std::sync::Arc;
 use mujoco_rs::prelude::*;
 use nalgebra::{Matrix3, Vector3};
 
-use crate::task::bddl::Atom;
 use crate::sim::compiled::CompiledScene;
+use crate::task::bddl::Atom;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PredicateError {
@@ -36,17 +36,26 @@ fn resolve(cs: &CompiledScene, name: &str) -> Option<Arg> {
 /// fails at load time rather than as a silent "never succeeds".
 pub fn validate(cs: &CompiledScene, atoms: &[Atom]) -> Result<(), PredicateError> {
     for atom in atoms {
-        let err = |message: String| PredicateError::Invalid { bddl: cs.scene.bddl.display().to_string(), atom: atom.to_string(), message };
+        let err = |message: String| PredicateError::Invalid {
+            bddl: cs.scene.bddl.display().to_string(),
+            atom: atom.to_string(),
+            message,
+        };
         let arity = match atom.predicate.as_str() {
             "true" | "false" => None,
             "on" | "in" => Some(2),
             "open" | "close" | "turnon" | "turnoff" | "up" | "printjointstate" => Some(1),
-            other => return Err(err(format!("unknown predicate '{other}' (LIBERO has On, In, Open, Close, TurnOn, TurnOff, Up)"))),
+            other => {
+                return Err(err(format!(
+                    "unknown predicate '{other}' (LIBERO has On, In, Open, Close, TurnOn, TurnOff, Up)"
+                )));
+            }
         };
         if let Some(n) = arity
-            && atom.args.len() != n {
-                return Err(err(format!("expects {n} argument(s), found {}", atom.args.len())));
-            }
+            && atom.args.len() != n
+        {
+            return Err(err(format!("expects {n} argument(s), found {}", atom.args.len())));
+        }
         for a in &atom.args {
             if resolve(cs, a).is_none() {
                 return Err(err(format!("'{a}' is neither an object nor a region of this scene")));
@@ -215,7 +224,10 @@ mod tests {
         // In: the origin strictly inside the site's box, its floor lowered by 1 cm.
         assert!(!holds(&beside, "(In bowl_1 main_table_front_region)"));
         beside.set_object_pose("bowl_1", [0.55, 0.05, 0.80], [1.0, 0.0, 0.0, 0.0]).unwrap();
-        assert!(holds(&beside, "(In bowl_1 main_table_front_region)") && !holds(&beside, "(In plate_1 main_table_front_region)"));
+        assert!(
+            holds(&beside, "(In bowl_1 main_table_front_region)")
+                && !holds(&beside, "(In plate_1 main_table_front_region)")
+        );
     }
 
     #[test]
@@ -232,7 +244,8 @@ mod tests {
     #[test]
     fn goals_that_name_nothing_fail_validation() {
         let cs = fixture::compiled();
-        let check = |goal: &str| validate(&cs, &crate::task::variation::parse_goal(goal).unwrap()).err().map(|e| e.to_string());
+        let check =
+            |goal: &str| validate(&cs, &crate::task::variation::parse_goal(goal).unwrap()).err().map(|e| e.to_string());
         assert!(check("(On bowl_1 teapot_1)").unwrap().contains("'teapot_1' is neither an object nor a region"));
         assert!(check("(In bowl_1 plate_1)").unwrap().contains("must be a region site"));
         assert!(check("(Levitate bowl_1)").unwrap().contains("unknown predicate"));

@@ -204,7 +204,13 @@ impl Parser<'_> {
             return self.err(s.line(), "expected a region '(name (:target ...) ...)'");
         };
         let name = self.ident(&items[0], "a region name")?;
-        let mut region = Region { name, target: String::new(), ranges: vec![], yaw_rotation: [0.0, 0.0], rgba: [0.0, 0.0, 1.0, 0.0] };
+        let mut region = Region {
+            name,
+            target: String::new(),
+            ranges: vec![],
+            yaw_rotation: [0.0, 0.0],
+            rgba: [0.0, 0.0, 1.0, 0.0],
+        };
         for attr in &items[1..] {
             let Some(parts) = attr.list().filter(|p| !p.is_empty()) else {
                 return self.err(attr.line(), "expected a region attribute such as '(:target ...)'");
@@ -217,7 +223,9 @@ impl Parser<'_> {
                     _ => return self.err(attr.line(), "expected '(:target NAME)'"),
                 },
                 ":ranges" => {
-                    let Ok(rects) = values() else { return self.err(attr.line(), "expected '(:ranges ((x0 y0 x1 y1) ...))'") };
+                    let Ok(rects) = values() else {
+                        return self.err(attr.line(), "expected '(:ranges ((x0 y0 x1 y1) ...))'");
+                    };
                     for rect in rects {
                         let nums = rect.list().map(|r| r.iter().map(|n| self.number(n)).collect::<Result<Vec<_>, _>>());
                         match nums {
@@ -228,7 +236,9 @@ impl Parser<'_> {
                     }
                 }
                 ":yaw_rotation" => {
-                    let Ok(pairs) = values() else { return self.err(attr.line(), "expected '(:yaw_rotation ((lo hi)))'") };
+                    let Ok(pairs) = values() else {
+                        return self.err(attr.line(), "expected '(:yaw_rotation ((lo hi)))'");
+                    };
                     for pair in pairs {
                         match pair.list() {
                             Some([a, b]) => region.yaw_rotation = [self.number(a)?, self.number(b)?],
@@ -237,14 +247,24 @@ impl Parser<'_> {
                     }
                 }
                 ":rgba" => {
-                    let nums = parts.get(1).and_then(Sexp::list).map(|r| r.iter().map(|n| self.number(n)).collect::<Result<Vec<_>, _>>());
+                    let nums = parts
+                        .get(1)
+                        .and_then(Sexp::list)
+                        .map(|r| r.iter().map(|n| self.number(n)).collect::<Result<Vec<_>, _>>());
                     match nums {
                         Some(Ok(v)) if v.len() == 4 => region.rgba = [v[0], v[1], v[2], v[3]],
                         Some(Err(e)) => return Err(e),
                         _ => return self.err(attr.line(), "expected '(:rgba (r g b a))'"),
                     }
                 }
-                other => return self.err(attr.line(), format!("unknown region attribute '{other}' (expected :target, :ranges, :yaw_rotation or :rgba)")),
+                other => {
+                    return self.err(
+                        attr.line(),
+                        format!(
+                            "unknown region attribute '{other}' (expected :target, :ranges, :yaw_rotation or :rgba)"
+                        ),
+                    );
+                }
             }
         }
         if region.target.is_empty() {
@@ -291,7 +311,10 @@ impl Parser<'_> {
                 }
                 ":fixtures" => p.fixtures = self.typed_list(rest, ":fixtures")?,
                 ":objects" => p.objects = self.typed_list(rest, ":objects")?,
-                ":obj_of_interest" => p.obj_of_interest = rest.iter().map(|a| self.ident(a, "an object name")).collect::<Result<_, _>>()?,
+                ":obj_of_interest" => {
+                    p.obj_of_interest =
+                        rest.iter().map(|a| self.ident(a, "an object name")).collect::<Result<_, _>>()?
+                }
                 ":init" => p.init = rest.iter().map(|a| self.atom_of(a)).collect::<Result<_, _>>()?,
                 ":goal" => {
                     seen_goal = true;
@@ -354,7 +377,11 @@ fn eval_pi_expr(s: &str) -> Option<f64> {
         let end = rest.find(['*', '/']).unwrap_or(rest.len());
         let term = &rest[..end];
         let v = if term == "pi" { std::f64::consts::PI } else { term.parse::<f64>().ok()? };
-        if op == '*' { value *= v } else { value /= v }
+        if op == '*' {
+            value *= v
+        } else {
+            value /= v
+        }
         if end == rest.len() {
             break;
         }

@@ -13,8 +13,8 @@
 
 use std::collections::BTreeMap;
 
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
+use rand::seq::SliceRandom;
 
 use crate::task::suite::{Registry, SuiteError, Task};
 
@@ -40,7 +40,10 @@ pub enum SelectError {
 /// suite.
 pub fn find(registry: &Registry, id: &str, suite: Option<&str>) -> Result<Task, SelectError> {
     match suite {
-        Some(s) => select(registry, s)?.into_iter().find(|t| t.id == id).ok_or_else(|| SelectError::NotInSuite { id: id.to_string(), suite: s.to_string() }),
+        Some(s) => select(registry, s)?
+            .into_iter()
+            .find(|t| t.id == id)
+            .ok_or_else(|| SelectError::NotInSuite { id: id.to_string(), suite: s.to_string() }),
         None => Ok(registry.task(id)?),
     }
 }
@@ -50,7 +53,9 @@ fn words(dimension: &str) -> impl Iterator<Item = String> + '_ {
 }
 
 fn dimension_matches(word: &str, dimension: &str) -> bool {
-    ALIASES.iter().any(|(a, d)| *a == word && *d == dimension) || dimension.eq_ignore_ascii_case(word) || words(dimension).any(|w| w == word)
+    ALIASES.iter().any(|(a, d)| *a == word && *d == dimension)
+        || dimension.eq_ignore_ascii_case(word)
+        || words(dimension).any(|w| w == word)
 }
 
 /// What a dimension word can name in a task: its LIBERO-INTEGRAL category and its dimension.
@@ -66,7 +71,8 @@ pub fn select(registry: &Registry, selector: &str) -> Result<Vec<Task>, SelectEr
     };
     let tasks = registry.tasks(suite)?;
     let Some(filter) = filter else { return Ok(tasks) };
-    let (mut dims, mut levels, mut bases, mut published): (Vec<&str>, Vec<u8>, Vec<&str>, Vec<bool>) = Default::default();
+    let (mut dims, mut levels, mut bases, mut published): (Vec<&str>, Vec<u8>, Vec<&str>, Vec<bool>) =
+        Default::default();
     let known = || {
         let mut all: Vec<String> = tasks.iter().flat_map(kinds).flat_map(|d| words(d).collect::<Vec<_>>()).collect();
         all.extend(["level=N", "published", "extra"].map(String::from));
@@ -123,7 +129,10 @@ pub fn sample(tasks: Vec<Task>, n: usize, seed: u64) -> Result<Vec<Task>, Select
         strata.entry(key).or_default().push(i);
     }
     let total = tasks.len();
-    let mut quotas: Vec<(usize, f64, &String)> = strata.iter().map(|(k, m)| (m.len() * n / total, (m.len() * n) as f64 / total as f64 - (m.len() * n / total) as f64, k)).collect();
+    let mut quotas: Vec<(usize, f64, &String)> = strata
+        .iter()
+        .map(|(k, m)| (m.len() * n / total, (m.len() * n) as f64 / total as f64 - (m.len() * n / total) as f64, k))
+        .collect();
     let mut left = n - quotas.iter().map(|q| q.0).sum::<usize>();
     let mut order: Vec<usize> = (0..quotas.len()).collect();
     order.sort_by(|&a, &b| quotas[b].1.total_cmp(&quotas[a].1).then(a.cmp(&b)));
@@ -173,7 +182,10 @@ mod tests {
         assert!(select(&r, "pro:published").unwrap().iter().all(|t| t.published == Some(true)));
         assert_eq!(select(&r, "integral:ur5").unwrap().len(), 10);
         let err = select(&r, "pro:cameraa").unwrap_err().to_string();
-        assert!(err.contains("unknown filter 'cameraa'") && err.contains("distractor") && err.contains("level=N"), "{err}");
+        assert!(
+            err.contains("unknown filter 'cameraa'") && err.contains("distractor") && err.contains("level=N"),
+            "{err}"
+        );
         assert!(select(&r, "pro:level=9").is_err());
         assert!(matches!(select(&r, "pro:trigger,libero_goal"), Err(SelectError::Empty(_))));
     }

@@ -107,7 +107,9 @@ impl Task {
             let name = self.id.rsplit('/').next().unwrap_or_default();
             if let Ok(n) = plus::Name::parse(name) {
                 return match n.stem {
-                    plus::Stem::Language(_) => bddl_language.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase(),
+                    plus::Stem::Language(_) => {
+                        bddl_language.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase()
+                    }
                     _ => libero_language(&format!("{}.bddl", n.base)),
                 };
             }
@@ -188,7 +190,9 @@ struct TaskSpec {
 /// The episode step cap of a LIBERO suite (the OpenVLA/openpi convention); variant suites
 /// inherit their base suite's cap.
 pub fn max_steps(suite: &str) -> u32 {
-    for (base, cap) in [("libero_spatial", 220), ("libero_object", 280), ("libero_goal", 300), ("libero_10", 520), ("libero_90", 400)] {
+    for (base, cap) in
+        [("libero_spatial", 220), ("libero_object", 280), ("libero_goal", 300), ("libero_10", 520), ("libero_90", 400)]
+    {
         if suite == base || suite.starts_with(&format!("{base}_")) {
             return cap;
         }
@@ -209,7 +213,20 @@ pub fn suite_source(selector: &str) -> String {
     }
 }
 
-pub const SUITE_NAMES: &[&str] = &["integral", "libero_10", "libero_goal", "libero_object", "libero_spatial", "libero_90", "libero", "pro", "plus", "all", "a LIBERO-PRO suite (libero_goal_swap, ...)", "a suite file (.toml)"];
+pub const SUITE_NAMES: &[&str] = &[
+    "integral",
+    "libero_10",
+    "libero_goal",
+    "libero_object",
+    "libero_spatial",
+    "libero_90",
+    "libero",
+    "pro",
+    "plus",
+    "all",
+    "a LIBERO-PRO suite (libero_goal_swap, ...)",
+    "a suite file (.toml)",
+];
 
 /// The LIBERO suite a suite name starts with.
 fn base_suite_of(suite: &str) -> String {
@@ -237,7 +254,10 @@ impl Registry {
 
     fn plus_data(&self) -> Result<&PlusData, SuiteError> {
         let root = self.data.as_ref().ok_or(SuiteError::NoData)?;
-        self.plus.get_or_init(|| PlusData::load(root).map_err(|e| e.to_string())).as_ref().map_err(|e| SuiteError::PlusData(e.clone()))
+        self.plus
+            .get_or_init(|| PlusData::load(root).map_err(|e| e.to_string()))
+            .as_ref()
+            .map_err(|e| SuiteError::PlusData(e.clone()))
     }
 
     pub fn builtin() -> Self {
@@ -258,7 +278,8 @@ impl Registry {
         }
         if selector.ends_with(".toml") {
             let file = Path::new(selector);
-            let text = std::fs::read_to_string(file).map_err(|e| SuiteError::File { file: file.to_path_buf(), message: e.to_string() })?;
+            let text = std::fs::read_to_string(file)
+                .map_err(|e| SuiteError::File { file: file.to_path_buf(), message: e.to_string() })?;
             return self.suite_file(&text, file);
         }
         let wanted: Vec<&String> = match selector {
@@ -282,11 +303,17 @@ impl Registry {
                 if !seen.insert(t.id.clone()) {
                     return Err(err(format!("task id '{}' appears twice", t.id)));
                 }
-                let base = self.task(&t.base).map_err(|_| err(format!("task '{}': unknown base task '{}'", t.id, t.base)))?;
+                let base =
+                    self.task(&t.base).map_err(|_| err(format!("task '{}': unknown base task '{}'", t.id, t.base)))?;
                 if t.max_steps == Some(0) || t.episodes == Some(0) {
                     return Err(err(format!("task '{}': max_steps and episodes must be at least 1", t.id)));
                 }
-                let pool = t.pool.into_iter().map(Variation::into_episode).collect::<Result<Vec<_>, _>>().map_err(|e| err(format!("task '{}': {e}", t.id)))?;
+                let pool = t
+                    .pool
+                    .into_iter()
+                    .map(Variation::into_episode)
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| err(format!("task '{}': {e}", t.id)))?;
                 let (mut scene_variations, mut variations) = (vec![], vec![]);
                 for v in t.variations {
                     match v {
@@ -319,7 +346,14 @@ impl Registry {
                 dimension: file.perturbation.clone(),
                 level: file.level,
                 published: file.published,
-                ..Task::new(format!("{suite}/{name}"), suite, &base_suite_of(suite), PathBuf::from("bddl_files").join(suite).join(format!("{name}.bddl")), PathBuf::from("init_files").join(suite).join(format!("{name}.pruned_init.npz")), max_steps(suite))
+                ..Task::new(
+                    format!("{suite}/{name}"),
+                    suite,
+                    &base_suite_of(suite),
+                    PathBuf::from("bddl_files").join(suite).join(format!("{name}.bddl")),
+                    PathBuf::from("init_files").join(suite).join(format!("{name}.pruned_init.npz")),
+                    max_steps(suite),
+                )
             })
             .collect()
     }
@@ -330,13 +364,23 @@ impl Registry {
         let mut out = Vec::new();
         for (suite, names) in &data.suites {
             for name in names.iter().filter(|n| only.is_none_or(|(s, o)| s == suite && o == *n)) {
-                let parsed = plus::Name::parse(name).map_err(|message| SuiteError::File { file: PathBuf::from("libero_suite_task_map.py"), message })?;
-                let layout = parsed.layout(suite, data).map_err(|message| SuiteError::File { file: PathBuf::from("mounted_panda.py"), message })?;
+                let parsed = plus::Name::parse(name)
+                    .map_err(|message| SuiteError::File { file: PathBuf::from("libero_suite_task_map.py"), message })?;
+                let layout = parsed
+                    .layout(suite, data)
+                    .map_err(|message| SuiteError::File { file: PathBuf::from("mounted_panda.py"), message })?;
                 out.push(Task {
                     dimension: Some(parsed.dimension().name().to_string()),
                     level: data.level(suite, name),
                     variations: layout.variations,
-                    ..Task::new(format!("plus/{suite}/{name}"), "plus", suite, layout.bddl, layout.init_states, max_steps(suite))
+                    ..Task::new(
+                        format!("plus/{suite}/{name}"),
+                        "plus",
+                        suite,
+                        layout.bddl,
+                        layout.init_states,
+                        max_steps(suite),
+                    )
                 });
             }
         }
@@ -350,7 +394,11 @@ impl Registry {
             return self.plus_tasks(Some((s, name)))?.pop().ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
         }
         if suite == "integral" {
-            return self.tasks("integral")?.into_iter().find(|t| t.id == id).ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
+            return self
+                .tasks("integral")?
+                .into_iter()
+                .find(|t| t.id == id)
+                .ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
         }
         if !self.suites.contains_key(suite) {
             return Err(SuiteError::UnknownTask(id.to_string()));
@@ -378,13 +426,17 @@ mod tests {
         assert_eq!(integral.iter().filter(|t| t.embodiment == "ur5e").count(), 10);
         let cam = integral.iter().find(|t| t.category.as_deref() == Some("Camera")).unwrap();
         assert!(!cam.pool.is_empty() && cam.max_steps == 520 && cam.episodes == Some(10));
-        assert_eq!(r.task("integral/task-plate-stove").unwrap().bddl, PathBuf::from("bddl_files/libero_goal_task/put_the_bowl_on_the_stove.bddl"));
+        assert_eq!(
+            r.task("integral/task-plate-stove").unwrap().bddl,
+            PathBuf::from("bddl_files/libero_goal_task/put_the_bowl_on_the_stove.bddl")
+        );
         assert!(r.task("libero_10/nope").is_err());
     }
 
     #[test]
     fn a_suite_file_with_a_zero_step_cap_is_refused() {
-        let text = "name = \"x\"\n[[task]]\nid = \"x/a\"\nbase = \"libero_goal/put_the_bowl_on_the_plate\"\nmax_steps = 0\n";
+        let text =
+            "name = \"x\"\n[[task]]\nid = \"x/a\"\nbase = \"libero_goal/put_the_bowl_on_the_plate\"\nmax_steps = 0\n";
         let err = Registry::builtin().suite_file(text, Path::new("x.toml")).unwrap_err().to_string();
         assert!(err.contains("task 'x/a': max_steps and episodes must be at least 1"), "{err}");
         let bad_pool = "name = \"x\"\n[[task]]\nid = \"x/a\"\nbase = \"libero_goal/put_the_bowl_on_the_plate\"\npool = [{ object = { from = \"plate\", to = \"bowl\" } }]\n";

@@ -71,7 +71,8 @@ impl<'de> Deserialize<'de> for Variation {
         // The variant's name picks the enum, so an error names the fields of the right one.
         // (A TOML value, not a JSON one, holds what suite files hold: NaN and infinities too.)
         let value = toml::Value::deserialize(d)?;
-        let scene = value.as_table().and_then(|m| m.keys().next()).is_some_and(|k| SCENE_VARIATIONS.contains(&k.as_str()));
+        let scene =
+            value.as_table().and_then(|m| m.keys().next()).is_some_and(|k| SCENE_VARIATIONS.contains(&k.as_str()));
         if scene {
             SceneVariation::deserialize(value).map(Variation::Scene).map_err(D::Error::custom)
         } else {
@@ -129,7 +130,9 @@ pub enum VariationError {
     Unknown { what: &'static str, name: String },
     #[error("goal '{goal}': {message}")]
     Goal { goal: String, message: String },
-    #[error("a {0} variation changes the compiled scene, so it cannot be drawn per episode; put it in the task's `variations`")]
+    #[error(
+        "a {0} variation changes the compiled scene, so it cannot be drawn per episode; put it in the task's `variations`"
+    )]
     NotPerEpisode(&'static str),
     #[error("{variation} variation: {message}")]
     Value { variation: &'static str, message: String },
@@ -243,7 +246,10 @@ impl CameraView {
         if self.vertical != 0.0 {
             let rel = [pos[0] - Self::PIVOT[0], pos[1] - Self::PIVOT[1], pos[2] - Self::PIVOT[2]];
             let r = rotate(rel, 1, -self.vertical);
-            (pos, quat) = round_pose([r[0] + Self::PIVOT[0], r[1] + Self::PIVOT[1], r[2] + Self::PIVOT[2]], qmul(axis_quat(1, -self.vertical), quat));
+            (pos, quat) = round_pose(
+                [r[0] + Self::PIVOT[0], r[1] + Self::PIVOT[1], r[2] + Self::PIVOT[2]],
+                qmul(axis_quat(1, -self.vertical), quat),
+            );
         }
         (pos, quat) = round_pose(rotate(pos, 2, self.horizontal), qmul(axis_quat(2, self.horizontal), quat));
         if self.scale != 1.0 {
@@ -274,7 +280,9 @@ impl SceneVariation {
         match self {
             SceneVariation::Object { from, to } => {
                 let mut found = false;
-                for inst in problem.objects.iter_mut().chain(problem.fixtures.iter_mut()).filter(|i| &i.category == from) {
+                for inst in
+                    problem.objects.iter_mut().chain(problem.fixtures.iter_mut()).filter(|i| &i.category == from)
+                {
                     inst.category = to.clone();
                     found = true;
                 }
@@ -318,20 +326,43 @@ impl EpisodeVariation {
     /// each field (a NaN joint would hang the controller's SVD; a NaN angle draws black images).
     pub fn validate(&self) -> Result<(), VariationError> {
         let bad = |message: String| Err(VariationError::Value { variation: self.name(), message });
-        let finite = |name: &str, values: &[f64]| values.iter().all(|v| v.is_finite()).then_some(()).ok_or(format!("{name} must be finite numbers, not {values:?}"));
+        let finite = |name: &str, values: &[f64]| {
+            values
+                .iter()
+                .all(|v| v.is_finite())
+                .then_some(())
+                .ok_or(format!("{name} must be finite numbers, not {values:?}"))
+        };
         let check = match self {
-            EpisodeVariation::Camera(c) => finite("angles and scale", &[c.horizontal, c.vertical, c.scale, c.yaw, c.pitch]).and_then(|_| {
-                if c.scale > 0.0 { Ok(()) } else { Err(format!("scale must be positive, not {}", c.scale)) }
-            }),
+            EpisodeVariation::Camera(c) => {
+                finite("angles and scale", &[c.horizontal, c.vertical, c.scale, c.yaw, c.pitch]).and_then(|_| {
+                    if c.scale > 0.0 { Ok(()) } else { Err(format!("scale must be positive, not {}", c.scale)) }
+                })
+            }
             EpisodeVariation::RobotInit(r) => finite("joints", &r.joints),
             EpisodeVariation::Position { dx, dy, .. } => finite("dx and dy", &[*dx, *dy]).and_then(|_| {
-                if dx.hypot(*dy) <= 1.0 { Ok(()) } else { Err(format!("an offset of ({dx}, {dy}) m leaves the table (at most 1 m)")) }
+                if dx.hypot(*dy) <= 1.0 {
+                    Ok(())
+                } else {
+                    Err(format!("an offset of ({dx}, {dy}) m leaves the table (at most 1 m)"))
+                }
             }),
-            EpisodeVariation::Light(l) => finite("intensity, color and offset", &[[l.intensity].as_slice(), &l.color, &l.offset].concat()).and_then(|_| {
-                if l.intensity >= 0.0 && l.color.iter().all(|c| *c >= 0.0) { Ok(()) } else { Err("intensity and color must not be negative".into()) }
-            }),
+            EpisodeVariation::Light(l) => {
+                finite("intensity, color and offset", &[[l.intensity].as_slice(), &l.color, &l.offset].concat())
+                    .and_then(|_| {
+                        if l.intensity >= 0.0 && l.color.iter().all(|c| *c >= 0.0) {
+                            Ok(())
+                        } else {
+                            Err("intensity and color must not be negative".into())
+                        }
+                    })
+            }
             EpisodeVariation::SensorNoise(n) => {
-                if (1..=MAX_NOISE_SEVERITY).contains(&n.severity) { Ok(()) } else { Err(format!("severity {} is outside 1..={MAX_NOISE_SEVERITY}", n.severity)) }
+                if (1..=MAX_NOISE_SEVERITY).contains(&n.severity) {
+                    Ok(())
+                } else {
+                    Err(format!("severity {} is outside 1..={MAX_NOISE_SEVERITY}", n.severity))
+                }
             }
             EpisodeVariation::Language { .. } | EpisodeVariation::Swap { .. } | EpisodeVariation::Layout => Ok(()),
         };
@@ -359,8 +390,14 @@ pub fn parse_goal(goal: &str) -> Result<Vec<Atom>, VariationError> {
 mod tests {
     use super::*;
 
-    const KITCHEN: ([f64; 3], [f64; 4]) = ([0.6586131746834771, 0.0, 1.6103500240372423], [0.6380177736282349, 0.3048497438430786, 0.30484986305236816, 0.6380177736282349]);
-    const LIVING: ([f64; 3], [f64; 4]) = ([0.6065773716836134, 0.0, 0.96], [0.6182166934013367, 0.3432307541370392, 0.3432314395904541, 0.6182177066802979]);
+    const KITCHEN: ([f64; 3], [f64; 4]) = (
+        [0.6586131746834771, 0.0, 1.6103500240372423],
+        [0.6380177736282349, 0.3048497438430786, 0.30484986305236816, 0.6380177736282349],
+    );
+    const LIVING: ([f64; 3], [f64; 4]) = (
+        [0.6065773716836134, 0.0, 0.96],
+        [0.6182166934013367, 0.3432307541370392, 0.3432314395904541, 0.6182177066802979],
+    );
 
     fn view(h: f64, v: f64, s: f64, r: f64, p: f64) -> CameraView {
         CameraView { horizontal: h, vertical: v, scale: s, yaw: r, pitch: p }
@@ -415,16 +452,32 @@ mod tests {
         )
         .unwrap();
         assert_eq!(f.v.len(), 8);
-        assert!(matches!(f.v[1], Variation::Scene(_)) && matches!(f.v[0], Variation::Episode(_)) && matches!(f.v[5], Variation::Scene(_)));
+        assert!(
+            matches!(f.v[1], Variation::Scene(_))
+                && matches!(f.v[0], Variation::Episode(_))
+                && matches!(f.v[5], Variation::Scene(_))
+        );
         assert!(f.v[1].clone().into_episode().unwrap_err().to_string().contains("cannot be drawn per episode"));
-        assert!(matches!(f.v[4], Variation::Episode(EpisodeVariation::Light(Light { intensity: 0.5, color: [1.0, 1.0, 1.0], .. }))));
+        assert!(matches!(
+            f.v[4],
+            Variation::Episode(EpisodeVariation::Light(Light { intensity: 0.5, color: [1.0, 1.0, 1.0], .. }))
+        ));
         assert_eq!(f.v[7], Variation::Episode(EpisodeVariation::Layout));
         let bad = |v: &str| toml::from_str::<F>(&format!("v = [{v}]")).err().unwrap().to_string();
         assert!(bad("{ camera = { horizontal = 1.0 } }").contains("missing field `vertical`"));
         // Values are checked when the file is read, before anything is built.
-        assert!(bad("{ robot_init = { joints = [0, nan, 0] } }").contains("robot_init variation: joints must be finite numbers"));
-        assert!(bad("{ camera = { horizontal = inf, vertical = 0.0, scale = 1.0, yaw = 0.0, pitch = 0.0 } }").contains("must be finite"));
-        assert!(bad("{ camera = { horizontal = 0.0, vertical = 0.0, scale = -1.0, yaw = 0.0, pitch = 0.0 } }").contains("scale must be positive"));
+        assert!(
+            bad("{ robot_init = { joints = [0, nan, 0] } }")
+                .contains("robot_init variation: joints must be finite numbers")
+        );
+        assert!(
+            bad("{ camera = { horizontal = inf, vertical = 0.0, scale = 1.0, yaw = 0.0, pitch = 0.0 } }")
+                .contains("must be finite")
+        );
+        assert!(
+            bad("{ camera = { horizontal = 0.0, vertical = 0.0, scale = -1.0, yaw = 0.0, pitch = 0.0 } }")
+                .contains("scale must be positive")
+        );
         assert!(bad("{ sensor_noise = { kind = \"fog\", severity = 11 } }").contains("severity 11 is outside 1..=10"));
         assert!(bad("{ position = { object = \"x\", dx = 40.0, dy = 0.0 } }").contains("leaves the table"));
         assert!(bad("{ light = { intensity = -1.0 } }").contains("must not be negative"));
@@ -440,11 +493,18 @@ mod tests {
         assert_eq!(p.objects[1].category, "yellow_plate");
         assert_eq!(p.objects[1].name, "plate_1");
         assert_eq!(p.language, "Put the bowl on the plate");
-        let task = SceneVariation::Task { instruction: "Put the plate on the bowl".into(), goal: "(And (On plate_1 bowl_1))".into() };
+        let task = SceneVariation::Task {
+            instruction: "Put the plate on the bowl".into(),
+            goal: "(And (On plate_1 bowl_1))".into(),
+        };
         task.edit_problem(&mut p).unwrap();
         assert_eq!(p.goal[0].args, ["plate_1", "bowl_1"]);
         assert_eq!(p.language, "Put the plate on the bowl");
         assert!(SceneVariation::Object { from: "cup".into(), to: "mug".into() }.edit_problem(&mut p).is_err());
-        assert!(SceneVariation::Task { instruction: String::new(), goal: "(And (On a b)".into() }.edit_problem(&mut p).is_err());
+        assert!(
+            SceneVariation::Task { instruction: String::new(), goal: "(And (On a b)".into() }
+                .edit_problem(&mut p)
+                .is_err()
+        );
     }
 }

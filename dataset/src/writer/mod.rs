@@ -145,9 +145,14 @@ impl DatasetWriter {
             if !resume {
                 return Err(WriteError::Exists(root.to_path_buf()));
             }
-            let mut c: Committed = serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?).map_err(|e| WriteError::Io(state_path.display().to_string(), e.to_string()))?;
+            let mut c: Committed =
+                serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
+                    .map_err(|e| WriteError::Io(state_path.display().to_string(), e.to_string()))?;
             if c.spec != spec || c.layout.as_ref() != Some(&layout) {
-                return Err(WriteError::Mismatch(root.to_path_buf(), format!("recorded {} {:?}, now {} {:?}", c.spec, c.layout, spec, layout)));
+                return Err(WriteError::Mismatch(
+                    root.to_path_buf(),
+                    format!("recorded {} {:?}, now {} {:?}", c.spec, c.layout, spec, layout),
+                ));
             }
             c.stats = c.stats_json.iter().map(|(k, v)| (k.clone(), stats_from_json(v))).collect();
             files.remove_uncommitted(root, &c)?;
@@ -159,7 +164,19 @@ impl DatasetWriter {
             }
             Committed { spec, layout: Some(layout.clone()), ..Committed::default() }
         };
-        Ok(DatasetWriter { root: root.to_path_buf(), _lock: lock, layout, card, committed, files, open_episodes: 0, open_frames: 0, cells: vec![], stats: BTreeMap::new(), new_tasks: vec![] })
+        Ok(DatasetWriter {
+            root: root.to_path_buf(),
+            _lock: lock,
+            layout,
+            card,
+            committed,
+            files,
+            open_episodes: 0,
+            open_frames: 0,
+            cells: vec![],
+            stats: BTreeMap::new(),
+            new_tasks: vec![],
+        })
     }
 
     /// Whether an episode is already in the dataset (or was left out of it).
@@ -292,9 +309,15 @@ impl DatasetWriter {
                 (k.clone(), v)
             })
             .collect();
-        std::fs::write(meta.join("stats.json"), serde_json::to_string_pretty(&stats).expect("serializes")).map_err(io(&meta))?;
-        std::fs::write(meta.join("info.json"), serde_json::to_string_pretty(&self.info()).expect("serializes")).map_err(io(&meta))?;
-        std::fs::write(self.root.join("README.md"), self.card.markdown(&self.layout, c.episodes, c.frames, c.tasks.len())).map_err(io(&self.root))?;
+        std::fs::write(meta.join("stats.json"), serde_json::to_string_pretty(&stats).expect("serializes"))
+            .map_err(io(&meta))?;
+        std::fs::write(meta.join("info.json"), serde_json::to_string_pretty(&self.info()).expect("serializes"))
+            .map_err(io(&meta))?;
+        std::fs::write(
+            self.root.join("README.md"),
+            self.card.markdown(&self.layout, c.episodes, c.frames, c.tasks.len()),
+        )
+        .map_err(io(&self.root))?;
         Ok(())
     }
 
@@ -330,7 +353,11 @@ impl DatasetWriter {
 }
 
 fn stats_from_json(v: &Value) -> Stats {
-    let flat = |k: &str| -> Vec<f64> { v[k].as_array().map(|a| a.iter().map(|x| x.as_f64().or_else(|| x[0][0].as_f64()).unwrap_or(f64::NAN)).collect()).unwrap_or_default() };
+    let flat = |k: &str| -> Vec<f64> {
+        v[k].as_array()
+            .map(|a| a.iter().map(|x| x.as_f64().or_else(|| x[0][0].as_f64()).unwrap_or(f64::NAN)).collect())
+            .unwrap_or_default()
+    };
     let count = v["counts"].as_array().map(|a| a.iter().map(|x| x.as_u64().unwrap_or(0)).collect()).unwrap_or_default();
     Stats {
         min: flat("min"),

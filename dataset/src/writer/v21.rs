@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use super::{CHUNK, Committed, Episode, files_under, WriteError, io};
+use super::{CHUNK, Committed, Episode, WriteError, files_under, io};
 use crate::layout::Layout;
 use crate::table::write;
 use crate::video::VideoFile;
@@ -77,7 +77,8 @@ impl super::Files for Files {
             .iter()
             .map(|(name, s)| {
                 let full = s.to_json(names.images.contains(&name.as_str()));
-                let v21: serde_json::Map<String, Value> = ["min", "max", "mean", "std", "count"].iter().map(|k| (k.to_string(), full[*k].clone())).collect();
+                let v21: serde_json::Map<String, Value> =
+                    ["min", "max", "mean", "std", "count"].iter().map(|k| (k.to_string(), full[*k].clone())).collect();
                 (name.clone(), Value::Object(v21))
             })
             .collect();
@@ -90,7 +91,8 @@ impl super::Files for Files {
             append_lines(&root.join(EPISODES), &[episode])?;
             append_lines(&root.join(EPISODES_STATS), &[stats])?;
         }
-        let tasks: Vec<Value> = new_tasks.iter().enumerate().map(|(i, t)| json!({"task_index": c.tasks.len() + i, "task": t})).collect();
+        let tasks: Vec<Value> =
+            new_tasks.iter().enumerate().map(|(i, t)| json!({"task_index": c.tasks.len() + i, "task": t})).collect();
         append_lines(&root.join(TASKS), &tasks)
     }
 
@@ -151,7 +153,8 @@ fn keep_lines(path: &Path, n: usize) -> Result<(), WriteError> {
 fn remove_episodes_from(root: &Path, first: usize) -> Result<(), WriteError> {
     for f in files_under(&root.join("data")).into_iter().chain(files_under(&root.join("videos"))) {
         let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        let episode = name.strip_prefix("episode_").and_then(|n| n.split('.').next()).and_then(|n| n.parse::<usize>().ok());
+        let episode =
+            name.strip_prefix("episode_").and_then(|n| n.split('.').next()).and_then(|n| n.parse::<usize>().ok());
         if episode.is_some_and(|e| e >= first) || name.ends_with(".tmp") {
             std::fs::remove_file(&f).map_err(io(&f))?;
         }

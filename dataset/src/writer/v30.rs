@@ -15,7 +15,7 @@ use std::path::Path;
 
 use serde_json::{Value, json};
 
-use super::{CHUNK, Committed, Episode, files_under, NUMERIC, WriteError, io};
+use super::{CHUNK, Committed, Episode, NUMERIC, WriteError, files_under, io};
 use crate::layout::Layout;
 use crate::table::{Column, ParquetFile, Table, pandas_index, write};
 use crate::video::VideoFile;
@@ -70,7 +70,10 @@ impl super::Files for Files {
             row.push(&format!("videos/{key}/chunk_index"), Column::I64(vec![chunk]));
             row.push(&format!("videos/{key}/file_index"), Column::I64(vec![file]));
             row.push(&format!("videos/{key}/from_timestamp"), Column::F32(vec![(start as f64 / fps) as f32]));
-            row.push(&format!("videos/{key}/to_timestamp"), Column::F32(vec![((start + ep.length as u64) as f64 / fps) as f32]));
+            row.push(
+                &format!("videos/{key}/to_timestamp"),
+                Column::F32(vec![((start + ep.length as u64) as f64 / fps) as f32]),
+            );
         }
         row.push("meta/episodes/chunk_index", Column::I64(vec![chunk]));
         row.push("meta/episodes/file_index", Column::I64(vec![file]));
@@ -79,7 +82,10 @@ impl super::Files for Files {
             for (stat, values) in [("min", &s.min), ("max", &s.max), ("mean", &s.mean), ("std", &s.std)] {
                 row.push(&format!("stats/{name}/{stat}"), Column::F64Lists(vec![values.clone()]));
             }
-            row.push(&format!("stats/{name}/count"), Column::I64(vec![s.count.iter().copied().max().unwrap_or(0) as i64]));
+            row.push(
+                &format!("stats/{name}/count"),
+                Column::I64(vec![s.count.iter().copied().max().unwrap_or(0) as i64]),
+            );
         }
         // The episode's identity, to simulate it again.
         let id = ep.id;
@@ -91,7 +97,8 @@ impl super::Files for Files {
         row.push("libero/success", Column::I64(vec![id.success as i64]));
         self.rows.push(row);
         let mb = |bytes: f64| bytes / (1024.0 * 1024.0);
-        Ok(self.data.as_ref().is_some_and(|d| mb(d.size() as f64) >= layout.data_mb) || self.videos.iter().flatten().any(|(_, b)| mb(*b as f64) >= layout.video_mb))
+        Ok(self.data.as_ref().is_some_and(|d| mb(d.size() as f64) >= layout.data_mb)
+            || self.videos.iter().flatten().any(|(_, b)| mb(*b as f64) >= layout.video_mb))
     }
 
     fn finish(&mut self, root: &Path, group: usize, _: &Committed, _: &[String]) -> Result<(), WriteError> {
@@ -108,7 +115,8 @@ impl super::Files for Files {
         }
         let mut all = Table::default();
         for (name, _) in &self.rows[0].columns {
-            let col = concat(self.rows.iter().map(|r| &r.columns.iter().find(|(n, _)| n == name).expect("same columns").1));
+            let col =
+                concat(self.rows.iter().map(|r| &r.columns.iter().find(|(n, _)| n == name).expect("same columns").1));
             all.push(name, col);
         }
         self.rows.clear();
@@ -123,7 +131,11 @@ impl super::Files for Files {
         let mut tasks = Table::default();
         tasks.push("task_index", Column::I64((0..c.tasks.len() as i64).collect()));
         tasks.push("__index_level_0__", Column::Str(c.tasks.clone()));
-        Ok(write(&root.join("meta/tasks.parquet"), &tasks, pandas_index("__index_level_0__", &[("task_index", "int64")]))?)
+        Ok(write(
+            &root.join("meta/tasks.parquet"),
+            &tasks,
+            pandas_index("__index_level_0__", &[("task_index", "int64")]),
+        )?)
     }
 
     fn info(&self, layout: &Layout, _: &Committed) -> serde_json::Map<String, Value> {
@@ -173,12 +185,16 @@ fn concat<'a>(cols: impl Iterator<Item = &'a Column>) -> Column {
     out.expect("at least one row")
 }
 
-
 /// Deletes the files of groups from `first` on (a group that was never committed).
 fn remove_groups_from(root: &Path, first: usize) -> Result<(), WriteError> {
     for f in ["data", "videos", "meta/episodes"].iter().flat_map(|sub| files_under(&root.join(sub))) {
         let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        let chunk = f.parent().and_then(|p| p.file_name()).and_then(|n| n.to_str()).and_then(|n| n.strip_prefix("chunk-")).and_then(|n| n.parse::<usize>().ok());
+        let chunk = f
+            .parent()
+            .and_then(|p| p.file_name())
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix("chunk-"))
+            .and_then(|n| n.parse::<usize>().ok());
         let file = name.strip_prefix("file-").and_then(|n| n.split('.').next()).and_then(|n| n.parse::<usize>().ok());
         let uncommitted = matches!((chunk, file), (Some(c), Some(k)) if c * CHUNK + k >= first);
         if uncommitted || name.ends_with(".tmp") {

@@ -8,10 +8,10 @@
 use std::io::ErrorKind;
 
 use libero_interface::PolicyError;
-use tungstenite::client::IntoClientRequest;
 use std::net::TcpStream;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
+use tungstenite::client::IntoClientRequest;
 
 use rmpv::Value;
 use tungstenite::{Message, WebSocket};
@@ -34,7 +34,11 @@ pub const API_KEY_ENV: &str = "OPENPI_API_KEY";
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { request_timeout: Duration::from_secs(120), connect_timeout: Duration::from_secs(300), api_key: std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty()) }
+        Settings {
+            request_timeout: Duration::from_secs(120),
+            connect_timeout: Duration::from_secs(300),
+            api_key: std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty()),
+        }
     }
 }
 
@@ -135,7 +139,11 @@ impl Connection {
                 Err(detail) => {
                     let elapsed = start.elapsed();
                     if elapsed + wait > self.settings.connect_timeout {
-                        return Err(ConnectionError::Connect { url: self.url.clone(), seconds: self.settings.connect_timeout.as_secs_f64(), detail });
+                        return Err(ConnectionError::Connect {
+                            url: self.url.clone(),
+                            seconds: self.settings.connect_timeout.as_secs_f64(),
+                            detail,
+                        });
                     }
                     std::thread::sleep(wait);
                     wait = (wait * 2).min(Duration::from_secs(5));
@@ -152,11 +160,14 @@ impl Connection {
         stream.set_read_timeout(Some(self.settings.request_timeout)).map_err(|e| e.to_string())?;
         let mut request = self.url.as_str().into_client_request().map_err(|e| e.to_string())?;
         if let Some(key) = &self.settings.api_key {
-            let value = format!("Api-Key {key}").parse().map_err(|_| format!("{API_KEY_ENV} is not a valid header value"))?;
+            let value =
+                format!("Api-Key {key}").parse().map_err(|_| format!("{API_KEY_ENV} is not a valid header value"))?;
             request.headers_mut().insert("Authorization", value);
         }
         let (mut socket, _) = tungstenite::client(request, stream).map_err(|e| match e {
-            tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r)) if matches!(r.status().as_u16(), 401 | 403) => {
+            tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r))
+                if matches!(r.status().as_u16(), 401 | 403) =>
+            {
                 format!("the server refused the handshake ({}); set {API_KEY_ENV} to its API key", r.status())
             }
             e => format!("websocket handshake failed: {e}"),
@@ -188,9 +199,13 @@ impl Connection {
         drop(shared);
         let url = self.url.clone();
         match result {
-            Ok(bytes) => wire::decode(&bytes).map_err(|e| ConnectionError::Protocol { url, detail: format!("response: {e}") }),
+            Ok(bytes) => {
+                wire::decode(&bytes).map_err(|e| ConnectionError::Protocol { url, detail: format!("response: {e}") })
+            }
             Err(Failure::Server(traceback)) => Err(ConnectionError::Server { url, traceback }),
-            Err(Failure::Timeout) => Err(ConnectionError::Timeout { url, seconds: self.settings.request_timeout.as_secs_f64() }),
+            Err(Failure::Timeout) => {
+                Err(ConnectionError::Timeout { url, seconds: self.settings.request_timeout.as_secs_f64() })
+            }
             Err(Failure::Lost(detail)) => Err(ConnectionError::Lost { url, detail }),
         }
     }
@@ -212,7 +227,10 @@ fn exchange(socket: &mut Socket, bytes: Vec<u8>, timeout: Duration) -> Result<Ve
             Ok(Message::Binary(b)) => return Ok(b.to_vec()),
             Ok(Message::Text(t)) => return Err(Failure::Server(t.to_string())),
             Ok(Message::Close(frame)) => {
-                return Err(Failure::Lost(frame.map_or_else(|| "closed by the server".into(), |f| format!("closed by the server ({}: {})", f.code, f.reason))));
+                return Err(Failure::Lost(frame.map_or_else(
+                    || "closed by the server".into(),
+                    |f| format!("closed by the server ({}: {})", f.code, f.reason),
+                )));
             }
             Ok(_) => continue,
             Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
@@ -235,8 +253,12 @@ fn keep_alive(shared: &mut Shared) {
         match socket.read() {
             Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_)) => continue,
             Ok(Message::Close(_)) => break Err("closed by the server".to_string()),
-            Ok(other) => break Err(format!("unexpected {} message while idle", if other.is_text() { "text" } else { "binary" })),
-            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => break Ok(()),
+            Ok(other) => {
+                break Err(format!("unexpected {} message while idle", if other.is_text() { "text" } else { "binary" }));
+            }
+            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+                break Ok(());
+            }
             Err(e) => break Err(e.to_string()),
         }
     };

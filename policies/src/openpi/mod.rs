@@ -15,7 +15,10 @@ pub mod wire;
 
 use std::time::Duration;
 
-use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, Preprocessing, RgbImage, SampleRequest, Simulator, TaskInfo, TrackSeries};
+use libero_interface::{
+    ActionChunk, Needs, Observation, Policy, PolicyError, Preprocessing, RgbImage, SampleRequest, Simulator, TaskInfo,
+    TrackSeries,
+};
 use rmpv::Value;
 
 pub use connection::{Connection, Settings};
@@ -45,7 +48,11 @@ pub struct Remote {
 
 impl Remote {
     pub fn parse(text: &str) -> Result<Remote, PolicyError> {
-        let bad = |why: String| PolicyError::Spec(format!("remote '{text}': {why} (expected ws://HOST:PORT[+ws://HOST:PORT...][?prompt=libero&timeout=S&connect_timeout=S])"));
+        let bad = |why: String| {
+            PolicyError::Spec(format!(
+                "remote '{text}': {why} (expected ws://HOST:PORT[+ws://HOST:PORT...][?prompt=libero&timeout=S&connect_timeout=S])"
+            ))
+        };
         let (urls, options) = text.split_once('?').unwrap_or((text, ""));
         let urls: Vec<String> = urls.split('+').map(str::to_string).collect();
         if let Some(u) = urls.iter().find(|u| !u.starts_with("ws://") || u.len() <= 5) {
@@ -54,7 +61,14 @@ impl Remote {
         let mut remote = Remote { urls, settings: Settings::default(), prompt: Prompt::Bddl };
         for option in options.split('&').filter(|o| !o.is_empty()) {
             let (key, value) = option.split_once('=').ok_or_else(|| bad(format!("option '{option}' has no value")))?;
-            let seconds = || value.parse::<f64>().ok().filter(|s| s.is_finite() && *s > 0.0).map(Duration::from_secs_f64).ok_or_else(|| bad(format!("{key} must be a positive number of seconds")));
+            let seconds = || {
+                value
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|s| s.is_finite() && *s > 0.0)
+                    .map(Duration::from_secs_f64)
+                    .ok_or_else(|| bad(format!("{key} must be a positive number of seconds")))
+            };
             match key {
                 "prompt" if value == "libero" => remote.prompt = Prompt::Libero,
                 "prompt" if value == "bddl" => remote.prompt = Prompt::Bddl,
@@ -110,7 +124,10 @@ impl OpenPi {
 /// The LIBERO request entries openpi's example sends.
 pub fn observation_entries(obs: &Observation, prompt: &str) -> Result<Vec<(&'static str, Value)>, PolicyError> {
     let image = |name: &str| {
-        obs.images.get(name).map(|i| to_model_image(i).to_value()).ok_or_else(|| failed(format!("the observation has no {name} image")))
+        obs.images
+            .get(name)
+            .map(|i| to_model_image(i).to_value())
+            .ok_or_else(|| failed(format!("the observation has no {name} image")))
     };
     Ok(vec![
         ("observation/image", image("agentview")?),
@@ -131,7 +148,9 @@ impl Policy for OpenPi {
 
     fn preprocessing(&self) -> Preprocessing {
         Preprocessing {
-            images: format!("rotated 180° (openpi's [::-1, ::-1]), resize_with_pad to {MODEL_SIZE}² with PIL's bilinear filter; state eef pos + axis-angle + gripper qpos"),
+            images: format!(
+                "rotated 180° (openpi's [::-1, ::-1]), resize_with_pad to {MODEL_SIZE}² with PIL's bilinear filter; state eef pos + axis-angle + gripper qpos"
+            ),
             prompt: match self.remote.prompt {
                 Prompt::Bddl => "bddl (the BDDL's language instruction)".into(),
                 Prompt::Libero => "libero (LIBERO's task.language from the file name)".into(),
@@ -147,16 +166,28 @@ impl Policy for OpenPi {
 
     fn act(&mut self, obs: &Observation) -> Result<ActionChunk, PolicyError> {
         let response = self.query(obs, None)?;
-        let mut chunk = chunks(&response, None).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))?.remove(0);
+        let mut chunk = chunks(&response, None)
+            .map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))?
+            .remove(0);
         chunk.server_seconds = server_seconds(&response);
         // openpi's LIBERO client asserts `len(action_chunk) >= replan_steps`.
         if chunk.actions.len() < self.replan {
-            return Err(PolicyError::BadReply(format!("{}: a chunk of {} actions, shorter than --replan {}", self.connection.url(), chunk.actions.len(), self.replan)));
+            return Err(PolicyError::BadReply(format!(
+                "{}: a chunk of {} actions, shorter than --replan {}",
+                self.connection.url(),
+                chunk.actions.len(),
+                self.replan
+            )));
         }
         Ok(chunk)
     }
 
-    fn sample(&mut self, obs: &Observation, request: &SampleRequest, _: Option<&mut dyn Simulator>) -> Result<Vec<ActionChunk>, PolicyError> {
+    fn sample(
+        &mut self,
+        obs: &Observation,
+        request: &SampleRequest,
+        _: Option<&mut dyn Simulator>,
+    ) -> Result<Vec<ActionChunk>, PolicyError> {
         let response = self.query(obs, Some(request))?;
         chunks(&response, Some(request.k)).map_err(|e| PolicyError::BadReply(format!("{}: {e}", self.connection.url())))
     }
@@ -178,26 +209,49 @@ fn chunks(response: &Value, k: Option<usize>) -> Result<Vec<ActionChunk>, String
     let (n, h) = match (k, actions.shape.as_slice()) {
         (None, [h, 7]) => (1, *h),
         (Some(k), [n, h, 7]) if *n == k => (k, *h),
-        (Some(k), shape) => return Err(format!("asked for {k} samples, got actions of shape {shape:?} (expected [{k}, H, 7]; does the server implement num_samples?)")),
+        (Some(k), shape) => {
+            return Err(format!(
+                "asked for {k} samples, got actions of shape {shape:?} (expected [{k}, H, 7]; does the server implement num_samples?)"
+            ));
+        }
         (None, shape) => return Err(format!("actions have shape {shape:?}, expected [H, 7]")),
     };
     let mut out: Vec<ActionChunk> = (0..n)
-        .map(|i| ActionChunk { actions: (0..h).map(|t| std::array::from_fn(|d| values[(i * h + t) * 7 + d])).collect(), ..ActionChunk::default() })
+        .map(|i| ActionChunk {
+            actions: (0..h).map(|t| std::array::from_fn(|d| values[(i * h + t) * 7 + d])).collect(),
+            ..ActionChunk::default()
+        })
         .collect();
     if let Some(tracks) = wire::get(response, "tracks") {
         let views = tracks.as_map().ok_or("'tracks' must be a map from view to array")?;
         for (view, v) in views {
             let view = view.as_str().ok_or("track views must be str keys")?;
-            let a = NdArray::from_value(v).ok_or_else(|| format!("tracks['{view}'] is not an array"))?.map_err(|e| e.to_string())?;
+            let a = NdArray::from_value(v)
+                .ok_or_else(|| format!("tracks['{view}'] is not an array"))?
+                .map_err(|e| e.to_string())?;
             let xy = a.to_f64().map_err(|e| e.to_string())?;
             let (kk, pts, steps) = match (k, a.shape.as_slice()) {
                 (None, [p, s, 2]) => (1, *p, *s),
                 (Some(k), [kk, p, s, 2]) if *kk == k => (k, *p, *s),
-                (_, shape) => return Err(format!("tracks['{view}'] has shape {shape:?}, expected [{}N, H, 2]", if k.is_some() { "K, " } else { "" })),
+                (_, shape) => {
+                    return Err(format!(
+                        "tracks['{view}'] has shape {shape:?}, expected [{}N, H, 2]",
+                        if k.is_some() { "K, " } else { "" }
+                    ));
+                }
             };
             for (i, chunk) in out.iter_mut().enumerate().take(kk) {
                 let view_tracks: Vec<Vec<[f64; 2]>> = (0..pts)
-                    .map(|p| (0..steps).map(|s| from_model_pixel([xy[((i * pts + p) * steps + s) * 2], xy[((i * pts + p) * steps + s) * 2 + 1]])).collect())
+                    .map(|p| {
+                        (0..steps)
+                            .map(|s| {
+                                from_model_pixel([
+                                    xy[((i * pts + p) * steps + s) * 2],
+                                    xy[((i * pts + p) * steps + s) * 2 + 1],
+                                ])
+                            })
+                            .collect()
+                    })
                     .collect();
                 chunk.tracks.get_or_insert_with(TrackSeries::new).insert(view.to_string(), view_tracks);
             }
@@ -250,7 +304,8 @@ pub fn resize_with_pad(img: &RgbImage, height: usize, width: usize) -> RgbImage 
     let (px, py) = ((width - rw) / 2, (height - rh) / 2);
     let mut data = vec![0u8; width * height * 3];
     for y in 0..rh {
-        data[((y + py) * width + px) * 3..((y + py) * width + px + rw) * 3].copy_from_slice(&resized.data[y * rw * 3..(y + 1) * rw * 3]);
+        data[((y + py) * width + px) * 3..((y + py) * width + px + rw) * 3]
+            .copy_from_slice(&resized.data[y * rw * 3..(y + 1) * rw * 3]);
     }
     RgbImage { width, height, data }
 }
@@ -274,7 +329,8 @@ fn pil_bilinear(img: &RgbImage, out_w: usize, out_h: usize) -> RgbImage {
             let xmin = ((center - support + 0.5) as i64).max(0) as usize;
             let xmax = ((center + support + 0.5) as i64).min(in_size as i64) as usize - xmin;
             let ss = 1.0 / filterscale;
-            let w: Vec<f64> = (0..xmax).map(|x| (1.0 - (((x + xmin) as f64 - center + 0.5) * ss).abs()).max(0.0)).collect();
+            let w: Vec<f64> =
+                (0..xmax).map(|x| (1.0 - (((x + xmin) as f64 - center + 0.5) * ss).abs()).max(0.0)).collect();
             let total: f64 = w.iter().sum();
             let fixed = w
                 .iter()
@@ -296,7 +352,8 @@ fn pil_bilinear(img: &RgbImage, out_w: usize, out_h: usize) -> RgbImage {
         for y in 0..img.height {
             for (xx, (&(xmin, n), k)) in horiz.bounds.iter().zip(&horiz.weights).enumerate() {
                 for c in 0..3 {
-                    let s: i64 = half + (0..n).map(|x| img.data[(y * img.width + xmin + x) * 3 + c] as i64 * k[x]).sum::<i64>();
+                    let s: i64 =
+                        half + (0..n).map(|x| img.data[(y * img.width + xmin + x) * 3 + c] as i64 * k[x]).sum::<i64>();
                     temp[(y * out_w + xx) * 3 + c] = clip(s);
                 }
             }
@@ -335,7 +392,8 @@ mod tests {
 
     #[test]
     fn model_images_are_mirrored_and_resized_to_224() {
-        let img = RgbImage { width: 256, height: 256, data: (0..256 * 256 * 3).map(|i| ((i / 3) % 256) as u8).collect() };
+        let img =
+            RgbImage { width: 256, height: 256, data: (0..256 * 256 * 3).map(|i| ((i / 3) % 256) as u8).collect() };
         let a = to_model_image(&img);
         assert_eq!((a.dtype.as_str(), a.shape.as_slice()), ("|u1", &[224, 224, 3][..]));
         // Column x of the upright image is column 255 − x after mirroring: values fall along a row.
@@ -349,8 +407,10 @@ mod tests {
 
     #[test]
     fn responses_become_chunks_with_tracks_in_benchmark_pixels() {
-        let actions = NdArray::f32(vec![2, 7], &[0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
-        let tracks = wire::map(vec![("agentview", NdArray::f64(vec![1, 2, 2], &[224.0, 0.0, 112.0, 112.0]).to_value())]);
+        let actions =
+            NdArray::f32(vec![2, 7], &[0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        let tracks =
+            wire::map(vec![("agentview", NdArray::f64(vec![1, 2, 2], &[224.0, 0.0, 112.0, 112.0]).to_value())]);
         let response = wire::map(vec![("actions", actions.to_value()), ("tracks", tracks)]);
         let c = chunks(&response, None).unwrap();
         assert_eq!(c.len(), 1);

@@ -49,7 +49,9 @@ impl NdArray {
     pub fn from_value(value: &Value) -> Option<Result<NdArray, WireError>> {
         let entries = value.as_map()?;
         // bin keys only: openpi's decoder leaves a map with str keys alone.
-        let field = |name: &str| entries.iter().find(|(k, _)| matches!(k, Value::Binary(b) if b == name.as_bytes())).map(|(_, v)| v);
+        let field = |name: &str| {
+            entries.iter().find(|(k, _)| matches!(k, Value::Binary(b) if b == name.as_bytes())).map(|(_, v)| v)
+        };
         field("__ndarray__")?;
         let bad = |what: &str| WireError::Shape(format!("malformed ndarray: {what}"));
         Some((|| {
@@ -59,7 +61,9 @@ impl NdArray {
                 .and_then(Value::as_array)
                 .ok_or_else(|| bad("no shape"))?
                 .iter()
-                .map(|d| d.as_u64().map(|d| d as usize).ok_or_else(|| bad("shape entries must be non-negative integers")))
+                .map(|d| {
+                    d.as_u64().map(|d| d as usize).ok_or_else(|| bad("shape entries must be non-negative integers"))
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             let a = NdArray { dtype, shape, data };
             if a.element_size()? * a.len() != a.data.len() {
@@ -155,7 +159,10 @@ pub fn describe(value: &Value) -> String {
             if let Some(Ok(a)) = NdArray::from_value(value) {
                 return format!("{}{:?}", a.dtype, a.shape);
             }
-            let inner: Vec<String> = entries.iter().map(|(k, v)| format!("{}: {}", k.as_str().map_or_else(|| k.to_string(), str::to_string), describe(v))).collect();
+            let inner: Vec<String> = entries
+                .iter()
+                .map(|(k, v)| format!("{}: {}", k.as_str().map_or_else(|| k.to_string(), str::to_string), describe(v)))
+                .collect();
             format!("{{{}}}", inner.join(", "))
         }
         Value::String(_) => "str".into(),
@@ -203,6 +210,12 @@ mod tests {
         assert!(NdArray::from_value(&str_keys).is_none());
         let short = NdArray { dtype: "<f8".into(), shape: vec![2], data: vec![0; 8] };
         assert!(NdArray::from_value(&short.to_value()).unwrap().is_err());
-        assert_eq!(describe(&map(vec![("a", NdArray::u8(vec![2, 2, 1], vec![1, 2, 3, 4]).to_value()), ("p", Value::from("x"))])), "{a: |u1[2, 2, 1], p: str}");
+        assert_eq!(
+            describe(&map(vec![
+                ("a", NdArray::u8(vec![2, 2, 1], vec![1, 2, 3, 4]).to_value()),
+                ("p", Value::from("x"))
+            ])),
+            "{a: |u1[2, 2, 1], p: str}"
+        );
     }
 }

@@ -23,9 +23,22 @@ pub(super) enum Motion {
 const SWUNG: f64 = 0.2;
 
 #[allow(clippy::too_many_arguments)]
-pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (V3, V3), name: &str, joint: &str, up: bool, prerequisite: bool) -> Result<[f64; 7], PolicyError> {
+pub(super) fn articulate_step(
+    p: &mut Progress,
+    world: &World,
+    h: &Hand,
+    home: (V3, V3),
+    name: &str,
+    joint: &str,
+    up: bool,
+    prerequisite: bool,
+) -> Result<[f64; 7], PolicyError> {
     let obj = object(world, name)?;
-    let j = obj.joints.iter().find(|j| j.name == joint).ok_or_else(|| PolicyError::Failed(format!("scripted: '{name}' has no joint '{joint}'")))?;
+    let j = obj
+        .joints
+        .iter()
+        .find(|j| j.name == joint)
+        .ok_or_else(|| PolicyError::Failed(format!("scripted: '{name}' has no joint '{joint}'")))?;
     let moving: Vec<&Part> = obj.parts.iter().filter(|q| q.body == j.body).collect();
     if moving.is_empty() {
         return Err(PolicyError::Failed(format!("scripted: joint '{joint}' of '{name}' moves no collision geometry")));
@@ -35,7 +48,11 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
     let goal_q = if up { j.range[1] } else { j.range[0] };
     let sign = (goal_q - j.qpos).signum();
     let timed_out = p.steps > MOTION_TIMEOUT || p.still > STALL_STEPS;
-    let done = if prerequisite { (goal_q - j.qpos).abs() < 0.15 * (j.range[1] - j.range[0]) } else { world.goal[p.atom].holds };
+    let done = if prerequisite {
+        (goal_q - j.qpos).abs() < 0.15 * (j.range[1] - j.range[0])
+    } else {
+        world.goal[p.atom].holds
+    };
     // Knobs turn on the spot; a part reaching far from its hinge is a door. A closed door is
     // swung open by its handle until the arm can reach no further round the hinge (a third of
     // the microwave's range), then pushed the rest of the way from inside. Chosen once per
@@ -62,7 +79,11 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
         }
     };
     // A door's edge, the point of it farthest from the hinge; where a drawer's pull starts.
-    let edge = points.iter().copied().max_by(|a, c| (a - anchor).xy().norm().total_cmp(&(c - anchor).xy().norm())).expect("points");
+    let edge = points
+        .iter()
+        .copied()
+        .max_by(|a, c| (a - anchor).xy().norm().total_cmp(&(c - anchor).xy().norm()))
+        .expect("points");
     // Out of the face, where the hand pulls: along a slide, or round the hinge at the edge.
     let out = travel(if j.slide { &anchor } else { &edge });
     // The handle: the geoms standing out furthest along the pull.
@@ -80,9 +101,13 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             // A door's handle by its bar, the part of it standing out furthest (a microwave's
             // is a vertical bar on two stand-offs), pinched across its long side.
             Motion::Swing => {
-                let bar = handle().into_iter().max_by(|a, c| interval(&corners(a), &out).1.total_cmp(&interval(&corners(c), &out).1)).expect("a handle");
+                let bar = handle()
+                    .into_iter()
+                    .max_by(|a, c| interval(&corners(a), &out).1.total_cmp(&interval(&corners(c), &out).1))
+                    .expect("a handle");
                 let b = Aabb::of(&corners(bar));
-                let long = V3::from_fn(|k, _| if (0..3).all(|i| b.hi[k] - b.lo[k] >= b.hi[i] - b.lo[i]) { 1.0 } else { 0.0 });
+                let long =
+                    V3::from_fn(|k, _| if (0..3).all(|i| b.hi[k] - b.lo[k] >= b.hi[i] - b.lo[i]) { 1.0 } else { 0.0 });
                 let across = out.cross(&long).try_normalize(1e-9).unwrap_or(V3::z());
                 Grasp { pos: b.center(), axis: across }
             }
@@ -146,13 +171,15 @@ pub(super) fn articulate_step(p: &mut Progress, world: &World, h: &Hand, home: (
             match motion {
                 Motion::Twist => {
                     // Turn the hand about the joint axis, the fingers round the knob.
-                    let turn = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), sign * remaining.min(0.3));
+                    let turn =
+                        Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), sign * remaining.min(0.3));
                     let to = anchor + turn * (h.pos - anchor);
                     steer(h, to, turn * h.closing, 0.5, 1.0)
                 }
                 Motion::Swing => {
                     // Round the hinge with the handle, the hand turning with the door.
-                    let turn = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), sign * remaining.min(0.05));
+                    let turn =
+                        Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), sign * remaining.min(0.05));
                     let to = anchor + turn * (h.pos - anchor);
                     steer_pose(h, to, turn * h.approach, turn * h.closing3, 0.6, 1.0)
                 }

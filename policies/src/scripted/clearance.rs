@@ -48,14 +48,19 @@ impl Clearance {
     /// site (the table a plate stands on) is the fingertips' to touch, not an obstacle.
     pub(super) fn clear(&self, g: &Grasp) -> bool {
         let steps = (DESCENT / 0.01).round() as usize;
-        let poses: Vec<Isometry3<f64>> = (0..=steps).map(|k| grip_pose(g.pos + V3::z() * (0.01 * k as f64), &-V3::z(), &g.axis)).collect();
-        let swept = |(shape, rel): &(Cuboid, Isometry3<f64>)| shape.aabb(&(poses[0] * rel)).merged(&shape.aabb(&(poses[steps] * rel)));
+        let poses: Vec<Isometry3<f64>> =
+            (0..=steps).map(|k| grip_pose(g.pos + V3::z() * (0.01 * k as f64), &-V3::z(), &g.axis)).collect();
+        let swept = |(shape, rel): &(Cuboid, Isometry3<f64>)| {
+            shape.aabb(&(poses[0] * rel)).merged(&shape.aabb(&(poses[steps] * rel)))
+        };
         let Some(reach) = self.hand.iter().map(swept).reduce(|a, b| a.merged(&b)) else { return true };
-        let near: Vec<_> = self.obstacles.iter().filter(|(_, _, aabb)| aabb.maxs.z > g.pos.z && aabb.intersects(&reach)).collect();
+        let near: Vec<_> =
+            self.obstacles.iter().filter(|(_, _, aabb)| aabb.maxs.z > g.pos.z && aabb.intersects(&reach)).collect();
         !poses.iter().any(|at| {
             self.hand.iter().any(|(shape, rel)| {
                 let pose = at * rel;
-                near.iter().any(|(other, other_pose, _)| intersection_test(&pose, shape, other_pose, other).unwrap_or(false))
+                near.iter()
+                    .any(|(other, other_pose, _)| intersection_test(&pose, shape, other_pose, other).unwrap_or(false))
             })
         })
     }
@@ -67,13 +72,19 @@ impl Clearance {
     /// holding a mug by its handle sweep through the tall back of the caddy the mug goes next to.
     pub(super) fn carry_height(&self, held: &WorldObject, g: &Grasp, to: V3, z: f64) -> f64 {
         let at = |p: V3| grip_pose(p, &-V3::z(), &g.axis);
-        let moving: Vec<(Cuboid, Isometry3<f64>)> =
-            self.hand.iter().copied().chain(held.parts.iter().map(cuboid).map(|(shape, pose)| (shape, at(g.pos).inverse() * pose))).collect();
+        let moving: Vec<(Cuboid, Isometry3<f64>)> = self
+            .hand
+            .iter()
+            .copied()
+            .chain(held.parts.iter().map(cuboid).map(|(shape, pose)| (shape, at(g.pos).inverse() * pose)))
+            .collect();
         let hits = |p: V3| {
             moving.iter().any(|(shape, rel)| {
                 let pose = at(p) * rel;
                 let aabb = shape.aabb(&pose);
-                self.obstacles.iter().any(|(other, other_pose, other_aabb)| aabb.intersects(other_aabb) && intersection_test(&pose, shape, other_pose, other).unwrap_or(false))
+                self.obstacles.iter().any(|(other, other_pose, other_aabb)| {
+                    aabb.intersects(other_aabb) && intersection_test(&pose, shape, other_pose, other).unwrap_or(false)
+                })
             })
         };
         let steps = ((to.xy() - g.pos.xy()).norm() / 0.02).ceil().max(1.0) as usize;
@@ -114,8 +125,22 @@ mod tests {
             ("table".to_string(), object(vec![part([0.3, 0.0, -0.05], [0.5, 0.5, 0.05])])),
             ("plate".to_string(), object(vec![part([0.3, 0.0, 0.01], [0.2, 0.2, 0.01])])),
         ]);
-        let world = World { goal: vec![], objects, regions: BTreeMap::new(), grip: Frame { pos: [0.0; 3], mat: IDENTITY }, keypoints: BTreeMap::new(), hand: vec![palm], base: [0.0; 3] };
-        let h = Hand { pos: V3::zeros(), approach: -V3::z(), closing: V3::x(), closing3: V3::x(), fingertips: [V3::zeros(); 2] };
+        let world = World {
+            goal: vec![],
+            objects,
+            regions: BTreeMap::new(),
+            grip: Frame { pos: [0.0; 3], mat: IDENTITY },
+            keypoints: BTreeMap::new(),
+            hand: vec![palm],
+            base: [0.0; 3],
+        };
+        let h = Hand {
+            pos: V3::zeros(),
+            approach: -V3::z(),
+            closing: V3::x(),
+            closing3: V3::x(),
+            fingertips: [V3::zeros(); 2],
+        };
         let c = Clearance::new(&world, &h, "plate");
         let at = V3::new(0.3, 0.0, 0.005);
         assert!(!c.clear(&Grasp { pos: at, axis: V3::x() }), "the palm's end comes down on the cabinet");
@@ -137,8 +162,22 @@ mod tests {
                 // Beside the way, 6–10 cm off its line: the palm's end passes over it, the mug not.
                 ("caddy".to_string(), object(vec![part([0.3, 0.08, tall / 2.0], [0.05, 0.02, tall / 2.0])])),
             ]);
-            let world = World { goal: vec![], objects, regions: BTreeMap::new(), grip: Frame { pos: [0.0; 3], mat: IDENTITY }, keypoints: BTreeMap::new(), hand: vec![palm.clone()], base: [0.0; 3] };
-            let h = Hand { pos: V3::new(0.0, 0.0, 0.2), approach: -V3::z(), closing: V3::y(), closing3: V3::y(), fingertips: [V3::zeros(); 2] };
+            let world = World {
+                goal: vec![],
+                objects,
+                regions: BTreeMap::new(),
+                grip: Frame { pos: [0.0; 3], mat: IDENTITY },
+                keypoints: BTreeMap::new(),
+                hand: vec![palm.clone()],
+                base: [0.0; 3],
+            };
+            let h = Hand {
+                pos: V3::new(0.0, 0.0, 0.2),
+                approach: -V3::z(),
+                closing: V3::y(),
+                closing3: V3::y(),
+                fingertips: [V3::zeros(); 2],
+            };
             let g = Grasp { pos: V3::new(0.0, 0.0, 0.2), axis: V3::y() };
             Clearance::new(&world, &h, "mug").carry_height(&mug, &g, V3::new(0.6, 0.0, 0.2), 0.2)
         };

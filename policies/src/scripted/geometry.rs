@@ -24,7 +24,9 @@ pub(super) struct Aabb {
 impl Aabb {
     /// The smallest box around `points`.
     pub(super) fn of<'a>(points: impl IntoIterator<Item = &'a V3>) -> Self {
-        points.into_iter().fold(Aabb { lo: V3::repeat(f64::INFINITY), hi: V3::repeat(f64::NEG_INFINITY) }, |a, q| Aabb { lo: a.lo.inf(q), hi: a.hi.sup(q) })
+        points.into_iter().fold(Aabb { lo: V3::repeat(f64::INFINITY), hi: V3::repeat(f64::NEG_INFINITY) }, |a, q| {
+            Aabb { lo: a.lo.inf(q), hi: a.hi.sup(q) }
+        })
     }
 
     pub(super) fn center(&self) -> V3 {
@@ -124,7 +126,11 @@ pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn F
     let top = b.hi.z - 0.008;
     let bottom = (b.lo.z + 0.012).min(centre.z);
     // 1 cm apart, at most 50 (an object taller than half a metre is not held by its top).
-    let heights: Vec<f64> = if bottom >= top { vec![centre.z] } else { (0..50).map(|i| top - 0.01 * i as f64).take_while(|z| *z >= bottom).collect() };
+    let heights: Vec<f64> = if bottom >= top {
+        vec![centre.z]
+    } else {
+        (0..50).map(|i| top - 0.01 * i as f64).take_while(|z| *z >= bottom).collect()
+    };
     let mut anchors = vec![centre];
     anchors.extend(boxes.iter().map(|c| c.iter().sum::<V3>() / 8.0));
     let mut found: Vec<(f64, Grasp)> = Vec::new();
@@ -133,10 +139,16 @@ pub(super) fn synthesize_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn F
         let spans: Vec<((f64, f64), (f64, f64))> = boxes.iter().map(|c| (interval(c, &u), interval(c, &w))).collect();
         for anchor in &anchors {
             let aw = anchor.dot(&w);
-            let in_plane: Vec<usize> = (0..boxes.len()).filter(|&i| overlaps(spans[i].1, aw - FINGER_HALF_WIDTH, aw + FINGER_HALF_WIDTH)).collect();
+            let in_plane: Vec<usize> = (0..boxes.len())
+                .filter(|&i| overlaps(spans[i].1, aw - FINGER_HALF_WIDTH, aw + FINGER_HALF_WIDTH))
+                .collect();
             for &z in &heights {
                 let along = |lo: f64, hi: f64| {
-                    in_plane.iter().filter(|&&i| overlaps(z_ranges[i], lo, hi)).map(|&i| spans[i].0).fold((f64::INFINITY, f64::NEG_INFINITY), |a, s| (a.0.min(s.0), a.1.max(s.1)))
+                    in_plane
+                        .iter()
+                        .filter(|&&i| overlaps(z_ranges[i], lo, hi))
+                        .map(|&i| spans[i].0)
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, s| (a.0.min(s.0), a.1.max(s.1)))
                 };
                 let held = along(z - 0.01, z + 0.01);
                 let width = held.1 - held.0;
@@ -194,7 +206,10 @@ pub(super) fn plan_grasp(obj: &WorldObject, reach_out: bool, clear: &dyn Fn(&Gra
 /// A collision box as parry's shape and its pose in the world.
 pub(super) fn cuboid(part: &Part) -> (Cuboid, Isometry3<f64>) {
     let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(&part.frame.mat));
-    let pose = Isometry3::from_parts(Translation3::from(v(part.frame.to_world(part.center))), UnitQuaternion::from_rotation_matrix(&rotation));
+    let pose = Isometry3::from_parts(
+        Translation3::from(v(part.frame.to_world(part.center))),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    );
     (Cuboid::new(v(part.half)), pose)
 }
 
@@ -233,7 +248,9 @@ pub(super) fn box_points(obj: &WorldObject) -> impl Iterator<Item = V3> + '_ {
 /// world-aligned box |R·size|, which the upright box is. The expert reads a region's third axis
 /// as its height.
 pub(super) fn upright(world: &World) -> std::borrow::Cow<'_, World> {
-    let vertical = |r: &WorldRegion| (0..3).max_by(|&a, &b| r.frame.axis(a)[2].abs().total_cmp(&r.frame.axis(b)[2].abs())).expect("three axes");
+    let vertical = |r: &WorldRegion| {
+        (0..3).max_by(|&a, &b| r.frame.axis(a)[2].abs().total_cmp(&r.frame.axis(b)[2].abs())).expect("three axes")
+    };
     if world.regions.values().all(|r| vertical(r) == 2 && r.frame.axis(2)[2] > 0.0) {
         return std::borrow::Cow::Borrowed(world);
     }
@@ -277,7 +294,12 @@ pub(super) fn enclosure(world: &World, target: &str) -> Option<V3> {
     let sides = [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)];
     let walls = |(k, sign): (usize, f64)| {
         let other = 1 - k;
-        local.iter().filter(|q| (q[k] * sign - size[k]).abs() < 0.03 && q[other].abs() < size[other] * 0.6 && q.z.abs() < size.z * 0.6).count()
+        local
+            .iter()
+            .filter(|q| {
+                (q[k] * sign - size[k]).abs() < 0.03 && q[other].abs() < size[other] * 0.6 && q.z.abs() < size.z * 0.6
+            })
+            .count()
     };
     let (k, sign) = sides.into_iter().min_by_key(|s| walls(*s))?;
     let d = v(f.axis(k)) * sign;
@@ -337,12 +359,15 @@ pub(super) mod tests {
 
     #[test]
     fn nothing_wider_than_the_gripper_is_grasped() {
-        assert!(synthesize_grasp(&object(vec![part([0.0, 0.0, 0.05], [0.06, 0.06, 0.05])]), false, &|_| true).is_none());
+        assert!(
+            synthesize_grasp(&object(vec![part([0.0, 0.0, 0.05], [0.06, 0.06, 0.05])]), false, &|_| true).is_none()
+        );
     }
 
     #[test]
     fn a_wide_pot_is_grasped_by_its_handle() {
-        let pot = object(vec![part([0.0, 0.0, 0.07], [0.045, 0.045, 0.07]), part([0.075, 0.0, 0.08], [0.01, 0.006, 0.04])]);
+        let pot =
+            object(vec![part([0.0, 0.0, 0.07], [0.045, 0.045, 0.07]), part([0.075, 0.0, 0.08], [0.01, 0.006, 0.04])]);
         let g = synthesize_grasp(&pot, false, &|_| true).unwrap();
         assert!((g.pos.x - 0.075).abs() < 0.01 && g.pos.y.abs() < 0.01, "{:?}", g.pos);
         assert!(g.axis.y.abs() > 0.99, "pinches the handle across its 1.2 cm: {:?}", g.axis);
@@ -364,7 +389,12 @@ pub(super) mod tests {
     #[test]
     fn distances_are_from_a_span_to_the_nearest_rotated_box() {
         // A quarter turn about z: the 10 cm side along world y.
-        let turned = Part { body: "b".into(), frame: Frame { pos: [1.0, 0.0, 0.0], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] }, center: [0.0; 3], half: [0.05, 0.01, 0.01] };
+        let turned = Part {
+            body: "b".into(),
+            frame: Frame { pos: [1.0, 0.0, 0.0], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] },
+            center: [0.0; 3],
+            half: [0.05, 0.01, 0.01],
+        };
         let obj = object(vec![turned, part([0.0, 0.0, 0.0], [0.01, 0.01, 0.01])]);
         let at = |x: f64, y: f64, z: f64| V3::new(x, y, z);
         assert!(distance(&obj, &at(1.0, 0.04, 0.0), &at(1.0, 0.04, 0.0)) == 0.0, "inside the turned box");
@@ -382,7 +412,14 @@ pub(super) mod tests {
         let turned = Frame { pos: [0.0, 0.3, 0.48], mat: [0.0, 0.0, -1.0, 0.0, -1.0, 0.0, -1.0, 0.0, 0.0] };
         let flat = Frame { pos: [0.5, 0.0, 0.9], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] };
         let region = |frame: Frame, size: [f64; 3]| WorldRegion { frame, size, parent: None, joints: vec![] };
-        let world = World { regions: [("tray".to_string(), region(turned, [0.04, 0.078, 0.135])), ("table".to_string(), region(flat, [0.1, 0.2, 0.01]))].into(), ..World::default() };
+        let world = World {
+            regions: [
+                ("tray".to_string(), region(turned, [0.04, 0.078, 0.135])),
+                ("table".to_string(), region(flat, [0.1, 0.2, 0.01])),
+            ]
+            .into(),
+            ..World::default()
+        };
         let up = upright(&world);
         let tray = &up.regions["tray"];
         assert_eq!(tray.frame.axis(2), [0.0, 0.0, 1.0]);
@@ -392,7 +429,13 @@ pub(super) mod tests {
         let h = (m * v(tray.size)).abs();
         assert!((h - V3::new(0.135, 0.078, 0.04)).norm() < 1e-12, "{h:?}");
         assert_eq!(up.regions["table"], world.regions["table"], "an upright region is left as it is");
-        assert!(matches!(upright(&World { regions: [("table".to_string(), region(flat, [0.1, 0.2, 0.01]))].into(), ..World::default() }), std::borrow::Cow::Borrowed(_)));
+        assert!(matches!(
+            upright(&World {
+                regions: [("table".to_string(), region(flat, [0.1, 0.2, 0.01]))].into(),
+                ..World::default()
+            }),
+            std::borrow::Cow::Borrowed(_)
+        ));
     }
 
     #[test]
@@ -400,9 +443,23 @@ pub(super) mod tests {
         // A shelf 30 × 20 cm: base, back wall at -y, sides, and a 5 mm board 1.5 cm over the
         // region's top, open towards +y.
         let board = part([0.0, 0.0, 0.1575], [0.15, 0.1, 0.0025]);
-        let shelf = vec![part([0.0, 0.0, -0.005], [0.15, 0.1, 0.005]), part([0.0, -0.1, 0.08], [0.15, 0.005, 0.08]), part([0.15, 0.0, 0.08], [0.005, 0.1, 0.08]), part([-0.15, 0.0, 0.08], [0.005, 0.1, 0.08])];
-        let region = WorldRegion { frame: Frame { pos: [0.0, 0.0, 0.07], mat: IDENTITY }, size: [0.14, 0.09, 0.07], parent: Some("shelf".into()), joints: vec![] };
-        let world = |parts: Vec<Part>| World { objects: [("shelf".to_string(), object(parts))].into(), regions: [("r".to_string(), region.clone())].into(), ..World::default() };
+        let shelf = vec![
+            part([0.0, 0.0, -0.005], [0.15, 0.1, 0.005]),
+            part([0.0, -0.1, 0.08], [0.15, 0.005, 0.08]),
+            part([0.15, 0.0, 0.08], [0.005, 0.1, 0.08]),
+            part([-0.15, 0.0, 0.08], [0.005, 0.1, 0.08]),
+        ];
+        let region = WorldRegion {
+            frame: Frame { pos: [0.0, 0.0, 0.07], mat: IDENTITY },
+            size: [0.14, 0.09, 0.07],
+            parent: Some("shelf".into()),
+            joints: vec![],
+        };
+        let world = |parts: Vec<Part>| World {
+            objects: [("shelf".to_string(), object(parts))].into(),
+            regions: [("r".to_string(), region.clone())].into(),
+            ..World::default()
+        };
         let out = enclosure(&world([shelf.clone(), vec![board]].concat()), "r").expect("a roof");
         assert!((out - V3::y()).norm() < 1e-9, "{out:?}");
         assert!(enclosure(&world(shelf), "r").is_none(), "no board, no roof");
@@ -411,7 +468,12 @@ pub(super) mod tests {
     #[test]
     fn a_point_is_in_a_rotated_box_only_inside_it() {
         // Rotated a quarter turn about z: the 10 cm side lies along world y.
-        let p = Part { body: "b".into(), frame: Frame { pos: [1.0, 0.0, 0.0], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] }, center: [0.0; 3], half: [0.05, 0.01, 0.01] };
+        let p = Part {
+            body: "b".into(),
+            frame: Frame { pos: [1.0, 0.0, 0.0], mat: [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0] },
+            center: [0.0; 3],
+            half: [0.05, 0.01, 0.01],
+        };
         assert!(contains(&p, &V3::new(1.0, 0.04, 0.0)));
         assert!(!contains(&p, &V3::new(1.04, 0.0, 0.0)));
     }

@@ -25,7 +25,9 @@ pub(super) struct Hand {
 
 pub(super) fn hand(world: &World) -> Result<Hand, PolicyError> {
     let kp = |n: &str| {
-        world.keypoints.get(n).map(|p| v(*p)).ok_or_else(|| PolicyError::Failed(format!("the embodiment has no '{n}' keypoint, which the scripted expert steers by")))
+        world.keypoints.get(n).map(|p| v(*p)).ok_or_else(|| {
+            PolicyError::Failed(format!("the embodiment has no '{n}' keypoint, which the scripted expert steers by"))
+        })
     };
     let (left, right, palm) = (kp("left_fingertip")?, kp("right_fingertip")?, kp("palm")?);
     let pos = v(world.grip.pos);
@@ -60,7 +62,9 @@ pub(super) fn orientation_error(h: &Hand, approach: &V3, closing: &V3) -> V3 {
 /// The frame of a hand whose fingers point along unit `approach` and close along `closing`
 /// (made orthogonal to it): columns closing, approach × closing, approach.
 pub(super) fn grip_frame(approach: &V3, closing: &V3) -> Rotation3<f64> {
-    let c = (closing - approach * approach.dot(closing)).try_normalize(1e-9).unwrap_or_else(|| approach.cross(&V3::x()).normalize());
+    let c = (closing - approach * approach.dot(closing))
+        .try_normalize(1e-9)
+        .unwrap_or_else(|| approach.cross(&V3::x()).normalize());
     Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[c, approach.cross(&c), *approach]))
 }
 
@@ -113,12 +117,24 @@ mod tests {
     #[test]
     fn steering_points_the_fingers_down_and_moves_towards_the_target() {
         // Fingers pointing along +x, closing along y: the rotation tips them down about +y.
-        let h = Hand { pos: V3::zeros(), approach: V3::x(), closing: V3::y(), closing3: V3::y(), fingertips: [V3::zeros(); 2] };
+        let h = Hand {
+            pos: V3::zeros(),
+            approach: V3::x(),
+            closing: V3::y(),
+            closing3: V3::y(),
+            fingertips: [V3::zeros(); 2],
+        };
         let a = steer(&h, V3::new(0.0, 0.0, -0.01), V3::y(), 1.0, 1.0);
         assert!(a[2] < 0.0 && a[0].abs() < 1e-12 && a[1].abs() < 1e-12);
         assert!(a[4] > 0.0 && a[3].abs() < 1e-9 && a[5].abs() < 1e-9, "{a:?}");
         assert_eq!(a[6], 1.0);
-        let at_rest = Hand { pos: V3::zeros(), approach: -V3::z(), closing: V3::y(), closing3: V3::y(), fingertips: [V3::zeros(); 2] };
+        let at_rest = Hand {
+            pos: V3::zeros(),
+            approach: -V3::z(),
+            closing: V3::y(),
+            closing3: V3::y(),
+            fingertips: [V3::zeros(); 2],
+        };
         assert!(reached(&at_rest, V3::zeros(), -V3::y(), 0.001), "either closing direction will do");
     }
 }

@@ -15,7 +15,10 @@
 //! into is opened first. Every skill is a closed loop on the current state, re-checked each
 //! step, and started over when its atom does not hold at the end.
 
-use libero_interface::{ActionChunk, GoalAtom, Needs, Observation, Policy, PolicyError, SampleRequest, Simulator, TaskInfo, TrackSeries, World, WorldObject};
+use libero_interface::{
+    ActionChunk, GoalAtom, Needs, Observation, Policy, PolicyError, SampleRequest, Simulator, TaskInfo, TrackSeries,
+    World, WorldObject,
+};
 
 use crate::SplitMix;
 
@@ -74,7 +77,12 @@ fn prerequisite(world: &World, skill: &Skill) -> Option<Skill> {
     let object = region.parent.clone()?;
     let joint = world.objects.get(&object)?.joints.iter().find(|j| region.joints.contains(&j.name))?;
     let open_fraction = (joint.range[1] - joint.qpos) / (joint.range[1] - joint.range[0]);
-    (open_fraction < 0.7).then(|| Skill::Articulate { object, joint: joint.name.clone(), up: false, prerequisite: true })
+    (open_fraction < 0.7).then(|| Skill::Articulate {
+        object,
+        joint: joint.name.clone(),
+        up: false,
+        prerequisite: true,
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,12 +163,23 @@ impl Scripted {
     /// `temperature` is the standard deviation of Gaussian noise added to every action
     /// dimension (in action units) before clipping: 0 is the deterministic expert.
     pub fn new(temperature: f64, base_seed: u64) -> Self {
-        Scripted { temperature, base_seed, rng: SplitMix::new(base_seed), progress: None, home: None, plans: vec![], replan: 1 }
+        Scripted {
+            temperature,
+            base_seed,
+            rng: SplitMix::new(base_seed),
+            progress: None,
+            home: None,
+            plans: vec![],
+            replan: 1,
+        }
     }
 }
 
 fn object<'a>(world: &'a World, name: &str) -> Result<&'a WorldObject, PolicyError> {
-    world.objects.get(name).ok_or_else(|| PolicyError::Failed(format!("scripted: the goal names '{name}', which is not in the scene")))
+    world
+        .objects
+        .get(name)
+        .ok_or_else(|| PolicyError::Failed(format!("scripted: the goal names '{name}', which is not in the scene")))
 }
 
 impl Scripted {
@@ -212,7 +231,9 @@ impl Scripted {
         let skill = p.skill.clone();
         match skill {
             Skill::Place { object: name, target, inside } => place_step(p, world, &h, &name, &target, inside),
-            Skill::Articulate { object: name, joint, up, prerequisite } => articulate_step(p, world, &h, home, &name, &joint, up, prerequisite),
+            Skill::Articulate { object: name, joint, up, prerequisite } => {
+                articulate_step(p, world, &h, home, &name, &joint, up, prerequisite)
+            }
         }
     }
 }
@@ -266,8 +287,15 @@ impl Policy for Scripted {
     /// The proposer of a selection loop: each candidate is the expert's own closed-loop plan
     /// over `horizon` steps, with fresh noise, worked out in the episode's simulator (its
     /// internal model, so its planned tracks are exactly where its actions take the gripper).
-    fn sample(&mut self, obs: &Observation, request: &SampleRequest, sim: Option<&mut dyn Simulator>) -> Result<Vec<ActionChunk>, PolicyError> {
-        let sim = sim.ok_or_else(|| PolicyError::Failed("the scripted proposer plans in the simulator; use it inside a selection policy".into()))?;
+    fn sample(
+        &mut self,
+        obs: &Observation,
+        request: &SampleRequest,
+        sim: Option<&mut dyn Simulator>,
+    ) -> Result<Vec<ActionChunk>, PolicyError> {
+        let sim = sim.ok_or_else(|| {
+            PolicyError::Failed("the scripted proposer plans in the simulator; use it inside a selection policy".into())
+        })?;
         let start: Plan = (self.progress.clone(), self.home);
         let needs = Needs { tracks: true, privileged: true, ..Needs::default() };
         self.plans.clear();
@@ -290,7 +318,8 @@ impl Policy for Scripted {
                 if let Some(t) = &seen.tracks {
                     t.append_to(&mut tracks);
                 }
-                world = seen.world.ok_or_else(|| PolicyError::Failed("the simulator returned no world state".into()))?;
+                world =
+                    seen.world.ok_or_else(|| PolicyError::Failed("the simulator returned no world state".into()))?;
             }
             chunk.tracks = Some(tracks);
             candidates.push(chunk);
@@ -309,7 +338,9 @@ impl Policy for Scripted {
 }
 
 fn world_of(obs: &Observation) -> Result<&World, PolicyError> {
-    obs.world.as_ref().ok_or_else(|| PolicyError::Failed("the scripted expert needs privileged state (Needs::privileged)".into()))
+    obs.world
+        .as_ref()
+        .ok_or_else(|| PolicyError::Failed("the scripted expert needs privileged state (Needs::privileged)".into()))
 }
 
 impl Scripted {

@@ -12,8 +12,19 @@ use super::{GRIP_STEPS, Held, MOTION_TIMEOUT, Phase, Progress, STALL_STEPS, adva
 /// several objects share a region, the spot with most room to a container's walls, else the
 /// spot nearest the region's centre that is clear of other movable objects; on an object, its
 /// origin. The height puts the object's bottom just above the surface.
-pub(super) fn place_target(world: &World, held: &str, held_bottom: f64, target: &str, inside: bool) -> Result<V3, PolicyError> {
-    let others: Vec<V3> = world.objects.iter().filter(|(n, o)| o.movable && n.as_str() != held && n.as_str() != target).map(|(_, o)| v(o.frame.pos)).collect();
+pub(super) fn place_target(
+    world: &World,
+    held: &str,
+    held_bottom: f64,
+    target: &str,
+    inside: bool,
+) -> Result<V3, PolicyError> {
+    let others: Vec<V3> = world
+        .objects
+        .iter()
+        .filter(|(n, o)| o.movable && n.as_str() != held && n.as_str() != target)
+        .map(|(_, o)| v(o.frame.pos))
+        .collect();
     // The spot nearest the centre with room for the object, else the roomiest one.
     let free = |mut candidates: Vec<V3>| -> V3 {
         let clearance = |p: &V3| others.iter().map(|o| (o.xy() - p.xy()).norm()).fold(f64::INFINITY, f64::min);
@@ -36,7 +47,12 @@ pub(super) fn place_target(world: &World, held: &str, held_bottom: f64, target: 
         // Several objects going to one region get evenly spread spots, in goal order, along the
         // region axis on which the held object is narrowest (a moka pot's handle then points
         // away from its neighbour); a single one the freest spot.
-        let sharing: Vec<&str> = world.goal.iter().filter(|a| matches!(a.predicate.as_str(), "on" | "in") && a.args.get(1).is_some_and(|t| t == target)).map(|a| a.args[0].as_str()).collect();
+        let sharing: Vec<&str> = world
+            .goal
+            .iter()
+            .filter(|a| matches!(a.predicate.as_str(), "on" | "in") && a.args.get(1).is_some_and(|t| t == target))
+            .map(|a| a.args[0].as_str())
+            .collect();
         let mut p = match sharing.iter().position(|o| *o == held) {
             Some(k) if sharing.len() > 1 => {
                 let (ax, ay) = (v(f.axis(0)), v(f.axis(1)));
@@ -66,7 +82,14 @@ pub(super) fn place_target(world: &World, held: &str, held_bottom: f64, target: 
     Ok(p)
 }
 
-pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, target: &str, inside: bool) -> Result<[f64; 7], PolicyError> {
+pub(super) fn place_step(
+    p: &mut Progress,
+    world: &World,
+    h: &Hand,
+    name: &str,
+    target: &str,
+    inside: bool,
+) -> Result<[f64; 7], PolicyError> {
     let obj = object(world, name)?;
     let origin = v(obj.frame.pos);
     if p.grasp.is_none() {
@@ -111,7 +134,8 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
             let g = p.grasp.expect("planned in Approach");
             if p.steps >= GRIP_STEPS {
                 let lowest = bounds(obj).lo.z;
-                p.held = Some(Held { origin: origin - h.pos, bottom: origin.z - lowest, hang: h.pos.z - lowest, carry_z });
+                p.held =
+                    Some(Held { origin: origin - h.pos, bottom: origin.z - lowest, hang: h.pos.z - lowest, carry_z });
                 advance(p, Phase::Lift);
             }
             steer_pose(h, g.pos, leaning(p.tilt), g.axis, 0.3, 1.0)
@@ -161,19 +185,24 @@ pub(super) fn place_step(p: &mut Progress, world: &World, h: &Hand, name: &str, 
                 signed_angle(&V3::new(hold_dir.x, hold_dir.y, 0.0), &out)
             });
             let axis = match p.entry {
-                Some(_) if p.phase == Phase::Carry => Rotation3::from_axis_angle(&V3::z_axis(), turn.clamp(-0.15, 0.15)) * h.closing,
+                Some(_) if p.phase == Phase::Carry => {
+                    Rotation3::from_axis_angle(&V3::z_axis(), turn.clamp(-0.15, 0.15)) * h.closing
+                }
                 Some(_) => h.closing,
                 // Turned towards the placing yaw at most 0.15 rad a step: a quick turn swings a
                 // heavy object (a frying pan held by its handle) out of the fingers.
                 None => place_axis(world, target, inside, obj, h).map_or(p.grasp.expect("planned").axis, |a| {
-                    Rotation3::from_axis_angle(&V3::z_axis(), yaw_between(&h.closing, &a).clamp(-0.15, 0.15)) * h.closing
+                    Rotation3::from_axis_angle(&V3::z_axis(), yaw_between(&h.closing, &a).clamp(-0.15, 0.15))
+                        * h.closing
                 }),
             };
             // The staging point puts the object's leading side 3 cm outside the region's face.
             let staging = p.entry.map_or(grip_goal, |out| {
                 let region = &world.regions[target];
-                let face = (0..2).map(|k| (v(region.frame.axis(k)).dot(&out)).abs() * region.size[k]).sum::<f64>() - (to - v(region.frame.pos)).dot(&out);
-                let leading = obj.parts.iter().flat_map(corners).map(|c| (c - origin).dot(&out)).fold(f64::INFINITY, f64::min);
+                let face = (0..2).map(|k| (v(region.frame.axis(k)).dot(&out)).abs() * region.size[k]).sum::<f64>()
+                    - (to - v(region.frame.pos)).dot(&out);
+                let leading =
+                    obj.parts.iter().flat_map(corners).map(|c| (c - origin).dot(&out)).fold(f64::INFINITY, f64::min);
                 grip_goal + out * (face - leading + 0.03) + V3::z() * 0.005
             });
             match p.phase {
@@ -266,7 +295,8 @@ fn leaning(tilt: V3) -> V3 {
 /// while its geometry stays within 1 cm of the span between the fingertips: a plate pinched at
 /// its slanted rim swings down as it leaves the table and stays held.
 fn in_hand(obj: &WorldObject, h: &Hand, held: &Held, slack: f64, lifting: bool) -> bool {
-    (v(obj.frame.pos) - h.pos - held.origin).norm() < slack || (lifting && distance(obj, &h.fingertips[0], &h.fingertips[1]) < 0.01)
+    (v(obj.frame.pos) - h.pos - held.origin).norm() < slack
+        || (lifting && distance(obj, &h.fingertips[0], &h.fingertips[1]) < 0.01)
 }
 
 /// Where the held object's origin fits best into a container region: the spot on a 15 × 15 grid
@@ -286,7 +316,10 @@ pub(super) fn fit_into(world: &World, obj: &WorldObject, region: &WorldRegion, t
         .as_ref()
         .and_then(|p| world.objects.get(p))
         .map(|parent| {
-            let parent = WorldObject { parts: parent.parts.iter().filter(|q| !encloses(q)).cloned().collect(), ..parent.clone() };
+            let parent = WorldObject {
+                parts: parent.parts.iter().filter(|q| !encloses(q)).cloned().collect(),
+                ..parent.clone()
+            };
             box_points(&parent).filter(|p| p.z > lo_z && p.z < hi_z).collect()
         })
         .unwrap_or_default();
@@ -303,7 +336,14 @@ pub(super) fn fit_into(world: &World, obj: &WorldObject, region: &WorldRegion, t
     let (n_lo, n_hi) = interval(&turned, &n);
     let (l_lo, l_hi) = interval(&turned, &l);
     let room = |q: &V3| {
-        walls.iter().map(|p| ((p - q).dot(&n) - n_hi).max(n_lo - (p - q).dot(&n)).max(((p - q).dot(&l) - l_hi).max(l_lo - (p - q).dot(&l)))).fold(f64::INFINITY, f64::min)
+        walls
+            .iter()
+            .map(|p| {
+                ((p - q).dot(&n) - n_hi)
+                    .max(n_lo - (p - q).dot(&n))
+                    .max(((p - q).dot(&l) - l_hi).max(l_lo - (p - q).dot(&l)))
+            })
+            .fold(f64::INFINITY, f64::min)
     };
     let centre = v(f.pos);
     let mut best = (f64::NEG_INFINITY, centre);
@@ -370,7 +410,12 @@ mod tests {
     #[test]
     fn the_placing_yaw_is_turned_only_where_turning_makes_the_object_fit() {
         // A region 7 cm by 20 cm.
-        let slot = WorldRegion { frame: Frame { pos: [0.0; 3], mat: IDENTITY }, size: [0.035, 0.1, 0.05], parent: None, joints: vec![] };
+        let slot = WorldRegion {
+            frame: Frame { pos: [0.0; 3], mat: IDENTITY },
+            size: [0.035, 0.1, 0.05],
+            parent: None,
+            joints: vec![],
+        };
         // A book 2.4 × 9.8 cm, its narrow side along y: turned a quarter onto x.
         let book = object(vec![part([0.0; 3], [0.049, 0.012, 0.06])]);
         let (narrow, turn) = place_axis_turn(&slot, &book).expect("the book fits only turned");

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use mujoco_rs::mujoco_c::{mjModel, mj_forward, mj_fullM, mj_jacSite, mj_step1, mj_step2, mjtWarning};
+use mujoco_rs::mujoco_c::{mj_forward, mj_fullM, mj_jacSite, mj_step1, mj_step2, mjModel, mjtWarning};
 use mujoco_rs::prelude::*;
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
@@ -27,13 +27,17 @@ pub enum EnvError {
     InitState(#[from] crate::sim::init_states::InitStateError),
     #[error(transparent)]
     Placement(#[from] crate::sim::placement::PlacementError),
-    #[error("{file}: init states have {found} values per row, but this scene needs {expected} (time + {nq} qpos + {nv} qvel); the file does not belong to this task")]
+    #[error(
+        "{file}: init states have {found} values per row, but this scene needs {expected} (time + {nq} qpos + {nv} qvel); the file does not belong to this task"
+    )]
     InitLayout { file: String, found: usize, expected: usize, nq: usize, nv: usize },
     #[error("action has {0} values; LIBERO's OSC_POSE actions have 7 (dx dy dz rx ry rz gripper)")]
     ActionDim(usize),
     #[error("action {0:?} contains NaN or infinity")]
     ActionNotFinite(Vec<f64>),
-    #[error("the simulation became unstable (MuJoCo found bad {0} and reset its state); the policy's actions blew it up")]
+    #[error(
+        "the simulation became unstable (MuJoCo found bad {0} and reset its state); the policy's actions blew it up"
+    )]
     Unstable(&'static str),
     #[error("unknown object '{0}' (this scene has: {1})")]
     UnknownObject(String, String),
@@ -123,7 +127,12 @@ impl Env {
         let n = ix.arm_dof.len();
         let nv = compiled.model.ffi().nv as usize;
         let spec = &compiled.scene.embodiment;
-        let scratch = Scratch { jacp: vec![0.0; 3 * nv], jacr: vec![0.0; 3 * nv], full_m: vec![0.0; nv * nv], gripper_ctrl: vec![0.0; ix.gripper_act.len()] };
+        let scratch = Scratch {
+            jacp: vec![0.0; 3 * nv],
+            jacr: vec![0.0; 3 * nv],
+            full_m: vec![0.0; nv * nv],
+            gripper_ctrl: vec![0.0; ix.gripper_act.len()],
+        };
         let arm = ArmReading {
             jac_pos: DMatrix::zeros(3, n),
             jac_ori: DMatrix::zeros(3, n),
@@ -292,7 +301,11 @@ impl Env {
     /// `BADQVEL`, `BADQACC`).
     fn instability_warnings(&self) -> [i32; 3] {
         let w = &self.state.data.ffi().warning;
-        [w[mjtWarning::mjWARN_BADQPOS as usize].number, w[mjtWarning::mjWARN_BADQVEL as usize].number, w[mjtWarning::mjWARN_BADQACC as usize].number]
+        [
+            w[mjtWarning::mjWARN_BADQPOS as usize].number,
+            w[mjtWarning::mjWARN_BADQVEL as usize].number,
+            w[mjtWarning::mjWARN_BADQACC as usize].number,
+        ]
     }
 
     pub(crate) fn load_arm_state(&mut self) {
@@ -329,7 +342,6 @@ impl Env {
         w.ee_pos = Vector3::from(self.state.data.site_xpos()[ix.grip_site]);
         w.ee_ori = Matrix3::from_row_slice(&self.state.data.site_xmat()[ix.grip_site]);
     }
-
 }
 
 impl Env {
@@ -370,7 +382,6 @@ impl Env {
         p.eef_pos = self.state.data.site_xpos()[ix.grip_site];
         p.eef_quat = self.state.data.xquat()[ix.hand_body];
     }
-
 }
 
 #[cfg(test)]
@@ -415,7 +426,12 @@ mod tests {
         let mut a = fixture::env(0.0);
         a.step(&PUSH, |_| {}).unwrap();
         let mut b = fixture::env(0.0);
-        a.reset_to_state(&fixture::states(0.0), 0, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0)).unwrap();
+        a.reset_to_state(
+            &fixture::states(0.0),
+            0,
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0),
+        )
+        .unwrap();
         a.step(&PUSH, |_| {}).unwrap();
         b.step(&PUSH, |_| {}).unwrap();
         assert_eq!(qpos(&a), qpos(&b));
@@ -444,7 +460,10 @@ mod tests {
         assert!(matches!(env.step(&[0.0; 6], |_| {}), Err(EnvError::ActionDim(6))));
         assert!(matches!(env.step(&[f64::NAN; 7], |_| {}), Err(EnvError::ActionNotFinite(_))));
         let wrong = crate::sim::init_states::InitStates::from_rows(std::path::Path::new("short.npz"), &[vec![0.0; 10]]);
-        let err = env.reset_to_state(&wrong, 0, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0)).unwrap_err().to_string();
+        let err = env
+            .reset_to_state(&wrong, 0, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("init states have 10 values per row, but this scene needs 47"), "{err}");
     }
 }
