@@ -254,7 +254,10 @@ fn keep_alive(shared: &mut Shared) {
             Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_)) => continue,
             Ok(Message::Close(_)) => break Err("closed by the server".to_string()),
             Ok(other) => {
-                break Err(format!("unexpected {} message while idle", if other.is_text() { "text" } else { "binary" }));
+                break Err(format!(
+                    "unexpected {} message while idle",
+                    if other.is_text() { "text" } else { "binary" }
+                ));
             }
             Err(tungstenite::Error::Io(e)) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
                 break Ok(());
