@@ -100,7 +100,9 @@ fn sharded_runs_merge_into_the_single_machine_run() {
 
     // The three ways to name a shard: explicitly, from Slurm's array variables, from a
     // Kubernetes Indexed Job's completion index.
-    let forms: [(&str, Box<dyn Fn(usize) -> (Vec<String>, Vec<(String, String)>)>); 3] = [
+    // Per shard: its arguments and its environment.
+    type Form = Box<dyn Fn(usize) -> (Vec<String>, Vec<(String, String)>)>;
+    let forms: [(&str, Form); 3] = [
         ("explicit", Box::new(|k| (vec!["--shard".into(), format!("{k}/3")], vec![]))),
         (
             "slurm",

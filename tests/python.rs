@@ -138,7 +138,7 @@ impl Server {
     fn start(venv: &Path, log: PathBuf) -> Server {
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/openpi_test_server.py");
-        let child = Command::new(venv.join("bin").join("python"))
+        let mut child = Command::new(venv.join("bin").join("python"))
             .arg(script)
             .args(["--port", &port.to_string(), "--log"])
             .arg(&log)
@@ -151,6 +151,8 @@ impl Server {
             }
             std::thread::sleep(std::time::Duration::from_millis(100));
         }
+        let _ = child.kill();
+        let _ = child.wait();
         panic!("the test server did not start");
     }
 

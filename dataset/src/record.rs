@@ -169,7 +169,7 @@ impl Watcher for Recorder<'_> {
         // The wrist grid starts afresh every horizon, as `rollout --tracks` and policies' chunks do.
         let index = self.out.frames + self.current.is_some() as usize;
         if index > 0
-            && index % HORIZON as usize == 0
+            && index.is_multiple_of(HORIZON as usize)
             && let Err(e) = self.tracker.anchor_grid(env)
         {
             self.error = Some(e.to_string());

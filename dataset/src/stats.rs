@@ -136,7 +136,7 @@ const PIXEL_STEP: usize = 4;
 impl ImageSampler {
     pub fn add(&mut self, frame: usize, img: &libero_interface::RgbImage) {
         self.frames += 1;
-        if frame % FRAME_STEP != 0 {
+        if !frame.is_multiple_of(FRAME_STEP) {
             return;
         }
         for y in (0..img.height).step_by(PIXEL_STEP) {

@@ -71,7 +71,7 @@ impl EpisodeEncoder {
         // OpenH264 warns on stderr, at its first frame, that a bitrate needs frame skipping;
         // this one is never reached, and frames must never be skipped (they pair with actions).
         // The crate sets its log level only after that warning, so errors only from the start.
-        let mut level = openh264_sys2::WELS_LOG_ERROR as i32;
+        let mut level = openh264_sys2::WELS_LOG_ERROR;
         // SAFETY: the trace level is an `int` option OpenH264 accepts before initialisation
         // (`CWelsH264SVCEncoder::SetOption`), and `level` outlives the call.
         unsafe { encoder.raw_api().set_option(openh264_sys2::ENCODER_OPTION_TRACE_LEVEL, (&raw mut level).cast()) };

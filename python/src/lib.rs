@@ -424,6 +424,9 @@ pub struct VecEnv {
     init_counts: Vec<usize>,
 }
 
+/// One environment's answer to a command: its observation and whether it succeeded.
+type Reply<'py> = (Bound<'py, PyDict>, bool);
+
 #[pymethods]
 impl VecEnv {
     #[new]
@@ -493,11 +496,7 @@ impl VecEnv {
     /// Per environment, `("start", init, seed, variant)`, `("step", action)` or `("hold", [])`
     /// (left as it is: an episode that ended and waits for a reset); returns each one's
     /// observation and success, `None` for those held.
-    fn run<'py>(
-        &mut self,
-        py: Python<'py>,
-        commands: Vec<(String, Vec<f64>)>,
-    ) -> PyResult<Vec<Option<(Bound<'py, PyDict>, bool)>>> {
+    fn run<'py>(&mut self, py: Python<'py>, commands: Vec<(String, Vec<f64>)>) -> PyResult<Vec<Option<Reply<'py>>>> {
         if commands.len() != self.workers.len() {
             return Err(bad(format!("{} commands for {} environments", commands.len(), self.workers.len())).into());
         }

@@ -176,6 +176,7 @@ fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) 
 }
 
 /// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     d: &Recorded,
     clips: &[Clip],

@@ -163,7 +163,7 @@ mod built {
             command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
         };
         let mut writer =
-            DatasetWriter::open(&args.out, layout, identity, card, args.resume).map_err(|e| CliError::usage(e))?;
+            DatasetWriter::open(&args.out, layout, identity, card, args.resume).map_err(CliError::usage)?;
         if args.fps != 20 {
             eprintln!("note: --fps {} only relabels meta/info.json; frames stay the 20 Hz control steps", args.fps);
         }

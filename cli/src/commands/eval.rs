@@ -196,8 +196,10 @@ pub fn exec(args: Args) -> Result<()> {
             "warning: {n} task(s) need embodiment '{e}', which is not available yet; their episodes are recorded as errors"
         );
     }
-    if spec.shard.is_some() && libero_core::results::grid::Grid::new(&spec).is_empty() {
-        eprintln!("shard {} holds no episode of this run (more shards than episodes)", spec.shard.expect("checked"));
+    if let Some(shard) = spec.shard
+        && libero_core::results::grid::Grid::new(&spec).is_empty()
+    {
+        eprintln!("shard {shard} holds no episode of this run (more shards than episodes)");
     }
     let data = DataRoot::locate()?;
     let mut availability = libero_core::run::availability::Availability::new(&data);

@@ -176,11 +176,11 @@ impl Drop for Renderer {
     /// (`env = make(...)` in a Python loop did this). So this renderer's context is made
     /// current first.
     fn drop(&mut self) {
-        if self.gl.make_current().is_ok() {
-            if let Some(l) = &mut self.layers {
-                // SAFETY: their context is current.
-                unsafe { l.free() };
-            }
+        if self.gl.make_current().is_ok()
+            && let Some(l) = &mut self.layers
+        {
+            // SAFETY: their context is current.
+            unsafe { l.free() };
         }
     }
 }

@@ -430,13 +430,11 @@ mod tests {
         let mut action = DUMMY_ACTION.to_vec();
         action[0] = 0.5;
         action[2] = -0.5;
-        let mut frames = 0;
-        for _ in 0..6 {
+        for frame in 0..6 {
             env.step(&action, |_| {}).unwrap();
             let (a, b) = (layered.render(&mut env, "agentview").unwrap(), whole.render(&mut env, "agentview").unwrap());
-            assert_eq!(a, b, "frame {frames}");
+            assert_eq!(a, b, "frame {frame}");
             assert_eq!(layered.render(&mut env, "wrist").unwrap(), whole.render(&mut env, "wrist").unwrap());
-            frames += 1;
         }
         // Drawn with the welded geoms first, then again once the resting objects had kept still
         // for SETTLED frames, while the arm moved; the wrist camera rides the arm, so never.

@@ -180,7 +180,7 @@ mod tests {
     }
 
     fn outcome(task: &str, seed: u64, episode: usize) -> EpisodeResult {
-        let success = (seed as usize + episode + task.len()) % 2 == 0;
+        let success = (seed as usize + episode + task.len()).is_multiple_of(2);
         EpisodeResult {
             success,
             steps: 5,

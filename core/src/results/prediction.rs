@@ -167,7 +167,10 @@ pub fn paper_table(rows: &[(String, ViewMetrics<f64>)]) -> String {
 
 /// Each world model's means with their 95% intervals (bootstrapped over `over`) and the mean
 /// after each predicted step, a line per view and metric.
-pub fn interval_table(rows: &[(&str, &ViewMetrics<Estimate>, &ViewMetrics<Vec<f64>>)], over: &str) -> String {
+/// One row of [`interval_table`]: a name, its estimates and its per-step means.
+pub type IntervalRow<'a> = (&'a str, &'a ViewMetrics<Estimate>, &'a ViewMetrics<Vec<f64>>);
+
+pub fn interval_table(rows: &[IntervalRow], over: &str) -> String {
     let mut out = format!(
         "| World model | View | Metric | Mean | 95% interval ({over}) | After each step |\n|---|---|---|---|---|---|\n"
     );

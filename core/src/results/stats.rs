@@ -333,8 +333,8 @@ mod tests {
 
     #[test]
     fn paired_difference_and_probability_of_improvement() {
-        let a: Cells = vec![vec![vec![true; 10], vec![true; 10]], vec![vec![true, false].repeat(5), vec![true; 10]]];
-        let b: Cells = vec![vec![vec![false; 10], vec![false; 10]], vec![vec![true, false].repeat(5), vec![false; 10]]];
+        let a: Cells = vec![vec![vec![true; 10], vec![true; 10]], vec![[true, false].repeat(5), vec![true; 10]]];
+        let b: Cells = vec![vec![vec![false; 10], vec![false; 10]], vec![[true, false].repeat(5), vec![false; 10]]];
         let p = paired(&a, &b, 2000, 3);
         assert!(close(p.difference, (1.0 + 0.75) / 2.0 - 0.25 / 2.0, 1e-12), "{p:?}");
         assert!(p.ci95[0] <= p.difference && p.difference <= p.ci95[1]);
