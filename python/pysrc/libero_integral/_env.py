@@ -178,7 +178,7 @@ class LiberoVectorEnv(gym.vector.VectorEnv):
         self._max_steps = np.asarray(self._vec.max_steps)
         self._seeds = np.zeros(self.num_envs, np.int64)
         self._inits = np.zeros(self.num_envs, np.int64)
-        first = self._run([("start", [0.0, 0.0, 0.0])] * self.num_envs)[0][0]
+        first = self._run([("start", 0, 0, 0)] * self.num_envs)[0][0]
         self.single_observation_space = _space(first)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
@@ -191,7 +191,7 @@ class LiberoVectorEnv(gym.vector.VectorEnv):
         return [None if r is None else _observation(r[0], self._size) for r in replies], np.array([r is not None and r[1] for r in replies])
 
     def _start(self, i):
-        return ("start", [float(self._inits[i]), float(self._seeds[i]), 0.0])
+        return ("start", int(self._inits[i]), int(self._seeds[i]), 0)
 
     @staticmethod
     def _stack(observations):

@@ -98,7 +98,7 @@ class LeRobotVectorEnv(gym.vector.VectorEnv):
         listed at once but rolled out one task after another, as LeRobot's are."""
         if self._inner is None:
             inner = LiberoVectorEnv([self.task] * self.num_envs, **self._args)
-            self._space = _space(lerobot_observation(inner._run([("start", [0.0, 0.0, 0.0])] * self.num_envs)[0][0]))
+            self._space = _space(lerobot_observation(inner._run([("start", 0, 0, 0)] * self.num_envs)[0][0]))
             self._inner = inner
         return self._inner
 
@@ -133,7 +133,7 @@ class LeRobotVectorEnv(gym.vector.VectorEnv):
         count = self._ensure()._vec.init_counts[0]
         inits = [(i + self._rollout * self.num_envs) % count for i in range(self.num_envs)]
         self._rollout += 1
-        observations, _ = self._inner._run([("start", [float(inits[i]), float(seeds[i]), 0.0]) for i in range(self.num_envs)])
+        observations, _ = self._inner._run([("start", int(inits[i]), int(seeds[i]), 0) for i in range(self.num_envs)])
         for _ in range(self._num_steps_wait):
             observations, _ = self._inner._run([("step", DUMMY_ACTION)] * self.num_envs)
         self._last = [lerobot_observation(o) for o in observations]
@@ -145,7 +145,7 @@ class LeRobotVectorEnv(gym.vector.VectorEnv):
     def step(self, actions):
         self._ensure()
         actions = np.asarray(actions, np.float64)
-        commands = [("hold", []) if self._done[i] else ("step", [float(a) for a in actions[i]]) for i in range(self.num_envs)]
+        commands = [("hold",) if self._done[i] else ("step", [float(a) for a in actions[i]]) for i in range(self.num_envs)]
         observations, success = self._inner._run(commands)
         running = ~self._done
         self._t += running

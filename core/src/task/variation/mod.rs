@@ -11,6 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::task::bddl::{Atom, Problem};
 
+mod camera;
+
 /// A variation that changes what is compiled, so a task fixes it and every episode of the task
 /// shares the one compiled scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -200,70 +202,6 @@ pub struct RobotInit {
     /// LIBERO-Plus's `initstate_K` index, for reference.
     pub index: Option<u32>,
     pub joints: Vec<f64>,
-}
-
-fn round4(v: f64) -> f64 {
-    (v * 1e4).round() / 1e4
-}
-
-/// Quaternion product `a ⊗ b`, `[w, x, y, z]`.
-fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
-}
-
-fn axis_quat(axis: usize, deg: f64) -> [f64; 4] {
-    let h = deg.to_radians() / 2.0;
-    let mut q = [h.cos(), 0.0, 0.0, 0.0];
-    q[1 + axis] = h.sin();
-    q
-}
-
-fn rotate(v: [f64; 3], axis: usize, deg: f64) -> [f64; 3] {
-    let (s, c) = deg.to_radians().sin_cos();
-    match axis {
-        1 => [c * v[0] + s * v[2], v[1], -s * v[0] + c * v[2]],
-        _ => [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]],
-    }
-}
-
-fn round_pose(pos: [f64; 3], quat: [f64; 4]) -> ([f64; 3], [f64; 4]) {
-    (pos.map(round4), quat.map(round4))
-}
-
-impl CameraView {
-    const PIVOT: [f64; 3] = [0.0, 0.0, 0.8];
-
-    /// LIBERO-Plus's `_setup_camera`: orbit (V about the pivot line, then H about world z),
-    /// scale the distance to the pivot, then turn the orientation in place; every intermediate
-    /// result rounded to 4 decimals as LIBERO-Plus does.
-    pub fn apply(&self, pos: [f64; 3], quat: [f64; 4]) -> ([f64; 3], [f64; 4]) {
-        let (mut pos, mut quat) = (pos, quat);
-        if self.vertical != 0.0 {
-            let rel = [pos[0] - Self::PIVOT[0], pos[1] - Self::PIVOT[1], pos[2] - Self::PIVOT[2]];
-            let r = rotate(rel, 1, -self.vertical);
-            (pos, quat) = round_pose(
-                [r[0] + Self::PIVOT[0], r[1] + Self::PIVOT[1], r[2] + Self::PIVOT[2]],
-                qmul(axis_quat(1, -self.vertical), quat),
-            );
-        }
-        (pos, quat) = round_pose(rotate(pos, 2, self.horizontal), qmul(axis_quat(2, self.horizontal), quat));
-        if self.scale != 1.0 {
-            let p: [f64; 3] = std::array::from_fn(|i| Self::PIVOT[i] + self.scale * (pos[i] - Self::PIVOT[i]));
-            (pos, quat) = round_pose(p, quat);
-        }
-        if self.yaw != 0.0 {
-            (pos, quat) = round_pose(pos, qmul(axis_quat(2, self.yaw), quat));
-        }
-        if self.pitch != 0.0 {
-            (pos, quat) = round_pose(pos, qmul(axis_quat(1, -self.pitch), quat));
-        }
-        (pos, quat)
-    }
 }
 
 impl SceneVariation {
