@@ -236,7 +236,7 @@ fn a_lerobot_style_vector_loop_runs_on_rust_threads() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("equals serial episodes"));
 }
 
-/// A small collection: 2 tasks × 2 episodes at 128², files rotating at 0.2 MB.
+/// A small collection: 2 tasks × 2 episodes at 128², files rotating at 0.1 MB.
 fn collect(out: &Path, extra: &[&str]) -> Command {
     let mut c = bin();
     c.args([
@@ -246,7 +246,7 @@ fn collect(out: &Path, extra: &[&str]) -> Command {
         "--tasks",
         "libero_goal/put_the_bowl_on_the_plate,libero_goal/open_the_middle_drawer_of_the_cabinet",
     ])
-    .args(["--episodes", "2", "--seeds", "0", "--size", "128", "--max-file-mb", "0.2", "--out"])
+    .args(["--episodes", "2", "--seeds", "0", "--size", "128", "--max-file-mb", "0.1", "--out"])
     .arg(out)
     .args(extra);
     c
@@ -275,7 +275,9 @@ fn collect_writes_a_lerobot_dataset_that_independent_readers_read_back_the_same_
     let venv = installed();
     let dir = tmp("collect");
     let a = dir.join("a");
-    let o = collect(&a, &["--jobs", "2"]).output().unwrap();
+    // 80 steps an episode: enough frames for the files to rotate, and to run again.
+    let short = ["--max-steps", "80"];
+    let o = collect(&a, &[&short[..], &["--jobs", "2"]].concat()).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
         a.join("data/chunk-000/file-001.parquet").exists() && a.join("videos/image/chunk-000/file-001.mp4").exists(),
@@ -289,10 +291,10 @@ fn collect_writes_a_lerobot_dataset_that_independent_readers_read_back_the_same_
     assert!(card.contains("## Protocol fingerprint") && card.contains("MuJoCo 3.3.7"), "{card}");
     // The same on one worker, byte for byte.
     let b = dir.join("b");
-    let o = collect(&b, &["--jobs", "1"]).output().unwrap();
+    let o = collect(&b, &[&short[..], &["--jobs", "1"]].concat()).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(files(&a) == files(&b), "--jobs 1 and --jobs 2 give the same dataset");
-    killed_and_resumed_equals(&a, &dir.join("c"), &["--jobs", "1"]);
+    killed_and_resumed_equals(&a, &dir.join("c"), &[&short[..], &["--jobs", "1"]].concat());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
