@@ -310,11 +310,11 @@ mod tests {
         const CROPS: [(usize, usize); 3] = [(0, 0), (112, 112), (208, 208)];
         let img = pattern(256);
         let files: [(NoiseKind, &[u8]); 5] = [
-            (NoiseKind::MotionBlur, include_bytes!("../../../tests/fixtures/plus_noise/motion_blur.png")),
-            (NoiseKind::GaussianBlur, include_bytes!("../../../tests/fixtures/plus_noise/gaussian_blur.png")),
-            (NoiseKind::ZoomBlur, include_bytes!("../../../tests/fixtures/plus_noise/zoom_blur.png")),
-            (NoiseKind::Fog, include_bytes!("../../../tests/fixtures/plus_noise/fog.png")),
-            (NoiseKind::GlassBlur, include_bytes!("../../../tests/fixtures/plus_noise/glass_blur.png")),
+            (NoiseKind::MotionBlur, include_bytes!("../../../../tests/fixtures/plus_noise/motion_blur.png")),
+            (NoiseKind::GaussianBlur, include_bytes!("../../../../tests/fixtures/plus_noise/gaussian_blur.png")),
+            (NoiseKind::ZoomBlur, include_bytes!("../../../../tests/fixtures/plus_noise/zoom_blur.png")),
+            (NoiseKind::Fog, include_bytes!("../../../../tests/fixtures/plus_noise/fog.png")),
+            (NoiseKind::GlassBlur, include_bytes!("../../../../tests/fixtures/plus_noise/glass_blur.png")),
         ];
         let mut worst = Vec::new();
         for (k, (kind, bytes)) in files.into_iter().enumerate() {

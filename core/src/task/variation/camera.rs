@@ -3,7 +3,7 @@
 
 use super::CameraView;
 
-fn round4(v: f64) -> f64 {
+pub(super) fn round4(v: f64) -> f64 {
     (v * 1e4).round() / 1e4
 }
 

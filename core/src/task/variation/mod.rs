@@ -326,6 +326,7 @@ pub fn parse_goal(goal: &str) -> Result<Vec<Atom>, VariationError> {
 
 #[cfg(test)]
 mod tests {
+    use super::camera::round4;
     use super::*;
 
     const KITCHEN: ([f64; 3], [f64; 4]) = (
