@@ -79,10 +79,6 @@ impl Episodes for Record {
         Some(self.settings.size)
     }
 
-    fn max_recording_size(&self) -> usize {
-        self.settings.size
-    }
-
     fn watch<'r>(
         &self,
         cell: &Cell,

@@ -219,10 +219,6 @@ impl Episodes for Outputs {
         self.video(cell).map(|_| VIDEO_SIZE)
     }
 
-    fn max_recording_size(&self) -> usize {
-        if self.videos.is_some() { VIDEO_SIZE } else { 0 }
-    }
-
     fn watch<'r>(
         &self,
         cell: &Cell,

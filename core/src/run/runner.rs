@@ -47,10 +47,6 @@ pub trait Episodes: Sync {
     fn recording_size(&self, _cell: &Cell) -> Option<usize> {
         None
     }
-    /// The largest recording side of any cell, to size the scenes' offscreen buffers.
-    fn max_recording_size(&self) -> usize {
-        0
-    }
     fn watch<'r>(
         &self,
         cell: &Cell,
@@ -66,13 +62,6 @@ pub trait Episodes: Sync {
         started: &Started,
         outcome: &Outcome,
     ) -> Result<Self::Output, EpisodeError>;
-}
-
-/// A watcher that sees nothing, for runs that keep only result lines.
-pub struct Nothing;
-
-impl Watcher for Nothing {
-    fn step(&mut self, _env: &mut Env, _step: u32, _action: &[f64; 7]) {}
 }
 
 /// An episode as the runner hands it to a sink: its result line and, when it ran to a verdict,
@@ -191,13 +180,12 @@ impl Runner<'_> {
     ) -> Result<Ran, S::Error> {
         let Policies { slots, needs, .. } = policies;
         let total = cells.len();
+        // The scenes' offscreen buffers fit the largest image any cell draws.
+        let recording = cells.iter().filter_map(|c| episodes.recording_size(c)).max().unwrap_or(0);
         let todo: Vec<Cell> = cells.into_iter().filter(|c| !sink.has(c)).collect();
         sink.start(&todo, total - todo.len());
-        let offscreen = needs.image_size.max(episodes.max_recording_size()).max(if needs.simulator {
-            crate::run::sandbox::ORACLE_SIZE
-        } else {
-            1
-        });
+        let offscreen =
+            needs.image_size.max(recording).max(if needs.simulator { crate::run::sandbox::ORACLE_SIZE } else { 1 });
         let cache = SceneCache::new(self.data, offscreen);
         let mut ran = Ran::default();
         let stops = |f: &Finished<E::Output>| self.stop_on_error && !f.result.finished();
