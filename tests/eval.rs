@@ -14,6 +14,8 @@ const SPATIAL: &str =
     "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
 const GOAL: &str = "libero_goal/put_the_bowl_on_the_plate";
 
+/// Two tasks × 2 seeds × 2 episodes, capped at 100 steps (random policies run to the cap, and a
+/// longer one tests nothing more).
 fn eval_args(out: &Path, policy: &str, jobs: &str) -> Vec<String> {
     [
         "eval",
@@ -27,6 +29,8 @@ fn eval_args(out: &Path, policy: &str, jobs: &str) -> Vec<String> {
         "2",
         "--seeds",
         "0,1",
+        "--max-steps",
+        "100",
         "--jobs",
         jobs,
         "--out",
@@ -148,6 +152,9 @@ fn eval_records_videos_of_chosen_episodes() {
         "0,1",
         "--videos",
         "1",
+        // The frames a GIF holds are LIBERO's; 40 are as good a test as 220.
+        "--max-steps",
+        "40",
         "--out",
     ]
     .iter()

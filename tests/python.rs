@@ -86,7 +86,7 @@ fn build_wheel(venv: &Path) -> PathBuf {
 
 #[test]
 fn the_wheel_is_a_drop_in_for_libero_loops() {
-    let task = "libero_goal/put_the_bowl_on_the_plate";
+    let task = "libero_object/pick_up_the_alphabet_soup_and_place_it_in_the_basket";
     let venv = installed();
     let dir = tmp("python-drop-in");
     // The command line's view of the same episode: init state 0's image, and a trace of actions.
@@ -230,21 +230,23 @@ fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
 fn a_lerobot_style_vector_loop_runs_on_rust_threads() {
     let venv = installed();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/lerobot_loop.py");
-    // libero_goal's task 4: put the bowl on the plate.
-    let o = Command::new(venv.join("bin").join("python")).arg(script).arg("4").output().unwrap();
+    // libero_object's task 0: the alphabet soup into the basket (a floor scene, cheaper frames
+    // than a kitchen's).
+    let o = Command::new(venv.join("bin").join("python")).arg(script).arg("0").output().unwrap();
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("equals serial episodes"));
 }
 
-/// A small collection: 2 tasks × 2 episodes at 128², files rotating at 0.1 MB.
+/// A small collection: 2 tasks × 2 episodes at 128², files rotating at 0.1 MB. Floor scenes:
+/// their frames cost half a kitchen's (no reflective table, BENCHMARKS.md).
 fn collect(out: &Path, extra: &[&str]) -> Command {
     let mut c = bin();
     c.args([
         "collect",
         "--suite",
-        "libero_goal",
+        "libero_object",
         "--tasks",
-        "libero_goal/put_the_bowl_on_the_plate,libero_goal/open_the_middle_drawer_of_the_cabinet",
+        "libero_object/pick_up_the_alphabet_soup_and_place_it_in_the_basket,libero_object/pick_up_the_cream_cheese_and_place_it_in_the_basket",
     ])
     .args(["--episodes", "2", "--seeds", "0", "--size", "128", "--max-file-mb", "0.1", "--out"])
     .arg(out)
@@ -289,11 +291,7 @@ fn collect_writes_a_lerobot_dataset_that_independent_readers_read_back_the_same_
     assert!(String::from_utf8_lossy(&o.stdout).contains("simulated again"));
     let card = std::fs::read_to_string(a.join("README.md")).unwrap();
     assert!(card.contains("## Protocol fingerprint") && card.contains("MuJoCo 3.3.7"), "{card}");
-    // The same on one worker, byte for byte.
-    let b = dir.join("b");
-    let o = collect(&b, &[&short[..], &["--jobs", "1"]].concat()).output().unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(files(&a) == files(&b), "--jobs 1 and --jobs 2 give the same dataset");
+    // On one worker, killed and resumed: the same dataset byte for byte as on two at once.
     killed_and_resumed_equals(&a, &dir.join("c"), &[&short[..], &["--jobs", "1"]].concat());
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -312,7 +310,7 @@ fn killed_and_resumed_equals(whole: &Path, out: &Path, args: &[&str]) {
     assert_eq!(o.status.code(), Some(2), "a dataset is not overwritten without --resume: {}", stderr(&o));
     let o = collect(out, &[args, &["--resume"]].concat()).output().unwrap();
     assert!(o.status.success() && stderr(&o).contains("already there"), "{}", stderr(&o));
-    assert!(files(whole) == files(out), "a killed and resumed collection gives the same dataset");
+    assert!(files(whole) == files(out), "a killed and resumed collection on 1 worker gives the dataset of 2 workers");
 }
 
 #[test]

@@ -15,6 +15,10 @@ use libero_core::run::eval::{self, Options, Progress};
 use libero_core::run::preset::{Overrides, preset};
 use libero_core::task::Registry;
 
+// The command line's catalog, so the bench builds policies as `eval` does.
+#[path = "../src/catalog.rs"]
+mod catalog;
+
 const STEP_TASK: &str = "libero_10/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket";
 const EVAL_TASK: &str =
     "libero_spatial/pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate";
@@ -46,8 +50,7 @@ fn episodes_per_minute(data: &DataRoot, id: &str, policy: &str, episodes: usize,
     let dir = std::env::temp_dir().join(format!("libero-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let options = Options { jobs, resume: false, videos: 0, export: false, stop_on_error: true };
-    let registry = libero_world_models::registry();
-    let make = |worker| registry.build(policy, worker);
+    let make = |worker| catalog::catalog().policy(policy, worker);
     let t0 = Instant::now();
     eval::run(data, &[task], &spec, &dir, &options, &make, &mut Quiet).unwrap();
     let rate = 60.0 * episodes as f64 / t0.elapsed().as_secs_f64();
@@ -70,8 +73,7 @@ fn main() {
     let (scene, states) = libero_core::run::load(&data, &task, 256).unwrap();
     let scene = Arc::new(scene);
     // As the `bench` command does: job J's `random` policy.
-    let registry = libero_world_models::registry();
-    let make = |j: usize| registry.build("random", j).map_err(|e| e.to_string());
+    let make = |j: usize| catalog::catalog().policy("random", j).map_err(|e| e.to_string());
 
     println!("{step_task}: control steps per second ({runs} runs)\n");
     println!("| cameras, jobs | runs | median |\n|---|---|---|");

@@ -259,7 +259,7 @@ impl ImageArgs {
 
 /// The policy registry's help, for `--policy`.
 pub fn policy_help() -> String {
-    format!("The policy, one of:\n{}", libero_world_models::registry().help())
+    format!("The policy, one of:\n{}", crate::catalog::catalog().policies.help())
 }
 
 /// The largest image side the cameras render (MuJoCo's offscreen buffer is allocated at it).

@@ -1,11 +1,12 @@
 //! `libero-integral`: the command line. One file per command under `commands/`, each a clap
-//! `Args` struct and an `exec`; this file wires the policy registry in and maps errors to exit
+//! `Args` struct and an `exec`; `catalog.rs` wires the policy, world-model and critic tables in; this file maps errors to exit
 //! codes.
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod catalog;
 mod cluster;
 mod commands;
 mod common;
@@ -49,7 +50,7 @@ enum Command {
     Calibrate(calibrate::Args),
     /// Measure simulation throughput in control steps per second.
     Bench(bench::Args),
-    /// List the policies `--policy` accepts.
+    /// List the policies `--policy` accepts (and `select:`'s world models and critics).
     Policies(policies::Args),
     /// List the EGL devices cameras can render on, and which one each worker takes.
     Gpus(gpus::Args),

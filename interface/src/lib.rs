@@ -5,8 +5,10 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+mod registry;
 mod selection;
 
+pub use registry::{Catalog, Constructor, Entry, Registry};
 pub use selection::{
     Conditioning, Critic, Decision, FrameScores, PredictionScores, Rollout, SampleRequest, Simulator, TrueFutures,
     WorldModel,

@@ -1,15 +1,13 @@
-//! Built-in policies, selected by name on the command line through [`registry`] (`zero`,
-//! `random[:SEED]`, `replay:FILE`, `scripted[:TEMPERATURE]`), and the openpi websocket client
-//! (`openpi:ws://...`).
+//! Built-in policies, selected by name on the command line through their [`entries`] in the
+//! catalog (`zero`, `random[:SEED]`, `replay:FILE`, `scripted[:TEMPERATURE]`), and the openpi
+//! websocket client (`openpi:ws://...`).
 
 use std::path::Path;
 
-use libero_interface::{ActionChunk, Needs, Observation, Policy, PolicyError, TaskInfo};
+use libero_interface::{ActionChunk, Catalog, Entry, Needs, Observation, Policy, PolicyError, TaskInfo};
 
 pub mod openpi;
-mod registry;
 mod scripted;
-pub use registry::{Constructor, Entry, Registry};
 pub use scripted::Scripted;
 
 /// LIBERO's dummy action: hold still, gripper open.
@@ -144,9 +142,9 @@ impl Policy for Replay {
     }
 }
 
-/// The built-in policies. `libero_world_models::registry()` adds `select`.
-pub fn registry() -> Registry {
-    Registry::new(vec![
+/// The built-in policies' table entries (the command line's catalog adds `select`).
+pub fn entries() -> Vec<Entry<dyn Policy>> {
+    vec![
         Entry {
             name: "scripted",
             syntax: "scripted[:TEMPERATURE]",
@@ -157,7 +155,7 @@ pub fn registry() -> Registry {
             name: "zero",
             syntax: "zero",
             help: "holds still with the gripper open (LIBERO's dummy action)",
-            build: |spec, arg, _| no_arg(spec, arg, || Box::new(Zero)),
+            build: |_, spec, arg, _| no_arg(spec, arg, || Box::new(Zero)),
         },
         Entry {
             name: "random",
@@ -175,12 +173,12 @@ pub fn registry() -> Registry {
             name: "openpi",
             syntax: "openpi:ws://HOST:PORT[+ws://...][?prompt=libero&timeout=S&connect_timeout=S]",
             help: "an openpi policy server (π0, π0.5), as openpi's LIBERO client talks to it",
-            build: |spec, arg, worker| match arg {
+            build: |_, spec, arg, worker| match arg {
                 Some(remote) => Ok(Box::new(openpi::OpenPi::new(openpi::Remote::parse(remote)?, worker)?)),
                 None => Err(PolicyError::Spec(format!("policy '{spec}' needs a server: openpi:ws://HOST:PORT"))),
             },
         },
-    ])
+    ]
 }
 
 fn no_arg(
@@ -194,7 +192,7 @@ fn no_arg(
     }
 }
 
-fn scripted(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
+fn scripted(_: &Catalog, spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
     let t = match arg {
         None => 0.0,
         Some(a) => a.parse().ok().filter(|t: &f64| t.is_finite() && *t >= 0.0).ok_or_else(|| {
@@ -204,7 +202,7 @@ fn scripted(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, 
     Ok(Box::new(Scripted::new(t, 0)))
 }
 
-fn random(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
+fn random(_: &Catalog, spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
     let Some(arg) = arg else { return Ok(Box::new(Random::new(0))) };
     let (seed, cameras) = match arg.split_once(':') {
         Some((seed, "cameras")) => (seed, true),
@@ -218,7 +216,7 @@ fn random(spec: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, Po
     Ok(Box::new(if cameras { policy.with_cameras() } else { policy }))
 }
 
-fn replay(_: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
+fn replay(_: &Catalog, _: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, PolicyError> {
     match arg {
         Some(file) => Ok(Box::new(Replay::from_file(Path::new(file))?)),
         None => Err(PolicyError::Spec("policy 'replay' needs a file: replay:FILE".into())),
@@ -228,6 +226,10 @@ fn replay(_: &str, arg: Option<&str>, _: usize) -> Result<Box<dyn Policy>, Polic
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn catalog() -> Catalog {
+        Catalog::new(entries(), vec![], vec![])
+    }
 
     fn obs() -> Observation {
         Observation::default()
@@ -245,8 +247,8 @@ mod tests {
 
     #[test]
     fn random_is_reproducible_per_episode_seed() {
-        let mut a = registry().build("random:3", 0).unwrap();
-        let mut b = registry().build("random:3", 0).unwrap();
+        let mut a = catalog().policy("random:3", 0).unwrap();
+        let mut b = catalog().policy("random:3", 0).unwrap();
         a.reset(&task(), 7).unwrap();
         b.reset(&task(), 7).unwrap();
         let (x, y) = (a.act(&obs()).unwrap(), b.act(&obs()).unwrap());
@@ -258,14 +260,14 @@ mod tests {
 
     #[test]
     fn bad_specs_say_what_is_wrong() {
-        let err = |s: &str| registry().build(s, 0).err().unwrap().to_string();
+        let err = |s: &str| catalog().policy(s, 0).err().unwrap().to_string();
         assert!(err("nope").contains("unknown policy 'nope'"));
         assert!(err("random:x").contains("non-negative integer"));
         assert!(err("random:1:fast").contains("random[:SEED][:cameras]"));
-        assert_eq!(registry().build("random:1:cameras", 0).unwrap().needs().cameras, ["agentview", "wrist"]);
+        assert_eq!(catalog().policy("random:1:cameras", 0).unwrap().needs().cameras, ["agentview", "wrist"]);
         assert!(err("replay").contains("replay:FILE"));
         assert!(err("scripted:-1").contains("scripted[:TEMPERATURE]"));
-        assert!(registry().build("scripted:0.2", 0).unwrap().needs().privileged);
+        assert!(catalog().policy("scripted:0.2", 0).unwrap().needs().privileged);
         let dir = std::env::temp_dir().join(format!("replay-test-{}", std::process::id()));
         std::fs::write(&dir, "[[0,0,0,0,0,0]]").unwrap();
         assert!(err(&format!("replay:{}", dir.display())).contains("action 0 has 6 values"));

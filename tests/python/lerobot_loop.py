@@ -15,7 +15,7 @@ import numpy as np
 import libero_integral
 from libero_integral.lerobot import DUMMY_ACTION, NEW_ROLLOUT_OPTION, make_env
 
-SUITE = "libero_goal"
+SUITE = "libero_object"
 N_ENVS = 2
 SIZE = 32
 

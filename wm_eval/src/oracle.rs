@@ -1,6 +1,6 @@
 //! The oracle world model offline: the recorded episodes that hold clips run again from their
 //! identities on the episode runner, as `collect` ran them (the collection's run spec, the
-//! collecting policy rebuilt from the registry, the same recorder), the frames of the clips'
+//! collecting policy rebuilt from the catalog, the same recorder), the frames of the clips'
 //! futures kept as drawn.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -13,7 +13,7 @@ use libero_dataset::collect::{Collection, Record, RecordSettings};
 use libero_dataset::read::{Recorded, RecordedEpisode};
 use libero_dataset::record::Recording;
 use libero_dataset::writer::Identity;
-use libero_interface::RgbImage;
+use libero_interface::{Catalog, RgbImage};
 
 use crate::{Clip, OfflineError};
 
@@ -63,8 +63,9 @@ impl Sink<(Recording, Identity)> for Keeper<'_> {
 }
 
 /// The oracle's frames: each episode of `d` with clips run again on `jobs` workers, the task of
-/// each from `task` (the collection's entry for it), the collecting policy from the registry.
+/// each from `task` (the collection's entry for it), the collecting policy from `catalog`.
 pub fn frames(
+    catalog: &Catalog,
     d: &Recorded,
     clips: &[Clip],
     horizon: usize,
@@ -113,8 +114,7 @@ pub fn frames(
         })
         .collect();
     let runner = Runner { data, spec, jobs, stop_on_error: false };
-    let registry = libero_world_models::registry();
-    let policies = runner.connect(&|worker| registry.build(&spec.policy, worker))?;
+    let policies = runner.connect(&|worker| catalog.policy(&spec.policy, worker))?;
     let record = Record {
         settings: RecordSettings { size: layout.size, joints: layout.joints, drop_noops: collection.drop_noops },
         keep,

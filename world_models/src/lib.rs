@@ -5,8 +5,8 @@
 //! (`metrics`, `scoring`), online in a selection run and offline on a dataset (the
 //! `libero-wm-eval` crate).
 //!
-//! [`registry`] is the built-in policies' registry with `select:...` added: the one table the
-//! command line reads policy names from.
+//! Their table entries ([`world_models`], [`critics`], and [`select`] for the policies) go into
+//! the command line's catalog, so `select:` names its stages as `--policy` names a policy.
 
 pub mod copy_last;
 pub mod metrics;
@@ -16,9 +16,8 @@ pub mod remote;
 pub mod scoring;
 pub mod selection;
 
-use libero_interface::{Conditioning, Critic, PolicyError, SampleRequest, WorldModel};
+use libero_interface::{Catalog, Conditioning, Critic, Entry, Policy, PolicyError, SampleRequest, WorldModel};
 use libero_policies::openpi::Remote;
-use libero_policies::{Entry, Registry};
 
 pub use selection::Selection;
 
@@ -28,20 +27,69 @@ pub const DEFAULT_HORIZON: usize = 5;
 
 const SELECT_SYNTAX: &str = "select:proposer=POLICY,world_model=oracle|copy-last-frame|ws://HOST:PORT,critic=privileged|ws://HOST:PORT[,k=20][,horizon=5][,noise=1][,condition=tracks|actions][,score=executed|all]";
 
-/// Every policy the command line knows: the built-in ones and world-model-guided selection.
-pub fn registry() -> Registry {
-    libero_policies::registry().with(Entry {
+/// World-model-guided selection, a policy whose stages are built from the catalog by name.
+pub fn select() -> Entry<dyn Policy> {
+    Entry {
         name: "select",
         syntax: SELECT_SYNTAX,
         help: "world-model-guided selection: K candidates from the proposer, imagined by the world model, scored by the critic",
-        build: |spec, arg, worker| match arg {
-            Some(args) => Ok(Box::new(selection(args, worker)?)),
+        build: |catalog, spec, arg, worker| match arg {
+            Some(args) => Ok(Box::new(selection(catalog, args, worker)?)),
             None => Err(PolicyError::Spec(format!("policy '{spec}': expected {SELECT_SYNTAX}"))),
         },
-    })
+    }
 }
 
-fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
+/// The built-in world models.
+pub fn world_models() -> Vec<Entry<dyn WorldModel>> {
+    vec![
+        Entry {
+            name: "oracle",
+            syntax: "oracle",
+            help: "the episode's own simulator, rewound after each candidate: the ceiling",
+            build: |_, spec, arg, _| no_arg::<dyn WorldModel>(spec, arg, || Box::new(oracle::Oracle)),
+        },
+        Entry {
+            name: "copy-last-frame",
+            syntax: "copy-last-frame",
+            help: "every future frame is the current one: the floor",
+            build: |_, spec, arg, _| no_arg::<dyn WorldModel>(spec, arg, || Box::new(copy_last::CopyLastFrame)),
+        },
+        Entry {
+            name: "ws",
+            syntax: "ws://HOST:PORT",
+            help: "a remote world model over openpi's framing (PROTOCOLS.md)",
+            build: |_, spec, _, worker| Ok(Box::new(remote::RemoteWorldModel::new(Remote::parse(spec)?, worker)?)),
+        },
+    ]
+}
+
+/// The built-in critics.
+pub fn critics() -> Vec<Entry<dyn Critic>> {
+    vec![
+        Entry {
+            name: "privileged",
+            syntax: "privileged",
+            help: "progress toward the BDDL goal in the predicted world state",
+            build: |_, spec, arg, _| no_arg::<dyn Critic>(spec, arg, || Box::new(privileged::Privileged)),
+        },
+        Entry {
+            name: "ws",
+            syntax: "ws://HOST:PORT",
+            help: "a remote critic over openpi's framing (PROTOCOLS.md)",
+            build: |_, spec, _, worker| Ok(Box::new(remote::RemoteCritic::new(Remote::parse(spec)?, worker)?)),
+        },
+    ]
+}
+
+fn no_arg<T: ?Sized>(spec: &str, arg: Option<&str>, build: impl FnOnce() -> Box<T>) -> Result<Box<T>, PolicyError> {
+    match arg {
+        None => Ok(build()),
+        Some(_) => Err(PolicyError::Spec(format!("'{spec}' takes no arguments"))),
+    }
+}
+
+fn selection(catalog: &Catalog, args: &str, worker: usize) -> Result<Selection, PolicyError> {
     let bad = |why: String| PolicyError::Spec(format!("policy 'select:{args}': {why} (expected {SELECT_SYNTAX})"));
     let (mut proposer, mut world_model, mut critic) = (None, None, None);
     let mut request = SampleRequest { k: DEFAULT_K, noise_scale: 1.0, horizon: DEFAULT_HORIZON };
@@ -61,9 +109,9 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
                 .ok_or_else(|| bad(format!("{key} must be a positive integer")))
         };
         match key {
-            "proposer" => proposer = Some(libero_policies::registry().build(value, worker)?),
-            "world_model" => world_model = Some(world_model_from_spec(value, worker)?),
-            "critic" => critic = Some(critic_from_spec(value, worker)?),
+            "proposer" => proposer = Some(catalog.policy(value, worker)?),
+            "world_model" => world_model = Some(catalog.world_model(value, worker)?),
+            "critic" => critic = Some(catalog.critic(value, worker)?),
             "k" => request.k = count()?,
             "horizon" => request.horizon = count()?,
             "noise" => {
@@ -92,41 +140,22 @@ fn selection(args: &str, worker: usize) -> Result<Selection, PolicyError> {
     })
 }
 
-pub fn world_model_from_spec(spec: &str, worker: usize) -> Result<Box<dyn WorldModel>, PolicyError> {
-    match spec {
-        "oracle" => Ok(Box::new(oracle::Oracle)),
-        "copy-last-frame" => Ok(Box::new(copy_last::CopyLastFrame)),
-        remote if remote.starts_with("ws://") => {
-            Ok(Box::new(remote::RemoteWorldModel::new(Remote::parse(remote)?, worker)?))
-        }
-        other => Err(PolicyError::Spec(format!(
-            "unknown world model '{other}' (oracle, copy-last-frame, or ws://HOST:PORT for a remote one)"
-        ))),
-    }
-}
-
-pub fn critic_from_spec(spec: &str, worker: usize) -> Result<Box<dyn Critic>, PolicyError> {
-    match spec {
-        "privileged" => Ok(Box::new(privileged::Privileged)),
-        remote if remote.starts_with("ws://") => {
-            Ok(Box::new(remote::RemoteCritic::new(Remote::parse(remote)?, worker)?))
-        }
-        other => {
-            Err(PolicyError::Spec(format!("unknown critic '{other}' (privileged, or ws://HOST:PORT for a remote one)")))
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn catalog() -> Catalog {
+        let mut policies = libero_policies::entries();
+        policies.push(select());
+        Catalog::new(policies, world_models(), critics())
+    }
+
     #[test]
     fn select_specs_compose_the_three_stages() {
-        let p = registry().build("select:proposer=scripted:0.3,world_model=oracle,critic=privileged,k=5", 0).unwrap();
+        let p = catalog().policy("select:proposer=scripted:0.3,world_model=oracle,critic=privileged,k=5", 0).unwrap();
         let needs = p.needs();
         assert!(needs.simulator && needs.privileged);
-        let err = |s: &str| registry().build(s, 0).err().unwrap().to_string();
+        let err = |s: &str| catalog().policy(s, 0).err().unwrap().to_string();
         assert!(err("select:proposer=scripted,world_model=oracle").contains("no critic"));
         assert!(
             err("select:proposer=scripted,world_model=dream,critic=privileged").contains("unknown world model 'dream'")
@@ -145,8 +174,8 @@ mod tests {
         assert!(
             err("select:proposer=scripted,world_model=oracle,critic=privileged,score=some").contains("executed or all")
         );
-        assert!(registry().build("select:proposer=scripted,world_model=oracle,critic=privileged,score=all", 0).is_ok());
-        assert!(registry().build("zero", 0).is_ok());
-        assert!(registry().help().lines().any(|l| l.starts_with("select:proposer=")));
+        assert!(catalog().policy("select:proposer=scripted,world_model=oracle,critic=privileged,score=all", 0).is_ok());
+        assert!(catalog().policy("zero", 0).is_ok());
+        assert!(catalog().policies.help().lines().any(|l| l.starts_with("select:proposer=")));
     }
 }

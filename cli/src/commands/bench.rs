@@ -46,13 +46,13 @@ pub fn exec(args: Args) -> Result<()> {
     if args.jobs == 0 {
         return Err(CliError::usage("--jobs must be at least 1"));
     }
-    let registry = libero_world_models::registry();
-    registry.build(&args.policy, 0)?;
+    let catalog = crate::catalog::catalog();
+    catalog.policy(&args.policy, 0)?;
     let t0 = Instant::now();
     let loaded = load(find_task(&args.task, None, None)?, size)?;
     let setup = t0.elapsed().as_secs_f64();
     let bench = StepBench { cameras: cams.clone(), size, steps: args.steps, jobs: args.jobs, drawing };
-    let make = |j: usize| registry.build(&args.policy, j).map_err(|e| e.to_string());
+    let make = |j: usize| catalog.policy(&args.policy, j).map_err(|e| e.to_string());
     let StepRate { steps_per_second: rate, seconds: wall } =
         steps_per_second(&loaded.task, &Arc::clone(&loaded.scene), &loaded.states, &bench, &make)
             .map_err(|e| CliError::new(Class::Infrastructure, e))?;

@@ -111,8 +111,8 @@ mod built {
                 "--episodes, --fps, --max-file-mb and --jobs must be at least 1, and --seeds must name a seed",
             ));
         }
-        let registry = libero_world_models::registry();
-        let probe = registry.build(&args.policy, 0)?;
+        let catalog = crate::catalog::catalog();
+        let probe = catalog.policy(&args.policy, 0)?;
         let mut tasks = selected_tasks(&args.suite, &args.sample, None)?;
         only_tasks(&mut tasks, &args.tasks, &args.suite)?;
         cap_steps(&mut tasks, args.max_steps)?;
@@ -175,7 +175,7 @@ mod built {
                 .expect("valid template")
                 .progress_chars("=> "),
         );
-        let make = |w| registry.build(&args.policy, w);
+        let make = |w| catalog.policy(&args.policy, w);
         let result =
             collect(&data, &tasks, &spec, settings, args.success_only, jobs, &mut writer, &make, |done, total, id| {
                 bar.set_length(total as u64);

@@ -150,8 +150,8 @@ fn shard(args: &Args) -> Result<Option<Shard>> {
 }
 
 pub fn exec(args: Args) -> Result<()> {
-    let registry = libero_world_models::registry();
-    registry.build(&args.policy, 0)?;
+    let catalog = crate::catalog::catalog();
+    catalog.policy(&args.policy, 0)?;
     let mut tasks: Vec<Task> = selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?;
     only_tasks(&mut tasks, &args.tasks, &args.suite)?;
     let preset = libero_core::run::preset::preset(match args.protocol {
@@ -217,7 +217,7 @@ pub fn exec(args: Args) -> Result<()> {
             .expect("valid template")
             .progress_chars("=> "),
     );
-    let make = |worker| registry.build(&args.policy, worker);
+    let make = |worker| catalog.policy(&args.policy, worker);
     let options = Options {
         jobs,
         resume: args.resume,

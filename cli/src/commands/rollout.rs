@@ -43,7 +43,7 @@ pub fn exec(args: Args) -> Result<()> {
     if args.replan == 0 {
         return Err(CliError::usage("--replan must be at least 1"));
     }
-    let mut policy = libero_world_models::registry().build(&args.policy, 0)?;
+    let mut policy = crate::catalog::catalog().policy(&args.policy, 0)?;
     let needs = policy.needs();
     let size = if needs.cameras.is_empty() { args.size } else { needs.image_size.max(args.size) };
     let (loaded, mut env, started) = start_episode(&args.start, size, args.replan)?;

@@ -90,7 +90,7 @@ mod built {
                 };
                 eprintln!("oracle: running the clips' episodes again from their identities");
                 Ok(Model::Oracle(
-                    libero_wm_eval::oracle::frames(d, clips, horizon, &data, &task, jobs)
+                    libero_wm_eval::oracle::frames(crate::catalog::catalog(), d, clips, horizon, &data, &task, jobs)
                         .map_err(|e| CliError::new(Class::Usage, e))?,
                 ))
             }
