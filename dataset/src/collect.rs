@@ -149,6 +149,11 @@ impl<P: FnMut(usize, usize, &Identity)> Sink<(Recording, Identity)> for Writing<
         self.collected.already = already;
     }
 
+    /// The writer takes episodes in run order; cells taken in that order keep few waiting.
+    fn in_order(&self) -> bool {
+        true
+    }
+
     fn accept(&mut self, f: Finished<'_, (Recording, Identity)>) -> Result<(), CollectError> {
         // The runner stops at an episode that was not run; one of those never reaches here.
         let Some(out) = f.output else { return Err(CollectError::episode(f.result)) };

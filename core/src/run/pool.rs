@@ -8,6 +8,22 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 
+/// Where a worker takes its next item from.
+pub trait Queue<I>: Sync {
+    /// The next item for worker `worker`, or `None` when there is none left.
+    fn next(&self, worker: usize) -> Option<I>;
+}
+
+/// Items in the order given, whichever worker asks.
+struct InOrder<T>(Mutex<T>);
+
+impl<I, T: Iterator<Item = I> + Send> Queue<I> for InOrder<T> {
+    fn next(&self, _: usize) -> Option<I> {
+        // A worker that panicked while holding the queue leaves the rest to the others.
+        self.0.lock().map_or(None, |mut q| q.next())
+    }
+}
+
 /// Runs `work(state, item)` for every item on `jobs` threads (at least one), where each worker's
 /// `state` is made by `init(worker)`. `sink` sees every result on the calling thread; an error
 /// from it stops the pool and is returned. Once `stop(result)` is true for a result, no worker
@@ -18,20 +34,35 @@ pub fn run<I, S, R, E>(
     init: impl Fn(usize) -> S + Sync,
     work: impl Fn(&mut S, I) -> R + Sync,
     stop: impl Fn(&R) -> bool + Sync,
+    sink: impl FnMut(R) -> Result<(), E>,
+) -> Result<(), E>
+where
+    I: Send,
+    R: Send,
+{
+    run_from(jobs, &InOrder(Mutex::new(items.into_iter())), init, work, stop, sink)
+}
+
+/// [`run`], each worker taking its items from `queue`.
+pub fn run_from<I, S, R, E>(
+    jobs: usize,
+    queue: &impl Queue<I>,
+    init: impl Fn(usize) -> S + Sync,
+    work: impl Fn(&mut S, I) -> R + Sync,
+    stop: impl Fn(&R) -> bool + Sync,
     mut sink: impl FnMut(R) -> Result<(), E>,
 ) -> Result<(), E>
 where
     I: Send,
     R: Send,
 {
-    let queue = Mutex::new(items.into_iter());
     let stopped = AtomicBool::new(false);
     let (tx, rx) = mpsc::channel::<R>();
     std::thread::scope(|scope| {
         let mut workers = Vec::new();
         for worker in 0..jobs.max(1) {
             let tx = tx.clone();
-            let (queue, stopped, init, work, stop) = (&queue, &stopped, &init, &work, &stop);
+            let (stopped, init, work, stop) = (&stopped, &init, &work, &stop);
             workers.push(scope.spawn(move || {
                 crate::observe::gl::set_worker(worker);
                 let mut state = init(worker);
@@ -39,8 +70,7 @@ where
                     if stopped.load(Ordering::Relaxed) {
                         break;
                     }
-                    // A worker that panicked while holding the queue leaves the rest to the others.
-                    let Some(item) = queue.lock().map_or(None, |mut q| q.next()) else { break };
+                    let Some(item) = queue.next(worker) else { break };
                     let result = work(&mut state, item);
                     // Set here, not when the result is consumed, so no worker starts another item.
                     if stop(&result) {

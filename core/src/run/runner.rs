@@ -82,6 +82,12 @@ pub trait Sink<O> {
     fn start(&mut self, _todo: &[Cell], _already: usize) {}
     /// Every episode, in the order they finish (see [`Cell::index`]). An error stops the run.
     fn accept(&mut self, finished: Finished<'_, O>) -> Result<(), Self::Error>;
+    /// Whether the sink keeps episodes in run order (holding back those that finish early):
+    /// workers then take cells in that order, all on one scene at a time, rather than each on
+    /// a scene of its own ([`CellQueue`]).
+    fn in_order(&self) -> bool {
+        false
+    }
 }
 
 /// How a run is carried out (none of it changes its results).
@@ -139,6 +145,58 @@ fn by_scene(tasks: &[Task]) -> Vec<&Task> {
     ordered.into_iter().map(|(_, _, t)| t).collect()
 }
 
+/// Which cell a worker runs next. Apart (the default): the next cell of the scene the worker
+/// is on; else the first cell of a scene no other worker is on; else the first cell left. So
+/// workers compile different scenes at once rather than one waiting for the other's compile of
+/// the same scene (half of the quick start's set-up was that wait), and two share a scene only
+/// when no other is left. In order: the first cell left, whoever asks.
+struct CellQueue<'t> {
+    apart: bool,
+    state: Mutex<Scenes<'t>>,
+}
+
+struct Scenes<'t> {
+    /// The cells left, by scene, in the order scenes first come.
+    groups: Vec<std::collections::VecDeque<Cell<'t>>>,
+    /// The group each worker last took a cell of.
+    on: Vec<Option<usize>>,
+}
+
+impl<'t> CellQueue<'t> {
+    fn new(cells: Vec<Cell<'t>>, jobs: usize, apart: bool) -> Self {
+        let mut index: BTreeMap<SceneKey, usize> = BTreeMap::new();
+        let mut groups: Vec<std::collections::VecDeque<Cell>> = Vec::new();
+        for cell in cells {
+            let n = groups.len();
+            let g = *index.entry(SceneKey::of(cell.task)).or_insert(n);
+            if g == n {
+                groups.push(Default::default());
+            }
+            groups[g].push_back(cell);
+        }
+        CellQueue { apart, state: Mutex::new(Scenes { groups, on: vec![None; jobs.max(1)] }) }
+    }
+}
+
+impl<'t> crate::run::pool::Queue<Cell<'t>> for CellQueue<'t> {
+    fn next(&self, worker: usize) -> Option<Cell<'t>> {
+        let mut guard = self.state.lock().ok()?;
+        let Scenes { groups, on } = &mut *guard;
+        let left = |g: &usize| !groups[*g].is_empty();
+        let first = (0..groups.len()).find(left)?;
+        let g = if !self.apart {
+            first
+        } else if let Some(mine) = on[worker].filter(left) {
+            mine
+        } else {
+            let taken = |g: &usize| on.iter().enumerate().any(|(w, o)| w != worker && *o == Some(*g));
+            (0..groups.len()).find(|g| left(g) && !taken(g)).unwrap_or(first)
+        };
+        on[worker] = Some(g);
+        groups[g].pop_front()
+    }
+}
+
 /// What a worker keeps across episodes.
 struct Worker {
     policy: Box<dyn Policy>,
@@ -189,9 +247,10 @@ impl Runner<'_> {
         let cache = SceneCache::new(self.data, offscreen);
         let mut ran = Ran::default();
         let stops = |f: &Finished<E::Output>| self.stop_on_error && !f.result.finished();
-        crate::run::pool::run(
+        let queue = CellQueue::new(todo, slots.len(), !sink.in_order());
+        crate::run::pool::run_from(
             slots.len(),
-            todo,
+            &queue,
             |worker| Worker {
                 policy: slots[worker].lock().unwrap().take().expect("one policy per worker"),
                 slot: None,
@@ -315,5 +374,33 @@ mod tests {
         ];
         let order: Vec<&str> = by_scene(&tasks).iter().map(|t| t.id.as_str()).collect();
         assert_eq!(order, ["a1", "a2", "b1", "b2", "a-ur5e"]);
+    }
+
+    #[test]
+    fn workers_take_scenes_apart_and_share_one_only_when_none_is_left() {
+        use crate::run::pool::Queue;
+        let base = Registry::builtin().task("libero_goal/turn_on_the_stove").unwrap();
+        let tasks: Vec<Task> = ["a", "b", "c"]
+            .iter()
+            .map(|b| Task { id: b.to_string(), bddl: format!("{b}.bddl").into(), ..base.clone() })
+            .collect();
+        // Scene a: 3 cells, b: 1, c: 2.
+        let cell = |index, t: usize, episode| Cell { index, task: &tasks[t], seed: 0, episode };
+        let cells = || vec![cell(0, 0, 0), cell(1, 0, 1), cell(2, 0, 2), cell(3, 1, 0), cell(4, 2, 0), cell(5, 2, 1)];
+        let take = |q: &CellQueue, w| q.next(w).map(|c| (c.task.id.clone(), c.episode));
+        let q = CellQueue::new(cells(), 2, true);
+        let a = |e| Some(("a".to_string(), e));
+        assert_eq!((take(&q, 0), take(&q, 1)), (a(0), Some(("b".into(), 0))), "worker 1 does not wait on a's compile");
+        assert_eq!(take(&q, 0), a(1), "worker 0 stays on its scene");
+        assert_eq!(take(&q, 1), Some(("c".into(), 0)), "b is done: the next scene nobody is on");
+        assert_eq!((take(&q, 0), take(&q, 0)), (a(2), Some(("c".into(), 1))), "none left but c: shared");
+        assert_eq!((take(&q, 0), take(&q, 1)), (None, None));
+        // In order: the first cell left, whoever asks.
+        let q = CellQueue::new(cells(), 2, false);
+        let order: Vec<_> = (0..6).map(|i| take(&q, i % 2).unwrap()).collect();
+        assert_eq!(
+            order.iter().map(|(t, e)| format!("{t}{e}")).collect::<Vec<_>>(),
+            ["a0", "a1", "a2", "b0", "c0", "c1"]
+        );
     }
 }
