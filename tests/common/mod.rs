@@ -128,3 +128,23 @@ pub fn trace_line0(args: &[&str], name: &str) -> serde_json::Value {
     assert!(o.status.success(), "{}", stderr(&o));
     serde_json::from_str(std::fs::read_to_string(trace).unwrap().lines().next().unwrap()).unwrap()
 }
+
+/// The binary run with `args`, to its end.
+pub fn run(args: &[&str]) -> Output {
+    bin().args(args).output().unwrap()
+}
+
+/// Mean absolute difference per channel between two 8-bit RGB PNGs of the same size.
+pub fn png_mad(a: &Path, b: &Path) -> f64 {
+    let read = |p: &Path| {
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size()];
+        let info = r.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb, "{}", p.display());
+        (info.width, buf[..info.buffer_size()].to_vec())
+    };
+    let ((wa, da), (wb, db)) = (read(a), read(b));
+    assert_eq!(wa, wb, "{} and {} differ in size", a.display(), b.display());
+    da.iter().zip(&db).map(|(x, y)| (*x as f64 - *y as f64).abs()).sum::<f64>() / da.len() as f64
+}
