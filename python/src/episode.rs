@@ -2,6 +2,7 @@
 //! the core's episode start and step; what `Env` and each `VecEnv` worker own.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use libero_core::observe::camera::Renderer;
 use libero_core::observe::tracks::Tracker;
@@ -87,12 +88,9 @@ impl Episode {
         }
         let task = find_task(task_id, suite, embodiment)?;
         let data = data()?;
-        let failed = |e: libero_core::run::start::LoadError| {
-            if e.kind() == libero_core::error::ErrorKind::Scene { bad(&e) } else { broken(&e) }
-        };
-        let scene = libero_core::run::scenes::shared(&data, &task, size).map_err(failed)?;
-        let states = libero_core::run::start::load_states(&data, &task).map_err(failed)?;
-        let env = SimEnv::new(scene);
+        let (scene, states) = libero_core::run::load(&data, &task, size)
+            .map_err(|e| if e.kind() == libero_core::error::ErrorKind::Scene { bad(&e) } else { broken(&e) })?;
+        let env = SimEnv::new(Arc::new(scene));
         let renderer = if cameras.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(broken)?) };
         let tracker = if tracks { Some(Tracker::new(&env, size).map_err(broken)?) } else { None };
         Ok(Episode { task, states, env, renderer, cameras, size, tracker, started: None, images: BTreeMap::new() })

@@ -101,24 +101,6 @@ impl<'a> SceneCache<'a> {
     }
 }
 
-/// A task's compiled scene, shared with every other holder of the same scene in this process
-/// (kept while one holds it): the Python package's environments, so that a vector of N
-/// environments on one task, or a serial one beside it, compiles the scene once as the runner's
-/// workers do. A compile holds the table, so two of them never run at once.
-pub fn shared(data: &DataRoot, task: &Task, offscreen: usize) -> Result<Arc<CompiledScene>, start::LoadError> {
-    static SCENES: Mutex<BTreeMap<(SceneKey, usize), Weak<CompiledScene>>> = Mutex::new(BTreeMap::new());
-    let key = (SceneKey::of(task), offscreen);
-    // A compile that panicked left the table as it was.
-    let mut scenes = SCENES.lock().unwrap_or_else(|p| p.into_inner());
-    scenes.retain(|_, w| w.strong_count() > 0);
-    if let Some(scene) = scenes.get(&key).and_then(Weak::upgrade) {
-        return Ok(scene);
-    }
-    let scene = Arc::new(start::load_scene(data, task, offscreen)?);
-    scenes.insert(key, Arc::downgrade(&scene));
-    Ok(scene)
-}
-
 /// Which of a slot's renderers: the policy's images, or a recording's (a video, a dataset),
 /// apart so that neither changes what the other draws (LIBERO-Plus's sensor noise is a stream).
 #[derive(Debug, Clone, Copy)]
