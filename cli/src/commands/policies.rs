@@ -1,3 +1,5 @@
+use libero_interface::Registry;
+
 use crate::catalog::catalog;
 use crate::error::Result;
 
@@ -14,15 +16,18 @@ pub struct Args {
 /// One line per entry: its syntax and what it is (the README's list is this output).
 pub fn exec(args: Args) -> Result<()> {
     let c = catalog();
-    let lines: Vec<(&str, &str)> = if args.world_models {
-        c.world_models.entries().iter().map(|e| (e.syntax, e.help)).collect()
+    if args.world_models {
+        print(&c.world_models)
     } else if args.critics {
-        c.critics.entries().iter().map(|e| (e.syntax, e.help)).collect()
+        print(&c.critics)
     } else {
-        c.policies.entries().iter().map(|e| (e.syntax, e.help)).collect()
-    };
-    for (syntax, help) in lines {
-        println!("{syntax}\t{help}");
+        print(&c.policies)
     }
     Ok(())
+}
+
+fn print<T: ?Sized>(table: &Registry<T>) {
+    for e in table.entries() {
+        println!("{}\t{}", e.syntax, e.help);
+    }
 }
