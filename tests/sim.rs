@@ -409,3 +409,56 @@ fn physics_trajectories_are_bit_for_bit_those_recorded() {
         found.iter().map(|d| format!("{d:#018x}")).collect::<Vec<_>>().join(", ")
     );
 }
+
+/// A scene compiled in an earlier process is loaded from `<cache>/models/` and gives the same
+/// episode and the same images as a fresh compile; an entry that does not load (cut short here)
+/// is compiled again and replaced.
+#[test]
+fn a_cached_compiled_scene_gives_the_episode_and_images_of_a_fresh_compile() {
+    let dir = common::tmp("model-cache");
+    let cache = dir.join("cache");
+    let task = "libero_object/pick_up_the_ketchup_and_place_it_in_the_basket";
+    let run = |name: &str, cap: &str| {
+        let (trace, images) = (dir.join(format!("{name}.jsonl")), dir.join(name));
+        for args in [
+            vec![
+                "rollout",
+                "--task",
+                task,
+                "--policy",
+                "scripted",
+                "--steps",
+                "30",
+                "--trace",
+                trace.to_str().unwrap(),
+            ],
+            vec!["render", "--task", task, "--size", "96", "--out", images.to_str().unwrap()],
+        ] {
+            let o = common::bin()
+                .args(&args)
+                .env("LIBERO_INTEGRAL_DATA", common::data_root())
+                .env("LIBERO_INTEGRAL_CACHE", &cache)
+                .env("LIBERO_INTEGRAL_MODEL_CACHE_GB", cap)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", common::stderr(&o));
+        }
+        let png = |cam: &str| std::fs::read(images.join(format!("{cam}.png"))).unwrap();
+        (std::fs::read_to_string(&trace).unwrap(), png("agentview"), png("wrist"))
+    };
+    let entries = || -> Vec<_> {
+        std::fs::read_dir(cache.join("models")).map_or(vec![], |d| d.map(|e| e.unwrap().path()).collect())
+    };
+    let fresh = run("off", "0");
+    assert!(entries().is_empty(), "a cap of 0 keeps nothing");
+    let first = run("first", "8");
+    let kept = entries();
+    assert_eq!(kept.len(), 1, "one scene, one entry: {kept:?}");
+    let loaded = run("loaded", "8");
+    assert!(fresh == first && fresh == loaded, "the same trace and images compiled or loaded");
+    let len = std::fs::metadata(&kept[0]).unwrap().len();
+    std::fs::OpenOptions::new().write(true).open(&kept[0]).unwrap().set_len(len / 2).unwrap();
+    assert!(run("cut", "8") == fresh, "a cut entry is compiled again");
+    assert_eq!(std::fs::metadata(&kept[0]).unwrap().len(), len, "and replaced");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -8,9 +8,6 @@
 //! floors, 3.4 broke a libero_spatial init state. So `merge` refuses runs whose simulator, data or
 //! protocol differ, naming the first field. It only warns where the project version alone differs.
 
-use std::path::Path;
-use std::sync::OnceLock;
-
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -77,7 +74,7 @@ impl Fingerprint {
             },
             simulator: Simulator {
                 mujoco: mujoco_rs::get_mujoco_version().into(),
-                library_sha256: library_sha256().into(),
+                library_sha256: crate::scene::model_cache::library_sha256().into(),
             },
             data: Data {
                 packages: data.packages(),
@@ -196,18 +193,6 @@ pub fn sha256(bytes: &[u8]) -> String {
 }
 
 /// The sha256 of the libmujoco mapped into this process, found in `/proc/self/maps`.
-fn library_sha256() -> &'static str {
-    static HASH: OnceLock<String> = OnceLock::new();
-    HASH.get_or_init(|| {
-        let maps = std::fs::read_to_string("/proc/self/maps").unwrap_or_default();
-        let path = maps
-            .lines()
-            .filter_map(|l| l.split_whitespace().nth(5))
-            .find(|p| Path::new(p).file_name().is_some_and(|n| n.to_string_lossy().starts_with("libmujoco")));
-        path.and_then(|p| std::fs::read(p).ok()).map_or_else(|| "unknown".into(), |b| sha256(&b))
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -241,12 +226,5 @@ mod tests {
         b.protocol.replan = 8;
         let d = a.differences(&b);
         assert_eq!(d.results, ["simulator.library_sha256: aa vs bb", "protocol.replan: 5 vs 8"]);
-    }
-
-    #[test]
-    fn the_loaded_libmujoco_is_hashed() {
-        // Touch MuJoCo so its library is mapped.
-        let _ = mujoco_rs::get_mujoco_version();
-        assert_eq!(library_sha256().len(), 64, "libmujoco found in /proc/self/maps");
     }
 }

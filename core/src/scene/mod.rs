@@ -14,6 +14,7 @@ mod arena;
 pub mod embodiment;
 pub mod liberoplus;
 pub mod mjcf;
+pub mod model_cache;
 pub mod objects;
 pub mod problem_class;
 mod robot;
@@ -112,14 +113,18 @@ impl Scene {
         self.regions.iter().find(|r| r.name == name)
     }
 
+    /// The MuJoCo model (from the on-disk cache when this scene was compiled before), its
+    /// offscreen buffer `offscreen_size` square: the largest image a renderer of it may draw.
     pub fn compile(&self, offscreen_size: usize) -> Result<mujoco_rs::prelude::MjModel, SceneError> {
-        let xml = self.mjcf.replacen(
-            "<visual>",
-            &format!("<visual>\n    <global offwidth=\"{offscreen_size}\" offheight=\"{offscreen_size}\"/>"),
-            1,
-        );
-        mujoco_rs::prelude::MjModel::from_xml_string(&xml)
-            .map_err(|e| SceneError::Compile { bddl: self.bddl.clone(), message: e.to_string() })
+        let mut model = model_cache::compiled(&self.mjcf, || {
+            mujoco_rs::prelude::MjModel::from_xml_string(&self.mjcf)
+                .map_err(|e| SceneError::Compile { bddl: self.bddl.clone(), message: e.to_string() })
+        })?;
+        // SAFETY: two plain integers of the model owned here (what `<global offwidth offheight>`
+        // sets), read by MuJoCo only when a rendering context is made for the model.
+        let global = unsafe { &mut model.ffi_mut().vis.global };
+        (global.offwidth, global.offheight) = (offscreen_size as i32, offscreen_size as i32);
+        Ok(model)
     }
 }
 
