@@ -11,7 +11,7 @@ use libero_core::observe::camera::Renderer;
 use libero_core::observe::tracks::{HORIZON, Tracker};
 use libero_core::run::episode::Watcher;
 use libero_core::sim::Env;
-use libero_interface::{RgbImage, TrackPoint};
+use libero_interface::{RgbImage, TrackPoint, mirrored_u};
 
 use crate::stats::ImageSampler;
 use crate::video::{Encoded, EpisodeEncoder};
@@ -66,23 +66,12 @@ pub struct Recorder<'r> {
     pub error: Option<String>,
 }
 
-fn mirror_180(img: &RgbImage) -> RgbImage {
-    // Our renders are upright; openpi's orientation is upright and mirrored left to right.
-    let mut data = Vec::with_capacity(img.data.len());
-    for row in img.data.chunks(img.width * 3) {
-        for px in row.chunks(3).rev() {
-            data.extend_from_slice(px);
-        }
-    }
-    RgbImage { width: img.width, height: img.height, data }
-}
-
 fn points(points: &[TrackPoint], size: usize, n: usize) -> Vec<f32> {
     let mut out = Vec::with_capacity(n * 3);
     for k in 0..n {
         match points.get(k) {
             Some([u, v, vis]) if u.is_finite() && v.is_finite() => {
-                out.extend([(size as f64 - u) as f32, *v as f32, *vis as f32]);
+                out.extend([mirrored_u(*u, size) as f32, *v as f32, *vis as f32]);
             }
             _ => out.extend([f32::NAN, f32::NAN, 0.0]),
         }
@@ -133,7 +122,7 @@ impl<'r> Recorder<'r> {
     fn try_observe(&mut self, env: &mut Env) -> Result<Pending, String> {
         let mut images = Vec::new();
         for cam in ["agentview", "wrist"] {
-            images.push(mirror_180(&self.renderer.render(env, cam).map_err(|e| e.to_string())?));
+            images.push(self.renderer.render(env, cam).map_err(|e| e.to_string())?.mirrored());
         }
         let p = env.proprio();
         let state = p.openpi_state().map(|v| v as f32);

@@ -5,9 +5,11 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+mod image;
 mod registry;
 mod selection;
 
+pub use image::{RgbImage, View, mirrored_u};
 pub use registry::{Catalog, Constructor, Entry, Registry};
 pub use selection::{
     Conditioning, Critic, Decision, FrameScores, PredictionScores, Rollout, SampleRequest, Simulator, TrueFutures,
@@ -105,15 +107,6 @@ impl ViewTracks {
     pub fn points(&self) -> impl Iterator<Item = &TrackPoint> {
         self.gripper.iter().chain(self.grid.iter().flatten())
     }
-}
-
-/// An upright (row 0 at the top) 8-bit RGB image.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RgbImage {
-    pub width: usize,
-    pub height: usize,
-    /// `height × width × 3`, row-major.
-    pub data: Vec<u8>,
 }
 
 /// Robot state as LIBERO's observables report it.

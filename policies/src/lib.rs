@@ -71,7 +71,7 @@ impl Random {
     }
 
     pub fn with_cameras(mut self) -> Self {
-        self.needs = Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: 256, ..Needs::default() };
+        self.needs = Needs { cameras: libero_interface::View::all_names(), image_size: 256, ..Needs::default() };
         self
     }
 }

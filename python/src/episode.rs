@@ -10,9 +10,9 @@ use libero_core::run::{Start, Started};
 use libero_core::scene::EmbodimentSpec;
 use libero_core::sim::{Env as SimEnv, EnvError, InitStates, predicates};
 use libero_core::task::{Registry, Task};
-use libero_interface::RgbImage;
+use libero_interface::{RgbImage, View};
 
-use crate::obs::{CAMERAS, Obs};
+use crate::obs::Obs;
 use crate::{Result, bad, broken, data};
 
 const MAX_SIZE: usize = 2048;
@@ -82,8 +82,8 @@ impl Episode {
         if !(1..=MAX_SIZE).contains(&size) {
             return Err(bad(format!("size {size}: images are 1 to {MAX_SIZE} pixels wide")));
         }
-        let cameras = cameras.unwrap_or_else(|| CAMERAS.iter().map(|(c, _)| c.to_string()).collect());
-        if let Some(c) = cameras.iter().find(|c| !CAMERAS.iter().any(|(n, _)| n == c)) {
+        let cameras = cameras.unwrap_or_else(View::all_names);
+        if let Some(c) = cameras.iter().find(|c| c.parse::<View>().is_err()) {
             return Err(bad(format!("unknown camera '{c}' (cameras: agentview, wrist)")));
         }
         let task = find_task(task_id, suite, embodiment)?;
@@ -106,15 +106,10 @@ impl Episode {
 
     fn observation(&self) -> Result<Obs> {
         let mut obs = Obs::default();
-        for (cam, key) in CAMERAS {
-            if let Some(img) = self.images.get(cam) {
-                // As MuJoCo renders it (robosuite's images): OpenGL's bottom row first.
-                let row = img.width * 3;
-                let mut raw = Vec::with_capacity(img.data.len());
-                for r in (0..img.height).rev() {
-                    raw.extend_from_slice(&img.data[r * row..(r + 1) * row]);
-                }
-                obs.images.push((key, raw));
+        for view in View::ALL {
+            if let Some(img) = self.images.get(view.name()) {
+                // As MuJoCo renders it (robosuite's images).
+                obs.images.push((view.libero_key(), img.to_bottom_up()));
             }
         }
         let p = self.env.proprio();

@@ -3,8 +3,6 @@
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
-/// Our camera names and LIBERO's observation keys for them.
-pub(crate) const CAMERAS: [(&str, &str); 2] = [("agentview", "agentview_image"), ("wrist", "robot0_eye_in_hand_image")];
 /// One observation as plain values (LIBERO's keys), turned into a dict by [`to_dict`].
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Obs {

@@ -14,7 +14,7 @@ use libero_core::results::stats;
 use libero_dataset::read::{ReadError, Recorded, RecordedEpisode};
 use libero_interface::{
     ActionChunk, Conditioning, FrameScores, Needs, Observation, PolicyError, Proprio, RgbImage, Rollout, TaskInfo,
-    TrackSeries, WorldModel,
+    TrackSeries, WorldModel, mirrored_u,
 };
 use libero_policies::openpi::{self, RENDER_SIZE};
 use rand::{Rng, SeedableRng};
@@ -166,7 +166,7 @@ fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) 
                 .map(|k| {
                     (1..=horizon)
                         .map(|t| e.tracks[v][clip.start + t][k])
-                        .map(|[u, y, _]| [(size as f64 - u as f64) * scale, y as f64 * scale])
+                        .map(|[u, y, _]| [mirrored_u(u as f64, size) * scale, y as f64 * scale])
                         .collect()
                 })
                 .collect();
@@ -199,7 +199,7 @@ pub fn evaluate(
         wanted.extend((c.start..=c.start + p.horizon).map(|t| e.from + t));
     }
     let frames = d.frames(&wanted)?;
-    let upright = |v: usize, at: usize| openpi::mirror(&frames[v][&at]);
+    let upright = |v: usize, at: usize| frames[v][&at].mirrored();
     let mut out = Vec::with_capacity(clips.len());
     let (mut fid, mut fvd) = (FeatureSets::new(), FeatureSets::new());
     let mut task = None;
@@ -253,7 +253,7 @@ pub fn evaluate(
                     .iter()
                     .enumerate()
                     .map(|(v, view)| {
-                        (view.to_string(), (1..=p.horizon).map(|t| openpi::mirror(&resim[&(at + t)][v])).collect())
+                        (view.to_string(), (1..=p.horizon).map(|t| resim[&(at + t)][v].mirrored()).collect())
                     })
                     .collect(),
                 ..Rollout::default()

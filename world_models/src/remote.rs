@@ -9,22 +9,24 @@
 //! `scores`: K numbers, higher is better.
 
 use libero_interface::{
-    ActionChunk, Conditioning, Critic, Needs, Observation, PolicyError, RgbImage, Rollout, Simulator, TaskInfo,
+    ActionChunk, Conditioning, Critic, Needs, Observation, PolicyError, RgbImage, Rollout, Simulator, TaskInfo, View,
     WorldModel,
 };
 use libero_policies::openpi::wire::{self, NdArray};
 use libero_policies::openpi::{self, Connection, Remote, failed};
 use rmpv::Value;
 
+/// Each view's name and its keys on the wire (PROTOCOLS.md): the proposer's tracks sent, the
+/// world model's frames received.
 const VIEWS: [(&str, &str, &str); 2] = [
-    ("agentview", "candidates/tracks/agentview", "frames/agentview"),
-    ("wrist", "candidates/tracks/wrist", "frames/wrist"),
+    (View::Agentview.name(), "candidates/tracks/agentview", "frames/agentview"),
+    (View::Wrist.name(), "candidates/tracks/wrist", "frames/wrist"),
 ];
 
 /// Both cameras at LIBERO's 256², as openpi's client renders them: what remote stages are sent
 /// of the observation, and what the remote critic reads of rollouts.
 fn openpi_observation() -> Needs {
-    Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: openpi::RENDER_SIZE, ..Needs::default() }
+    Needs { cameras: View::all_names(), image_size: openpi::RENDER_SIZE, ..Needs::default() }
 }
 
 /// The connection and prompt both remote models keep.
@@ -150,7 +152,7 @@ impl WorldModel for RemoteWorldModel {
             for (i, r) in rollouts.iter_mut().enumerate() {
                 let frames = (0..t).map(|s| {
                     let at = ((i * t + s) * h * w * 3)..((i * t + s + 1) * h * w * 3);
-                    openpi::mirror(&RgbImage { width: w, height: h, data: a.data[at].to_vec() })
+                    RgbImage { width: w, height: h, data: a.data[at].to_vec() }.mirrored()
                 });
                 r.frames.insert(view.to_string(), frames.collect());
             }

@@ -9,13 +9,13 @@
 
 use std::collections::BTreeMap;
 
-use libero_interface::{FrameScores, RgbImage};
+use libero_interface::{FrameScores, RgbImage, View};
 use libero_policies::openpi::{self, MODEL_SIZE};
 
 use crate::metrics::{self, MetricError};
 
 /// The views scored, in the order reports list them.
-pub const VIEWS: [&str; 2] = ["agentview", "wrist"];
+pub const VIEWS: [&str; 2] = [View::Agentview.name(), View::Wrist.name()];
 
 /// What `select:`'s `score=` scores at each decision.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,7 +41,7 @@ pub fn at_scoring_size(img: &RgbImage) -> RgbImage {
     if (img.width, img.height) == (MODEL_SIZE, MODEL_SIZE) {
         return img.clone();
     }
-    openpi::mirror(&openpi::resize_with_pad(&openpi::mirror(img), MODEL_SIZE, MODEL_SIZE))
+    openpi::resize_with_pad(&img.mirrored(), MODEL_SIZE, MODEL_SIZE).mirrored()
 }
 
 /// PSNR and SSIM per view for the steps both sides have (a world model may predict fewer or

@@ -2,7 +2,6 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use libero_core::bench::{StepBench, StepRate, steps_per_second};
-use libero_core::observe::camera;
 use serde_json::json;
 
 use crate::common::{ImageArgs, find_task, load, policy_help};
@@ -37,7 +36,7 @@ pub fn exec(args: Args) -> Result<()> {
     let cams: Vec<String> =
         if args.cameras == "none" { vec![] } else { args.cameras.split(',').map(str::to_string).collect() };
     for c in &cams {
-        if !camera::CAMERAS.contains(&c.as_str()) {
+        if c.parse::<libero_interface::View>().is_err() {
             return Err(CliError::usage(format!(
                 "--cameras: unknown camera '{c}' (cameras: agentview, wrist, or none)"
             )));

@@ -22,7 +22,7 @@ pub fn exec(args: Args) -> Result<()> {
     renderer.set_agentview_noise(started.agentview_noise);
     std::fs::create_dir_all(&args.out)
         .map_err(|e| CliError::new(Class::Infrastructure, format!("cannot create {}: {e}", args.out.display())))?;
-    for name in camera::CAMERAS {
+    for name in libero_interface::View::ALL.map(libero_interface::View::name) {
         let image = renderer.render(&mut env, name)?;
         let path = args.out.join(format!("{name}.png"));
         camera::write_png(&image, &path)

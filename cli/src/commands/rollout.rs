@@ -72,9 +72,9 @@ pub fn exec(args: Args) -> Result<()> {
     if let Some(v) = video.as_mut() {
         v.frame(&mut env, tracks0.as_ref())?;
     }
-    let cams: BTreeMap<&str, camera::CameraInfo> = camera::CAMERAS
+    let cams: BTreeMap<&str, camera::CameraInfo> = libero_interface::View::ALL
         .iter()
-        .map(|c| camera::camera_info(&env, c, args.size).map(|i| (*c, i)))
+        .map(|v| camera::camera_info(&env, v.name(), args.size).map(|i| (v.name(), i)))
         .collect::<std::result::Result<_, _>>()?;
     line0["cameras"] = serde_json::to_value(cams)?;
     writeln!(out, "{line0}").map_err(|e| cannot_write(&e))?;

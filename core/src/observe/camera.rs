@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use libero_interface::RgbImage;
+use libero_interface::{RgbImage, View};
 use mujoco_rs::prelude::*;
 use serde::Serialize;
 
@@ -25,15 +25,11 @@ pub enum CameraError {
     Size(usize, usize),
 }
 
-/// The benchmark's camera names, and the MuJoCo camera each one is.
-pub const CAMERAS: &[&str] = &["agentview", "wrist"];
-
-/// The MuJoCo camera of a benchmark camera name (resolved when the scene was compiled).
+/// The MuJoCo camera of a view's name (resolved when the scene was compiled).
 pub fn mujoco_camera(env: &Env, name: &str) -> Result<usize, CameraError> {
-    match name {
-        "agentview" => Ok(env.compiled.index.agentview_camera),
-        "wrist" => Ok(env.compiled.index.wrist_camera),
-        other => Err(CameraError::Unknown(other.to_string())),
+    match name.parse::<View>().map_err(|_| CameraError::Unknown(name.to_string()))? {
+        View::Agentview => Ok(env.compiled.index.agentview_camera),
+        View::Wrist => Ok(env.compiled.index.wrist_camera),
     }
 }
 
@@ -160,13 +156,7 @@ impl Renderer {
             _ => None,
         };
         let raw = noisy.as_deref().unwrap_or(&self.rgb);
-        let row = self.size * 3;
-        // OpenGL's first row is the bottom of the image.
-        let mut data = Vec::with_capacity(raw.len());
-        for r in (0..self.size).rev() {
-            data.extend_from_slice(&raw[r * row..(r + 1) * row]);
-        }
-        Ok(RgbImage { width: self.size, height: self.size, data })
+        Ok(RgbImage::from_bottom_up(self.size, self.size, raw))
     }
 }
 

@@ -192,7 +192,7 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
         embodiment: task.embodiment.clone(),
         max_steps: task.max_steps,
         replan: how.replan.max(1),
-        cameras: crate::observe::camera::CAMERAS.iter().map(|c| c.to_string()).collect(),
+        cameras: libero_interface::View::all_names(),
     };
     let agentview_noise = variations.iter().find_map(|v| match v {
         EpisodeVariation::SensorNoise(n) => Some(EpisodeNoise { noise: *n, seed: how.stream }),

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use libero_interface::{
     ActionChunk, Needs, Observation, Policy, PolicyError, Preprocessing, RgbImage, SampleRequest, Simulator, TaskInfo,
-    TrackSeries,
+    TrackSeries, View, mirrored_u,
 };
 use rmpv::Value;
 
@@ -139,7 +139,7 @@ pub fn observation_entries(obs: &Observation, prompt: &str) -> Result<Vec<(&'sta
 
 impl Policy for OpenPi {
     fn needs(&self) -> Needs {
-        Needs { cameras: vec!["agentview".into(), "wrist".into()], image_size: RENDER_SIZE, ..Needs::default() }
+        Needs { cameras: View::all_names(), image_size: RENDER_SIZE, ..Needs::default() }
     }
 
     fn connect(&mut self) -> Result<(), PolicyError> {
@@ -263,33 +263,20 @@ fn chunks(response: &Value, k: Option<usize>) -> Result<Vec<ActionChunk>, String
 /// An upright image as openpi's LIBERO client sends it: turned 180° from OpenGL's bottom-up
 /// rows (upright, mirrored left–right), then `resize_with_pad` to 224².
 pub fn to_model_image(img: &RgbImage) -> NdArray {
-    let out = resize_with_pad(&mirror(img), MODEL_SIZE, MODEL_SIZE);
+    let out = resize_with_pad(&img.mirrored(), MODEL_SIZE, MODEL_SIZE);
     NdArray::u8(vec![out.height, out.width, 3], out.data)
-}
-
-/// Left–right mirror: between upright images and openpi's orientation, both ways.
-pub fn mirror(img: &RgbImage) -> RgbImage {
-    let mut out = img.clone();
-    for row in out.data.chunks_exact_mut(img.width * 3) {
-        for x in 0..img.width / 2 {
-            for c in 0..3 {
-                row.swap(3 * x + c, 3 * (img.width - 1 - x) + c);
-            }
-        }
-    }
-    out
 }
 
 /// A pixel of the sent (mirrored, 224²) image in the upright 256² image the benchmark's tracks use.
 fn from_model_pixel([u, v]: [f64; 2]) -> [f64; 2] {
     let s = RENDER_SIZE as f64 / MODEL_SIZE as f64;
-    [RENDER_SIZE as f64 - u * s, v * s]
+    [mirrored_u(u * s, RENDER_SIZE), v * s]
 }
 
 /// A benchmark-track pixel (upright, `size`²) in the sent image's pixels.
 pub fn to_model_pixel([u, v]: [f64; 2], size: usize) -> [f64; 2] {
     let s = MODEL_SIZE as f64 / size as f64;
-    [(size as f64 - u) * s, v * s]
+    [mirrored_u(u, size) * s, v * s]
 }
 
 /// `openpi_client.image_tools.resize_with_pad`: keep the aspect ratio, resize with PIL's
