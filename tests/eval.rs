@@ -313,6 +313,13 @@ fn a_second_eval_on_the_same_out_is_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("in use by another writer"), "{}", stderr(&o));
     assert!(!out.join("episodes.jsonl").exists());
+    // An emptied lock (a full disk, another program) is refused too, never taken over: its
+    // owner may be running.
+    std::fs::write(out.join("lock"), "").unwrap();
+    let o = small_eval(&out, 1, &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("names no writer") && stderr(&o).lines().count() == 1, "{}", stderr(&o));
+    assert!(!out.join("episodes.jsonl").exists());
 }
 
 #[test]

@@ -229,6 +229,25 @@ fn remote_proposer_world_model_and_critic_compose_a_selection_loop() {
     assert_eq!(kind(&c["frames/agentview"]), serde_json::json!({"dtype": "|u1", "shape": [4, 10, 224, 224, 3]}));
 }
 
+/// At `select:`'s defaults (k=20, horizon 5) a remote world model's reply is about 30 MB (2 views
+/// × 20 × 5 × 224² × 3 bytes): over tungstenite's 16 MiB frame default, within the client's
+/// stated limit (PROTOCOLS.md).
+#[test]
+fn a_remote_world_model_s_30_mb_reply_at_select_s_defaults_is_accepted() {
+    let dir = tmp("select-defaults");
+    let policy = Server::start(&dir, "proposer", &["--horizon", "5"]);
+    let world_model = Server::start(&dir, "world-model", &["--role", "world_model"]);
+    let critic = Server::start(&dir, "critic", &["--role", "critic"]);
+    let out = dir.join("run");
+    let spec = format!("select:proposer=openpi:{},world_model={},critic={}", policy.url, world_model.url, critic.url);
+    let o = eval(&spec, &out, 1, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = &episodes(&out)[0];
+    assert!(e["error"].is_null(), "{e}");
+    let c = &critic.requests()[0]["keys"];
+    assert_eq!(kind(&c["frames/agentview"]), serde_json::json!({"dtype": "|u1", "shape": [20, 5, 224, 224, 3]}));
+}
+
 /// The server pings every second and drops a client that leaves a ping unanswered for a second
 /// (openpi's: 20 s); a client idle for 4 s between requests (a long reset, a scene build) must
 /// still be connected.
@@ -262,22 +281,45 @@ fn a_chunk_shorter_than_the_replanning_interval_is_the_policy_s_bad_reply() {
     let server = Server::start(&dir, "policy", &["--horizon", "3"]);
     let out = dir.join("run");
     let o = eval(&format!("openpi:{}", server.url), &out, 1, &[]);
-    // A policy failure is a result: recorded, counted, and the run succeeds.
-    assert!(o.status.success(), "{}", stderr(&o));
+    // A policy failure is a result: recorded and counted. A run in which every episode was
+    // the policy's error finishes, says so in one line and exits 1.
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("error: every episode ended in the policy's error (bad_reply 1)"), "{}", stderr(&o));
+    assert!(out.join("report.md").exists());
     let e = &episodes(&out)[0];
     assert_eq!(e["error_kind"], "bad_reply");
     assert!(e["error"].as_str().unwrap().contains("a chunk of 3 actions, shorter than --replan 5"), "{e}");
 }
 
 #[test]
+fn a_server_sending_6_d_actions_fails_every_episode_and_the_run_says_so() {
+    let dir = tmp("six-d");
+    let server = Server::start(&dir, "policy", &["--action-dim", "6"]);
+    let out = dir.join("run");
+    let o = eval(&format!("openpi:{}", server.url), &out, 2, &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("every episode ended in the policy's error (") && err.contains(" 2)"), "{err}");
+    let kinds: Vec<Value> = episodes(&out).iter().map(|e| e["error_kind"].clone()).collect();
+    assert!(kinds.iter().all(|k| k == "bad_reply" || k == "invalid_action"), "{kinds:?}");
+}
+
+#[test]
 fn an_api_key_is_sent_as_openpi_client_sends_it_and_server_timing_is_recorded() {
     let dir = tmp("api-key");
     let server = Server::start(&dir, "policy", &["--api-key", "sekret"]);
-    let policy = format!("openpi:{}?connect_timeout=1", server.url);
-    // Without the key the server refuses the handshake: the run does not start.
+    let policy = format!("openpi:{}", server.url);
+    // Without the key the server refuses the handshake: the run does not start, and does not
+    // wait out the connect timeout (300 s) retrying an answer that was no.
+    let t0 = std::time::Instant::now();
     let o = eval_command(&policy, &dir.join("refused"), 1).env_remove("OPENPI_API_KEY").output().unwrap();
     assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
-    assert!(stderr(&o).contains("refused the handshake (401 Unauthorized); set OPENPI_API_KEY"), "{}", stderr(&o));
+    assert!(t0.elapsed().as_secs() < 60, "refused at once, not retried: {:?}", t0.elapsed());
+    assert!(
+        stderr(&o).contains("refused the handshake (401 Unauthorized: Unauthorized); set OPENPI_API_KEY"),
+        "{}",
+        stderr(&o)
+    );
     let out = dir.join("run");
     let o = eval_command(&policy, &out, 1).env("OPENPI_API_KEY", "sekret").output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));

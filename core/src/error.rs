@@ -36,6 +36,23 @@ impl ErrorKind {
         matches!(self, ErrorKind::InvalidAction | ErrorKind::BadReply | ErrorKind::Unstable)
     }
 
+    pub const ALL: [ErrorKind; 9] = [
+        ErrorKind::InvalidAction,
+        ErrorKind::BadReply,
+        ErrorKind::Unstable,
+        ErrorKind::Connection,
+        ErrorKind::Timeout,
+        ErrorKind::Server,
+        ErrorKind::Data,
+        ErrorKind::Scene,
+        ErrorKind::Internal,
+    ];
+
+    /// The kind of an `error_kind` name.
+    pub fn from_name(name: &str) -> Option<ErrorKind> {
+        ErrorKind::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             ErrorKind::InvalidAction => "invalid_action",

@@ -127,6 +127,7 @@ pub fn references(dir: Option<&Path>) -> Result<Vec<Reference>, VerifyError> {
             files.get(&format!("{stem}/agentview.png")),
             files.get(&format!("{stem}/wrist.png")),
         ) {
+            (None, None, None) => None,
             (Some(set), Some(a), Some(w)) => {
                 let set: SetFile = serde_json::from_slice(set)
                     .map_err(|e| VerifyError::Reference(format!("{stem}/set.json"), e.to_string()))?;
@@ -138,8 +139,20 @@ pub fn references(dir: Option<&Path>) -> Result<Vec<Reference>, VerifyError> {
                     wrist: png("wrist.png", w)?,
                 })
             }
-            _ => None,
+            (set, a, w) => {
+                let missing = [("set.json", set.is_none()), ("agentview.png", a.is_none()), ("wrist.png", w.is_none())];
+                let missing: Vec<_> = missing.iter().filter(|m| m.1).map(|m| format!("{stem}/{}", m.0)).collect();
+                return Err(VerifyError::Reference(
+                    path.clone(),
+                    format!(
+                        "its images are incomplete: {} missing (a reference has all three or none)",
+                        missing.join(", ")
+                    ),
+                ));
+            }
         };
+        let hollow = |detail: String| VerifyError::Reference(path.clone(), detail);
+        hollow_check(&record, images.as_ref()).map_err(hollow)?;
         out.push(Reference { record, images });
     }
     if out.is_empty() {
@@ -149,6 +162,36 @@ pub fn references(dir: Option<&Path>) -> Result<Vec<Reference>, VerifyError> {
         ));
     }
     Ok(out)
+}
+
+/// A reference must have something to compare in every check it claims: steps, the positions
+/// of objects, as many actions as the replay has steps after the first, images of one size.
+fn hollow_check(r: &Record, images: Option<&Images>) -> Result<(), String> {
+    for (name, t) in [("settle", &r.settle), ("replay", &r.replay)] {
+        if t.steps.is_empty() {
+            return Err(format!("`{name}.steps` is empty: nothing to compare"));
+        }
+        if t.steps.iter().all(|s| s.objects.is_empty()) {
+            return Err(format!("`{name}.steps` record no object positions: nothing to compare them with"));
+        }
+    }
+    if r.replay_actions.len() + 1 != r.replay.steps.len() {
+        return Err(format!(
+            "`replay_actions` holds {} actions for {} replay steps (it needs one fewer than the steps)",
+            r.replay_actions.len(),
+            r.replay.steps.len()
+        ));
+    }
+    if let Some(i) = images {
+        let (a, w) = (&i.agentview, &i.wrist);
+        if (a.width, a.height) != (w.width, w.height) || a.width != a.height || a.width == 0 {
+            return Err(format!(
+                "agentview.png is {}×{} and wrist.png {}×{}: both must be the same square size",
+                a.width, a.height, w.width, w.height
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn read_tree(root: &Path, dir: &Path) -> std::io::Result<BTreeMap<String, Vec<u8>>> {
@@ -314,6 +357,9 @@ fn replay(
         }
         let cs = &env.compiled;
         let data = env.data();
+        if let Some(name) = snap.objects.keys().find(|n| cs.scene.object(n).is_none()) {
+            return Err(format!("the reference records an object '{name}' that the scene does not have"));
+        }
         for (obj, ix) in cs.scene.objects.iter().zip(&cs.index.objects) {
             if let Some(p) = snap.objects.get(&obj.name) {
                 worst.objects = worst.objects.max(dist(data.xpos()[ix.body], *p));
@@ -429,5 +475,56 @@ mod tests {
         let refs = references(None).unwrap();
         assert!(refs.len() >= 16, "{} references", refs.len());
         assert!(refs.iter().all(|r| r.images.is_some()), "every reference has Python LIBERO's images");
+    }
+
+    /// One embedded reference written to a folder, `edit`ed, and read back.
+    fn edited(name: &str, edit: impl Fn(&mut serde_json::Value, &Path)) -> Result<Vec<Reference>, VerifyError> {
+        let dir = std::env::temp_dir().join(format!("verify-hollow-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (json, _) = embedded::FILES.iter().find(|(p, _)| p.ends_with(".json") && !p.contains('/')).unwrap();
+        let stem = json.trim_end_matches(".json");
+        for (path, bytes) in embedded::FILES.iter().filter(|(p, _)| p == json || p.starts_with(&format!("{stem}/"))) {
+            let file = dir.join(path);
+            std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+            std::fs::write(file, bytes).unwrap();
+        }
+        let mut record: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join(json)).unwrap()).unwrap();
+        edit(&mut record, &dir.join(stem));
+        std::fs::write(dir.join(json), record.to_string()).unwrap();
+        let out = references(Some(&dir));
+        std::fs::remove_dir_all(&dir).unwrap();
+        out
+    }
+
+    #[test]
+    fn hollow_references_are_refused_naming_what_is_missing() {
+        assert!(edited("as-is", |_, _| {}).is_ok());
+        type Edit<'a> = &'a dyn Fn(&mut serde_json::Value, &Path);
+        let cases: [(&str, Edit, &str); 5] = [
+            ("steps", &|r, _| r["replay"]["steps"] = serde_json::json!([]), "`replay.steps` is empty"),
+            ("actions", &|r, _| r["replay_actions"] = serde_json::json!([]), "`replay_actions` holds 0 actions"),
+            (
+                "objects",
+                &|r, _| {
+                    for s in r["settle"]["steps"].as_array_mut().unwrap() {
+                        s["objects"] = serde_json::json!({});
+                    }
+                },
+                "`settle.steps` record no object positions",
+            ),
+            ("png", &|_, d| std::fs::remove_file(d.join("agentview.png")).unwrap(), "agentview.png missing"),
+            (
+                "size",
+                &|_, d| {
+                    let small = RgbImage { width: 16, height: 16, data: vec![0; 16 * 16 * 3] };
+                    crate::observe::camera::write_png(&small, &d.join("wrist.png")).unwrap();
+                },
+                "both must be the same square size",
+            ),
+        ];
+        for (name, edit, expected) in cases {
+            let err = edited(name, edit).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains(expected), "{name}: {err}");
+        }
     }
 }

@@ -241,5 +241,28 @@ pub fn exec(args: Args) -> Result<()> {
             ),
         ));
     }
-    Ok(())
+    policy_errors(&summary)
+}
+
+/// Says how many episodes were the policy's errors, by kind (a 0% table alone reads like a
+/// policy that tried); every one of them is exit 1: the run finished, but nothing was evaluated.
+fn policy_errors(summary: &libero_core::results::summary::Summary) -> Result<()> {
+    let (run, errors) = summary.policy_errors();
+    let n: usize = errors.values().sum();
+    if n == 0 {
+        return Ok(());
+    }
+    let kinds: Vec<String> = errors.iter().map(|(k, n)| format!("{k} {n}")).collect();
+    let line = format!("{n} of {run} episodes ended in the policy's error ({}); see episodes.jsonl", kinds.join(", "));
+    if n < run {
+        eprintln!("{line}");
+        return Ok(());
+    }
+    Err(CliError::new(
+        Class::Failed,
+        format!(
+            "every episode ended in the policy's error ({}); check what the policy sends (episodes.jsonl holds each error)",
+            kinds.join(", ")
+        ),
+    ))
 }

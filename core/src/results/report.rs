@@ -303,7 +303,8 @@ pub fn write(dir: &Path) -> Result<Summary, RunDirError> {
     ];
     for (name, text) in files {
         let path = dir.join(name);
-        std::fs::write(&path, text).map_err(|e| RunDirError::Io { path, detail: e.to_string() })?;
+        super::run_dir::replace_file(&path, text.as_bytes())
+            .map_err(|e| RunDirError::Io { path, detail: e.to_string() })?;
     }
     Ok(summary)
 }

@@ -100,19 +100,18 @@ impl RunDir {
         let path = self.dir.join(RUN_FILE);
         let text = serde_json::to_string_pretty(&RunFile { spec: spec.clone(), fingerprint: fingerprint.cloned() })
             .expect("run file serializes");
-        write_synced(&path, text.as_bytes()).map_err(io(&path))
+        replace_file(&path, text.as_bytes()).map_err(io(&path))
     }
 
     /// Replaces `episodes.jsonl` with these records, written to a temporary file first.
     pub fn write_episodes(&self, records: &[EpisodeResult]) -> Result<(), RunDirError> {
         let path = self.dir.join(EPISODES_FILE);
-        let tmp = self.dir.join(format!("{EPISODES_FILE}.tmp"));
         let mut text = Vec::new();
         for r in records {
             text.extend(serde_json::to_vec(r).expect("episode results serialize"));
             text.push(b'\n');
         }
-        write_synced(&tmp, &text).and_then(|_| fs::rename(&tmp, &path)).map_err(io(&path))
+        replace_file(&path, &text).map_err(io(&path))
     }
 
     /// The records of `episodes.jsonl` with their line numbers, and whether its last line is
@@ -289,10 +288,23 @@ impl Appender {
 }
 
 /// Writes a whole file and syncs it.
-fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut f = File::create(path)?;
-    f.write_all(bytes)?;
-    f.sync_data()
+/// Replaces `path` with `bytes` whole or not at all: written and synced under a temporary name,
+/// then renamed over it, so a crash or a full disk leaves the old file, never a cut one.
+pub fn replace_file(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
+    let written = File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_data()
+    });
+    match written.and_then(|_| fs::rename(&tmp, path)) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let _ = fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
 }
 
 /// What differs between two run specs, field by field.
@@ -438,6 +450,21 @@ mod tests {
         assert!(err.starts_with("/dev/full: ") && err.contains("No space left"), "{err}");
         let Prepared { existing, torn, .. } = run.prepare(&spec(), None, true).unwrap();
         assert_eq!((existing, torn), (vec![done(0, true)], false));
+        fs::remove_dir_all(&run.dir).unwrap();
+    }
+
+    #[test]
+    fn a_replaced_file_is_whole_or_left_as_it_was() {
+        let run = dir("replace");
+        fs::create_dir_all(&run.dir).unwrap();
+        let report = run.dir.join("report.md");
+        replace_file(&report, b"first").unwrap();
+        replace_file(&report, b"second").unwrap();
+        assert_eq!(fs::read(&report).unwrap(), b"second");
+        // The temporary file cannot be written (as on a full disk): the old report stays.
+        fs::create_dir_all(run.dir.join("report.md.tmp/blocked")).unwrap();
+        assert!(replace_file(&report, b"third").is_err());
+        assert_eq!(fs::read(&report).unwrap(), b"second");
         fs::remove_dir_all(&run.dir).unwrap();
     }
 }

@@ -20,27 +20,92 @@ pub fn wilson(k: usize, n: usize) -> [f64; 2] {
     [(center - half).max(0.0), (center + half).min(1.0)]
 }
 
-/// Two-sided 95% Student t quantile for `df` degrees of freedom.
+/// Two-sided 95% Student t quantile for `df` degrees of freedom (scipy's
+/// `t.ppf(0.975, df)`), exact to about 1e-12: the `t` at which the tail
+/// `I_{df/(df+t²)}(df/2, 1/2) / 2` is 0.025, found by bisection.
 pub fn t95(df: usize) -> f64 {
-    const TABLE: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
-    ];
-    match df {
-        0 => f64::INFINITY,
-        1..=30 => TABLE[df - 1],
-        // The Cornish–Fisher expansion of the t quantile in 1/ν (Abramowitz & Stegun 26.7.5),
-        // within 1e-5 of the exact value beyond 30 degrees of freedom.
-        _ => {
-            let (z, v) = (Z95, df as f64);
-            let g1 = (z.powi(3) + z) / 4.0;
-            let g2 = (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / 96.0;
-            let g3 = (3.0 * z.powi(7) + 19.0 * z.powi(5) + 17.0 * z.powi(3) - 15.0 * z) / 384.0;
-            let g4 =
-                (79.0 * z.powi(9) + 776.0 * z.powi(7) + 1482.0 * z.powi(5) - 1920.0 * z.powi(3) - 945.0 * z) / 92160.0;
-            z + g1 / v + g2 / v.powi(2) + g3 / v.powi(3) + g4 / v.powi(4)
+    if df == 0 {
+        return f64::INFINITY;
+    }
+    let v = df as f64;
+    let tail = |t: f64| 0.5 * beta_regularized(v / (v + t * t), v / 2.0, 0.5);
+    let (mut lo, mut hi) = (0.0, 1e3);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if tail(mid) > 0.025 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+        if hi - lo < 1e-13 {
+            break;
         }
     }
+    0.5 * (lo + hi)
+}
+
+/// The regularized incomplete beta function `I_x(a, b)`, by its continued fraction (modified
+/// Lentz), on the side where it converges fast (Numerical Recipes' `betai`).
+fn beta_regularized(x: f64, a: f64, b: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let front = (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
+    if x < (a + 1.0) / (a + b + 2.0) {
+        front * beta_fraction(x, a, b) / a
+    } else {
+        1.0 - front * beta_fraction(1.0 - x, b, a) / b
+    }
+}
+
+fn beta_fraction(x: f64, a: f64, b: f64) -> f64 {
+    let tiny = 1e-300;
+    let (mut c, mut d) = (1.0, 1.0 - (a + b) * x / (a + 1.0));
+    d = 1.0 / if d.abs() < tiny { tiny } else { d };
+    let mut h = d;
+    for m in 1..1000 {
+        let m = m as f64;
+        for num in [
+            m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m)),
+            -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0)),
+        ] {
+            d = 1.0 + num * d;
+            d = 1.0 / if d.abs() < tiny { tiny } else { d };
+            c = 1.0 + num / c;
+            c = if c.abs() < tiny { tiny } else { c };
+            h *= d * c;
+        }
+        if (d * c - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    h
+}
+
+/// ln Γ(x) for x > 0 (Lanczos, g = 7, 9 terms: about 1e-15 relative).
+fn ln_gamma(x: f64) -> f64 {
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection: Γ(x) Γ(1 - x) = π / sin(πx).
+        return (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let t = x + 7.5;
+    let sum: f64 = C[1..].iter().enumerate().map(|(i, c)| c / (x + i as f64 + 1.0)).sum::<f64>() + C[0];
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + sum.ln()
 }
 
 /// Mean, standard error and t-based 95% interval of per-seed values.
@@ -254,11 +319,24 @@ mod tests {
     }
 
     #[test]
-    fn t_quantiles_are_exact_beyond_the_table() {
-        // scipy.stats.t.ppf(0.975, df)
-        for (df, q) in [(30, 2.042), (40, 2.021075), (60, 2.000298), (120, 1.979930), (1000, 1.962339)] {
-            assert!(close(t95(df), q, 2e-5), "{df}: {}", t95(df));
+    fn t_quantiles_are_exact() {
+        // scipy 1.13.1: round(t.ppf(0.975, df), 9)
+        for (df, q) in [
+            (1, 12.706204736),
+            (2, 4.30265273),
+            (3, 3.182446305),
+            (5, 2.570581836),
+            (10, 2.228138852),
+            (29, 2.045229642),
+            (30, 2.042272456),
+            (31, 2.039513446),
+            (40, 2.02107539),
+            (120, 1.979930405),
+            (1000, 1.962339081),
+        ] {
+            assert!(close(t95(df), q, 1e-9), "{df}: {}", t95(df));
         }
+        assert_eq!(t95(0), f64::INFINITY);
     }
 
     #[test]
@@ -292,11 +370,11 @@ mod tests {
 
     #[test]
     fn seed_interval_by_hand() {
-        // Three seeds at 0.8, 0.9, 0.7: mean 0.8, sd 0.1, se 0.1/sqrt(3), t(2) = 4.303.
+        // Three seeds at 0.8, 0.9, 0.7: mean 0.8, sd 0.1, se 0.1/sqrt(3), t(2) = 4.302652730.
         let s = seed_summary(&[0.8, 0.9, 0.7]);
         assert!(close(s.mean, 0.8, 1e-12));
         assert!(close(s.se, 0.1 / 3f64.sqrt(), 1e-12));
-        assert!(close(s.ci95[0], 0.8 - 4.303 * 0.1 / 3f64.sqrt(), 1e-12));
+        assert!(close(s.ci95[0], 0.8 - 4.302652730 * 0.1 / 3f64.sqrt(), 1e-9));
         // 0.8 + 4.303 × 0.058 = 1.048, clipped to the rate's range.
         assert_eq!(s.ci95[1], 1.0);
     }

@@ -6,6 +6,7 @@ use std::collections::{BTreeMap, HashMap};
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::ErrorKind;
 use crate::results::fingerprint::Fingerprint;
 use crate::results::prediction::{self, PredictionSummary};
 use crate::results::records::{EpisodeResult, RunSpec, TaskEntry};
@@ -112,6 +113,16 @@ pub struct Summary {
     /// A selection run's world-model predictions against the true futures (`score=`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world_model: Option<PredictionSummary>,
+}
+
+impl Summary {
+    /// Episodes run to a verdict, and those of them that ended in the policy's error, by kind.
+    pub fn policy_errors(&self) -> (usize, BTreeMap<String, usize>) {
+        let run = self.tasks.iter().map(|t| t.episodes).sum();
+        let policy =
+            self.errors_by_kind.iter().filter(|(k, _)| ErrorKind::from_name(k).is_some_and(ErrorKind::is_policy_fault));
+        (run, policy.map(|(k, n)| (k.clone(), *n)).collect())
+    }
 }
 
 /// A success rate; none (NaN, `null` in JSON, "–" in tables) without episodes.

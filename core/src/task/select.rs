@@ -28,6 +28,8 @@ pub enum SelectError {
     Suite(#[from] SuiteError),
     #[error("suite '{suite}': unknown filter '{word}' (this suite's filter words: {known})")]
     Filter { suite: String, word: String, known: String },
+    #[error("suite '{suite}': {word}: LIBERO-Plus's levels run 1-5 (level=1 ... level=5)")]
+    Level { suite: String, word: String },
     #[error("suite '{0}': the filter selects no task")]
     Empty(String),
     #[error("--sample must be at least 1")]
@@ -84,7 +86,8 @@ pub fn select(registry: &Registry, selector: &str) -> Result<Vec<Task>, SelectEr
     for word in filter.split(',').map(str::trim).filter(|w| !w.is_empty()) {
         let unknown = || SelectError::Filter { suite: suite.to_string(), word: word.to_string(), known: known() };
         if let Some(n) = word.strip_prefix("level=") {
-            levels.push(n.parse().ok().filter(|n| (1..=5).contains(n)).ok_or_else(unknown)?);
+            let level = SelectError::Level { suite: suite.to_string(), word: word.to_string() };
+            levels.push(n.parse().ok().filter(|n| (1..=5).contains(n)).ok_or(level)?);
         } else if BASE_SUITES.contains(&word) {
             bases.push(word);
         } else if word == "published" || word == "extra" {
@@ -186,7 +189,10 @@ mod tests {
             err.contains("unknown filter 'cameraa'") && err.contains("distractor") && err.contains("level=N"),
             "{err}"
         );
-        assert!(select(&r, "pro:level=9").is_err());
+        for word in ["level=9", "level=0", "level=x"] {
+            let err = select(&r, &format!("pro:{word}")).unwrap_err().to_string();
+            assert!(err.contains(&format!("{word}: LIBERO-Plus's levels run 1-5")), "{err}");
+        }
         assert!(matches!(select(&r, "pro:trigger,libero_goal"), Err(SelectError::Empty(_))));
     }
 

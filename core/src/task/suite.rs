@@ -295,11 +295,14 @@ impl Registry {
 
     fn suite_file(&self, text: &str, file: &Path) -> Result<Vec<Task>, SuiteError> {
         let err = |message: String| SuiteError::File { file: file.to_path_buf(), message };
-        let spec: SuiteSpec = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let spec: SuiteSpec = toml::from_str(text).map_err(|e| err(one_line(text, &e)))?;
         let mut seen = std::collections::HashSet::new();
         spec.task
             .into_iter()
             .map(|t| {
+                if let Some(why) = bad_id(&t.id) {
+                    return Err(err(format!("task id {:?}: {why}", t.id)));
+                }
                 if !seen.insert(t.id.clone()) {
                     return Err(err(format!("task id '{}' appears twice", t.id)));
                 }
@@ -407,6 +410,29 @@ impl Registry {
     }
 }
 
+/// A TOML error as one line: where, then what (toml's own text adds the line and a caret
+/// diagram on lines of their own).
+fn one_line(text: &str, e: &toml::de::Error) -> String {
+    match e.span() {
+        Some(span) => format!("line {}: {}", text[..span.start].matches('\n').count() + 1, e.message().trim()),
+        None => e.message().trim().to_string(),
+    }
+}
+
+/// Why a suite file's task id cannot be one: ids name run files' records and table rows and
+/// may become file names, so they are one line of plain path-like words.
+fn bad_id(id: &str) -> Option<&'static str> {
+    if id.is_empty() {
+        Some("is empty")
+    } else if !id.chars().all(|c| c.is_ascii_alphanumeric() || "_-./+=".contains(c)) {
+        Some("may hold only letters, digits and _ - . / + =")
+    } else if id.starts_with('/') || id.split('/').any(|part| part.is_empty() || part == "." || part == "..") {
+        Some("must be relative words joined by '/' (no empty, '.' or '..' part)")
+    } else {
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -442,6 +468,28 @@ mod tests {
         let bad_pool = "name = \"x\"\n[[task]]\nid = \"x/a\"\nbase = \"libero_goal/put_the_bowl_on_the_plate\"\npool = [{ object = { from = \"plate\", to = \"bowl\" } }]\n";
         let err = Registry::builtin().suite_file(bad_pool, Path::new("x.toml")).unwrap_err().to_string();
         assert!(err.contains("cannot be drawn per episode"), "{err}");
+    }
+
+    #[test]
+    fn suite_file_ids_are_plain_relative_words_and_errors_one_line() {
+        let file = |id: &str| {
+            let text =
+                format!("name = \"x\"\n[[task]]\nid = {id:?}\nbase = \"libero_goal/put_the_bowl_on_the_plate\"\n");
+            Registry::builtin().suite_file(&text, Path::new("x.toml")).map(|_| ()).map_err(|e| e.to_string())
+        };
+        assert!(file("x/ok_task-1").is_ok());
+        for (id, why) in [
+            ("", "is empty"),
+            ("x/a\nb", "may hold only"),
+            ("../../etc/passwd", "no empty, '.' or '..' part"),
+            ("/abs", "no empty, '.' or '..' part"),
+        ] {
+            let err = file(id).unwrap_err();
+            assert!(err.contains(why), "{id:?}: {err}");
+        }
+        let err = Registry::builtin().suite_file("name = \"x\"\n[[task]]\nid = 3\n", Path::new("x.toml")).unwrap_err();
+        let err = err.to_string();
+        assert!(err.starts_with("suite file x.toml: line 3: ") && !err.contains('\n'), "{err}");
     }
 
     #[test]

@@ -12,6 +12,7 @@ use std::net::TcpStream;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tungstenite::client::IntoClientRequest;
+use tungstenite::protocol::WebSocketConfig;
 
 use rmpv::Value;
 use tungstenite::{Message, WebSocket};
@@ -32,6 +33,11 @@ pub struct Settings {
 /// The environment variable an openpi API key is read from.
 pub const API_KEY_ENV: &str = "OPENPI_API_KEY";
 
+/// The largest message and frame accepted from a server (PROTOCOLS.md): tungstenite's defaults
+/// (16 MiB a frame, 64 MiB a message) are under a remote world model's reply at `select:`'s
+/// defaults (2 views × 20 candidates × 5 frames × 224² × 3 bytes ≈ 30 MB).
+pub const MAX_MESSAGE_BYTES: usize = 1 << 30;
+
 impl Default for Settings {
     fn default() -> Self {
         Settings {
@@ -46,6 +52,9 @@ impl Default for Settings {
 pub enum ConnectionError {
     #[error("{url}: cannot connect within {seconds:.0} s: {detail}")]
     Connect { url: String, seconds: f64, detail: String },
+    /// The server answered and said no (a handshake refused, no metadata): not retried.
+    #[error("{url}: {detail}")]
+    Refused { url: String, detail: String },
     #[error("{url}: the server failed:\n{traceback}")]
     Server { url: String, traceback: String },
     #[error("{url}: no response within {seconds:.0} s")]
@@ -61,7 +70,9 @@ impl From<ConnectionError> for PolicyError {
         match e {
             ConnectionError::Server { url, traceback } => PolicyError::Server { url, traceback },
             ConnectionError::Timeout { .. } => PolicyError::Timeout(e.to_string()),
-            ConnectionError::Connect { .. } | ConnectionError::Lost { .. } => PolicyError::Connection(e.to_string()),
+            ConnectionError::Connect { .. } | ConnectionError::Refused { .. } | ConnectionError::Lost { .. } => {
+                PolicyError::Connection(e.to_string())
+            }
             ConnectionError::Protocol { .. } => PolicyError::BadReply(e.to_string()),
         }
     }
@@ -136,7 +147,10 @@ impl Connection {
                     self.metadata = metadata;
                     return Ok(());
                 }
-                Err(detail) => {
+                Err(Open::Refused(detail)) => {
+                    return Err(ConnectionError::Refused { url: self.url.clone(), detail });
+                }
+                Err(Open::Unreachable(detail)) => {
                     let elapsed = start.elapsed();
                     if elapsed + wait > self.settings.connect_timeout {
                         return Err(ConnectionError::Connect {
@@ -152,31 +166,51 @@ impl Connection {
         }
     }
 
-    fn open(&self) -> Result<(Socket, Value), String> {
+    /// One try. Only a server not yet listening (refused, reset, unreachable: openpi's client
+    /// retries `ConnectionRefusedError` alone) is worth another; an answer that says no is not.
+    fn open(&self) -> Result<(Socket, Value), Open> {
         let address = self.url.trim_start_matches("ws://");
         let host = address.split('/').next().unwrap_or(address);
-        let stream = TcpStream::connect(host).map_err(|e| e.to_string())?;
-        stream.set_nodelay(true).map_err(|e| e.to_string())?;
-        stream.set_read_timeout(Some(self.settings.request_timeout)).map_err(|e| e.to_string())?;
-        let mut request = self.url.as_str().into_client_request().map_err(|e| e.to_string())?;
+        let unreachable = |e: std::io::Error| Open::Unreachable(e.to_string());
+        let stream = TcpStream::connect(host).map_err(unreachable)?;
+        stream.set_nodelay(true).map_err(unreachable)?;
+        stream.set_read_timeout(Some(self.settings.request_timeout)).map_err(unreachable)?;
+        let mut request = self.url.as_str().into_client_request().map_err(|e| Open::Refused(e.to_string()))?;
         if let Some(key) = &self.settings.api_key {
-            let value =
-                format!("Api-Key {key}").parse().map_err(|_| format!("{API_KEY_ENV} is not a valid header value"))?;
+            let value = format!("Api-Key {key}")
+                .parse()
+                .map_err(|_| Open::Refused(format!("{API_KEY_ENV} is not a valid header value")))?;
             request.headers_mut().insert("Authorization", value);
         }
-        let (mut socket, _) = tungstenite::client(request, stream).map_err(|e| match e {
-            tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r))
-                if matches!(r.status().as_u16(), 401 | 403) =>
-            {
-                format!("the server refused the handshake ({}); set {API_KEY_ENV} to its API key", r.status())
-            }
-            e => format!("websocket handshake failed: {e}"),
-        })?;
+        let config = WebSocketConfig::default()
+            .max_message_size(Some(MAX_MESSAGE_BYTES))
+            .max_frame_size(Some(MAX_MESSAGE_BYTES));
+        let (mut socket, _) =
+            tungstenite::client::client_with_config(request, stream, Some(config)).map_err(|e| match e {
+                tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r)) => {
+                    let words = r.body().as_deref().map(String::from_utf8_lossy).unwrap_or_default().trim().to_string();
+                    let hint = if matches!(r.status().as_u16(), 401 | 403) {
+                        format!("; set {API_KEY_ENV} to its API key")
+                    } else {
+                        String::new()
+                    };
+                    let said = if words.is_empty() { String::new() } else { format!(": {words}") };
+                    Open::Refused(format!("the server refused the handshake ({}{said}){hint}", r.status()))
+                }
+                tungstenite::HandshakeError::Failure(tungstenite::Error::Io(e)) => Open::Unreachable(e.to_string()),
+                e => Open::Refused(format!("websocket handshake failed: {e}")),
+            })?;
         let metadata = loop {
-            match socket.read().map_err(|e| format!("no metadata frame: {e}"))? {
-                Message::Binary(bytes) => break wire::decode(&bytes).map_err(|e| format!("metadata frame: {e}"))?,
-                Message::Text(t) => return Err(format!("the server sent text instead of metadata:\n{t}")),
-                _ => continue,
+            match socket.read() {
+                Ok(Message::Binary(bytes)) => {
+                    break wire::decode(&bytes).map_err(|e| Open::Refused(format!("metadata frame: {e}")))?;
+                }
+                Ok(Message::Text(t)) => {
+                    return Err(Open::Refused(format!("the server sent text instead of metadata:\n{t}")));
+                }
+                Ok(_) => continue,
+                Err(tungstenite::Error::Io(e)) => return Err(Open::Unreachable(format!("no metadata frame: {e}"))),
+                Err(e) => return Err(Open::Refused(format!("no metadata frame: {e}"))),
             }
         };
         Ok((socket, metadata))
@@ -207,14 +241,31 @@ impl Connection {
                 Err(ConnectionError::Timeout { url, seconds: self.settings.request_timeout.as_secs_f64() })
             }
             Err(Failure::Lost(detail)) => Err(ConnectionError::Lost { url, detail }),
+            Err(Failure::TooLarge(detail)) => Err(ConnectionError::Protocol {
+                url,
+                detail: format!(
+                    "the reply is over the {} MiB a message this client accepts (PROTOCOLS.md): {detail}",
+                    MAX_MESSAGE_BYTES >> 20
+                ),
+            }),
         }
     }
+}
+
+/// Why one connection attempt failed.
+enum Open {
+    /// Nobody answered yet: tried again until the connect timeout.
+    Unreachable(String),
+    /// The server answered and refused.
+    Refused(String),
 }
 
 enum Failure {
     Server(String),
     Timeout,
     Lost(String),
+    /// The reply is over [`MAX_MESSAGE_BYTES`]: the server's bad reply, not a lost connection.
+    TooLarge(String),
 }
 
 fn exchange(socket: &mut Socket, bytes: Vec<u8>, timeout: Duration) -> Result<Vec<u8>, Failure> {
@@ -238,6 +289,7 @@ fn exchange(socket: &mut Socket, bytes: Vec<u8>, timeout: Duration) -> Result<Ve
                     return Err(Failure::Timeout);
                 }
             }
+            Err(tungstenite::Error::Capacity(e)) => return Err(Failure::TooLarge(e.to_string())),
             Err(e) => return Err(lost(e)),
         }
     }
