@@ -269,6 +269,40 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("use another --out"), "{}", stderr(&o));
+
+    // A remote world model that dies at its second clip: the clip it scored and the next world
+    // model's row are kept, the run exits 4 naming where it stopped, and --resume goes on from
+    // there on a server started again.
+    let port = common::server::free_port();
+    let dying = Server::start_on(&dir, "dying", port, &["--role", "world_model", "--die-after", "2"]);
+    let flaky = format!("flaky={}", dying.url);
+    let wm_eval = |out: &Path, models: &[&str], extra: &[&str]| {
+        let mut c = bin();
+        c.args(["wm-eval", "--dataset"]).arg(&dataset).args(["--clips", "3", "--horizon", "6"]);
+        for m in models {
+            c.args(["--world-model", m]);
+        }
+        c.args(extra).arg("--out").arg(out).output().unwrap()
+    };
+    let out = dir.join("stopped");
+    let o = wm_eval(&out, &[&flaky, "copy-last-frame"], &[]);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("flaky: 1 of 3 clips scored, stopped at clip"), "{}", stderr(&o));
+    let kept = scores(&out);
+    assert_eq!(kept[0]["clips"].as_array().unwrap().len(), 1);
+    assert_eq!(kept[0]["stopped"]["error_kind"], "connection", "{}", kept[0]);
+    assert_eq!(kept[1]["clips"], copy["clips"], "the next world model's row");
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("**flaky is incomplete**"));
+    drop(dying);
+    let _again = Server::start_on(&dir, "again", port, &["--role", "world_model"]);
+    let o = wm_eval(&out, &[&flaky, "copy-last-frame"], &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("flaky: 1 of 3 clips scored in"), "{}", stderr(&o));
+    let all = scores(&out);
+    let flaky = all.iter().find(|s| s["world_model"] == "flaky").unwrap();
+    assert!(flaky["stopped"].is_null());
+    assert_eq!(flaky["clips"], copy["clips"], "the repeated last frame, as copy-last-frame");
+    assert_eq!(flaky["metrics"], copy["metrics"]);
 }
 
 #[test]

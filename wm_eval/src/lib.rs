@@ -8,6 +8,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use libero_core::error::EpisodeError;
 use libero_core::results::prediction::{self, Estimate, ViewMetrics};
 
 use libero_core::results::stats;
@@ -77,6 +78,17 @@ pub struct ClipScores {
     pub views: BTreeMap<String, FrameScores>,
 }
 
+/// A clip the world model did not answer for: the error's kind (`episodes.jsonl`'s kinds:
+/// `timeout`, `connection`, `server` for a remote that failed, `bad_reply` for a reply that
+/// cannot be scored) and message. Its world model's later clips are not tried either.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NotScored {
+    #[serde(flatten)]
+    pub clip: Clip,
+    pub error_kind: String,
+    pub error: String,
+}
+
 /// `scores.json`: one world model over one dataset's clips.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scores {
@@ -93,6 +105,10 @@ pub struct Scores {
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub distribution: ViewMetrics<f64>,
     pub clips: Vec<ClipScores>,
+    /// Where the world model stopped (the metrics are over `clips` alone): `wm-eval --resume`
+    /// scores the clips after the last one scored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<NotScored>,
 }
 
 impl Scores {
@@ -175,7 +191,61 @@ fn future_tracks(e: &RecordedEpisode, clip: &Clip, horizon: usize, size: usize) 
         .collect()
 }
 
-/// Scores `model` on `clips` of `d`, calling `progress(done, total)` after each clip.
+/// The model's rollout for clip `c` of episode `e` (`at`: the clip's first frame in the
+/// dataset); a remote model is reset when the task changes.
+#[allow(clippy::too_many_arguments)]
+fn predict(
+    model: &mut Model,
+    task: &mut Option<String>,
+    e: &RecordedEpisode,
+    c: &Clip,
+    horizon: usize,
+    obs: &Observation,
+    chunk: ActionChunk,
+    conditioning: Conditioning,
+    at: usize,
+) -> Result<Rollout, PolicyError> {
+    match model {
+        Model::CopyLastFrame => {
+            Ok(CopyLastFrame.predict(obs, &[chunk], conditioning, &Needs::default(), None)?.remove(0))
+        }
+        Model::Remote(remote) => {
+            if task.as_ref() != Some(&e.identity.task) {
+                let info = TaskInfo {
+                    id: e.identity.task.clone(),
+                    instruction: e.identity.instruction.clone(),
+                    libero_language: e.identity.instruction.clone(),
+                    ..TaskInfo::default()
+                };
+                remote.reset(&info, e.identity.seed)?;
+                *task = Some(e.identity.task.clone());
+            }
+            remote.set_clip(c.episode, c.start);
+            let mut r = remote.predict(obs, &[chunk], conditioning, &Needs::default(), None)?;
+            if r.len() != 1 {
+                return Err(PolicyError::BadReply(format!(
+                    "the world model answered {} rollouts for one clip",
+                    r.len()
+                )));
+            }
+            Ok(r.remove(0))
+        }
+        Model::Oracle(resim) => Ok(Rollout {
+            frames: VIEWS
+                .iter()
+                .enumerate()
+                .map(|(v, view)| (view.to_string(), (1..=horizon).map(|t| resim[&(at + t)][v].mirrored()).collect()))
+                .collect(),
+            ..Rollout::default()
+        }),
+    }
+}
+
+/// Scores `model` on `clips` of `d`, keeping the scores of `kept` (an earlier, stopped run's
+/// first clips, scored again only where FID or FVD need their features), calling
+/// `progress(done, total)` after each clip. The model's failure on a clip stops it there and is
+/// kept in [`Scores::stopped`] with what was scored before it; other errors (the dataset, a
+/// network) are the run's.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     d: &Recorded,
@@ -185,8 +255,12 @@ pub fn evaluate(
     name: &str,
     model: &mut Model,
     nets: &mut Networks,
+    kept: &[ClipScores],
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Scores, OfflineError> {
+    // Learned distribution metrics need every clip's features, which are not kept.
+    let kept = if nets.fid.is_some() || nets.fvd.is_some() { &[][..] } else { kept };
+    let kept = &kept[..kept.iter().zip(clips).take_while(|(k, c)| &k.clip == *c).count()];
     let episode = |i: usize| {
         d.episodes
             .iter()
@@ -194,16 +268,17 @@ pub fn evaluate(
             .ok_or_else(|| OfflineError::Protocol(format!("the dataset has no episode {i}")))
     };
     let mut wanted = BTreeSet::new();
-    for c in clips {
+    for c in &clips[kept.len()..] {
         let e = episode(c.episode)?;
         wanted.extend((c.start..=c.start + p.horizon).map(|t| e.from + t));
     }
     let frames = d.frames(&wanted)?;
     let upright = |v: usize, at: usize| frames[v][&at].mirrored();
-    let mut out = Vec::with_capacity(clips.len());
+    let mut out = kept.to_vec();
     let (mut fid, mut fvd) = (FeatureSets::new(), FeatureSets::new());
     let mut task = None;
-    for (n, c) in clips.iter().enumerate() {
+    let mut stopped = None;
+    for (n, c) in clips.iter().enumerate().skip(kept.len()) {
         let e = episode(c.episode)?;
         let at = e.from + c.start;
         let obs = Observation {
@@ -223,41 +298,13 @@ pub fn evaluate(
             .enumerate()
             .map(|(v, view)| (view.to_string(), (1..=p.horizon).map(|t| upright(v, at + t)).collect()))
             .collect();
-        let predicted = match model {
-            Model::CopyLastFrame => {
-                CopyLastFrame.predict(&obs, &[chunk], conditioning, &Needs::default(), None)?.remove(0)
+        let predicted = match predict(model, &mut task, e, c, p.horizon, &obs, chunk, conditioning, at) {
+            Ok(r) => r,
+            Err(err) => {
+                let kind = EpisodeError::policy("world model", &err).kind;
+                stopped = Some(NotScored { clip: c.clone(), error_kind: kind.name().into(), error: err.to_string() });
+                break;
             }
-            Model::Remote(remote) => {
-                if task.as_ref() != Some(&e.identity.task) {
-                    let info = TaskInfo {
-                        id: e.identity.task.clone(),
-                        instruction: e.identity.instruction.clone(),
-                        libero_language: e.identity.instruction.clone(),
-                        ..TaskInfo::default()
-                    };
-                    remote.reset(&info, e.identity.seed)?;
-                    task = Some(e.identity.task.clone());
-                }
-                remote.set_clip(c.episode, c.start);
-                let mut r = remote.predict(&obs, &[chunk], conditioning, &Needs::default(), None)?;
-                if r.len() != 1 {
-                    return Err(OfflineError::Protocol(format!(
-                        "the world model answered {} rollouts for one clip",
-                        r.len()
-                    )));
-                }
-                r.remove(0)
-            }
-            Model::Oracle(resim) => Rollout {
-                frames: VIEWS
-                    .iter()
-                    .enumerate()
-                    .map(|(v, view)| {
-                        (view.to_string(), (1..=p.horizon).map(|t| resim[&(at + t)][v].mirrored()).collect())
-                    })
-                    .collect(),
-                ..Rollout::default()
-            },
         };
         let sized = |frames: &BTreeMap<String, Vec<RgbImage>>| -> BTreeMap<String, Vec<RgbImage>> {
             frames.iter().map(|(v, f)| (v.clone(), f.iter().map(scoring::at_scoring_size).collect())).collect()
@@ -314,6 +361,7 @@ pub fn evaluate(
         per_step,
         distribution,
         clips: out,
+        stopped,
     })
 }
 
@@ -334,7 +382,7 @@ pub fn report(all: &[Scores]) -> String {
         out,
         "Dataset `{}`: {} clips ({} per task), horizon {}, clip seed {}; frames compared at {s}×{s}. Remote world models conditioned on: {}.\n",
         first.dataset,
-        first.clips.len(),
+        all.iter().map(|s| s.clips.len()).max().unwrap_or(0),
         first.protocol.clips_per_task,
         first.protocol.horizon,
         first.protocol.seed,
@@ -346,6 +394,20 @@ pub fn report(all: &[Scores]) -> String {
         s = first.scoring_size
     );
     out.push_str(&prediction::paper_table(&all.iter().map(|s| (s.world_model.clone(), s.means())).collect::<Vec<_>>()));
+    for s in all {
+        if let Some(n) = &s.stopped {
+            let _ = writeln!(
+                out,
+                "\n**{} is incomplete**: its row is over the {} clips scored before clip {} of episode {} failed ({}: {}); `wm-eval --resume` goes on from there.",
+                s.world_model,
+                s.clips.len(),
+                n.clip.start,
+                n.clip.episode,
+                n.error_kind,
+                n.error.lines().next().unwrap_or("")
+            );
+        }
+    }
     let _ = writeln!(
         out,
         "\nPSNR, SSIM and LPIPS: means over every predicted frame (PSNR of identical frames is written as 100 dB); FID over every predicted frame against every true one, FVD over the clips (docs: which networks).\n"

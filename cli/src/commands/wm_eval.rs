@@ -191,22 +191,34 @@ mod built {
                 Some((n, s)) if !n.contains([':', '/', '?']) => (n, s),
                 _ => (named.as_str(), named.as_str()),
             };
-            if args.resume && all.iter().any(|s| s.world_model == name) {
+            let earlier = all.iter().find(|s| s.world_model == name).filter(|_| args.resume);
+            if earlier.is_some_and(|s| s.stopped.is_none()) {
                 eprintln!("{name}: already scored in {}, kept (--resume)", args.out.display());
                 continue;
+            }
+            // A model stopped by a failure goes on after the clips it scored.
+            let kept = earlier.map(|s| s.clips.clone()).unwrap_or_default();
+            if !kept.is_empty() {
+                eprintln!(
+                    "{name}: {} of {} clips scored in {}, going on (--resume)",
+                    kept.len(),
+                    clips.len(),
+                    args.out.display()
+                );
             }
             let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let mut m = model(spec, &d, &clips, args.horizon, jobs)?;
             bar.reset();
             bar.set_message(name.to_string());
-            let scores = offline::evaluate(&d, &clips, &protocol, condition, name, &mut m, &mut nets, |done, _| {
-                bar.set_position(done as u64)
-            })
-            .map_err(|e| match e {
-                offline::OfflineError::Model(p) => CliError::from(p),
-                offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
-                e => CliError::usage(e),
-            })?;
+            let scores =
+                offline::evaluate(&d, &clips, &protocol, condition, name, &mut m, &mut nets, &kept, |done, _| {
+                    bar.set_position(done as u64)
+                })
+                .map_err(|e| match e {
+                    offline::OfflineError::Model(p) => CliError::from(p),
+                    offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
+                    e => CliError::usage(e),
+                })?;
             all.retain(|s| s.world_model != scores.world_model);
             all.push(scores);
             write(&args.out, &all)?;
@@ -219,6 +231,34 @@ mod built {
             clips.len(),
             ["scores.json", "report.md"].map(|f| args.out.join(f).display().to_string()).join(", ")
         );
-        Ok(())
+        let stopped: Vec<_> = all.iter().filter_map(|s| s.stopped.as_ref().map(|n| (s, n))).collect();
+        if stopped.is_empty() {
+            return Ok(());
+        }
+        let infrastructure = stopped.iter().any(|(_, n)| {
+            libero_core::error::ErrorKind::from_name(&n.error_kind).is_some_and(|k| !k.is_policy_fault())
+        });
+        let lines: Vec<String> = stopped
+            .iter()
+            .map(|(s, n)| {
+                format!(
+                    "{}: {} of {} clips scored, stopped at clip {} of episode {} ({}: {})",
+                    s.world_model,
+                    s.clips.len(),
+                    clips.len(),
+                    n.clip.start,
+                    n.clip.episode,
+                    n.error_kind,
+                    n.error.lines().next().unwrap_or("")
+                )
+            })
+            .collect();
+        Err(CliError::new(
+            if infrastructure { Class::Infrastructure } else { Class::Failed },
+            format!(
+                "{}; the clips scored are kept in scores.json; fix the cause and continue with --resume",
+                lines.join("; ")
+            ),
+        ))
     }
 }
