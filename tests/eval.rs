@@ -338,6 +338,11 @@ fn report_refuses_conflicting_records_and_counts_agreeing_ones_once() {
     let o = bin().args(["report"]).arg(&out).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("lines 1 and 3 record different outcomes"), "{}", stderr(&o));
+    // An emptied run.json is a damaged run folder (bad input, 2), not an infrastructure failure.
+    std::fs::write(out.join("run.json"), "").unwrap();
+    let o = bin().args(["report"]).arg(&out).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("run.json: not a run file"), "{}", stderr(&o));
 }
 
 #[test]

@@ -116,6 +116,8 @@ fn a_server_that_dies_mid_run_leaves_not_run_episodes_that_resume_runs() {
     assert!(lost.contains(&server.url) && lost.contains("connection was lost"), "{lost}");
     let gone = eps[2]["error"].as_str().unwrap();
     assert!(gone.contains("cannot connect within 1 s"), "{gone}");
+    // The second it waited for the dead server is the episode's time, not 0.
+    assert!(eps[2]["seconds"].as_f64().unwrap() >= 0.5, "{}", eps[2]);
     assert_eq!(
         (eps[0]["error_kind"].clone(), &eps[1]["error_kind"], &eps[2]["error_kind"]),
         (Value::Null, &Value::from("connection"), &Value::from("connection"))

@@ -303,6 +303,54 @@ fn offline_scores_of_the_true_future_are_perfect_and_of_the_last_frame_equal_cop
     assert!(flaky["stopped"].is_null());
     assert_eq!(flaky["clips"], copy["clips"], "the repeated last frame, as copy-last-frame");
     assert_eq!(flaky["metrics"], copy["metrics"]);
+
+    // A dataset's corrupt parquet and its missing video are corrupt data (exit 3), in one line
+    // naming the file or the view.
+    for (name, damage) in [("parquet", "data"), ("video", "videos")] {
+        let copy_of = dir.join(format!("damaged-{name}"));
+        copy_tree(&dataset, &copy_of);
+        let file = files_under(&copy_of.join(damage)).into_iter().next().unwrap();
+        if name == "parquet" {
+            std::fs::write(&file, b"PAR1 not really").unwrap();
+        } else {
+            std::fs::remove_file(&file).unwrap();
+        }
+        let o = bin()
+            .args(["wm-eval", "--dataset"])
+            .arg(&copy_of)
+            .args(["--world-model", "copy-last-frame", "--clips", "3", "--horizon", "6", "--out"])
+            .arg(dir.join(format!("out-{name}")))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(3), "{name}: {}", stderr(&o));
+        assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
+        if name == "video" {
+            assert!(stderr(&o).contains("view is in none of its videos"), "{}", stderr(&o));
+        }
+    }
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_dir() {
+            copy_tree(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+/// The files under `dir`, sorted.
+fn files_under(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() { out.extend(files_under(&p)) } else { out.push(p) }
+    }
+    out.sort();
+    out
 }
 
 #[test]

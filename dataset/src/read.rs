@@ -196,9 +196,14 @@ impl Recorded {
                 }
             }
             if let Some(missing) = wanted.iter().find(|i| !out[v].contains_key(i)) {
+                let names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
                 return Err(ReadError::File(
                     self.root.display().to_string(),
-                    format!("frame {missing} is in no video of camera {v} ({from} frames)"),
+                    format!(
+                        "frame {missing} of the {} view is in none of its videos ({from} frames in {}); a video file is missing or cut short",
+                        libero_interface::View::ALL[v],
+                        if names.is_empty() { "no file".to_string() } else { names.join(", ") }
+                    ),
                 ));
             }
         }

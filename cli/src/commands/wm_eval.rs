@@ -67,7 +67,7 @@ mod built {
 
     use libero_core::data::DataRoot;
     use libero_core::results::lock::DirLock;
-    use libero_dataset::read::Recorded;
+    use libero_dataset::read::{ReadError, Recorded};
     use libero_interface::Conditioning;
     use libero_policies::openpi::Remote;
     use libero_wm_eval::networks::{self, Metric, Network};
@@ -156,6 +156,15 @@ mod built {
         Ok(report)
     }
 
+    /// What is not a dataset is bad input (2); a dataset's unreadable or corrupt file, parquet or
+    /// video alike, is corrupt data (3).
+    fn read_error(e: ReadError) -> CliError {
+        match e {
+            ReadError::NotADataset(..) => CliError::usage(e),
+            ReadError::File(..) | ReadError::Video(_) => CliError::new(Class::Data, e),
+        }
+    }
+
     pub fn exec(args: Args) -> Result<()> {
         if args.horizon == 0 || args.clips == 0 {
             return Err(CliError::usage("--horizon and --clips must be at least 1"));
@@ -163,7 +172,7 @@ mod built {
         let mut nets = metric_networks(&args.metric_models)?;
         // One spelling of the dataset, so that scores added to `--out` later find it the same.
         let d = Recorded::open(&std::fs::canonicalize(&args.dataset).unwrap_or_else(|_| args.dataset.clone()))
-            .map_err(CliError::usage)?;
+            .map_err(read_error)?;
         let protocol = Protocol { horizon: args.horizon, clips_per_task: args.clips, seed: args.seed };
         let condition = match args.condition {
             Condition::Tracks => Conditioning::Tracks,
@@ -216,7 +225,7 @@ mod built {
                 })
                 .map_err(|e| match e {
                     offline::OfflineError::Model(p) => CliError::from(p),
-                    offline::OfflineError::Read(r) => CliError::new(Class::Data, r),
+                    offline::OfflineError::Read(r) => read_error(r),
                     e => CliError::usage(e),
                 })?;
             all.retain(|s| s.world_model != scores.world_model);

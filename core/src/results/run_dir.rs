@@ -28,6 +28,10 @@ pub enum RunDirError {
     Drift(PathBuf, String),
     #[error("{0} holds no run (no {RUN_FILE}); give the --out folder of an eval")]
     NotARun(PathBuf),
+    #[error(
+        "{path}: not a run file ({detail}); it is written whole, so something else changed it: restore it or use another --out"
+    )]
+    CorruptRun { path: PathBuf, detail: String },
     #[error("{0} already holds results; pass --resume to continue that run, or use another --out")]
     Exists(PathBuf),
     #[error("{path}:{line}: not an episode record: {detail}")]
@@ -91,7 +95,7 @@ impl RunDir {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(RunDirError::NotARun(self.dir.clone())),
             r => r.map_err(io(&path))?,
         };
-        serde_json::from_str(&text).map_err(|e| RunDirError::Io { path, detail: e.to_string() })
+        serde_json::from_str(&text).map_err(|e| RunDirError::CorruptRun { path, detail: e.to_string() })
     }
 
     /// Writes `run.json` (used by `merge` for the merged run).

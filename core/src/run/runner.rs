@@ -297,12 +297,13 @@ impl Runner<'_> {
                 Ok(p) => p,
                 Err(err) => return failed(0, err),
             };
-        // From here a failure still reports the set-up it came after.
+        // From here a failure still reports the set-up it came after, and the time it took (a
+        // policy waited for at reset, a dead server's connect timeout).
+        let t0 = Instant::now();
         let failed = |init, error| {
             let (r, o) = failed(init, error);
-            (EpisodeResult { setup_seconds, ..r }, o)
+            (EpisodeResult { setup_seconds, seconds: t0.elapsed().as_secs_f64(), ..r }, o)
         };
-        let t0 = Instant::now();
         let how = Start {
             robot_init: self.spec.robot_init,
             ..Start::for_eval(task, seed, e, self.spec.episodes_per_task, states.rows, self.spec.replan)
