@@ -311,6 +311,9 @@ fn killed_and_resumed_equals(whole: &Path, out: &Path, args: &[&str]) {
     let o = collect(out, &[args, &["--resume"]].concat()).output().unwrap();
     assert!(o.status.success() && stderr(&o).contains("already there"), "{}", stderr(&o));
     assert!(files(whole) == files(out), "a killed and resumed collection on 1 worker gives the dataset of 2 workers");
+    // The card names the command as an uninterrupted run would (the arguments, no --resume).
+    let card = std::fs::read_to_string(out.join("README.md")).unwrap();
+    assert!(card.contains(&args.join(" ")) && !card.contains("--resume"), "{card}");
 }
 
 #[test]

@@ -160,7 +160,8 @@ mod built {
             success_only: args.success_only,
             drop_noops: args.drop_noops,
             fingerprint: fingerprint.markdown(),
-            command: std::env::args().skip(1).collect::<Vec<_>>().join(" "),
+            // Without --resume: a resumed collection is the same dataset, card included.
+            command: std::env::args().skip(1).filter(|a| a != "--resume").collect::<Vec<_>>().join(" "),
         };
         let mut writer =
             DatasetWriter::open(&args.out, layout, identity, card, args.resume).map_err(CliError::usage)?;

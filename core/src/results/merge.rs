@@ -129,8 +129,10 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<Merged, MergeError> {
         }
     }
     let _lock = out_run.lock()?;
-    out_run.write_spec(&spec, fingerprint.as_ref())?;
+    // run.json last: its presence is what makes the folder a run, so a merge killed partway
+    // leaves a folder the next merge writes over.
     out_run.write_episodes(&records)?;
+    out_run.write_spec(&spec, fingerprint.as_ref())?;
     Ok(Merged { spec, records: records.len(), missing, warnings })
 }
 
@@ -215,6 +217,11 @@ mod tests {
             Grid::new(&spec(None)).all().map(|c| outcome(&c.task.id, c.seed, c.episode)).collect();
         assert_eq!(merged.records(&spec(None)).unwrap(), whole);
         assert!(matches!(merge(&root.join("merged"), &dirs), Err(MergeError::OutExists(_))));
+        // A merge killed before its run.json: the next one writes over what it left.
+        std::fs::remove_file(root.join("merged").join(crate::results::run_dir::RUN_FILE)).unwrap();
+        std::fs::write(root.join("merged").join("episodes.jsonl"), "{\"torn").unwrap();
+        merge(&root.join("merged"), &dirs).unwrap();
+        assert_eq!(merged.records(&spec(None)).unwrap(), whole);
         // Shard 2 lost: its episodes are listed as having no record.
         let m = merge(&root.join("partial"), &[dirs[0].clone(), dirs[2].clone()]).unwrap();
         let lost: Vec<(String, u64, usize)> = Grid::new(&spec(Some(Shard { index: 2, count: 3 })))
