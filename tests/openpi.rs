@@ -248,6 +248,18 @@ fn a_remote_world_model_s_30_mb_reply_at_select_s_defaults_is_accepted() {
     assert!(e["error"].is_null(), "{e}");
     let c = &critic.requests()[0]["keys"];
     assert_eq!(kind(&c["frames/agentview"]), serde_json::json!({"dtype": "|u1", "shape": [20, 5, 224, 224, 3]}));
+    // Over a stated limit the reply is the world model's bad reply, naming the limit, not a
+    // connection to retry.
+    let spec = format!(
+        "select:proposer=openpi:{},world_model={}?max_reply_mb=8,critic={}",
+        policy.url, world_model.url, critic.url
+    );
+    let out = dir.join("limited");
+    let o = eval(&spec, &out, 1, &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = &episodes(&out)[0];
+    assert_eq!(e["error_kind"], "bad_reply", "{e}");
+    assert!(e["error"].as_str().unwrap().contains("over the 8 MiB this client accepts"), "{e}");
 }
 
 /// The server pings every second and drops a client that leaves a ping unanswered for a second

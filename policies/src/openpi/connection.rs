@@ -28,15 +28,17 @@ pub struct Settings {
     /// Sent as `Authorization: Api-Key KEY` in the handshake, as openpi-client sends its
     /// `api_key`; read from the environment ([`API_KEY_ENV`]), so no key lands in `run.json`.
     pub api_key: Option<String>,
+    /// The largest message or frame accepted from the server (`?max_reply_mb=`).
+    pub max_reply_bytes: usize,
 }
 
 /// The environment variable an openpi API key is read from.
 pub const API_KEY_ENV: &str = "OPENPI_API_KEY";
 
-/// The largest message and frame accepted from a server (PROTOCOLS.md): tungstenite's defaults
-/// (16 MiB a frame, 64 MiB a message) are under a remote world model's reply at `select:`'s
-/// defaults (2 views × 20 candidates × 5 frames × 224² × 3 bytes ≈ 30 MB).
-pub const MAX_MESSAGE_BYTES: usize = 1 << 30;
+/// The largest message and frame accepted from a server by default (PROTOCOLS.md):
+/// tungstenite's defaults (16 MiB a frame, 64 MiB a message) are under a remote world model's
+/// reply at `select:`'s defaults (2 views × 20 candidates × 5 frames × 224² × 3 bytes ≈ 30 MB).
+pub const MAX_REPLY_BYTES: usize = 1 << 30;
 
 impl Default for Settings {
     fn default() -> Self {
@@ -44,6 +46,7 @@ impl Default for Settings {
             request_timeout: Duration::from_secs(120),
             connect_timeout: Duration::from_secs(300),
             api_key: std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty()),
+            max_reply_bytes: MAX_REPLY_BYTES,
         }
     }
 }
@@ -183,8 +186,8 @@ impl Connection {
             request.headers_mut().insert("Authorization", value);
         }
         let config = WebSocketConfig::default()
-            .max_message_size(Some(MAX_MESSAGE_BYTES))
-            .max_frame_size(Some(MAX_MESSAGE_BYTES));
+            .max_message_size(Some(self.settings.max_reply_bytes))
+            .max_frame_size(Some(self.settings.max_reply_bytes));
         let (mut socket, _) =
             tungstenite::client::client_with_config(request, stream, Some(config)).map_err(|e| match e {
                 tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r)) => {
@@ -244,8 +247,8 @@ impl Connection {
             Err(Failure::TooLarge(detail)) => Err(ConnectionError::Protocol {
                 url,
                 detail: format!(
-                    "the reply is over the {} MiB a message this client accepts (PROTOCOLS.md): {detail}",
-                    MAX_MESSAGE_BYTES >> 20
+                    "the reply is over the {} MiB this client accepts (max_reply_mb, PROTOCOLS.md): {detail}",
+                    self.settings.max_reply_bytes >> 20
                 ),
             }),
         }
@@ -264,7 +267,7 @@ enum Failure {
     Server(String),
     Timeout,
     Lost(String),
-    /// The reply is over [`MAX_MESSAGE_BYTES`]: the server's bad reply, not a lost connection.
+    /// The reply is over the size limit: the server's bad reply, not a lost connection.
     TooLarge(String),
 }
 

@@ -75,6 +75,14 @@ impl Remote {
                 "prompt" => return Err(bad("prompt is bddl or libero".into())),
                 "timeout" => remote.settings.request_timeout = seconds()?,
                 "connect_timeout" => remote.settings.connect_timeout = seconds()?,
+                "max_reply_mb" => {
+                    remote.settings.max_reply_bytes = value
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|mb| (1..=4095).contains(mb))
+                        .map(|mb| mb << 20)
+                        .ok_or_else(|| bad("max_reply_mb must be a whole number of MiB from 1 to 4095".into()))?
+                }
                 _ => return Err(bad(format!("unknown option '{key}'"))),
             }
         }
