@@ -375,3 +375,39 @@ fn wm_eval_refuses_what_is_not_a_dataset_in_one_line() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// `collect --prompt` and `eval`'s `?prompt=` are one choice: a dataset's task text is what an
+/// evaluation with the same choice sends (libero_goal's "Open the middle layer of the drawer" is
+/// LIBERO's "open the middle drawer of the cabinet").
+#[test]
+fn a_dataset_and_an_eval_with_the_same_prompt_choice_carry_the_same_prompt() {
+    let dir = tmp("prompt-choice");
+    let task = "libero_goal/open_the_middle_drawer_of_the_cabinet";
+    let server = Server::start(&dir, "policy", &[]);
+    let mut prompts = Vec::new();
+    for choice in ["bddl", "libero"] {
+        let dataset = dir.join(format!("data-{choice}"));
+        let o = bin()
+            .args(["collect", "--suite", "libero_goal", "--tasks", task, "--episodes", "1", "--max-steps", "5"])
+            .args(["--size", "64", "--prompt", choice, "--out"])
+            .arg(&dataset)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let stored = libero_dataset::read::Recorded::open(&dataset).unwrap().episodes[0].identity.instruction.clone();
+        let card = std::fs::read_to_string(dataset.join("README.md")).unwrap();
+        assert!(card.contains(&format!("Task texts: {choice} (")), "{card}");
+        let before = server.requests().len();
+        let o = bin()
+            .args(["eval", "--suite", "libero_goal", "--tasks", task, "--episodes", "1", "--max-steps", "5"])
+            .args(["--policy", &format!("openpi:{}?prompt={choice}", server.url), "--out"])
+            .arg(dir.join(format!("eval-{choice}")))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let sent = server.requests()[before]["keys"]["prompt"]["value"].as_str().unwrap().to_string();
+        assert_eq!(stored, sent, "{choice}");
+        prompts.push(stored);
+    }
+    assert_ne!(prompts[0], prompts[1], "the two choices differ on this task: {prompts:?}");
+}

@@ -11,6 +11,7 @@ pub struct Card {
     pub episodes_per_task: usize,
     pub success_only: bool,
     pub drop_noops: bool,
+    pub prompt: libero_interface::Prompt,
     /// The protocol fingerprint, as `report.md` prints it.
     pub fingerprint: String,
     pub command: String,
@@ -25,6 +26,7 @@ impl Card {
 {episodes} episodes, {frames} frames, {tasks} tasks, collected by libero-integral with `{command}`.\n\n\
 - Source suite: `{suite}`; policy: `{policy}`; seeds: {seeds}; {per} episodes per task and seed.\n\
 - Kept: {kept}{noops}.\n\
+- Task texts: {prompt}; evaluate with the same choice (`eval` sends the BDDL's by default, LIBERO's with `openpi:...?prompt=libero`).\n\
 - Format: LeRobot {version}, keys `{keys}`; images {size}×{size}, H.264 (yuv420p) in MP4; frames at the 20 Hz control rate (labelled {fps} fps; a label, never a subsampling).\n\
 - Images (`{img}`, `{wrist}`): upright and mirrored left to right, as openpi's LIBERO converter stores them.\n\
 - State `{state}`: end-effector position, axis-angle, two gripper joints (openpi's 8-D); `{joints}`: the arm's joints, NaN-padded to {jw}; actions `{action}`: LIBERO's 7-D delta end-effector commands.\n\
@@ -67,6 +69,7 @@ impl Card {
             t1 = names.tracks[1],
             t2 = names.tracks[2],
             fingerprint = self.fingerprint,
+            prompt = self.prompt.describe(),
         )
     }
 }

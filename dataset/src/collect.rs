@@ -15,7 +15,7 @@ use libero_core::run::runner::{self, Cell, Episodes, Finished, MakePolicy, Runne
 use libero_core::run::start::Started;
 use libero_core::sim::Env;
 use libero_core::task::Task;
-use libero_interface::PolicyError;
+use libero_interface::{PolicyError, Prompt};
 use serde::{Deserialize, Serialize};
 
 use crate::record::{Recorder, Recording};
@@ -51,6 +51,9 @@ pub struct Collection {
     pub run: RunSpec,
     pub success_only: bool,
     pub drop_noops: bool,
+    /// Which task text the episodes carry (collections from before the choice: the BDDL's).
+    #[serde(default)]
+    pub prompt: Prompt,
 }
 
 /// How episodes are recorded.
@@ -61,6 +64,8 @@ pub struct RecordSettings {
     /// The joint-state width (the widest arm of the collection).
     pub joints: usize,
     pub drop_noops: bool,
+    /// The task text each episode carries, as `eval` would prompt with it.
+    pub prompt: Prompt,
 }
 
 /// The runner's [`Episodes`] for a dataset: a [`Recorder`] on every episode, keeping the images
@@ -104,7 +109,7 @@ impl Episodes for Record {
         let rec = watch.finish().map_err(|e| EpisodeError::new(ErrorKind::Internal, e))?;
         let id = Identity {
             task: cell.task.id.clone(),
-            instruction: started.info.instruction.clone(),
+            instruction: self.settings.prompt.text(&started.info).to_string(),
             seed: cell.seed,
             episode: cell.episode,
             init_index: started.init_index,

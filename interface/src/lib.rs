@@ -16,6 +16,35 @@ pub use selection::{
     WorldModel,
 };
 
+/// Which of a task's texts is the policy's prompt (and a dataset's task text): the same choice
+/// for `eval` (`openpi:...?prompt=`) and `collect --prompt`, so a dataset and the evaluation of
+/// what is trained on it can agree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Prompt {
+    /// The BDDL `:language`, or a variant's rewritten instruction.
+    #[default]
+    Bddl,
+    /// LIBERO's `task.language` from the file name, as openpi's LIBERO example sends.
+    Libero,
+}
+
+impl Prompt {
+    pub fn text(self, task: &TaskInfo) -> &str {
+        match self {
+            Prompt::Bddl => &task.instruction,
+            Prompt::Libero => &task.libero_language,
+        }
+    }
+
+    pub fn describe(self) -> &'static str {
+        match self {
+            Prompt::Bddl => "bddl (the BDDL's language instruction)",
+            Prompt::Libero => "libero (LIBERO's task.language from the file name)",
+        }
+    }
+}
+
 /// What the benchmark tells a policy when an episode starts.
 #[derive(Debug, Clone, Default)]
 pub struct TaskInfo {

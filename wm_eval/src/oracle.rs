@@ -116,7 +116,12 @@ pub fn frames(
     let runner = Runner { data, spec, jobs, stop_on_error: false };
     let policies = runner.connect(&|worker| catalog.policy(&spec.policy, worker))?;
     let record = Record {
-        settings: RecordSettings { size: layout.size, joints: layout.joints, drop_noops: collection.drop_noops },
+        settings: RecordSettings {
+            size: layout.size,
+            joints: layout.joints,
+            drop_noops: collection.drop_noops,
+            prompt: collection.prompt,
+        },
         keep,
     };
     let mut keeper = Keeper { episodes, frames: BTreeMap::new(), bad: &bad };

@@ -22,6 +22,23 @@ enum KeyNames {
     Lerobot,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PromptArg {
+    /// The BDDL's language instruction.
+    Bddl,
+    /// LIBERO's task.language from the file name.
+    Libero,
+}
+
+impl From<PromptArg> for libero_interface::Prompt {
+    fn from(p: PromptArg) -> Self {
+        match p {
+            PromptArg::Bddl => libero_interface::Prompt::Bddl,
+            PromptArg::Libero => libero_interface::Prompt::Libero,
+        }
+    }
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// A suite, filtered as for `tasks`.
@@ -65,6 +82,11 @@ pub struct Args {
     /// 100 and 200 MB by default). v3.0 only: v2.1 writes a file per episode.
     #[arg(long, default_value_t = 100.0)]
     max_file_mb: f64,
+    /// Which task text the episodes carry: the BDDL's (what `eval` sends by default) or
+    /// LIBERO's task.language (what `eval` sends with `openpi:...?prompt=libero`, as openpi's
+    /// LIBERO client does). Choose what the policy will be evaluated with.
+    #[arg(long, value_enum, default_value = "bddl")]
+    prompt: PromptArg,
     /// Continue an interrupted collection in --out.
     #[arg(long)]
     resume: bool,
@@ -150,6 +172,7 @@ mod built {
             run: spec.clone(),
             success_only: args.success_only,
             drop_noops: args.drop_noops,
+            prompt: args.prompt.into(),
         })
         .expect("a collection serializes");
         let card = Card {
@@ -159,6 +182,7 @@ mod built {
             episodes_per_task: args.episodes,
             success_only: args.success_only,
             drop_noops: args.drop_noops,
+            prompt: args.prompt.into(),
             fingerprint: fingerprint.markdown(),
             // Without --resume: a resumed collection is the same dataset, card included.
             command: std::env::args().skip(1).filter(|a| a != "--resume").collect::<Vec<_>>().join(" "),
@@ -169,7 +193,8 @@ mod built {
             eprintln!("note: --fps {} only relabels meta/info.json; frames stay the 20 Hz control steps", args.fps);
         }
         let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let settings = RecordSettings { size: args.size, joints, drop_noops: args.drop_noops };
+        let settings =
+            RecordSettings { size: args.size, joints, drop_noops: args.drop_noops, prompt: args.prompt.into() };
         let t0 = Instant::now();
         let bar = indicatif::ProgressBar::new(0).with_style(
             indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes | {msg}")

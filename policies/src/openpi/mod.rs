@@ -16,8 +16,8 @@ pub mod wire;
 use std::time::Duration;
 
 use libero_interface::{
-    ActionChunk, Needs, Observation, Policy, PolicyError, Preprocessing, RgbImage, SampleRequest, Simulator, TaskInfo,
-    TrackSeries, View, mirrored_u,
+    ActionChunk, Needs, Observation, Policy, PolicyError, Preprocessing, Prompt, RgbImage, SampleRequest, Simulator,
+    TaskInfo, TrackSeries, View, mirrored_u,
 };
 use rmpv::Value;
 
@@ -27,15 +27,6 @@ use wire::NdArray;
 /// LIBERO renders 256² images; openpi's LIBERO client resizes them to 224².
 pub const RENDER_SIZE: usize = 256;
 pub const MODEL_SIZE: usize = 224;
-
-/// Which instruction goes into `prompt`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Prompt {
-    /// The BDDL `:language`, or a variant's rewritten instruction.
-    Bddl,
-    /// LIBERO's `task.language` from the file name, as openpi's LIBERO example sends.
-    Libero,
-}
 
 /// The address and options of a remote model, from the text after `openpi:` (or a world
 /// model's or critic's `ws://...`).
@@ -95,10 +86,7 @@ impl Remote {
     }
 
     pub fn prompt_for(&self, task: &TaskInfo) -> String {
-        match self.prompt {
-            Prompt::Bddl => task.instruction.clone(),
-            Prompt::Libero => task.libero_language.clone(),
-        }
+        self.prompt.text(task).to_string()
     }
 }
 
@@ -159,10 +147,7 @@ impl Policy for OpenPi {
             images: format!(
                 "rotated 180° (openpi's [::-1, ::-1]), resize_with_pad to {MODEL_SIZE}² with PIL's bilinear filter; state eef pos + axis-angle + gripper qpos"
             ),
-            prompt: match self.remote.prompt {
-                Prompt::Bddl => "bddl (the BDDL's language instruction)".into(),
-                Prompt::Libero => "libero (LIBERO's task.language from the file name)".into(),
-            },
+            prompt: self.remote.prompt.describe().into(),
         }
     }
 
