@@ -114,7 +114,10 @@ fn store(cache: &Cache, path: &Path, model: &MjModel) -> std::io::Result<()> {
     fs::create_dir_all(&cache.dir)?;
     let mut bytes = vec![0u8; model.size().max(0) as usize];
     model.save(None, Some(&mut bytes));
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+    // Unique to this process and call: threads of one process may store the same scene at once.
+    static STORES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = STORES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = path.with_extension(format!("tmp{}-{n}", std::process::id()));
     let written = fs::File::create(&tmp).and_then(|mut f| f.write_all(&bytes)).and_then(|_| fs::rename(&tmp, path));
     if written.is_err() {
         let _ = fs::remove_file(&tmp);
@@ -124,11 +127,20 @@ fn store(cache: &Cache, path: &Path, model: &MjModel) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Deletes the entries used longest ago until the folder holds at most `cap` bytes.
+/// Deletes the entries used longest ago until the folder holds at most `cap` bytes, and what a
+/// killed process left half written (a temporary file over an hour old).
 fn evict(dir: &Path, cap: u64) {
     let Ok(read) = fs::read_dir(dir) else { return };
-    let mut entries: Vec<(SystemTime, u64, PathBuf)> = read
-        .filter_map(Result::ok)
+    let files: Vec<fs::DirEntry> = read.filter_map(Result::ok).collect();
+    let hour_ago = SystemTime::now() - std::time::Duration::from_secs(3600);
+    for e in &files {
+        let temporary = e.path().extension().is_some_and(|x| x.to_string_lossy().starts_with("tmp"));
+        if temporary && e.metadata().and_then(|m| m.modified()).is_ok_and(|t| t < hour_ago) {
+            let _ = fs::remove_file(e.path());
+        }
+    }
+    let mut entries: Vec<(SystemTime, u64, PathBuf)> = files
+        .into_iter()
         .filter(|e| e.path().extension().is_some_and(|x| x == "mjb"))
         .filter_map(|e| {
             let m = e.metadata().ok()?;
@@ -186,9 +198,15 @@ mod tests {
             f.set_modified(t0 + std::time::Duration::from_secs([3, 1, 2][i])).unwrap();
         }
         fs::write(dir.join("other.txt"), [0u8; 500]).unwrap();
+        for (name, age) in [("d.tmp7-0", 7200), ("e.tmp8-1", 10)] {
+            fs::write(dir.join(name), [0u8; 10]).unwrap();
+            let f = fs::File::options().append(true).open(dir.join(name)).unwrap();
+            f.set_modified(SystemTime::now() - std::time::Duration::from_secs(age)).unwrap();
+        }
         evict(&dir, 250);
         let left = |n: &str| dir.join(n).exists();
         assert!(left("a.mjb") && !left("b.mjb") && left("c.mjb") && left("other.txt"));
+        assert!(!left("d.tmp7-0") && left("e.tmp8-1"), "a killed writer's file is cleared, a live one's kept");
         fs::remove_dir_all(&dir).unwrap();
     }
 }
