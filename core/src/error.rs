@@ -48,6 +48,18 @@ impl ErrorKind {
         ErrorKind::Internal,
     ];
 
+    /// The kind of a policy's (or world model's, or critic's) error, by its variant.
+    pub fn of_policy(e: &PolicyError) -> ErrorKind {
+        match e {
+            PolicyError::Spec(_) | PolicyError::Failed(_) | PolicyError::BadReply(_) => ErrorKind::BadReply,
+            PolicyError::InvalidAction(_) => ErrorKind::InvalidAction,
+            PolicyError::Connection(_) => ErrorKind::Connection,
+            PolicyError::Timeout(_) => ErrorKind::Timeout,
+            PolicyError::Server { .. } => ErrorKind::Server,
+            PolicyError::Simulator(_) => ErrorKind::Internal,
+        }
+    }
+
     /// The kind of an `error_kind` name.
     pub fn from_name(name: &str) -> Option<ErrorKind> {
         ErrorKind::ALL.into_iter().find(|k| k.name() == name)
@@ -82,15 +94,7 @@ impl EpisodeError {
 
     /// A policy's error, with the kind its variant says; `context` says where it happened.
     pub fn policy(context: &str, e: &PolicyError) -> Self {
-        let kind = match e {
-            PolicyError::Spec(_) | PolicyError::Failed(_) | PolicyError::BadReply(_) => ErrorKind::BadReply,
-            PolicyError::InvalidAction(_) => ErrorKind::InvalidAction,
-            PolicyError::Connection(_) => ErrorKind::Connection,
-            PolicyError::Timeout(_) => ErrorKind::Timeout,
-            PolicyError::Server { .. } => ErrorKind::Server,
-            PolicyError::Simulator(_) => ErrorKind::Internal,
-        };
-        EpisodeError::new(kind, format!("{context}: {e}"))
+        EpisodeError::new(ErrorKind::of_policy(e), format!("{context}: {e}"))
     }
 }
 

@@ -8,7 +8,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use libero_core::error::EpisodeError;
+use libero_core::error::ErrorKind;
 use libero_core::results::prediction::{self, Estimate, ViewMetrics};
 
 use libero_core::results::stats;
@@ -51,6 +51,14 @@ pub struct Networks {
     pub fvd: Option<Network>,
 }
 
+impl Networks {
+    /// Whether a metric needs every clip's features (FID, FVD), which scores do not keep: then a
+    /// stopped world model is scored again from its first clip.
+    pub fn need_every_clip(&self) -> bool {
+        self.fid.is_some() || self.fvd.is_some()
+    }
+}
+
 /// Per view, the features of the predicted and of the true frames (or clips).
 type FeatureSets = BTreeMap<String, (Vec<Vec<f64>>, Vec<Vec<f64>>)>;
 
@@ -87,6 +95,14 @@ pub struct NotScored {
     pub clip: Clip,
     pub error_kind: String,
     pub error: String,
+}
+
+impl NotScored {
+    /// Where and why, in one line: "clip 12 of episode 3 (timeout: ...)".
+    pub fn describe(&self) -> String {
+        let first = self.error.lines().next().unwrap_or("");
+        format!("clip {} of episode {} ({}: {first})", self.clip.start, self.clip.episode, self.error_kind)
+    }
 }
 
 /// `scores.json`: one world model over one dataset's clips.
@@ -258,8 +274,7 @@ pub fn evaluate(
     kept: &[ClipScores],
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Scores, OfflineError> {
-    // Learned distribution metrics need every clip's features, which are not kept.
-    let kept = if nets.fid.is_some() || nets.fvd.is_some() { &[][..] } else { kept };
+    let kept = if nets.need_every_clip() { &[][..] } else { kept };
     let kept = &kept[..kept.iter().zip(clips).take_while(|(k, c)| &k.clip == *c).count()];
     let episode = |i: usize| {
         d.episodes
@@ -301,8 +316,8 @@ pub fn evaluate(
         let predicted = match predict(model, &mut task, e, c, p.horizon, &obs, chunk, conditioning, at) {
             Ok(r) => r,
             Err(err) => {
-                let kind = EpisodeError::policy("world model", &err).kind;
-                stopped = Some(NotScored { clip: c.clone(), error_kind: kind.name().into(), error: err.to_string() });
+                let error_kind = ErrorKind::of_policy(&err).name().into();
+                stopped = Some(NotScored { clip: c.clone(), error_kind, error: err.to_string() });
                 break;
             }
         };
@@ -398,13 +413,10 @@ pub fn report(all: &[Scores]) -> String {
         if let Some(n) = &s.stopped {
             let _ = writeln!(
                 out,
-                "\n**{} is incomplete**: its row is over the {} clips scored before clip {} of episode {} failed ({}: {}); `wm-eval --resume` goes on from there.",
+                "\n**{} is incomplete**: its row is over the {} clips scored before {} failed; `wm-eval --resume` goes on from there.",
                 s.world_model,
                 s.clips.len(),
-                n.clip.start,
-                n.clip.episode,
-                n.error_kind,
-                n.error.lines().next().unwrap_or("")
+                n.describe()
             );
         }
     }

@@ -149,9 +149,7 @@ mod built {
             ("scores.json", serde_json::to_string_pretty(&serde_json::json!({"world_models": all}))?),
             ("report.md", report.clone()),
         ] {
-            let part = out.join(format!("{file}.part"));
-            std::fs::write(&part, text)?;
-            std::fs::rename(&part, out.join(file))?;
+            libero_core::results::run_dir::replace_file(&out.join(file), text.as_bytes())?;
         }
         Ok(report)
     }
@@ -206,7 +204,7 @@ mod built {
                 continue;
             }
             // A model stopped by a failure goes on after the clips it scored.
-            let kept = earlier.map(|s| s.clips.clone()).unwrap_or_default();
+            let kept = earlier.filter(|_| !nets.need_every_clip()).map(|s| s.clips.clone()).unwrap_or_default();
             if !kept.is_empty() {
                 eprintln!(
                     "{name}: {} of {} clips scored in {}, going on (--resume)",
@@ -251,14 +249,11 @@ mod built {
             .iter()
             .map(|(s, n)| {
                 format!(
-                    "{}: {} of {} clips scored, stopped at clip {} of episode {} ({}: {})",
+                    "{}: {} of {} clips scored, stopped at {}",
                     s.world_model,
                     s.clips.len(),
                     clips.len(),
-                    n.clip.start,
-                    n.clip.episode,
-                    n.error_kind,
-                    n.error.lines().next().unwrap_or("")
+                    n.describe()
                 )
             })
             .collect();

@@ -291,7 +291,6 @@ impl Appender {
     }
 }
 
-/// Writes a whole file and syncs it.
 /// Replaces `path` with `bytes` whole or not at all: written and synced under a temporary name,
 /// then renamed over it, so a crash or a full disk leaves the old file, never a cut one.
 pub fn replace_file(path: &Path, bytes: &[u8]) -> std::io::Result<()> {

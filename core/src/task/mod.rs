@@ -5,6 +5,7 @@ pub mod bddl;
 pub mod plus;
 pub mod select;
 pub mod suite;
+mod suite_file;
 pub mod variation;
 
 pub use suite::{Registry, Task};

@@ -13,23 +13,20 @@
 //! What it guards against is drift: another MuJoCo, another GPU driver or Mesa, other data
 //! packages, a changed texture colour space or controller.
 
-use std::collections::BTreeMap;
-use std::path::Path;
 use std::sync::Arc;
 
 use libero_interface::RgbImage;
 use rand::SeedableRng;
-use serde::Deserialize;
 
 use crate::data::DataRoot;
 use crate::observe::camera::Renderer;
 use crate::sim::{CompiledScene, DUMMY_ACTION, Env, InitStates, predicates};
 use crate::task::Registry;
 
-/// The embedded copy of `assets/parity/` (relative path, contents), from `build.rs`.
-mod embedded {
-    include!(concat!(env!("OUT_DIR"), "/parity_files.rs"));
-}
+mod reference;
+
+use reference::{Images, ModelSize, Trajectory};
+pub use reference::{Reference, references};
 
 #[derive(Debug, thiserror::Error)]
 pub enum VerifyError {
@@ -47,176 +44,6 @@ pub mod tolerance {
     /// Image fidelity against Python LIBERO's renders of the same state (`BENCHMARKS.md`'s budget).
     pub const PSNR_DB: f64 = 35.0;
     pub const SSIM: f64 = 0.98;
-}
-
-#[derive(Deserialize, PartialEq, Debug)]
-struct ModelSize {
-    nq: i32,
-    nv: i32,
-    nbody: i32,
-    ngeom: i32,
-}
-
-#[derive(Deserialize)]
-struct Pose {
-    pos: [f64; 3],
-    quat: [f64; 4],
-}
-
-#[derive(Deserialize)]
-struct Snapshot {
-    eef_pos: [f64; 3],
-    objects: BTreeMap<String, [f64; 3]>,
-    success: bool,
-}
-
-#[derive(Deserialize)]
-struct Trajectory {
-    fixtures: BTreeMap<String, Pose>,
-    reset_qpos: Vec<f64>,
-    steps: Vec<Snapshot>,
-}
-
-#[derive(Deserialize)]
-struct Record {
-    task: String,
-    model: ModelSize,
-    settle: Trajectory,
-    replay_actions: Vec<[f64; 7]>,
-    replay: Trajectory,
-}
-
-#[derive(Deserialize)]
-struct SetFile {
-    fixtures: BTreeMap<String, Pose>,
-}
-
-/// Python LIBERO's renders of a task's init state 0.
-struct Images {
-    fixtures: BTreeMap<String, Pose>,
-    agentview: RgbImage,
-    wrist: RgbImage,
-}
-
-/// One recorded task.
-pub struct Reference {
-    record: Record,
-    images: Option<Images>,
-}
-
-impl Reference {
-    pub fn task(&self) -> &str {
-        &self.record.task
-    }
-}
-
-/// The references in a directory laid out as `assets/parity/` (`TASK.json`, and
-/// `TASK/{agentview,wrist}.png` with `TASK/set.json`), or the embedded copy (`None`).
-pub fn references(dir: Option<&Path>) -> Result<Vec<Reference>, VerifyError> {
-    let files: BTreeMap<String, Vec<u8>> = match dir {
-        None => embedded::FILES.iter().map(|(p, b)| (p.to_string(), b.to_vec())).collect(),
-        Some(d) => read_tree(d, d).map_err(|e| VerifyError::Reference(d.display().to_string(), e.to_string()))?,
-    };
-    let mut out = Vec::new();
-    for (path, bytes) in files.iter().filter(|(p, _)| p.ends_with(".json") && !p.contains('/')) {
-        let record: Record =
-            serde_json::from_slice(bytes).map_err(|e| VerifyError::Reference(path.clone(), e.to_string()))?;
-        let stem = path.trim_end_matches(".json");
-        let images = match (
-            files.get(&format!("{stem}/set.json")),
-            files.get(&format!("{stem}/agentview.png")),
-            files.get(&format!("{stem}/wrist.png")),
-        ) {
-            (None, None, None) => None,
-            (Some(set), Some(a), Some(w)) => {
-                let set: SetFile = serde_json::from_slice(set)
-                    .map_err(|e| VerifyError::Reference(format!("{stem}/set.json"), e.to_string()))?;
-                let png =
-                    |name: &str, b: &[u8]| read_png(b).map_err(|e| VerifyError::Reference(format!("{stem}/{name}"), e));
-                Some(Images {
-                    fixtures: set.fixtures,
-                    agentview: png("agentview.png", a)?,
-                    wrist: png("wrist.png", w)?,
-                })
-            }
-            (set, a, w) => {
-                let missing = [("set.json", set.is_none()), ("agentview.png", a.is_none()), ("wrist.png", w.is_none())];
-                let missing: Vec<_> = missing.iter().filter(|m| m.1).map(|m| format!("{stem}/{}", m.0)).collect();
-                return Err(VerifyError::Reference(
-                    path.clone(),
-                    format!(
-                        "its images are incomplete: {} missing (a reference has all three or none)",
-                        missing.join(", ")
-                    ),
-                ));
-            }
-        };
-        let hollow = |detail: String| VerifyError::Reference(path.clone(), detail);
-        hollow_check(&record, images.as_ref()).map_err(hollow)?;
-        out.push(Reference { record, images });
-    }
-    if out.is_empty() {
-        return Err(VerifyError::Reference(
-            dir.map_or("the embedded references".into(), |d| d.display().to_string()),
-            "no TASK.json reference in it".into(),
-        ));
-    }
-    Ok(out)
-}
-
-/// A reference must have something to compare in every check it claims: steps, the positions
-/// of objects, as many actions as the replay has steps after the first, images of one size.
-fn hollow_check(r: &Record, images: Option<&Images>) -> Result<(), String> {
-    for (name, t) in [("settle", &r.settle), ("replay", &r.replay)] {
-        if t.steps.is_empty() {
-            return Err(format!("`{name}.steps` is empty: nothing to compare"));
-        }
-        if t.steps.iter().all(|s| s.objects.is_empty()) {
-            return Err(format!("`{name}.steps` record no object positions: nothing to compare them with"));
-        }
-    }
-    if r.replay_actions.len() + 1 != r.replay.steps.len() {
-        return Err(format!(
-            "`replay_actions` holds {} actions for {} replay steps (it needs one fewer than the steps)",
-            r.replay_actions.len(),
-            r.replay.steps.len()
-        ));
-    }
-    if let Some(i) = images {
-        let (a, w) = (&i.agentview, &i.wrist);
-        if (a.width, a.height) != (w.width, w.height) || a.width != a.height || a.width == 0 {
-            return Err(format!(
-                "agentview.png is {}×{} and wrist.png {}×{}: both must be the same square size",
-                a.width, a.height, w.width, w.height
-            ));
-        }
-    }
-    Ok(())
-}
-
-fn read_tree(root: &Path, dir: &Path) -> std::io::Result<BTreeMap<String, Vec<u8>>> {
-    let mut out = BTreeMap::new();
-    for entry in std::fs::read_dir(dir)? {
-        let path = entry?.path();
-        if path.is_dir() {
-            out.extend(read_tree(root, &path)?);
-        } else {
-            let rel = path.strip_prefix(root).expect("under the root").to_string_lossy().into_owned();
-            out.insert(rel, std::fs::read(&path)?);
-        }
-    }
-    Ok(out)
-}
-
-fn read_png(bytes: &[u8]) -> Result<RgbImage, String> {
-    let mut reader = png::Decoder::new(bytes).read_info().map_err(|e| e.to_string())?;
-    let mut data = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut data).map_err(|e| e.to_string())?;
-    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
-        return Err(format!("expected 8-bit RGB, found {:?} {:?}", info.color_type, info.bit_depth));
-    }
-    data.truncate(info.buffer_size());
-    Ok(RgbImage { width: info.width as usize, height: info.height as usize, data })
 }
 
 /// One task's measured gaps.
@@ -468,63 +295,5 @@ mod tests {
         let stripes = image(|x, _| if x % 2 == 0 { 0 } else { 255 });
         let flat = image(|_, _| 128);
         assert!(ssim(&stripes, &flat) < 0.1);
-    }
-
-    #[test]
-    fn the_embedded_references_are_complete() {
-        let refs = references(None).unwrap();
-        assert!(refs.len() >= 16, "{} references", refs.len());
-        assert!(refs.iter().all(|r| r.images.is_some()), "every reference has Python LIBERO's images");
-    }
-
-    /// One embedded reference written to a folder, `edit`ed, and read back.
-    fn edited(name: &str, edit: impl Fn(&mut serde_json::Value, &Path)) -> Result<Vec<Reference>, VerifyError> {
-        let dir = std::env::temp_dir().join(format!("verify-hollow-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let (json, _) = embedded::FILES.iter().find(|(p, _)| p.ends_with(".json") && !p.contains('/')).unwrap();
-        let stem = json.trim_end_matches(".json");
-        for (path, bytes) in embedded::FILES.iter().filter(|(p, _)| p == json || p.starts_with(&format!("{stem}/"))) {
-            let file = dir.join(path);
-            std::fs::create_dir_all(file.parent().unwrap()).unwrap();
-            std::fs::write(file, bytes).unwrap();
-        }
-        let mut record: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join(json)).unwrap()).unwrap();
-        edit(&mut record, &dir.join(stem));
-        std::fs::write(dir.join(json), record.to_string()).unwrap();
-        let out = references(Some(&dir));
-        std::fs::remove_dir_all(&dir).unwrap();
-        out
-    }
-
-    #[test]
-    fn hollow_references_are_refused_naming_what_is_missing() {
-        assert!(edited("as-is", |_, _| {}).is_ok());
-        type Edit<'a> = &'a dyn Fn(&mut serde_json::Value, &Path);
-        let cases: [(&str, Edit, &str); 5] = [
-            ("steps", &|r, _| r["replay"]["steps"] = serde_json::json!([]), "`replay.steps` is empty"),
-            ("actions", &|r, _| r["replay_actions"] = serde_json::json!([]), "`replay_actions` holds 0 actions"),
-            (
-                "objects",
-                &|r, _| {
-                    for s in r["settle"]["steps"].as_array_mut().unwrap() {
-                        s["objects"] = serde_json::json!({});
-                    }
-                },
-                "`settle.steps` record no object positions",
-            ),
-            ("png", &|_, d| std::fs::remove_file(d.join("agentview.png")).unwrap(), "agentview.png missing"),
-            (
-                "size",
-                &|_, d| {
-                    let small = RgbImage { width: 16, height: 16, data: vec![0; 16 * 16 * 3] };
-                    crate::observe::camera::write_png(&small, &d.join("wrist.png")).unwrap();
-                },
-                "both must be the same square size",
-            ),
-        ];
-        for (name, edit, expected) in cases {
-            let err = edited(name, edit).err().map(|e| e.to_string()).unwrap_or_default();
-            assert!(err.contains(expected), "{name}: {err}");
-        }
     }
 }
