@@ -95,6 +95,7 @@ fn sharded_runs_merge_into_the_single_machine_run() {
     let f = &fingerprint["fingerprint"];
     assert_eq!(f["simulator"]["mujoco"], "3.3.7");
     assert_eq!(f["simulator"]["library_sha256"].as_str().unwrap().len(), 64);
+    assert_eq!(f["premises_sha256"].as_str().unwrap().len(), 64, "the run's premises are in its fingerprint");
     assert_eq!(f["protocol"]["replan"], 5);
     assert!(std::fs::read_to_string(whole.join("report.md")).unwrap().contains("## Protocol fingerprint"));
 
@@ -202,6 +203,16 @@ fn merge_refuses_another_protocol_and_lists_a_lost_shard_which_resume_runs() {
     let o = merge(&root.join("m2"), &[a.clone(), drifted.clone(), c.clone()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("simulator.library_sha256"), "{}", stderr(&o));
+    // So is one whose init states settled into other premises (as under MuJoCo 3.4).
+    let broken = root.join("broken-premises");
+    std::fs::create_dir_all(&broken).unwrap();
+    let mut run: Value = serde_json::from_str(&std::fs::read_to_string(b.join("run.json")).unwrap()).unwrap();
+    run["fingerprint"]["premises_sha256"] = Value::from("1".repeat(64));
+    std::fs::write(broken.join("run.json"), run.to_string()).unwrap();
+    std::fs::copy(b.join("episodes.jsonl"), broken.join("episodes.jsonl")).unwrap();
+    let o = merge(&root.join("m3"), &[a.clone(), broken, c.clone()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("premises_sha256"), "{}", stderr(&o));
     // compare puts such runs side by side, with a warning naming the field.
     let o = bin().arg("compare").arg(&b).arg(&drifted).output().unwrap();
     assert!(

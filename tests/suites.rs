@@ -213,15 +213,13 @@ fn camera_and_robot_init_match_libero_plus_python() {
             .unwrap();
         let class = problem_class(c["problem"].as_str().unwrap()).unwrap();
         let (_, pos, quat) = class.cameras.iter().find(|(n, _, _)| *n == "agentview").unwrap();
+        // Exactly the values LIBERO-Plus's `_setup_camera` writes into the XML: every stage
+        // rounded to 4 decimals as its Python rounds.
         let (p, q) = view.apply(*pos, *quat);
         let (want_p, want_q) = (floats(&c["pos"]), floats(&c["quat"]));
-        for i in 0..3 {
-            assert!((p[i] - want_p[i]).abs() < 1.5e-4, "{id}: pos {p:?} vs {want_p:?}");
-        }
+        assert_eq!(p.to_vec(), want_p, "{id}: pos");
         let sign = if q.iter().zip(&want_q).map(|(a, b)| a * b).sum::<f64>() < 0.0 { -1.0 } else { 1.0 };
-        for i in 0..4 {
-            assert!((sign * q[i] - want_q[i]).abs() < 2e-4, "{id}: quat {q:?} vs {want_q:?}");
-        }
+        assert_eq!(q.map(|x| sign * x).to_vec(), want_q, "{id}: quat");
     }
     // Every robot-init task of the list starts the arm at its MountedPandaK.
     let mut starts: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
@@ -248,8 +246,24 @@ fn the_camera_pose_reaches_the_rendered_scene() {
     let id = format!("plus/{}/{}", c["suite"].as_str().unwrap(), c["name"].as_str().unwrap());
     let line0 = trace_line0(&["--task", &id], "plus-camera-trace");
     let pos = floats(&line0["cameras"]["agentview"]["pos"]);
-    let want = floats(&c["pos"]);
-    assert!((0..3).all(|i| (pos[i] - want[i]).abs() < 1.5e-4), "{pos:?} vs {want:?}");
+    assert_eq!(pos, floats(&c["pos"]));
+    // The frame is a rotation, as MuJoCo's compiler makes it of LIBERO-Plus's rounded quaternion.
+    assert_orthonormal(&floats(&line0["cameras"]["agentview"]["xmat"]), &id);
+    // A task that does not move the camera still has LIBERO-Plus's rounded default pose.
+    let default = "plus/libero_goal/put_the_bowl_on_the_plate_view_0_0_100_0_0_initstate_0_noise_37";
+    let line0 = trace_line0(&["--task", default], "plus-default-camera-trace");
+    assert_eq!(floats(&line0["cameras"]["agentview"]["pos"]), [0.6586, 0.0, 1.6104]);
+    assert_orthonormal(&floats(&line0["cameras"]["agentview"]["xmat"]), default);
+}
+
+fn assert_orthonormal(m: &[f64], what: &str) {
+    for i in 0..3 {
+        for j in 0..3 {
+            let dot: f64 = (0..3).map(|k| m[3 * k + i] * m[3 * k + j]).sum();
+            let want = if i == j { 1.0 } else { 0.0 };
+            assert!((dot - want).abs() < 1e-9, "{what}: camera axes {i}·{j} = {dot}");
+        }
+    }
 }
 
 #[test]

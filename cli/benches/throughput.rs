@@ -27,6 +27,7 @@ struct Quiet;
 
 impl Progress for Quiet {
     fn warn(&mut self, _: &str) {}
+    fn note(&mut self, _: &str) {}
     fn start(&mut self, _: usize, _: usize) {}
     fn episode(&mut self, _: &EpisodeResult, _: usize, _: usize) {}
     fn finish(&mut self) {}

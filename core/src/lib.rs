@@ -7,11 +7,13 @@
 //! - [`observe`]: what is read off a simulation: cameras, tracks, the World snapshot, noise;
 //! - [`run`]: one episode start, LIBERO's protocol, the worker pool and the evaluation runner;
 //! - [`results`]: the run directory, statistics and reports;
-//! - [`verify`]: this installation checked against Python LIBERO's recorded behaviour.
+//! - [`verify`]: this installation checked against Python LIBERO's recorded behaviour;
+//! - [`audit`]: each variant task checked to change what its family claims, and nothing else.
 //!
 //! The core depends on no concrete policy or world model: those come in through the
 //! `libero-interface` traits, wired by the `libero-integral` binary.
 
+pub mod audit;
 pub mod bench;
 pub mod calibrate;
 pub mod data;

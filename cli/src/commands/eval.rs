@@ -103,6 +103,9 @@ impl Progress for Bar {
     fn warn(&mut self, message: &str) {
         self.0.suspend(|| eprintln!("warning: {message}"));
     }
+    fn note(&mut self, message: &str) {
+        self.0.suspend(|| eprintln!("{message}"));
+    }
     fn start(&mut self, total: usize, already_done: usize) {
         self.0.set_length(total as u64);
         self.0.set_position(already_done as u64);

@@ -54,15 +54,24 @@ pub(crate) fn reflects(scn: &mjvScene, geoms: &[mjvGeom]) -> bool {
     scn.flags[mjtRndFlag::mjRND_REFLECTION as usize] != 0 && geoms.iter().any(reflective)
 }
 
+/// Whether `mjr_render` will draw shadows in `scn`: its shadow pass draws every geom of the scene
+/// from each shadow-casting light, so a geom outside the camera's view may still darken what is
+/// in it (LIBERO-Plus's shifted cameras see the floor in the shadow of geoms they do not see).
+pub(crate) fn casts_shadows(scn: &mjvScene) -> bool {
+    scn.flags[mjtRndFlag::mjRND_SHADOW as usize] != 0
+        && scn.lights[..scn.nlight.max(0) as usize].iter().any(|l| l.castshadow != 0)
+}
+
 /// Removes from `scn` the geoms outside its camera's view, keeping the order of the rest.
 /// Planes (unbounded) always stay; nothing is removed from a scene with a reflective geom, whose
-/// reflection shows what lies outside the view (the kitchen tables).
+/// reflection shows what lies outside the view (the kitchen tables), nor from one with shadows
+/// ([`casts_shadows`]).
 ///
 /// # Safety
 /// `scn.geoms` holds `scn.ngeom` geoms.
 pub(crate) unsafe fn cull(scn: &mut mjvScene, aspect: f32) {
     let geoms = unsafe { std::slice::from_raw_parts_mut(scn.geoms, scn.ngeom.max(0) as usize) };
-    if scn.stereo != 0 || scn.enabletransform != 0 || reflects(scn, geoms) {
+    if scn.stereo != 0 || scn.enabletransform != 0 || reflects(scn, geoms) || casts_shadows(scn) {
         return;
     }
     let cam = scn.camera[0].clone();

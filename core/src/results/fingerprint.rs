@@ -26,6 +26,11 @@ pub struct Fingerprint {
     pub data: Data,
     pub protocol: ProtocolPrint,
     pub seed_mapping: u32,
+    /// sha256 of the premise results (`run::premises::digest`) of the run's tasks on the init
+    /// states it uses: another MuJoCo, driver or data version that breaks or heals an init
+    /// state's `:init` fact changes it. Absent in runs recorded before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub premises_sha256: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -90,6 +95,7 @@ impl Fingerprint {
                 preprocessing,
             },
             seed_mapping: SEED_MAPPING_VERSION,
+            premises_sha256: None,
         }
     }
 
@@ -141,6 +147,9 @@ impl Fingerprint {
             b.protocol.preprocessing.prompt.clone(),
         );
         field(&mut d.results, "seed_mapping", a.seed_mapping.to_string(), b.seed_mapping.to_string());
+        if let (Some(x), Some(y)) = (&a.premises_sha256, &b.premises_sha256) {
+            field(&mut d.results, "premises_sha256 (run `check --premises` on both)", x.clone(), y.clone());
+        }
         field(&mut d.project, "project.version", a.project.version.clone(), b.project.version.clone());
         field(&mut d.project, "project.git", a.project.git.clone(), b.project.git.clone());
         d
@@ -169,6 +178,7 @@ impl Fingerprint {
                 p.preprocessing.prompt
             ),
             format!("- seed mapping v{}", self.seed_mapping),
+            format!("- premises sha256 {}", self.premises_sha256.as_deref().map_or("not checked", short)),
         ]
         .join("\n")
             + "\n"
@@ -212,6 +222,7 @@ mod tests {
                 preprocessing: Preprocessing::default(),
             },
             seed_mapping: SEED_MAPPING_VERSION,
+            premises_sha256: Some("p1".into()),
         }
     }
 
@@ -226,5 +237,11 @@ mod tests {
         b.protocol.replan = 8;
         let d = a.differences(&b);
         assert_eq!(d.results, ["simulator.library_sha256: aa vs bb", "protocol.replan: 5 vs 8"]);
+        // A broken premise is a difference in results; a run recorded without premises is not.
+        let mut c = print();
+        c.premises_sha256 = Some("p2".into());
+        assert_eq!(a.differences(&c).results, ["premises_sha256 (run `check --premises` on both): p1 vs p2"]);
+        c.premises_sha256 = None;
+        assert!(a.differences(&c).results.is_empty());
     }
 }

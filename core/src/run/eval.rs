@@ -16,6 +16,7 @@ use crate::results::records::{EpisodeResult, RunSpec};
 use crate::results::run_dir::{Prepared, RunDir, RunDirError};
 use crate::run::episode::{Outcome, Watcher};
 use crate::run::export::EpisodeLog;
+use crate::run::premises;
 use crate::run::runner::{self, Cell, Episodes, Finished, Runner, Sink};
 use crate::run::start::Started;
 use crate::sim::Env;
@@ -39,6 +40,8 @@ pub enum EvalError {
 pub trait Progress: Send {
     /// Something the user should know that does not stop the run.
     fn warn(&mut self, message: &str);
+    /// What the run is doing before its first episode.
+    fn note(&mut self, message: &str);
     fn start(&mut self, total: usize, already_done: usize);
     fn episode(&mut self, result: &EpisodeResult, successes: usize, finished: usize);
     fn finish(&mut self);
@@ -81,7 +84,25 @@ pub fn run(
     let _lock = run_dir.lock()?;
     let runner = Runner { data, spec, jobs: options.jobs.max(1), stop_on_error: options.stop_on_error };
     let policies = runner.connect(make_policy)?;
-    let fingerprint = Fingerprint::of(data, spec, &policies.needs, policies.preprocessing.clone());
+    let mut fingerprint = Fingerprint::of(data, spec, &policies.needs, policies.preprocessing.clone());
+    // Every shard checks every task's premises, so the shards of one run agree (`merge`).
+    progress.note(&format!("checking the premises of {} tasks' init states (LIBERO's settling)", spec.tasks.len()));
+    let premises = premises::of_run(data, tasks, &spec.seeds, spec.episodes_per_task, runner.jobs);
+    fingerprint.premises_sha256 = Some(premises::digest_of_run(&premises));
+    let broken: Vec<String> = premises
+        .iter()
+        .filter_map(|(id, r)| match r {
+            Ok(p) if !p.holds() => Some(format!("{id} ({} facts)", p.failed.len())),
+            _ => None,
+        })
+        .collect();
+    if !broken.is_empty() {
+        progress.warn(&format!(
+            "{} tasks start with a broken premise on some init state: {}; `check --premises --tasks ID` names them",
+            broken.len(),
+            broken.join(", ")
+        ));
+    }
     let Prepared { existing, torn, warnings } = run_dir.prepare(spec, Some(&fingerprint), options.resume)?;
     if torn {
         progress.warn(&format!(

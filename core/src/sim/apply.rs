@@ -20,7 +20,7 @@ impl Env {
                     .iter()
                     .find(|(n, _, _)| *n == "agentview")
                     .expect("every problem class sets agentview");
-                let (p, q) = view.apply(*pos, *quat);
+                let (p, q) = view.compiled_pose(*pos, *quat);
                 // SAFETY: this Env's own model copy (see `edit`).
                 unsafe { edit::set_camera_pose(self.model_ptr(), self.compiled.index.agentview_camera, p, q) };
                 self.forward();

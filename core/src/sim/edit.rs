@@ -54,7 +54,10 @@ pub(crate) unsafe fn set_body_pose(m: *mut mjModel, body: usize, pos: [f64; 3], 
     }
 }
 
-/// Moves camera `id` (LIBERO-Plus's `_setup_camera` writes `model.cam_pos/cam_quat`).
+/// Moves camera `id`. LIBERO-Plus's `_setup_camera` writes the pose into the arena's XML before
+/// compiling; a pose given here must be the compiled one (rounded as written, the quaternion
+/// normalised: `CameraView::compiled_pose`), which is what MuJoCo would have put in `cam_pos` and
+/// `cam_quat`.
 pub(crate) unsafe fn set_camera_pose(m: *mut mjModel, id: usize, pos: [f64; 3], quat: [f64; 4]) {
     unsafe {
         let m = &*m;

@@ -71,6 +71,7 @@ const MJCF: &str = r#"<mujoco model="fixture">
 
 const BDDL: &str = "(define (problem LIBERO_Tabletop_Manipulation) (:language put the bowl on the plate)
     (:fixtures cabinet_1 - wooden_cabinet) (:objects bowl_1 - akita_black_bowl plate_1 - plate)
+    (:init (On bowl_1 plate_1))
     (:goal (And (On bowl_1 plate_1) (Open cabinet_1_drawer_region))))";
 
 fn object(name: &str, category: &str, fixture: bool, joints: &[&str]) -> SceneObject {

@@ -115,6 +115,30 @@ impl State<'_> {
         }
     }
 
+    /// For `On(object, region)` where the region lies on the arena's table or floor (it has no
+    /// parent object): how far the object's origin is outside the region's rectangle, in metres
+    /// (0 inside). `None` for any other atom. Such an atom is a placement of LIBERO's samplers;
+    /// LIBERO's own `On` cannot hold for it (its height test wants the origin at least 4.5 cm
+    /// above a table region's site), so premises read it as this distance instead.
+    pub fn outside_region(&self, atom: &Atom) -> Option<f64> {
+        if atom.predicate != "on" {
+            return None;
+        }
+        let (Some(Arg::Object(a)), Some(Arg::Region(r))) =
+            (resolve(self.cs, &atom.args[0]), resolve(self.cs, &atom.args[1]))
+        else {
+            return None;
+        };
+        if self.cs.index.regions[r].parent.is_some() {
+            return None;
+        }
+        let (p, m) = self.site(r);
+        let size = self.cs.scene.regions[r].size;
+        let d = m * (self.body_pos(a) - p);
+        let out = |v: f64, half: f64| (v.abs() - half).max(0.0);
+        Some(out(d.x, size[0]).hypot(out(d.y, size[1])))
+    }
+
     /// Whether every atom holds (LIBERO's goals are conjunctions).
     pub fn all(&self, atoms: &[Atom]) -> bool {
         atoms.iter().all(|a| self.holds(a))

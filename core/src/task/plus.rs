@@ -172,16 +172,17 @@ impl Name {
         }
     }
 
-    /// The camera view, if the name moves the camera.
-    pub fn camera(&self) -> Option<CameraView> {
+    /// Whether the name moves the camera (its view is not `0_0_100_0_0`).
+    pub fn moves_camera(&self) -> bool {
+        self.view != DEFAULT_VIEW
+    }
+
+    /// The camera view. Every LIBERO-Plus task has one, also at `0_0_100_0_0`: its
+    /// `_setup_camera` always runs `rotate_around_z` and rounds, so even the default agentview
+    /// is written as `0.6586, 0, 1.6104` rather than LIBERO's `0.658613…, 1.61035`.
+    pub fn camera(&self) -> CameraView {
         let [h, v, s, r, p] = self.view.map(f64::from);
-        (self.view != DEFAULT_VIEW).then_some(CameraView {
-            horizontal: h,
-            vertical: v,
-            scale: s / 100.0,
-            yaw: r,
-            pitch: p,
-        })
+        CameraView { horizontal: h, vertical: v, scale: s / 100.0, yaw: r, pitch: p }
     }
 
     /// The sensor noise of `_noise_N`.
@@ -354,7 +355,7 @@ impl Name {
             ),
         };
         let mut variations = Vec::new();
-        variations.extend(self.camera().map(EpisodeVariation::Camera));
+        variations.push(EpisodeVariation::Camera(self.camera()));
         if self.robot_init > 0 {
             let joints = data.joints(self.robot_init).ok_or_else(|| format!("no MountedPanda{}", self.robot_init))?;
             variations
@@ -374,10 +375,11 @@ mod tests {
         let n = Name::parse("pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate_view_0_0_100_2_352_initstate_0").unwrap();
         assert_eq!(n.base, "pick_up_the_black_bowl_between_the_plate_and_the_ramekin_and_place_it_on_the_plate");
         assert_eq!((n.stem.clone(), n.dimension()), (Stem::Base, Dimension::Camera));
-        let c = n.camera().unwrap();
+        let c = n.camera();
         assert_eq!((c.horizontal, c.scale, c.yaw, c.pitch), (0.0, 1.0, 2.0, 352.0));
+        assert!(n.moves_camera());
         let n = Name::parse("KITCHEN_SCENE3_turn_on_the_stove_view_0_0_100_0_0_initstate_479").unwrap();
-        assert_eq!((n.dimension(), n.robot_init, n.camera()), (Dimension::Robot, 479, None));
+        assert_eq!((n.dimension(), n.robot_init, n.moves_camera()), (Dimension::Robot, 479, false));
         let n = Name::parse("turn_on_the_stove_view_0_0_100_0_0_initstate_0_noise_37").unwrap();
         assert_eq!(n.dimension(), Dimension::Noise);
         assert_eq!(n.sensor_noise(), Some(SensorNoise { kind: NoiseKind::Fog, severity: 7 }));

@@ -1,5 +1,6 @@
 //! LIBERO-Plus's camera variation as a pose change: its orbit, scale and in-place turn, each
-//! step rounded as its Python rounds it.
+//! step rounded as its Python rounds it, and the quaternion then normalised as MuJoCo's compiler
+//! normalises the one LIBERO-Plus writes into the XML.
 
 use super::CameraView;
 
@@ -7,8 +8,11 @@ pub(super) fn round4(v: f64) -> f64 {
     (v * 1e4).round() / 1e4
 }
 
-/// Quaternion product `a ⊗ b`, `[w, x, y, z]`.
+/// Quaternion product `a ⊗ b`, `[w, x, y, z]`, with `b` normalised first: LIBERO-Plus composes
+/// through SciPy's `Rotation.from_quat`, which normalises the (rounded) quaternion it is given.
 fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    let norm = b.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let b = b.map(|x| x / norm);
     [
         a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
         a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
@@ -34,6 +38,20 @@ fn rotate(v: [f64; 3], axis: usize, deg: f64) -> [f64; 3] {
 
 fn round_pose(pos: [f64; 3], quat: [f64; 4]) -> ([f64; 3], [f64; 4]) {
     (pos.map(round4), quat.map(round4))
+}
+
+/// MuJoCo's compiler on a quaternion read from XML (`mjuu_normvec(quat, 4)`, `user_util.cc`):
+/// divided by its norm unless that is within `mjEPS` (1e-14) of 1. LIBERO-Plus's quaternions are
+/// rounded to 4 decimals, so their norm is off by up to 4e-4, which left uncorrected makes the
+/// camera frame a non-rotation by as much.
+fn normalized_as_compiled(quat: [f64; 4]) -> [f64; 4] {
+    const MJ_EPS: f64 = 1e-14;
+    let norm2: f64 = quat.iter().map(|x| x * x).sum();
+    if norm2 < MJ_EPS {
+        return quat;
+    }
+    let norm = norm2.sqrt();
+    if (norm - 1.0).abs() > MJ_EPS { quat.map(|x| x / norm) } else { quat }
 }
 
 impl CameraView {
@@ -64,5 +82,12 @@ impl CameraView {
             (pos, quat) = round_pose(pos, qmul(axis_quat(1, -self.pitch), quat));
         }
         (pos, quat)
+    }
+
+    /// The pose the compiled model holds: [`CameraView::apply`]'s, written into the XML as
+    /// LIBERO-Plus's `set_camera` does, with its quaternion normalised by the compiler.
+    pub fn compiled_pose(&self, pos: [f64; 3], quat: [f64; 4]) -> ([f64; 3], [f64; 4]) {
+        let (pos, quat) = self.apply(pos, quat);
+        (pos, normalized_as_compiled(quat))
     }
 }
