@@ -88,7 +88,7 @@ pub fn run(
     // Every shard checks every task's premises, so the shards of one run agree (`merge`).
     progress.note(&format!("checking the premises of {} tasks' init states (LIBERO's settling)", spec.tasks.len()));
     let premises = premises::of_run(data, tasks, &spec.seeds, spec.episodes_per_task, runner.jobs);
-    fingerprint.premises_sha256 = Some(premises::digest_of_run(&premises));
+    fingerprint.premises_sha256 = premises::digest_of_run(&premises);
     let broken: Vec<String> = premises
         .iter()
         .filter_map(|(id, r)| match r {

@@ -161,16 +161,12 @@ pub fn of_run(
     out.into_iter().map(|(_, id, r)| (id, r)).collect()
 }
 
-/// [`digest`] of [`of_run`]'s results, a task that could not be checked as `task error`.
-pub fn digest_of_run(results: &[(String, Result<Premises, String>)]) -> String {
-    let mut h = Sha256::new();
-    for (id, r) in results {
-        match r {
-            Ok(p) => h.update(digest([p])),
-            Err(_) => h.update(format!("{id} error")),
-        }
-    }
-    format!("{:x}", h.finalize())
+/// [`digest`] of [`of_run`]'s results; `None` when some task could not be checked (its data
+/// failed), so that a run whose data is repaired can resume: a fingerprint without a digest is
+/// not compared.
+pub fn digest_of_run(results: &[(String, Result<Premises, String>)]) -> Option<String> {
+    let checked: Option<Vec<&Premises>> = results.iter().map(|(_, r)| r.as_ref().ok()).collect();
+    checked.map(digest)
 }
 
 /// sha256 of premise results, one line per task (`task inits facts` and each failed

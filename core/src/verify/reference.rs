@@ -45,10 +45,39 @@ pub(super) struct Trajectory {
 #[derive(Deserialize)]
 pub(super) struct Record {
     pub(super) task: String,
-    pub(super) model: ModelSize,
-    pub(super) settle: Trajectory,
-    pub(super) replay_actions: Vec<[f64; 7]>,
-    pub(super) replay: Trajectory,
+    /// Python LIBERO's physics: the model's size, settling and the controller replay. All four
+    /// or none: a record of images only (LIBERO-Plus's, whose physics is LIBERO's) has none.
+    #[serde(default)]
+    pub(super) model: Option<ModelSize>,
+    #[serde(default)]
+    pub(super) settle: Option<Trajectory>,
+    #[serde(default)]
+    pub(super) replay_actions: Option<Vec<[f64; 7]>>,
+    #[serde(default)]
+    pub(super) replay: Option<Trajectory>,
+    /// The image PSNR this reference is held to, where stricter than [`super::tolerance::PSNR_DB`]
+    /// (LIBERO-Plus's references, recorded on MuJoCo 3.2.3, are held to 45 dB).
+    #[serde(default)]
+    pub(super) psnr_db: Option<f64>,
+}
+
+/// A record's physics, where it has them.
+pub(super) struct Physics<'a> {
+    pub(super) model: &'a ModelSize,
+    pub(super) settle: &'a Trajectory,
+    pub(super) replay_actions: &'a [[f64; 7]],
+    pub(super) replay: &'a Trajectory,
+}
+
+impl Record {
+    pub(super) fn physics(&self) -> Option<Physics<'_>> {
+        Some(Physics {
+            model: self.model.as_ref()?,
+            settle: self.settle.as_ref()?,
+            replay_actions: self.replay_actions.as_deref()?,
+            replay: self.replay.as_ref()?,
+        })
+    }
 }
 
 #[derive(Deserialize)]
@@ -132,6 +161,16 @@ pub fn references(dir: Option<&Path>) -> Result<Vec<Reference>, VerifyError> {
 /// A reference must have something to compare in every check it claims: steps, the positions
 /// of objects, as many actions as the replay has steps after the first, images of one size.
 fn hollow_check(r: &Record, images: Option<&Images>) -> Result<(), String> {
+    let parts = [r.model.is_some(), r.settle.is_some(), r.replay_actions.is_some(), r.replay.is_some()];
+    let Some(r) = r.physics() else {
+        return match (parts.iter().any(|p| *p), images) {
+            (true, _) => {
+                Err("it records part of `model`, `settle`, `replay_actions` and `replay`: all four or none".into())
+            }
+            (false, Some(_)) => image_sizes(images),
+            (false, None) => Err("it records neither physics nor images: nothing to compare".into()),
+        };
+    };
     for (name, t) in [("settle", &r.settle), ("replay", &r.replay)] {
         if t.steps.is_empty() {
             return Err(format!("`{name}.steps` is empty: nothing to compare"));
@@ -147,6 +186,10 @@ fn hollow_check(r: &Record, images: Option<&Images>) -> Result<(), String> {
             r.replay.steps.len()
         ));
     }
+    image_sizes(images)
+}
+
+fn image_sizes(images: Option<&Images>) -> Result<(), String> {
     if let Some(i) = images {
         let (a, w) = (&i.agentview, &i.wrist);
         if (a.width, a.height) != (w.width, w.height) || a.width != a.height || a.width == 0 {
