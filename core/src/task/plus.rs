@@ -152,7 +152,9 @@ impl Name {
         } else if let Some((base, n)) = trailing_number(&stem_name, "_add_") {
             (base, Stem::Layout(format!("add_{n}")))
         } else if let Some(at) = stem_name.rfind("_level").filter(|&at| stem_name[at..].contains("_sample")) {
-            (stem_name[..at].to_string(), Stem::Layout(stem_name[at + 1..].to_string()))
+            // `X_moved_levelN_sampleM` (185 of its layout tasks) moves X's objects: X is the base.
+            let head = &stem_name[..at];
+            (head.strip_suffix("_moved").unwrap_or(head).to_string(), Stem::Layout(stem_name[at + 1..].to_string()))
         } else {
             (stem_name.clone(), Stem::Base)
         };
@@ -403,6 +405,11 @@ mod tests {
             ("turn_on_the_stove_tb_3", Dimension::Background, "turn_on_the_stove"),
             ("turn_on_the_stove_add_16", Dimension::Layout, "turn_on_the_stove"),
             ("turn_on_the_stove_level3_sample7", Dimension::Layout, "turn_on_the_stove"),
+            (
+                "push_the_plate_to_the_front_of_the_stove_moved_level5_sample2",
+                Dimension::Layout,
+                "push_the_plate_to_the_front_of_the_stove",
+            ),
         ] {
             let n = Name::parse(name).unwrap();
             assert_eq!((n.dimension(), n.base.as_str()), (dim, base), "{name}");
