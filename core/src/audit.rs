@@ -19,7 +19,7 @@ use crate::data::DataRoot;
 use crate::observe::camera::Renderer;
 use crate::run::start::{Start, Started, load, start};
 use crate::sim::Env;
-use crate::task::{Task, plus};
+use crate::task::{Registry, Task, plus};
 use crate::verify::psnr;
 
 /// Below this agentview PSNR against the base, an image has changed.
@@ -97,6 +97,34 @@ pub fn base_id(task: &Task) -> Option<String> {
     }
     let stem = task.bddl.file_stem()?.to_string_lossy().into_owned();
     Some(format!("{}/{}", task.base_suite, stem))
+}
+
+/// A LIBERO task name without robosuite's scene prefix (`KITCHEN_SCENE3_`, `FLOOR_SCENE1_`).
+fn without_scene(name: &str) -> &str {
+    match name.find("SCENE") {
+        Some(at) if name[..at].chars().all(|c| c.is_ascii_uppercase() || c == '_') => {
+            let rest = &name[at + "SCENE".len()..];
+            let digits = rest.chars().take_while(char::is_ascii_digit).count();
+            rest[digits..].strip_prefix('_').unwrap_or(name)
+        }
+        _ => name,
+    }
+}
+
+/// The base task of `task` in `registry`: [`base_id`], or else the task of the base suite with
+/// the same name once scene prefixes are left out (LIBERO-PRO's distractor suites put their
+/// tasks in other scenes: `libero_goal_with_mug/MAIN_TABLE_SCENE1_put_the_bowl_on_the_stove`).
+pub fn base_of(registry: &Registry, task: &Task) -> Result<Task, String> {
+    let id = base_id(task).ok_or_else(|| format!("{} perturbs no LIBERO task", task.id))?;
+    if let Ok(t) = registry.task(&id) {
+        return Ok(t);
+    }
+    let (suite, name) = id.split_once('/').expect("base ids are SUITE/NAME");
+    let tasks = registry.tasks(suite).map_err(|e| e.to_string())?;
+    tasks
+        .into_iter()
+        .find(|t| t.id.rsplit('/').next().is_some_and(|n| without_scene(n) == without_scene(name)))
+        .ok_or_else(|| format!("no task of {suite} is named like {name}, even without scene prefixes"))
 }
 
 /// What a variant changes against its base.
@@ -248,6 +276,13 @@ mod tests {
             libero_prompt: None,
             goal: None,
         }
+    }
+
+    #[test]
+    fn scene_prefixes_are_left_out_of_names() {
+        assert_eq!(without_scene("MAIN_TABLE_SCENE1_put_the_bowl_on_the_stove"), "put_the_bowl_on_the_stove");
+        assert_eq!(without_scene("KITCHEN_SCENE10_close_the_top_drawer"), "close_the_top_drawer");
+        assert_eq!(without_scene("put_the_bowl_on_the_stove"), "put_the_bowl_on_the_stove");
     }
 
     #[test]

@@ -186,9 +186,8 @@ fn check_premises(loaded: &Loaded, inits: Option<usize>) -> Result<Checked> {
 
 fn check_audit(registry: &Registry, task: &Task) -> Result<Checked> {
     let claim = Claim::of(task).expect("filtered");
-    let base_id = audit::base_id(task).expect("filtered");
-    let base =
-        registry.task(&base_id).map_err(|e| CliError::new(Class::Failed, format!("its base task {base_id}: {e}")))?;
+    let base = audit::base_of(registry, task).map_err(|e| CliError::new(Class::Failed, e))?;
+    let base_id = base.id.clone();
     let data = DataRoot::locate()?;
     let a = audit::audit(&data, task, &base, claim).map_err(|e| CliError::new(Class::Failed, e))?;
     let c = &a.changes;

@@ -41,8 +41,10 @@ fn row(r: &TaskResult) -> String {
         (None, Some(_)) => "same",
         (None, None) => "–",
     };
+    let premises =
+        if r.premises_broken.is_empty() { "hold".to_string() } else { format!("{} broken", r.premises_broken.len()) };
     format!(
-        "| {} | {model} | {} | {} | {} | {} | {} | {} | {status} |",
+        "| {} | {model} | {} | {} | {} | {} | {premises} | {} | {} | {status} |",
         r.task,
         m(r.settle_objects_m),
         m(r.controller_eef_m),
@@ -79,11 +81,11 @@ pub fn exec(args: Args) -> Result<()> {
         Err(e) => eprintln!("  {e}"),
     });
     println!(
-        "| task | model | settling: objects (m) | controller: end effector (m) | controller: objects (m) | verdicts differing | agentview PSNR (dB) / SSIM | wrist PSNR (dB) / SSIM | |"
+        "| task | model | settling: objects (m) | controller: end effector (m) | controller: objects (m) | verdicts differing | premises (init 0) | agentview PSNR (dB) / SSIM | wrist PSNR (dB) / SSIM | |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     println!(
-        "| tolerance | same | ≤ {} | ≤ {} | ≤ {} | 0 | ≥ {} / ≥ {} | ≥ {} / ≥ {} | |",
+        "| tolerance | same | ≤ {} | ≤ {} | ≤ {} | 0 | hold | ≥ {} / ≥ {} (LIBERO-Plus: 45) | ≥ {} / ≥ {} | |",
         m(Some(tolerance::POSITION_M)),
         m(Some(tolerance::POSITION_M)),
         m(Some(tolerance::POSITION_M)),

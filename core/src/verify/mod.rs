@@ -9,6 +9,7 @@
 //!   pose LIBERO drew at reset;
 //! - the controller: the end effector and objects under a fixed OSC_POSE action sequence;
 //! - the predicates: the success verdict at every step of both;
+//! - the premises: the BDDL's `:init` facts after init state 0 settles (`run::premises`);
 //! - the images: the agentview and wrist renders of init state 0, with the fixture poses LIBERO
 //!   drew, against `OffScreenRenderEnv`'s (PSNR and SSIM).
 //!
@@ -67,6 +68,9 @@ pub struct TaskResult {
     pub wrist: Option<(f64, f64)>,
     /// The PSNR the images are held to: [`tolerance::PSNR_DB`] unless the reference asks more.
     pub psnr_db: f64,
+    /// The BDDL's `:init` facts that do not hold once init state 0 has settled
+    /// (`run::premises`); any is drift.
+    pub premises_broken: Vec<String>,
 }
 
 impl TaskResult {
@@ -86,6 +90,9 @@ impl TaskResult {
             {
                 d.push(format!("{what} {v:.2e} m from Python LIBERO's (tolerance {:.0e} m)", tolerance::POSITION_M));
             }
+        }
+        if !self.premises_broken.is_empty() {
+            d.push(format!("premises broken after settling init state 0: {}", self.premises_broken.join(", ")));
         }
         if let Some(n) = self.verdicts_differ.filter(|n| *n > 0) {
             d.push(format!("success verdict differs at {n} steps"));
@@ -125,6 +132,8 @@ pub fn check(data: &DataRoot, reference: &Reference) -> Result<TaskResult, Verif
         settle = Some(replay(&scene, &states, p.settle, &dummy).map_err(fail)?);
         moved = Some(replay(&scene, &states, p.replay, p.replay_actions).map_err(fail)?);
     }
+    let premises = crate::run::premises::check(&mut Env::new(scene.clone()), &states, &task, &[0])
+        .map_err(|e| fail(e.to_string()))?;
     let (mut agentview, mut wrist) = (None, None);
     if let Some(images) = &reference.images {
         let (a, w) = render(&scene, &states, &task, images).map_err(fail)?;
@@ -141,6 +150,7 @@ pub fn check(data: &DataRoot, reference: &Reference) -> Result<TaskResult, Verif
         agentview,
         wrist,
         psnr_db: r.psnr_db.unwrap_or(tolerance::PSNR_DB).max(tolerance::PSNR_DB),
+        premises_broken: premises.failed.iter().map(|f| format!("{} ({})", f.fact, f.detail)).collect(),
     })
 }
 
