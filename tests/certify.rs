@@ -54,4 +54,5 @@ fn the_audit_passes_a_camera_variant_and_names_a_prompt_that_differs() {
     // its base's, and the audit says so.
     assert!(!r[2]["ok"].as_bool().unwrap(), "{}", r[2]);
     assert!(r[2]["problems"][0].as_str().unwrap().starts_with("leak: its BDDL prompt differs"), "{}", r[2]);
+    assert_eq!(r[2]["case_only"], true, "{}", r[2]);
 }

@@ -141,6 +141,8 @@ pub struct Changes {
     /// The BDDL prompt and LIBERO's `task.language`, where they differ from the base's.
     pub prompt: Option<String>,
     pub libero_prompt: Option<String>,
+    /// Whether the prompts that differ differ only in letter case.
+    pub case_only: bool,
     /// The goal, where it differs.
     pub goal: Option<String>,
 }
@@ -206,6 +208,8 @@ pub fn audit(data: &DataRoot, variant: &Task, base: &Task, claim: Claim) -> Resu
         objects_differ,
         prompt: differs(&vs.info.instruction, &bs.info.instruction),
         libero_prompt: differs(&vs.info.libero_language, &bs.info.libero_language),
+        case_only: vs.info.instruction.to_lowercase() == bs.info.instruction.to_lowercase()
+            && vs.info.libero_language.to_lowercase() == bs.info.libero_language.to_lowercase(),
         goal: differs(&goal_of(&venv), &goal_of(&benv)),
     };
     // A variant with init states of its own (LIBERO-PRO's) starts its arm and objects from
@@ -241,7 +245,8 @@ pub fn problems(claim: Claim, c: &Changes, same_start: bool, prompts: &[&str]) -
     if !matches!(claim, Claim::Prompt | Claim::Goal) {
         for (which, p) in [("BDDL", &c.prompt), ("LIBERO", &c.libero_prompt)] {
             if let Some(p) = p {
-                out.push(format!("leak: its {which} prompt differs from the base's: \"{p}\""));
+                let case = if c.case_only { " only in letter case" } else { "" };
+                out.push(format!("leak: its {which} prompt differs from the base's{case}: \"{p}\""));
             }
         }
     }
@@ -274,6 +279,7 @@ mod tests {
             objects_differ: vec![],
             prompt: None,
             libero_prompt: None,
+            case_only: false,
             goal: None,
         }
     }

@@ -208,7 +208,7 @@ fn check_audit(registry: &Registry, task: &Task) -> Result<Checked> {
         json: serde_json::json!({
             "base": base_id, "claim": claim.describe(), "image_db": c.image_db, "joints_rad": c.joints_rad,
             "objects_m": c.objects_m, "objects_differ": c.objects_differ, "prompt": c.prompt,
-            "libero_prompt": c.libero_prompt, "goal_changed": c.goal.is_some(), "problems": a.problems,
+            "libero_prompt": c.libero_prompt, "case_only": c.case_only, "goal_changed": c.goal.is_some(), "problems": a.problems,
         }),
     })
 }
