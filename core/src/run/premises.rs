@@ -29,7 +29,7 @@ pub const SETTLE_STEPS: u32 = 10;
 /// where LIBERO's sampler put the object, not a state LIBERO's `On` can confirm (its height test
 /// wants the origin 4.5 cm above the region's site), so it is read as a distance: over LIBERO's
 /// 130 tasks × 50 states, 99.9 % of placed objects settle within 2.1 cm of their region, and
-/// those beyond 5 cm are the states where an object is thrown (`docs/src/parity.md`).
+/// those beyond 5 cm are the states where an object is thrown (`docs/src/certify.md`).
 pub const PLACEMENT_SLACK_M: f64 = 0.05;
 
 /// Why premises could not be checked (not a finding: the task did not get that far).
@@ -72,9 +72,9 @@ impl Premises {
     }
 }
 
-/// The start of init state `init` that premises are read from: the evaluation's first start of
-/// it (seed 0, episode `init`), so a check and a run see the same fixture placement.
-pub fn start_of(task: &Task, init: usize) -> Start {
+/// The start of init state `init` that premises are read from: on the random stream of seed 0's
+/// episode `init` (fixture placement), the same for a check and for every run's digest.
+fn start_of(task: &Task, init: usize) -> Start {
     Start { init, variant: 0, stream: episode_seed(&task.id, 0, init), ..Start::default() }
 }
 
