@@ -63,7 +63,7 @@ pub fn exec(args: Args) -> Result<()> {
     if args.inits == Some(0) {
         return Err(CliError::usage("--inits must be at least 1"));
     }
-    let tasks: Vec<_> = if args.tasks.is_empty() {
+    let mut tasks: Vec<_> = if args.tasks.is_empty() {
         selected_tasks(&args.suite, &args.sample, args.embodiment.as_deref())?
             .into_iter()
             .filter(|t| args.filter.as_deref().is_none_or(|f| t.id.contains(f)))
@@ -71,10 +71,16 @@ pub fn exec(args: Args) -> Result<()> {
     } else {
         args.tasks.iter().map(|id| find_task(id, None, args.embodiment.as_deref())).collect::<Result<_>>()?
     };
-    let mut tasks = tasks;
     if args.audit {
+        let auditable = |t: &Task| Claim::of(t).is_some() && audit::base_id(t).is_some();
+        if let Some(t) = tasks.iter().find(|t| !args.tasks.is_empty() && !auditable(t)) {
+            return Err(CliError::usage(format!(
+                "--tasks: '{}' varies nothing (a LIBERO task) or perturbs no LIBERO task: nothing to audit",
+                t.id
+            )));
+        }
         let all = tasks.len();
-        tasks.retain(|t| Claim::of(t).is_some() && audit::base_id(t).is_some());
+        tasks.retain(auditable);
         if tasks.len() < all {
             eprintln!(
                 "{} of {all} tasks vary nothing (LIBERO's own) or perturb no LIBERO task: not audited",

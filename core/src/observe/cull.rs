@@ -59,7 +59,7 @@ pub(crate) fn reflects(scn: &mjvScene, geoms: &[mjvGeom]) -> bool {
 /// in it (LIBERO-Plus's shifted cameras see the floor in the shadow of geoms they do not see).
 pub(crate) fn casts_shadows(scn: &mjvScene) -> bool {
     scn.flags[mjtRndFlag::mjRND_SHADOW as usize] != 0
-        && scn.lights[..scn.nlight.max(0) as usize].iter().any(|l| l.castshadow != 0)
+        && scn.lights[..scn.nlight.clamp(0, scn.lights.len() as i32) as usize].iter().any(|l| l.castshadow != 0)
 }
 
 /// Removes from `scn` the geoms outside its camera's view, keeping the order of the rest.

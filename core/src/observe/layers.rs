@@ -146,7 +146,7 @@ impl Layers {
             || scn.enabletransform != 0
             || scn.stereo != 0
             || flag(mjtRndFlag::mjRND_SEGMENT)
-            || (flag(mjtRndFlag::mjRND_SHADOW) && con.shadowFBO != 0 && lights.iter().any(|l| l.castshadow != 0))
+            || (con.shadowFBO != 0 && cull::casts_shadows(scn))
             || cull::reflects(scn, geoms)
             || geoms.iter().any(|g| translucent(g) || behind(g))
         {

@@ -197,7 +197,7 @@ mod tests {
         let s = spec(Some(Shard { index: k, count: 3 }));
         let dir = root.join(format!("shard-{k}"));
         let run = RunDir::new(&dir);
-        run.prepare(&s, None, false).unwrap();
+        run.prepare(&s, || None, false).unwrap();
         let mut a = run.appender().unwrap();
         for c in Grid::new(&s).cells().skip(skip) {
             a.append(&outcome(&c.task.id, c.seed, c.episode)).unwrap();
@@ -239,7 +239,7 @@ mod tests {
         let a = shard(&root, 1, 0);
         let other = root.join("other");
         RunDir::new(&other)
-            .prepare(&RunSpec { replan: 8, ..spec(Some(Shard { index: 2, count: 3 })) }, None, false)
+            .prepare(&RunSpec { replan: 8, ..spec(Some(Shard { index: 2, count: 3 })) }, || None, false)
             .unwrap();
         let err = merge(&root.join("m1"), &[a.clone(), other]).unwrap_err().to_string();
         assert!(err.contains("not a shard of the same run") && err.contains("replan 5 there, 8 now"), "{err}");

@@ -202,40 +202,41 @@ impl RunDir {
     /// Checks the directory against `spec` and `fingerprint`, writes `run.json`, moves a torn
     /// last line of `episodes.jsonl` aside (to [`TORN_FILE`], so nothing is ever appended to a
     /// fragment) and returns the episodes recorded so far (only with `resume`; results of any
-    /// other run, or of the same run on another simulator, data or protocol, are refused).
+    /// other run, or of the same run on another simulator, data or protocol, are refused). The
+    /// fingerprint is asked for only once the folder is known to be this run's to write (it may
+    /// take a while: `eval` checks its tasks' premises), so a wrong `--out` is refused at once.
     pub fn prepare(
         &self,
         spec: &RunSpec,
-        fingerprint: Option<&Fingerprint>,
+        fingerprint: impl FnOnce() -> Option<Fingerprint>,
         resume: bool,
     ) -> Result<Prepared, RunDirError> {
         fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
         let run_path = self.dir.join(RUN_FILE);
         let (lines, torn) = self.lines()?;
-        let mut warnings = Vec::new();
-        if run_path.exists() {
-            let old = self.run_file()?;
-            if &old.spec != spec {
-                return Err(RunDirError::Mismatch(self.dir.clone(), differences(&old.spec, spec)));
-            }
-            if let (Some(a), Some(b)) = (&old.fingerprint, fingerprint) {
-                let d = a.differences(b);
-                if !d.results.is_empty() {
-                    return Err(RunDirError::Drift(self.dir.clone(), d.results.join("; ")));
-                }
-                warnings = d.project;
-            }
-            if (!lines.is_empty() || torn) && !resume {
-                return Err(RunDirError::Exists(self.dir.clone()));
-            }
-        } else if !lines.is_empty() || torn {
+        let old = if run_path.exists() { Some(self.run_file()?) } else { None };
+        if let Some(old) = &old
+            && &old.spec != spec
+        {
+            return Err(RunDirError::Mismatch(self.dir.clone(), differences(&old.spec, spec)));
+        }
+        if (!lines.is_empty() || torn) && (old.is_none() || !resume) {
             return Err(RunDirError::Exists(self.dir.clone()));
+        }
+        let fingerprint = fingerprint();
+        let mut warnings = Vec::new();
+        if let (Some(a), Some(b)) = (old.and_then(|o| o.fingerprint), &fingerprint) {
+            let d = a.differences(b);
+            if !d.results.is_empty() {
+                return Err(RunDirError::Drift(self.dir.clone(), d.results.join("; ")));
+            }
+            warnings = d.project;
         }
         if torn {
             self.set_torn_aside()?;
         }
         let existing = self.records(spec)?;
-        self.write_spec(spec, fingerprint)?;
+        self.write_spec(spec, fingerprint.as_ref())?;
         Ok(Prepared { existing, torn, warnings })
     }
 
@@ -391,19 +392,19 @@ mod tests {
     #[test]
     fn a_torn_last_line_is_moved_aside_and_never_appended_to() {
         let run = dir("torn");
-        assert!(run.prepare(&spec(), None, false).unwrap().existing.is_empty());
+        assert!(run.prepare(&spec(), || None, false).unwrap().existing.is_empty());
         let r = EpisodeResult::failed("t", 0, 0, 3, EpisodeError::new(ErrorKind::Connection, "down"));
         run.appender().unwrap().append(&r).unwrap();
         append_raw(&run, b"{\"task\": \"t\", \"se");
         // Readers leave the torn line out; the kind is in the record.
         assert_eq!(run.episodes().unwrap(), vec![r.clone()]);
         assert!(serde_json::to_string(&r).unwrap().contains("\"error_kind\":\"connection\""));
-        assert!(matches!(run.prepare(&spec(), None, false), Err(RunDirError::Exists(_))));
+        assert!(matches!(run.prepare(&spec(), || None, false), Err(RunDirError::Exists(_))));
         assert!(matches!(RunDir::new(&run.dir.join("nothing")).spec(), Err(RunDirError::NotARun(_))));
-        let err = run.prepare(&RunSpec { seeds: vec![1], ..spec() }, None, true).err().unwrap().to_string();
+        let err = run.prepare(&RunSpec { seeds: vec![1], ..spec() }, || None, true).err().unwrap().to_string();
         assert!(err.contains("seeds [0] there, [1] now"), "{err}");
         // Resuming moves the fragment aside, so the next record starts on a line of its own.
-        let Prepared { existing, torn, .. } = run.prepare(&spec(), None, true).unwrap();
+        let Prepared { existing, torn, .. } = run.prepare(&spec(), || None, true).unwrap();
         assert!(torn && existing == vec![r]);
         assert_eq!(fs::read_to_string(run.dir.join(TORN_FILE)).unwrap(), "{\"task\": \"t\", \"se\n");
         run.appender().unwrap().append(&done(1, true)).unwrap();
@@ -414,7 +415,7 @@ mod tests {
     #[test]
     fn later_records_supersede_not_run_ones_and_conflicts_are_refused() {
         let run = dir("dups");
-        run.prepare(&spec(), None, false).unwrap();
+        run.prepare(&spec(), || None, false).unwrap();
         let mut a = run.appender().unwrap();
         a.append(&EpisodeResult::failed("t", 0, 0, 0, EpisodeError::new(ErrorKind::Timeout, "slow"))).unwrap();
         a.append(&done(0, true)).unwrap();
@@ -442,7 +443,7 @@ mod tests {
     #[test]
     fn a_full_disk_is_an_error_that_loses_nothing_written_before() {
         let run = dir("full");
-        run.prepare(&spec(), None, false).unwrap();
+        run.prepare(&spec(), || None, false).unwrap();
         run.appender().unwrap().append(&done(0, true)).unwrap();
         // /dev/full fails every write with ENOSPC, as a full disk does.
         let mut full = Appender {
@@ -451,7 +452,7 @@ mod tests {
         };
         let err = full.append(&done(1, true)).unwrap_err().to_string();
         assert!(err.starts_with("/dev/full: ") && err.contains("No space left"), "{err}");
-        let Prepared { existing, torn, .. } = run.prepare(&spec(), None, true).unwrap();
+        let Prepared { existing, torn, .. } = run.prepare(&spec(), || None, true).unwrap();
         assert_eq!((existing, torn), (vec![done(0, true)], false));
         fs::remove_dir_all(&run.dir).unwrap();
     }

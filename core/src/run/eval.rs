@@ -84,26 +84,29 @@ pub fn run(
     let _lock = run_dir.lock()?;
     let runner = Runner { data, spec, jobs: options.jobs.max(1), stop_on_error: options.stop_on_error };
     let policies = runner.connect(make_policy)?;
-    let mut fingerprint = Fingerprint::of(data, spec, &policies.needs, policies.preprocessing.clone());
-    // Every shard checks every task's premises, so the shards of one run agree (`merge`).
-    progress.note(&format!("checking the premises of {} tasks' init states (LIBERO's settling)", spec.tasks.len()));
-    let premises = premises::of_run(data, tasks, &spec.seeds, spec.episodes_per_task, runner.jobs);
-    fingerprint.premises_sha256 = premises::digest_of_run(&premises);
-    let broken: Vec<String> = premises
-        .iter()
-        .filter_map(|(id, r)| match r {
-            Ok(p) if !p.holds() => Some(format!("{id} ({} facts)", p.failed.len())),
-            _ => None,
-        })
-        .collect();
-    if !broken.is_empty() {
-        progress.warn(&format!(
-            "{} tasks start with a broken premise on some init state: {}; `check --premises --tasks ID` names them",
-            broken.len(),
-            broken.join(", ")
-        ));
-    }
-    let Prepared { existing, torn, warnings } = run_dir.prepare(spec, Some(&fingerprint), options.resume)?;
+    let fingerprint = || {
+        let mut fingerprint = Fingerprint::of(data, spec, &policies.needs, policies.preprocessing.clone());
+        // Every shard checks every task's premises, so the shards of one run agree (`merge`).
+        progress.note(&format!("checking the premises of {} tasks' init states (LIBERO's settling)", spec.tasks.len()));
+        let premises = premises::of_run(data, tasks, &spec.seeds, spec.episodes_per_task, runner.jobs);
+        fingerprint.premises_sha256 = premises::digest_of_run(&premises);
+        let broken: Vec<String> = premises
+            .iter()
+            .filter_map(|(id, r)| match r {
+                Ok(p) if !p.holds() => Some(format!("{id} ({} facts)", p.failed.len())),
+                _ => None,
+            })
+            .collect();
+        if !broken.is_empty() {
+            progress.warn(&format!(
+                "{} tasks start with a broken premise on some init state: {}; `check --premises --tasks ID` names them",
+                broken.len(),
+                broken.join(", ")
+            ));
+        }
+        Some(fingerprint)
+    };
+    let Prepared { existing, torn, warnings } = run_dir.prepare(spec, fingerprint, options.resume)?;
     if torn {
         progress.warn(&format!(
             "{}: its last line was torn (a crash or a full disk mid-write); moved it to {}",

@@ -174,11 +174,6 @@ impl Name {
         }
     }
 
-    /// Whether the name moves the camera (its view is not `0_0_100_0_0`).
-    pub fn moves_camera(&self) -> bool {
-        self.view != DEFAULT_VIEW
-    }
-
     /// The camera view. Every LIBERO-Plus task has one, also at `0_0_100_0_0`: its
     /// `_setup_camera` always runs `rotate_around_z` and rounds, so even the default agentview
     /// is written as `0.6586, 0, 1.6104` rather than LIBERO's `0.658613…, 1.61035`.
@@ -379,9 +374,9 @@ mod tests {
         assert_eq!((n.stem.clone(), n.dimension()), (Stem::Base, Dimension::Camera));
         let c = n.camera();
         assert_eq!((c.horizontal, c.scale, c.yaw, c.pitch), (0.0, 1.0, 2.0, 352.0));
-        assert!(n.moves_camera());
+        assert_ne!(n.view, DEFAULT_VIEW);
         let n = Name::parse("KITCHEN_SCENE3_turn_on_the_stove_view_0_0_100_0_0_initstate_479").unwrap();
-        assert_eq!((n.dimension(), n.robot_init, n.moves_camera()), (Dimension::Robot, 479, false));
+        assert_eq!((n.dimension(), n.robot_init, n.view), (Dimension::Robot, 479, DEFAULT_VIEW));
         let n = Name::parse("turn_on_the_stove_view_0_0_100_0_0_initstate_0_noise_37").unwrap();
         assert_eq!(n.dimension(), Dimension::Noise);
         assert_eq!(n.sensor_noise(), Some(SensorNoise { kind: NoiseKind::Fog, severity: 7 }));
