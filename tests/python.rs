@@ -89,8 +89,14 @@ fn the_wheel_is_a_drop_in_for_libero_loops() {
     let task = "libero_object/pick_up_the_alphabet_soup_and_place_it_in_the_basket";
     let venv = installed();
     let dir = tmp("python-drop-in");
-    // The command line's view of the same episode: init state 0's image, and a trace of actions.
-    let o = bin().args(["render", "--task", task, "--size", "64", "--out"]).arg(dir.join("render")).output().unwrap();
+    // The command line's view of the same episode: init state 0's image, and a trace of actions,
+    // with the stream of eval's seed 0, episode 0 (what `env.seed(0)` and a first reset start).
+    let stream = libero_core::run::start::episode_seed(task, 0, 0).to_string();
+    let o = bin()
+        .args(["render", "--task", task, "--size", "64", "--seed", &stream, "--out"])
+        .arg(dir.join("render"))
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let mut actions: Vec<[f64; 7]> = vec![[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]; 10];
     actions.extend((0..20).map(|i| {
@@ -100,7 +106,9 @@ fn the_wheel_is_a_drop_in_for_libero_loops() {
     std::fs::write(dir.join("actions.json"), serde_json::to_string(&actions).unwrap()).unwrap();
     let spec = format!("replay:{}", dir.join("actions.json").display());
     let o = bin()
-        .args(["rollout", "--task", task, "--policy", &spec, "--wait", "0", "--size", "64", "--trace"])
+        .args([
+            "rollout", "--task", task, "--policy", &spec, "--wait", "0", "--size", "64", "--seed", &stream, "--trace",
+        ])
         .arg(dir.join("trace.jsonl"))
         .output()
         .unwrap();
@@ -123,6 +131,7 @@ fn the_wheel_is_a_drop_in_for_libero_loops() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
         out.contains("equal to rollout's")
+            && out.contains("equal those read at once")
             && out.contains("check_env passes")
             && out.contains("2 serial envs")
             && out.contains("CLI's message"),
@@ -172,47 +181,42 @@ impl Drop for Server {
     }
 }
 
+/// LIBERO's prompt differs from this task's BDDL text in words, not only in letter case.
+const OPENPI_TASK: (&str, &str) = ("libero_goal/put_the_wine_bottle_on_top_of_the_cabinet", "2");
+
 #[test]
-fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
-    let task = "libero_goal/put_the_bowl_on_the_plate";
+fn a_libero_script_runs_unchanged_through_the_launcher_and_sends_what_eval_sends() {
+    let (task, index) = OPENPI_TASK;
     let venv = installed();
     let dir = tmp("python-openpi");
     let theirs = Server::start(&venv, dir.join("eval.jsonl"));
     let o = bin()
-        .args([
-            "eval",
-            "--suite",
-            "libero_goal",
-            "--tasks",
-            task,
-            "--episodes",
-            "1",
-            "--seeds",
-            "0",
-            "--max-steps",
-            "10",
-            "--jobs",
-            "1",
-            "--out",
-        ])
+        .args(["eval", "--suite", "libero_goal", "--tasks", task, "--episodes", "1", "--seeds", "0"])
+        .args(["--max-steps", "10", "--jobs", "1", "--out"])
         .arg(dir.join("run"))
-        .args(["--policy", &format!("openpi:ws://127.0.0.1:{}", theirs.1)])
+        .args(["--policy", &format!("openpi:ws://127.0.0.1:{}?prompt=libero", theirs.1)])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let ours = Server::start(&venv, dir.join("python.jsonl"));
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/openpi_loop.py");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/libero_main.py");
     let o = Command::new(venv.join("bin").join("python"))
+        .args(["-m", "libero_integral.as_libero", "--tasks", index])
         .arg(script)
-        .args([task, &ours.1.to_string(), "10"])
+        .args(["--port", &ours.1.to_string(), "--task-suite-name", "libero_goal", "--seed", "0", "--max-steps", "10"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+    let totals: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).lines().last().unwrap()).unwrap();
+    assert_eq!(totals["episodes"], 1, "--tasks keeps one task of the suite: {totals}");
+    assert_eq!(totals["video_frames"], 20, "agentview read after every step, wait steps included: {totals}");
     let (a, b) = (theirs.requests(), ours.requests());
     assert_eq!(a.len(), 2, "10 steps, replanning every 5");
     assert_eq!(a.len(), b.len());
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         assert_eq!(x["prompt"], y["prompt"], "request {i}");
+        assert_eq!(x["prompt"]["value"], "put the wine bottle on top of the cabinet", "LIBERO's task.language");
         for image in ["observation/image", "observation/wrist_image"] {
             assert_eq!(x[image]["sha256"], y[image]["sha256"], "request {i}: {image} byte for byte");
         }
@@ -224,6 +228,13 @@ fn openpi_s_libero_loop_on_the_wheel_sends_what_eval_sends() {
             assert!((u.as_f64().unwrap() - v.as_f64().unwrap()).abs() < 1e-9, "request {i}: state {s:?} vs {t:?}");
         }
     }
+    // Bad input to the launcher: one line and exit 2.
+    let o = Command::new(venv.join("bin").join("python"))
+        .args(["-m", "libero_integral.as_libero", "--tasks", "x", "nope.py"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).starts_with("as_libero: --tasks takes task indices"), "{}", stderr(&o));
 }
 
 #[test]

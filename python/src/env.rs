@@ -1,15 +1,27 @@
 //! `Env`: one task's environment for Python.
 
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
-use crate::episode::Episode;
+use crate::episode::{Episode, Frame as Captured};
 use crate::obs::to_dict;
-use crate::{Result, broken};
 
 /// One task's environment for Python.
 #[pyclass(unsendable, module = "libero_integral._native")]
 pub struct Env(Episode);
+
+/// What the cameras saw at one observation, drawn by `Env.draw` when a script reads an image.
+#[pyclass(frozen, module = "libero_integral._native")]
+pub struct Frame(Captured);
+
+#[pymethods]
+impl Frame {
+    /// The cameras it holds.
+    #[getter]
+    fn cameras(&self) -> Vec<String> {
+        self.0.0.iter().map(|(c, _)| c.clone()).collect()
+    }
+}
 
 #[pymethods]
 impl Env {
@@ -31,7 +43,8 @@ impl Env {
 
     /// Starts an episode from stored init state `init`, or from `state` (a row in LIBERO's
     /// `[time, qpos, qvel]` layout, as LIBERO's `set_init_state` takes it), with the episode
-    /// stream `seed` and variant-pool entry `variant`; returns the first observation.
+    /// stream `seed` and variant-pool entry `variant`; returns the first observation (without
+    /// images) and its [`Frame`].
     #[pyo3(signature = (init=0, state=None, seed=0, variant=0))]
     fn start<'py>(
         &mut self,
@@ -40,16 +53,24 @@ impl Env {
         state: Option<Vec<f64>>,
         seed: u64,
         variant: usize,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<(Bound<'py, PyDict>, Frame)> {
         let obs = self.0.start(init, state, seed, variant)?;
-        to_dict(py, &obs)
+        Ok((to_dict(py, &obs)?, Frame(self.0.frame.clone())))
     }
 
-    /// One control step (25 physics substeps) with a 7-D action; returns the observation and
-    /// whether the goal holds.
-    fn step<'py>(&mut self, py: Python<'py>, action: Vec<f64>) -> PyResult<(Bound<'py, PyDict>, bool)> {
+    /// One control step (25 physics substeps) with a 7-D action; returns the observation
+    /// (without images), whether the goal holds, and the observation's [`Frame`].
+    fn step<'py>(&mut self, py: Python<'py>, action: Vec<f64>) -> PyResult<(Bound<'py, PyDict>, bool, Frame)> {
         let (obs, success) = self.0.step(&action)?;
-        Ok((to_dict(py, &obs)?, success))
+        Ok((to_dict(py, &obs)?, success, Frame(self.0.frame.clone())))
+    }
+
+    /// Camera `camera` (`agentview`, `wrist`) of `frame` as robosuite returns it (bottom row
+    /// first, `size × size × 3` bytes): the image of that frame's moment, bit for bit the one
+    /// drawn right away, whatever steps came since.
+    fn draw<'py>(&mut self, py: Python<'py>, frame: &Frame, camera: &str) -> PyResult<Bound<'py, PyBytes>> {
+        let image = self.0.draw(&frame.0, camera)?;
+        Ok(PyBytes::new(py, &image))
     }
 
     /// Whether every atom of the task's goal holds now (LIBERO's `_check_success`).
@@ -59,8 +80,7 @@ impl Env {
 
     /// The task's stored init states, one row per state in LIBERO's layout.
     fn init_states(&self) -> PyResult<Vec<Vec<f64>>> {
-        let s = &self.0.states;
-        Ok((0..s.rows).map(|i| s.row(i).map(<[f64]>::to_vec).map_err(broken)).collect::<Result<_>>()?)
+        Ok(crate::episode::rows(&self.0.states)?)
     }
 
     #[getter]

@@ -1,16 +1,15 @@
 //! One task's environment: its compiled scene, stored init states, renderer and the episode, on
 //! the core's episode start and step; what `Env` and each `VecEnv` worker own.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use libero_core::observe::camera::Renderer;
+use libero_core::observe::camera::{Capture, Renderer};
 use libero_core::observe::tracks::Tracker;
 use libero_core::run::{Start, Started};
 use libero_core::scene::EmbodimentSpec;
 use libero_core::sim::{Env as SimEnv, EnvError, InitStates, predicates};
 use libero_core::task::{Registry, Task};
-use libero_interface::{RgbImage, View};
+use libero_interface::View;
 
 use crate::obs::Obs;
 use crate::{Result, bad, broken, data};
@@ -27,6 +26,11 @@ pub(crate) fn find_task(id: &str, suite: Option<&str>, embodiment: Option<&str>)
     Ok(task)
 }
 
+/// Init states as rows of LIBERO's `[time, qpos, qvel]` layout.
+pub(crate) fn rows(states: &InitStates) -> Result<Vec<Vec<f64>>> {
+    (0..states.rows).map(|i| states.row(i).map(<[f64]>::to_vec).map_err(broken)).collect()
+}
+
 /// One task's environment: its compiled scene, stored init states, renderer and the episode.
 pub(crate) struct Episode {
     pub(crate) task: Task,
@@ -37,9 +41,14 @@ pub(crate) struct Episode {
     pub(crate) size: usize,
     pub(crate) tracker: Option<Tracker>,
     pub(crate) started: Option<Started>,
-    /// The cameras as rendered at the last step's observation substep.
-    pub(crate) images: BTreeMap<String, RgbImage>,
+    /// What the cameras saw at the last observation substep, drawn when asked for.
+    pub(crate) frame: Frame,
 }
+
+/// What each camera saw at one observation substep ([`Capture`]s), drawn when an image is read:
+/// a step whose images nobody reads costs physics only.
+#[derive(Clone, Default)]
+pub(crate) struct Frame(pub(crate) Arc<Vec<(String, Capture)>>);
 
 /// An object's pose in the gripper's frame, as robosuite's `obj_to_eef_pos`/`_quat` sensors give it
 /// (`pose_in_A_to_pose_in_B(obj_pose, pose_inv(eef_pose))`); quaternions wxyz here, the rotation's
@@ -93,25 +102,39 @@ impl Episode {
         let env = SimEnv::new(Arc::new(scene));
         let renderer = if cameras.is_empty() { None } else { Some(Renderer::new(&env, size).map_err(broken)?) };
         let tracker = if tracks { Some(Tracker::new(&env, size).map_err(broken)?) } else { None };
-        Ok(Episode { task, states, env, renderer, cameras, size, tracker, started: None, images: BTreeMap::new() })
+        Ok(Episode { task, states, env, renderer, cameras, size, tracker, started: None, frame: Frame::default() })
     }
 
-    fn render(&mut self) -> Result<()> {
-        let Some(r) = self.renderer.as_mut() else { return Ok(()) };
-        for cam in &self.cameras {
-            self.images.insert(cam.clone(), r.render(&mut self.env, cam).map_err(broken)?);
+    /// What the cameras see now.
+    fn capture(renderer: &mut Option<Renderer>, cameras: &[String], env: &mut SimEnv) -> Result<Frame> {
+        let Some(r) = renderer.as_mut() else { return Ok(Frame::default()) };
+        let captures =
+            cameras.iter().map(|c| Ok((c.clone(), r.capture(env, c).map_err(broken)?))).collect::<Result<_>>()?;
+        Ok(Frame(Arc::new(captures)))
+    }
+
+    /// Camera `name` of `frame`, as MuJoCo renders it (robosuite's images, bottom row first).
+    pub(crate) fn draw(&mut self, frame: &Frame, name: &str) -> Result<Vec<u8>> {
+        let (_, capture) =
+            frame.0.iter().find(|(c, _)| c == name).ok_or_else(|| bad(format!("no camera '{name}' here")))?;
+        let r = self.renderer.as_mut().ok_or_else(|| bad("this environment renders no camera"))?;
+        Ok(r.draw(capture).map_err(broken)?.to_bottom_up())
+    }
+
+    /// Every camera of the last observation, drawn (for callers that read them all).
+    pub(crate) fn images(&mut self) -> Result<Vec<(&'static str, Vec<u8>)>> {
+        let frame = self.frame.clone();
+        let mut images = Vec::new();
+        for view in View::ALL {
+            if frame.0.iter().any(|(c, _)| c == view.name()) {
+                images.push((view.libero_key(), self.draw(&frame, view.name())?));
+            }
         }
-        Ok(())
+        Ok(images)
     }
 
     fn observation(&self) -> Result<Obs> {
         let mut obs = Obs::default();
-        for view in View::ALL {
-            if let Some(img) = self.images.get(view.name()) {
-                // As MuJoCo renders it (robosuite's images).
-                obs.images.push((view.libero_key(), img.to_bottom_up()));
-            }
-        }
         let p = self.env.proprio();
         let xyzw = |q: [f64; 4]| vec![q[1], q[2], q[3], q[0]];
         let v = &mut obs.vectors;
@@ -194,7 +217,7 @@ impl Episode {
             t.anchor_grid(&self.env).map_err(broken)?;
         }
         self.started = Some(started);
-        self.render()?;
+        self.frame = Self::capture(&mut self.renderer, &self.cameras, &mut self.env)?;
         self.observation()
     }
 
@@ -202,28 +225,15 @@ impl Episode {
         if self.started.is_none() {
             return Err(bad("step before the episode started: call reset (or set_init_state) first"));
         }
-        let (renderer, cameras, images) = (&mut self.renderer, &self.cameras, &mut self.images);
-        let mut render_err = None;
-        let stepped = self.env.step(action, |e| {
-            if let Some(r) = renderer.as_mut() {
-                for cam in cameras {
-                    match r.render(e, cam) {
-                        Ok(img) => {
-                            images.insert(cam.clone(), img);
-                        }
-                        Err(err) => render_err = Some(err),
-                    }
-                }
-            }
-        });
+        let (renderer, cameras) = (&mut self.renderer, &self.cameras);
+        let mut frame = None;
+        let stepped = self.env.step(action, |e| frame = Some(Self::capture(renderer, cameras, e)));
         match stepped {
             Err(e @ (EnvError::ActionDim(_) | EnvError::ActionNotFinite(_))) => return Err(bad(e)),
             Err(e) => return Err(broken(e)),
             Ok(()) => {}
         }
-        if let Some(e) = render_err {
-            return Err(broken(e));
-        }
+        self.frame = frame.expect("every step has an observation substep")?;
         Ok((self.observation()?, self.success()))
     }
 

@@ -15,8 +15,8 @@ mod obs;
 mod vec_env;
 
 use libero_core::data::DataRoot;
-use libero_core::task::Registry;
 use libero_core::task::select::select;
+use libero_core::task::{Registry, plus};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -58,6 +58,45 @@ fn task_ids(suite: &str) -> PyResult<Vec<String>> {
     Ok(select(&Registry::with_data(data.root()), suite).map_err(bad)?.into_iter().map(|t| t.id).collect())
 }
 
+/// The data root (downloaded on first use): where LIBERO's files are, for `get_libero_path`.
+#[pyfunction]
+fn data_root() -> PyResult<String> {
+    Ok(data()?.root().to_string_lossy().into_owned())
+}
+
+/// The tasks of a suite selector with the `task.language` LIBERO's benchmark gives each (what
+/// `eval --policy ...?prompt=libero` sends): `(task_id, language)` in the suite's order.
+#[pyfunction]
+fn libero_tasks(suite: &str) -> PyResult<Vec<(String, String)>> {
+    let data = data()?;
+    let tasks = select(&Registry::with_data(data.root()), suite).map_err(bad)?;
+    tasks
+        .into_iter()
+        .map(|t| {
+            // Only a LIBERO-Plus language variant's text comes from its BDDL; the rest from the
+            // file name, so the other thousands of files are not read.
+            let bddl = if t.suite == "plus" && t.dimension.as_deref() == Some(plus::Dimension::Language.name()) {
+                let file = data.file(&t.bddl).map_err(broken)?;
+                libero_core::task::bddl::parse_file(&file).map_err(broken)?.language
+            } else {
+                String::new()
+            };
+            Ok((t.id.clone(), t.libero_language(&bddl)))
+        })
+        .collect()
+}
+
+/// A task's stored init states, one row per state in LIBERO's `[time, qpos, qvel]` layout, read
+/// from its file alone (no scene is built).
+#[pyfunction]
+#[pyo3(signature = (task_id, suite=None))]
+fn init_states(task_id: &str, suite: Option<&str>) -> PyResult<Vec<Vec<f64>>> {
+    let data = data()?;
+    let task = episode::find_task(task_id, suite, None)?;
+    let states = libero_core::run::start::load_states(&data, &task).map_err(broken)?;
+    Ok(episode::rows(&states)?)
+}
+
 /// The episode stream `eval` gives episode `episode` of seed `seed` of a task: pass it to `seed`
 /// (or `reset(seed=...)`) to replay an evaluation's episode.
 #[pyfunction]
@@ -69,7 +108,11 @@ fn eval_stream(task_id: &str, seed: u64, episode: usize) -> u64 {
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(eval_stream, m)?)?;
     m.add_class::<env::Env>()?;
+    m.add_class::<env::Frame>()?;
     m.add_class::<vec_env::VecEnv>()?;
     m.add_function(wrap_pyfunction!(task_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(data_root, m)?)?;
+    m.add_function(wrap_pyfunction!(libero_tasks, m)?)?;
+    m.add_function(wrap_pyfunction!(init_states, m)?)?;
     Ok(())
 }

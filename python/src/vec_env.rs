@@ -98,6 +98,11 @@ impl VecEnv {
                         }
                         Command::Step(action) => episode.step(&action),
                     };
+                    // Batched observations carry every image: drawn here, on the worker's thread.
+                    let reply = reply.and_then(|(mut o, s)| {
+                        o.images = episode.images()?;
+                        Ok((o, s))
+                    });
                     if outbox.send(reply).is_err() {
                         break;
                     }

@@ -16,6 +16,8 @@ from gymnasium.utils.env_checker import check_env
 
 import libero_integral
 
+IMAGES = ("agentview_image", "robot0_eye_in_hand_image")
+
 
 def read_png(path):
     """An 8-bit RGB, non-interlaced PNG as libero-integral writes it."""
@@ -100,6 +102,21 @@ def main(task, render_png, trace_file, actions_file, errors_file):
             assert np.abs(obs[ours] - np.array(line[key])).max() < 1e-9, (t, key)
         assert done == line["success"] and reward == float(line["success"])
     print(f"openpi-style loop: {len(actions)} steps equal to rollout's")
+
+    # Images drawn when read are those drawn right away: every step's images read at once in one
+    # episode, and in a second one of the same steps read only at the end, last step first.
+    def episode():
+        e = libero_integral.OffScreenRenderEnv(task_id=task, camera_heights=size, camera_widths=size)
+        e.seed(0)
+        e.reset()
+        return e, [e.set_init_state(states[0])] + [e.step(a)[0] for a in actions]
+    eager = [{k: o[k] for k in IMAGES} for o in episode()[1]]
+    _, late = episode()
+    for t in reversed(range(len(late))):
+        for k in IMAGES:
+            assert np.array_equal(late[t][k], eager[t][k]), (t, k)
+    assert not np.array_equal(eager[0]["agentview_image"], eager[-1]["agentview_image"]), "the arm moved"
+    print(f"images read {len(actions)} steps late equal those read at once")
 
     # Gymnasium.
     gym_env = libero_integral.make(task, size=32)

@@ -23,6 +23,10 @@ pub enum CameraError {
     Unknown(String),
     #[error("image size {0} is outside 1..={1}")]
     Size(usize, usize),
+    #[error("a capture of {0} geoms does not fit this renderer's scene ({1}): it was taken of another model")]
+    Capture(usize, usize),
+    #[error("images drawn when read need a model without skins or flexes (LIBERO's have none)")]
+    Skins,
 }
 
 /// The MuJoCo camera of a view's name (resolved when the scene was compiled).
@@ -127,30 +131,73 @@ impl Renderer {
 
     /// Renders `name` from the environment's current kinematics, upright.
     pub fn render(&mut self, env: &mut Env, name: &str) -> Result<RgbImage, CameraError> {
+        let view = self.update(env, name)?;
+        self.draw_scene(view)
+    }
+
+    /// What `name` sees now, kept to be drawn later by [`Renderer::draw`]: the image drawn then
+    /// is, to the bit, the one [`Renderer::render`] gives now, whatever the environment did in
+    /// between (images drawn only when a script reads them, `python/`).
+    pub fn capture(&mut self, env: &mut Env, name: &str) -> Result<Capture, CameraError> {
+        let view = self.update(env, name)?;
+        let scn = self.scene.ffi();
+        if scn.nskin > 0 || scn.nflex > 0 {
+            return Err(CameraError::Skins);
+        }
+        // SAFETY: the scene's first `ngeom` geoms, as mjv_updateScene and the culling left them.
+        let geoms = unsafe { std::slice::from_raw_parts(scn.geoms, scn.ngeom as usize) }.to_vec();
+        Ok(Capture { view, geoms, lights: scn.lights[..scn.nlight as usize].to_vec(), camera: scn.camera.clone() })
+    }
+
+    /// Draws a [`Capture`] of this renderer's model.
+    pub fn draw(&mut self, capture: &Capture) -> Result<RgbImage, CameraError> {
+        self.gl.make_current()?;
+        // SAFETY: the scene's own fields, written as mjv_updateScene writes them.
+        let scn = unsafe { self.scene.ffi_mut() };
+        if capture.geoms.len() > scn.maxgeom as usize {
+            return Err(CameraError::Capture(capture.geoms.len(), scn.maxgeom as usize));
+        }
+        // SAFETY: room for `maxgeom` geoms, checked above.
+        unsafe { std::ptr::copy_nonoverlapping(capture.geoms.as_ptr(), scn.geoms, capture.geoms.len()) };
+        scn.ngeom = capture.geoms.len() as i32;
+        scn.lights[..capture.lights.len()].clone_from_slice(&capture.lights);
+        scn.nlight = capture.lights.len() as i32;
+        scn.camera = capture.camera.clone();
+        self.draw_scene(capture.view)
+    }
+
+    /// MuJoCo's abstract scene updated for camera `name` from the environment, culled.
+    fn update(&mut self, env: &mut Env, name: &str) -> Result<ViewOf, CameraError> {
         let id = mujoco_camera(env, name)?;
         self.gl.make_current()?;
         let mut camera = MjvCamera::new_fixed(id as u32);
         self.scene.update(env.data_mut(), &self.option, &MjvPerturb::default(), &mut camera);
         // SAFETY: the scene's own geoms, rearranged in place.
         unsafe { cull::cull(self.scene.ffi_mut(), 1.0) };
-        let viewport = MjrRectangle::new(0, 0, self.size as i32, self.size as i32);
         // A camera on a body that moves (the wrist's) sees no static part twice alike.
         let model = env.model();
         let in_world = model.cam_mode()[id] == MjtCamLight::mjCAMLIGHT_FIXED
             && model.body_weldid()[model.cam_bodyid()[id] as usize] == 0;
+        Ok(ViewOf { camera: id, in_world, agentview: name == View::Agentview.name() })
+    }
+
+    /// Draws the scene as `update` (or `draw`) left it and reads it back, upright.
+    fn draw_scene(&mut self, view: ViewOf) -> Result<RgbImage, CameraError> {
+        self.gl.make_current()?;
+        let viewport = MjrRectangle::new(0, 0, self.size as i32, self.size as i32);
         // SAFETY: this renderer's context was made current above; the scene is of its model.
-        let layered = in_world
+        let layered = view.in_world
             && self
                 .layers
                 .as_mut()
-                .is_some_and(|l| unsafe { l.render(id, viewport, self.scene.ffi_mut(), self.context.ffi()) });
+                .is_some_and(|l| unsafe { l.render(view.camera, viewport, self.scene.ffi_mut(), self.context.ffi()) });
         if !layered {
             self.scene.render(&viewport, &self.context);
         }
         self.context.read_pixels(Some(&mut self.rgb), None, &viewport);
         // LIBERO-Plus corrupts the image as robosuite returns it, in OpenGL's row order.
         let noisy = match &mut self.agentview_noise {
-            Some(noise) if name == "agentview" => {
+            Some(noise) if view.agentview => {
                 Some(noise.apply(&RgbImage { width: self.size, height: self.size, data: self.rgb.clone() }).data)
             }
             _ => None,
@@ -158,6 +205,28 @@ impl Renderer {
         let raw = noisy.as_deref().unwrap_or(&self.rgb);
         Ok(RgbImage::from_bottom_up(self.size, self.size, raw))
     }
+}
+
+/// Which camera a scene was updated for, and how it may be drawn.
+#[derive(Debug, Clone, Copy)]
+struct ViewOf {
+    camera: usize,
+    /// Fixed in the world: its static part may come from a layer.
+    in_world: bool,
+    /// LIBERO-Plus's sensor noise applies to agentview only.
+    agentview: bool,
+}
+
+/// One camera's view of one moment ([`Renderer::capture`]): MuJoCo's abstract scene (the geoms
+/// in view, the lights, the GL camera) as `mjv_updateScene` and the culling left it, which is all
+/// `mjr_render` reads besides the GPU-side model. The scene has no skins or flexes to keep:
+/// LIBERO's models have neither.
+#[derive(Clone)]
+pub struct Capture {
+    view: ViewOf,
+    geoms: Vec<MjvGeom>,
+    lights: Vec<MjvLight>,
+    camera: [MjvGLCamera; 2],
 }
 
 impl Drop for Renderer {
@@ -188,7 +257,29 @@ pub fn write_png(image: &RgbImage, path: &std::path::Path) -> std::io::Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::fixture;
+    use crate::sim::{DUMMY_ACTION, fixture};
+
+    #[test]
+    fn a_capture_drawn_later_is_the_frame_rendered_when_it_was_taken() {
+        let mut env = fixture::env(0.0);
+        let mut renderer = Renderer::new(&env, 32).unwrap();
+        let mut action = DUMMY_ACTION.to_vec();
+        action[0] = 0.8;
+        action[2] = -0.8;
+        let (mut captures, mut rendered) = (Vec::new(), Vec::new());
+        for _ in 0..4 {
+            env.step(&action, |_| {}).unwrap();
+            for camera in ["agentview", "wrist"] {
+                rendered.push(renderer.render(&mut env, camera).unwrap());
+                captures.push(renderer.capture(&mut env, camera).unwrap());
+            }
+        }
+        assert_ne!(rendered[0], rendered[6], "the arm moved between the first and the last frame");
+        // Drawn after the episode moved on, last first.
+        for (i, (capture, image)) in captures.iter().zip(&rendered).enumerate().rev() {
+            assert_eq!(&renderer.draw(capture).unwrap(), image, "frame {i}");
+        }
+    }
 
     #[test]
     fn dropping_a_renderer_leaves_another_of_its_thread_drawing() {
