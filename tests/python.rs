@@ -1,8 +1,12 @@
 //! The Python package (`python/`): built into a wheel with maturin, installed into a venv with
 //! `gymnasium` and `mujoco==3.3.7` from PyPI (the wheel's libmujoco is the one it loads), and
 //! driven by `tests/python/drop_in.py`: an openpi-style LIBERO loop whose images and states equal
-//! the command line's, Gymnasium's `check_env`, a vector environment on threads equal to serial
-//! ones, and bad input raising `ValueError`; openpi's own loop against the test policy server; and
+//! the command line's, images drawn when read equal to those drawn at once, Gymnasium's
+//! `check_env`, a vector environment on threads equal to serial ones, and bad input raising
+//! `ValueError`; a script written against LIBERO's own API as openpi's LIBERO client uses it
+//! (`tests/python/libero_main.py`), run unchanged through `python -m libero_integral.as_libero`
+//! against the test policy server, and LIBERO's and LIBERO-Plus's API call by call
+//! (`tests/python/libero_face.py`); and
 //! `tests/python/lerobot_loop.py`, lerobot-eval's rollout loop on `libero_integral.lerobot`; and
 //! `collect`'s datasets read back by pyarrow, pandas and PyAV (`tests/python/read_dataset.py`),
 //! their frames checked against the wheel's renders of the same steps.
@@ -235,6 +239,25 @@ fn a_libero_script_runs_unchanged_through_the_launcher_and_sends_what_eval_sends
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).starts_with("as_libero: --tasks takes task indices"), "{}", stderr(&o));
+}
+
+#[test]
+fn libero_s_api_through_the_launcher_answers_as_libero_and_libero_plus_do() {
+    let venv = installed();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/libero_face.py");
+    for (flags, benchmark, says) in
+        [(&[][..], "libero", "OffScreenRenderEnv"), (&["--plus"][..], "plus", "10030 variants")]
+    {
+        let o = Command::new(venv.join("bin").join("python"))
+            .args(["-m", "libero_integral.as_libero"])
+            .args(flags)
+            .arg(&script)
+            .arg(benchmark)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains(says));
+    }
 }
 
 #[test]

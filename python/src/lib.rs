@@ -65,9 +65,10 @@ fn data_root() -> PyResult<String> {
 }
 
 /// The tasks of a suite selector with the `task.language` LIBERO's benchmark gives each (what
-/// `eval --policy ...?prompt=libero` sends): `(task_id, language)` in the suite's order.
+/// `eval --policy ...?prompt=libero` sends) and the init-state file it reads (relative to the
+/// data root): `(task_id, language, init_file)` in the suite's order.
 #[pyfunction]
-fn libero_tasks(suite: &str) -> PyResult<Vec<(String, String)>> {
+fn libero_tasks(suite: &str) -> PyResult<Vec<(String, String, String)>> {
     let data = data()?;
     let tasks = select(&Registry::with_data(data.root()), suite).map_err(bad)?;
     tasks
@@ -81,7 +82,7 @@ fn libero_tasks(suite: &str) -> PyResult<Vec<(String, String)>> {
             } else {
                 String::new()
             };
-            Ok((t.id.clone(), t.libero_language(&bddl)))
+            Ok((t.id.clone(), t.libero_language(&bddl), t.init_states.to_string_lossy().into_owned()))
         })
         .collect()
 }

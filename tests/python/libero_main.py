@@ -4,12 +4,14 @@ arguments, the same observation keys and prompt. It has no libero-integral impor
 Python LIBERO installed, or on libero-integral through the launcher:
 
     python -m libero_integral.as_libero [--tasks I] tests/python/libero_main.py --port P \
-        [--task-suite-name libero_goal] [--num-trials-per-task 1] [--seed 7] [--max-steps N]
+        [--task-suite-name libero_goal] [--num-trials-per-task 1] [--seed 7] [--max-steps N] \
+        [--images-at-decisions] [--task-ids I,J]
 
 Like openpi's loop it waits 10 dummy steps, reads the agentview image after every step (a replay
 video's frames), reads both images at every policy step, resizes them with padding to 224 and
-sends the 8-D state and `task.language`, replanning every 5 actions. Prints one JSON line of
-totals at the end.
+sends the 8-D state and `task.language`, replanning every 5 actions. `--images-at-decisions`
+reads images only when it asks the policy and keeps no video (the other common loop). Prints one
+JSON line of totals at the end.
 """
 import argparse
 import collections
@@ -54,6 +56,8 @@ def run(args):
     episodes = successes = steps = frames = 0
     started = time.perf_counter()
     for task_id in range(suite.n_tasks):
+        if args.task_ids and task_id not in args.task_ids:
+            continue
         task = suite.get_task(task_id)
         initial_states = suite.get_task_init_states(task_id)
         env, description = make_env(task, args.seed)
@@ -66,13 +70,15 @@ def run(args):
             while t < max_steps + args.num_steps_wait:
                 if t < args.num_steps_wait:
                     obs, reward, done, info = env.step(DUMMY_ACTION)
-                    video.append(np.ascontiguousarray(obs["agentview_image"][::-1, ::-1]))
+                    if not args.images_at_decisions:
+                        video.append(np.ascontiguousarray(obs["agentview_image"][::-1, ::-1]))
                     t += 1
                     continue
-                image = np.ascontiguousarray(obs["agentview_image"][::-1, ::-1])
-                wrist = np.ascontiguousarray(obs["robot0_eye_in_hand_image"][::-1, ::-1])
-                image = image_tools.convert_to_uint8(image_tools.resize_with_pad(image, args.resize_size, args.resize_size))
-                wrist = image_tools.convert_to_uint8(image_tools.resize_with_pad(wrist, args.resize_size, args.resize_size))
+                if not (args.images_at_decisions and plan):
+                    image = np.ascontiguousarray(obs["agentview_image"][::-1, ::-1])
+                    wrist = np.ascontiguousarray(obs["robot0_eye_in_hand_image"][::-1, ::-1])
+                    image = image_tools.convert_to_uint8(image_tools.resize_with_pad(image, args.resize_size, args.resize_size))
+                    wrist = image_tools.convert_to_uint8(image_tools.resize_with_pad(wrist, args.resize_size, args.resize_size))
                 if not plan:
                     element = {
                         "observation/image": image,
@@ -85,7 +91,8 @@ def run(args):
                     plan.extend(chunk[: args.replan_steps])
                 action = plan.popleft()
                 obs, reward, done, info = env.step(action.tolist())
-                video.append(np.ascontiguousarray(obs["agentview_image"][::-1, ::-1]))
+                if not args.images_at_decisions:
+                    video.append(np.ascontiguousarray(obs["agentview_image"][::-1, ::-1]))
                 steps += 1
                 if done:
                     successes += 1
@@ -109,6 +116,8 @@ def main():
     p.add_argument("--num-trials-per-task", type=int, default=1)
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--max-steps", type=int, default=0, help="0: openpi's cap for the suite")
+    p.add_argument("--images-at-decisions", action="store_true", help="read images only when the policy is asked, and keep no video")
+    p.add_argument("--task-ids", type=lambda s: [int(w) for w in s.split(",")], default=None, help="run only these task indices of the suite")
     run(p.parse_args())
 
 

@@ -110,6 +110,10 @@ class OffScreenRenderEnv:
         self.robots = [_Robot(self)]
 
     def seed(self, seed):
+        # LIBERO's `seed(None)` reseeds NumPy from the OS; here it keeps the seed and the episode
+        # count, so runs stay reproducible (LeRobot's LiberoEnv passes its reset's seed, often None).
+        if seed is None:
+            return
         self._seed = int(seed)
         self._resets = 0
 

@@ -10,7 +10,11 @@ script that loops over a whole suite).
 """
 import os
 import pathlib
+import pickle
+import zipfile
 from functools import lru_cache
+
+import numpy as np
 
 from . import _native
 
@@ -46,13 +50,21 @@ def data_root():
     return pathlib.Path(_native.data_root())
 
 
+def face_root():
+    """This face's own files, in libero-integral's cache (as `scripts/test.sh` finds it)."""
+    cache = os.environ.get("LIBERO_INTEGRAL_CACHE") or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "libero-integral")
+    return pathlib.Path(cache) / "as_libero"
+
+
 def libero_path(key):
-    """LIBERO's `get_libero_path`: folders of the data root, as LIBERO's config names them."""
+    """LIBERO's `get_libero_path`: folders of the data root as LIBERO's config names them, but
+    `init_states`, which holds LIBERO's `.pruned_init` files of the suites made so far (scripts
+    such as LeRobot's `LiberoEnv` `torch.load` them themselves)."""
     root = data_root()
     paths = {
         "benchmark_root": root,
-        "bddl_files": root / "bddl_files",
-        "init_states": root / "init_files",
+        "bddl_files": root / ("liberoplus/bddl_files" if benchmark() == "plus" else "bddl_files"),
+        "init_states": face_root() / "init_files",
         "assets": root / "assets",
         "datasets": root.parent / "datasets",
     }
@@ -77,8 +89,41 @@ def _selector(suite):
 
 @lru_cache(maxsize=None)
 def suite_tasks(bench, suite):
-    """`(task_id, name, language)` of a suite's tasks, in its order (the cache is per benchmark)."""
-    return [(task_id, task_id.rsplit("/", 1)[1], language) for task_id, language in _native.libero_tasks(_selector(suite))]
+    """`(task_id, name, language, init_file)` of a suite's tasks, in its order (the cache is per
+    benchmark; `init_file` relative to the data root)."""
+    return [(task_id, task_id.rsplit("/", 1)[1], language, init) for task_id, language, init in _native.libero_tasks(_selector(suite))]
+
+
+def write_init_file(task_id, init_file):
+    """LIBERO's `.pruned_init` of a task under `get_libero_path("init_states")`, where LIBERO keeps
+    it (`<suite>/<name>.pruned_init`; LIBERO-Plus's layouts under `libero_newobj/`), written once.
+    The data root keeps LIBERO's states as NPZ; this writes them in `torch.save`'s layout for a
+    NumPy array, which LIBERO's files are: an uncompressed zip of `archive/data.pkl` (the array's
+    pickle, protocol 2), `archive/byteorder` and `archive/version`."""
+    out_root = face_root() / "init_files"
+    rel = pathlib.PurePosixPath(init_file)
+    if rel.parts[:3] == ("liberoplus", "init_files", "libero_newobj"):
+        # LIBERO-Plus's own torch files: the folder is linked, not copied.
+        link = out_root / "libero_newobj"
+        if not link.exists():
+            out_root.mkdir(parents=True, exist_ok=True)
+            tmp = out_root / f".libero_newobj.{os.getpid()}"
+            tmp.symlink_to(data_root() / "liberoplus/init_files/libero_newobj")
+            os.replace(tmp, link)
+        return
+    if rel.parts[0] != "init_files" or not rel.name.endswith(".pruned_init.npz"):
+        return
+    out = out_root.joinpath(*rel.parts[1:]).with_suffix("")
+    if out.exists():
+        return
+    out.parent.mkdir(parents=True, exist_ok=True)
+    states = np.asarray(_native.init_states(task_id), dtype=np.float64)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED) as z:
+        z.writestr("archive/data.pkl", pickle.dumps(states, protocol=2))
+        z.writestr("archive/byteorder", "little")
+        z.writestr("archive/version", "3\n")
+    os.replace(tmp, out)
 
 
 def task_of_bddl(bddl_file_name):

@@ -59,10 +59,12 @@ class Benchmark(abc.ABC):
     def _make_benchmark(self):
         rows = _paths.suite_tasks(_paths.benchmark(), self.name)
         rows = [rows[i] for i in _paths.kept_indices(len(rows))]
-        self._task_ids = [task_id for task_id, _, _ in rows]
+        self._task_ids = [task_id for task_id, _, _, _ in rows]
+        for task_id, _, _, init_file in rows:
+            _paths.write_init_file(task_id, init_file)
         self.tasks = [
             Task(name=name, language=language, problem="Libero", problem_folder=self.name, bddl_file=f"{name}.bddl", init_states_file=f"{name}.pruned_init")
-            for _, name, language in rows
+            for _, name, language, _ in rows
         ]
         self.n_tasks = len(self.tasks)
 
