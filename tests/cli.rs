@@ -240,7 +240,7 @@ fn missing_asset_is_named() {
         .output()
         .unwrap();
     // Found before anything is built.
-    assert_one_line_error(&o, "its data is not installed: asset ");
+    assert_one_line_error(&o, "cannot run here, it needs asset ");
     assert!(stderr(&o).contains("stable_scanned_objects"), "{}", stderr(&o));
 }
 

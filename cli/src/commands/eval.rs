@@ -209,7 +209,7 @@ pub fn exec(args: Args) -> Result<()> {
     let unavailable = tasks.iter().filter(|t| !availability.missing(t).is_empty()).count();
     if unavailable > 0 {
         eprintln!(
-            "warning: {unavailable} of {} tasks cannot run here, their data is not installed (`tasks --suite {} --json` says what each lacks); their episodes are recorded as not run. Add `:available` to the suite to leave them out",
+            "warning: {unavailable} of {} tasks cannot run here, their data is not installed or their runtime not built (`tasks --suite {} --json` says what each lacks); their episodes are recorded as not run. Add `:available` to the suite to leave them out",
             tasks.len(),
             args.suite
         );

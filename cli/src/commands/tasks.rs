@@ -59,7 +59,7 @@ pub fn exec(args: Args) -> Result<()> {
     let unavailable = tasks.iter().filter(|t| !t.available).count();
     if unavailable > 0 {
         eprintln!(
-            "{unavailable} of {} tasks cannot run here: their data is not installed (`missing` in --json says what each lacks)",
+            "{unavailable} of {} tasks cannot run here: their data is not installed or their runtime not built (`missing` in --json says what each lacks)",
             tasks.len()
         );
     }

@@ -50,6 +50,7 @@ impl<'a> Availability<'a> {
             self.checked.insert(task.bddl.clone(), checked);
         }
         missing.extend(self.checked[&task.bddl].0.iter().cloned());
+        missing.extend(crate::task::pro2::missing(task, &root.join(&task.bddl)));
         missing
     }
 

@@ -24,7 +24,7 @@ pub enum LoadError {
     Data(#[from] crate::data::AssetError),
     #[error(transparent)]
     InitStates(#[from] crate::sim::init_states::InitStateError),
-    #[error("task '{task}' cannot run here, its data is not installed: {}", missing.join("; "))]
+    #[error("task '{task}' cannot run here, it needs {}", missing.join("; "))]
     Unavailable { task: String, missing: Vec<String> },
 }
 

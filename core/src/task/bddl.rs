@@ -297,7 +297,8 @@ impl Parser<'_> {
             let rest = &items[1..];
             match head.as_str() {
                 "problem" => p.problem_class = self.ident(rest.last().unwrap_or(&items[0]), "a problem name")?,
-                ":domain" | ":requirements" => {}
+                // LIBERO-PRO 2.0's perturbation spec: read by `task::pro2`, not by LIBERO.
+                ":domain" | ":requirements" | ":perturbation_config" => {}
                 ":language" => p.language = language_text(text, form).unwrap_or_default(),
                 ":regions" => {
                     for r in rest {

@@ -3,6 +3,7 @@
 
 pub mod bddl;
 pub mod plus;
+pub mod pro2;
 pub mod select;
 pub mod suite;
 mod suite_file;

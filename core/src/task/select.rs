@@ -51,7 +51,11 @@ pub fn find(registry: &Registry, id: &str, suite: Option<&str>) -> Result<Task, 
 }
 
 fn words(dimension: &str) -> impl Iterator<Item = String> + '_ {
-    dimension.split_whitespace().map(str::to_lowercase)
+    // LIBERO-PRO 2.0's mechanisms join words with `_` and `+` (`action_timing+observation_timing`).
+    dimension
+        .split(|c: char| c.is_whitespace() || c == '_' || c == '+')
+        .filter(|w| !w.is_empty())
+        .map(str::to_lowercase)
 }
 
 fn dimension_matches(word: &str, dimension: &str) -> bool {
@@ -60,9 +64,10 @@ fn dimension_matches(word: &str, dimension: &str) -> bool {
         || words(dimension).any(|w| w == word)
 }
 
-/// What a dimension word can name in a task: its LIBERO-INTEGRAL category and its dimension.
+/// What a dimension word can name in a task: its LIBERO-INTEGRAL category (a LIBERO-PRO 2.0
+/// task's case kind), its dimension (mechanism) and a LIBERO-PRO 2.0 task's case id.
 fn kinds(t: &Task) -> impl Iterator<Item = &str> {
-    t.category.as_deref().into_iter().chain(t.dimension.as_deref())
+    t.category.as_deref().into_iter().chain(t.dimension.as_deref()).chain(t.case.as_ref().map(|c| c.case_id.as_str()))
 }
 
 /// The tasks `selector` (`SUITE` or `SUITE:FILTER,...`) names, in the suite's order.

@@ -28,6 +28,12 @@ pub enum SuiteError {
     PlusData(String),
     #[error("the LIBERO-Plus suite needs the data root, which this registry was made without")]
     NoData,
+    /// The LIBERO-PRO 2.0 checkout is unreadable or not the pinned one.
+    #[error(transparent)]
+    Pro2(#[from] crate::task::pro2::ManifestError),
+    /// A LIBERO-PRO 2.0 task only its checkout lists.
+    #[error("{0}")]
+    NeedsCheckout(String),
 }
 
 #[derive(Debug, Deserialize)]
@@ -80,6 +86,9 @@ pub struct Task {
     /// Applied to every episode.
     #[serde(skip)]
     pub variations: Vec<EpisodeVariation>,
+    /// A LIBERO-PRO 2.0 task's case (`case_id`, `case_kind`, mechanism, trigger).
+    #[serde(flatten)]
+    pub case: Option<crate::task::pro2::CaseInfo>,
     /// Variants of which each episode draws one (entry `(seed × episodes + episode) mod len`, as
     /// for init states).
     #[serde(skip)]
@@ -140,6 +149,7 @@ impl Task {
             scene_variations: vec![],
             variations: vec![],
             pool: vec![],
+            case: None,
         }
     }
 }
@@ -197,6 +207,7 @@ pub const SUITE_NAMES: &[&str] = &[
     "libero",
     "pro",
     "plus",
+    "pro2",
     "all",
     "a LIBERO-PRO suite (libero_goal_swap, ...)",
     "a suite file (.toml)",
@@ -261,6 +272,7 @@ impl Registry {
             "libero" => self.order.iter().filter(|s| self.suites[*s].kind == "libero").collect(),
             "pro" => self.order.iter().filter(|s| self.suites[*s].kind == "pro").collect(),
             "plus" => return self.plus_tasks(None),
+            "pro2" => return self.pro2_tasks(),
             s if self.suites.contains_key(s) => self.order.iter().filter(|o| *o == s).collect(),
             other => return Err(SuiteError::UnknownSuite(other.to_string(), SUITE_NAMES.join(", "))),
         };
@@ -316,8 +328,23 @@ impl Registry {
         Ok(out)
     }
 
+    /// LIBERO-PRO 2.0's tasks: a checkout's (`LIBERO_PRO2_ROOT`) or ours.
+    fn pro2_tasks(&self) -> Result<Vec<Task>, SuiteError> {
+        Ok(crate::task::pro2::tasks(crate::task::pro2::root().as_deref(), |s| self.suite_tasks(s))?)
+    }
+
     pub fn task(&self, id: &str) -> Result<Task, SuiteError> {
         let (suite, rest) = id.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
+        if suite == "pro2" {
+            if let Some(why) = crate::task::pro2::needs_checkout(id) {
+                return Err(SuiteError::NeedsCheckout(why));
+            }
+            return self
+                .pro2_tasks()?
+                .into_iter()
+                .find(|t| t.id == id)
+                .ok_or_else(|| SuiteError::UnknownTask(id.to_string()));
+        }
         if suite == "plus" {
             let (s, name) = rest.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
             return self.plus_tasks(Some((s, name)))?.pop().ok_or_else(|| SuiteError::UnknownTask(id.to_string()));

@@ -1,0 +1,238 @@
+//! LIBERO-PRO 2.0 (the public repository `LIBERO-Pro-Team/LIBERO-Pro2.0`): perturbation cases on
+//! LIBERO's 40 base tasks of libero_10, libero_spatial, libero_object and libero_goal, as the
+//! suite `pro2`, task ids `pro2/SUITE/CASE/TASK` (`pro2/libero_goal/D17/put_the_bowl_on_the_plate`).
+//!
+//! Its files carry no licence and are on no registry, so none ship here. Without a checkout the
+//! suite is the 40 base tasks × its live case families ([`cases::ours`]: BASE, S01–S22, D01–D18,
+//! D20, D21), each family a spec of ours written from its documented facts (marked `ours`); with
+//! `LIBERO_PRO2_ROOT` naming a checkout at [`manifest::PINNED_COMMIT`], its manifest's exact
+//! instances (marked `release`), each BDDL checked against the manifest's sha256 before it runs.
+//! Every task's step cap is the manifest's 300, after LIBERO's 10 settling steps.
+
+pub mod cases;
+pub mod manifest;
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+pub use cases::{CASES, Case, CaseKind};
+pub use manifest::{Manifest, ManifestError};
+
+use crate::task::Task;
+
+/// The environment variable naming a checkout.
+pub const ROOT_ENV: &str = "LIBERO_PRO2_ROOT";
+/// The base suites, in the manifest's order.
+pub const BASE_SUITES: [&str; 4] = ["libero_10", "libero_spatial", "libero_object", "libero_goal"];
+/// The step cap of every instance of the pinned manifest.
+pub const MAX_STEPS: u32 = 300;
+
+/// Where a task's instance comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Source {
+    /// Our own spec of the case family, written from its documented facts.
+    Ours,
+    /// The checkout's released instance.
+    Release,
+}
+
+/// What `tasks --json` says of a LIBERO-PRO 2.0 task.
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseInfo {
+    pub case_id: String,
+    pub case_kind: CaseKind,
+    pub mechanism: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trigger: Option<String>,
+    pub instance: Source,
+    /// The manifest's sha256 of a released instance's BDDL.
+    #[serde(skip)]
+    pub bddl_sha256: Option<String>,
+}
+
+impl CaseInfo {
+    fn of(case: &Case, instance: Source) -> CaseInfo {
+        CaseInfo {
+            case_id: case.id.to_string(),
+            case_kind: case.kind,
+            mechanism: case.mechanism.to_string(),
+            trigger: case.trigger.map(str::to_string),
+            instance,
+            bddl_sha256: None,
+        }
+    }
+}
+
+/// The checkout `LIBERO_PRO2_ROOT` names, if set.
+pub fn root() -> Option<PathBuf> {
+    std::env::var_os(ROOT_ENV).filter(|v| !v.is_empty()).map(PathBuf::from)
+}
+
+fn task(base: &Task, suite: &str, info: CaseInfo, bddl: PathBuf, max_steps: u32) -> Task {
+    let name = base.id.rsplit('/').next().unwrap_or_default();
+    Task {
+        id: format!("pro2/{suite}/{}/{name}", info.case_id),
+        suite: "pro2".to_string(),
+        category: Some(info.case_kind.name().to_string()),
+        dimension: (info.case_kind != CaseKind::Base).then(|| info.mechanism.clone()),
+        level: None,
+        published: None,
+        bddl,
+        max_steps,
+        case: Some(info),
+        ..base.clone()
+    }
+}
+
+/// The suite's tasks: with a checkout at `root` its manifest's instances, else ours. `base(suite)`
+/// gives a LIBERO suite's tasks in LIBERO's order.
+pub fn tasks(root: Option<&Path>, base: impl Fn(&str) -> Vec<Task>) -> Result<Vec<Task>, ManifestError> {
+    let Some(root) = root else {
+        let mut out = Vec::new();
+        for suite in BASE_SUITES {
+            for t in base(suite) {
+                for case in cases::ours() {
+                    out.push(task(&t, suite, CaseInfo::of(case, Source::Ours), t.bddl.clone(), MAX_STEPS));
+                }
+            }
+        }
+        return Ok(out);
+    };
+    let manifest = Manifest::load(root)?;
+    let bases: Vec<(&str, Vec<Task>)> = BASE_SUITES.iter().map(|s| (*s, base(s))).collect();
+    let mut out = Vec::new();
+    for e in &manifest.tasks {
+        let Some(t) = bases.iter().find(|(s, _)| *s == e.suite).and_then(|(_, ts)| ts.get(e.base_task_id)) else {
+            let message = format!("{}: no base task {} in {}", e.bddl_path, e.base_task_id, e.suite);
+            return Err(ManifestError::Format(root.join("assets/task_manifest.json"), message));
+        };
+        let mut info = match cases::case(&e.case_id) {
+            Some(case) => CaseInfo::of(case, Source::Release),
+            None => {
+                let message = format!("{}: unknown case '{}'", e.bddl_path, e.case_id);
+                return Err(ManifestError::Format(root.join("assets/task_manifest.json"), message));
+            }
+        };
+        info.bddl_sha256 = Some(e.bddl_sha256.clone());
+        out.push(task(t, &e.suite, info, e.bddl_file(root), e.max_steps));
+    }
+    Ok(out)
+}
+
+/// Why a LIBERO-PRO 2.0 task cannot run yet, if it cannot: its BDDL is not the manifest's, or
+/// its case acts through the perturbation runtime, which is not built.
+pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
+    let Some(info) = &task.case else { return vec![] };
+    let mut missing = Vec::new();
+    if let Some(sha) = &info.bddl_sha256
+        && !manifest::sha256_matches(bddl_file, sha)
+    {
+        missing.push(format!(
+            "the manifest's BDDL {} (its sha256 differs: {ROOT_ENV} is not at commit {})",
+            bddl_file.display(),
+            manifest::PINNED_COMMIT
+        ));
+    }
+    if info.case_kind != CaseKind::Base {
+        missing.push(format!(
+            "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",
+            info.case_id,
+            info.case_kind.name(),
+            info.mechanism
+        ));
+    }
+    missing
+}
+
+/// A one-line refusal for an id of a case only a checkout lists (D19, deleted upstream).
+pub fn needs_checkout(id: &str) -> Option<String> {
+    let case = id.strip_prefix("pro2/")?.split('/').nth(1).and_then(cases::case)?;
+    (case.deleted && root().is_none()).then(|| {
+        format!(
+            "task '{id}': {} is only in LIBERO-PRO 2.0's released manifest; set {ROOT_ENV} to a checkout of LIBERO-Pro-Team/LIBERO-Pro2.0 at {}",
+            case.id,
+            manifest::PINNED_COMMIT
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::Registry;
+
+    fn libero(suite: &str) -> Vec<Task> {
+        Registry::builtin().tasks(suite).unwrap()
+    }
+
+    #[test]
+    fn without_a_checkout_every_live_family_is_on_every_base_task() {
+        let tasks = tasks(None, libero).unwrap();
+        assert_eq!(tasks.len(), 40 * 43);
+        let t = tasks.iter().find(|t| t.id == "pro2/libero_goal/D17/put_the_bowl_on_the_plate").unwrap();
+        let c = t.case.as_ref().unwrap();
+        assert_eq!(
+            (c.case_kind, c.trigger.as_deref(), c.instance),
+            (CaseKind::Dynamic, Some("grasp_attempt"), Source::Ours)
+        );
+        assert_eq!((t.base_suite.as_str(), t.max_steps), ("libero_goal", MAX_STEPS));
+        assert_eq!(t.bddl, PathBuf::from("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl"));
+        assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
+        assert!(missing(t, Path::new("unused"))[0].contains("D17 runtime"));
+        let base = tasks.iter().find(|t| t.id == "pro2/libero_10/BASE/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket");
+        assert!(base.is_some_and(|b| missing(b, Path::new("unused")).is_empty() && b.dimension.is_none()));
+        let why = needs_checkout("pro2/libero_goal/D19/put_the_bowl_on_the_plate").unwrap();
+        assert!(why.contains(ROOT_ENV) && !why.contains('\n'), "{why}");
+    }
+
+    /// A checkout in miniature: the manifest's format with three instances, their BDDLs (one
+    /// edited after the manifest was written).
+    #[test]
+    fn a_checkout_gives_its_manifest_s_instances_each_bddl_checked() {
+        let root = std::env::temp_dir().join(format!("pro2-checkout-{}", std::process::id()));
+        let dir = root.join("assets/bddl/libero-pro2.0-1680-v1/libero_goal");
+        std::fs::create_dir_all(&dir).unwrap();
+        let bddl = "(define (problem LIBERO_Kitchen_Tabletop_Manipulation) (:domain robosuite) (:language Put the bowl on the plate) (:goal (And (On akita_black_bowl_1 plate_1))) (:perturbation_config (:case_id D19)))";
+        let entry = |case: &str, kind: &str, body: &str, sha_of: &str| {
+            let path = format!("bddl/libero-pro2.0-1680-v1/libero_goal/{case}__put_the_bowl_on_the_plate.bddl");
+            std::fs::write(root.join("assets").join(&path), body).unwrap();
+            let sha = format!("{:x}", <sha2::Sha256 as sha2::Digest>::digest(sha_of.as_bytes()));
+            serde_json::json!({"suite": "libero_goal", "base_task_id": 8, "case_id": case, "case_kind": kind,
+                "bddl_path": path, "bddl_sha256": sha, "max_steps": 300, "reset_stabilization_steps": 10})
+        };
+        let entries = vec![
+            entry("BASE", "base", bddl, bddl),
+            entry("D19", "dynamic", bddl, bddl),
+            entry("S01", "static", "edited", bddl),
+        ];
+        let write = |version: &str, entries: &[serde_json::Value]| {
+            let manifest =
+                serde_json::json!({"manifest_version": version, "task_count": entries.len(), "tasks": entries});
+            std::fs::write(root.join("assets/task_manifest.json"), manifest.to_string()).unwrap();
+        };
+        write(manifest::PINNED_VERSION, &entries);
+        let tasks = tasks(Some(&root), libero).unwrap();
+        let ids: Vec<&str> = tasks.iter().map(|t| t.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "pro2/libero_goal/BASE/put_the_bowl_on_the_plate",
+                "pro2/libero_goal/D19/put_the_bowl_on_the_plate",
+                "pro2/libero_goal/S01/put_the_bowl_on_the_plate"
+            ]
+        );
+        assert!(
+            tasks.iter().all(|t| t.case.as_ref().unwrap().instance == Source::Release && t.bddl.starts_with(&root))
+        );
+        assert!(missing(&tasks[0], &tasks[0].bddl).is_empty(), "the base instance runs");
+        assert!(crate::task::bddl::parse_file(&tasks[1].bddl).is_ok(), "a :perturbation_config section parses");
+        let edited = missing(&tasks[2], &tasks[2].bddl);
+        assert!(edited[0].contains("sha256 differs") && edited[0].contains(manifest::PINNED_COMMIT), "{edited:?}");
+        write("libero-pro2.0-1706-v1", &entries);
+        let err = super::tasks(Some(&root), libero).unwrap_err().to_string();
+        assert!(err.contains("libero-pro2.0-1706-v1") && err.contains(manifest::PINNED_COMMIT), "{err}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}

@@ -1,0 +1,110 @@
+//! LIBERO-PRO 2.0 (`--suite pro2`) on the real binary: without a checkout, LIBERO's 40 base tasks
+//! × its live case families, filtered by kind, case id and mechanism, a release-only case refused
+//! in one line naming `LIBERO_PRO2_ROOT`, base tasks built; with a miniature checkout the tests
+//! write (a manifest in the release's format and its BDDLs), its instances, built from its files.
+
+mod common;
+
+use common::{bin, data_root, stderr, tmp};
+use sha2::Digest;
+
+fn tasks(suite: &str, root: Option<&std::path::Path>) -> Vec<serde_json::Value> {
+    let mut c = bin();
+    c.args(["tasks", "--suite", suite, "--json"]);
+    match root {
+        Some(r) => c.env("LIBERO_PRO2_ROOT", r),
+        None => c.env_remove("LIBERO_PRO2_ROOT"),
+    };
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn without_a_checkout_the_suite_is_the_base_tasks_times_the_case_families() {
+    let all = tasks("pro2", None);
+    assert_eq!(all.len(), 40 * 43);
+    for t in &all {
+        let id = t["id"].as_str().unwrap();
+        let parts: Vec<&str> = id.split('/').collect();
+        assert_eq!((parts.len(), parts[0], parts[1]), (4, "pro2", t["base_suite"].as_str().unwrap()), "{id}");
+        assert_eq!(parts[2], t["case_id"], "{id}");
+        assert_eq!(t["instance"], "ours");
+        assert_eq!(t["max_steps"], 300);
+        let base = t["case_kind"] == "base";
+        assert_eq!(t["available"], base, "{id}: only LIBERO's own tasks run until the runtime is built");
+        assert_eq!(t["trigger"].is_string(), t["case_kind"] == "dynamic", "{id}");
+    }
+    for (filter, n) in [("pro2:dynamic", 20 * 40), ("pro2:static", 22 * 40), ("pro2:S12", 40), ("pro2:timing", 7 * 40)]
+    {
+        assert_eq!(tasks(filter, None).len(), n, "{filter}");
+    }
+    assert_eq!(tasks("pro2:d17,libero_goal", None).len(), 10);
+
+    let o = bin()
+        .env_remove("LIBERO_PRO2_ROOT")
+        .args(["render", "--task", "pro2/libero_goal/D19/put_the_bowl_on_the_plate", "--out"])
+        .arg(tmp("pro2-d19"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.trim_end().lines().count() == 1 && err.contains("LIBERO_PRO2_ROOT"), "{err}");
+
+    let o =
+        bin().env_remove("LIBERO_PRO2_ROOT").args(["check", "--suite", "pro2:base", "--sample", "2"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
+    let root = tmp("pro2-checkout");
+    let folder = "bddl/libero-pro2.0-1680-v1/libero_goal";
+    std::fs::create_dir_all(root.join("assets").join(folder)).unwrap();
+    // The release's base instance: LIBERO's BDDL with its perturbation spec appended.
+    let libero =
+        std::fs::read_to_string(data_root().join("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl")).unwrap();
+    let at = libero.trim_end().rfind(')').unwrap();
+    let bddl =
+        format!("{}\n  (:perturbation_config\n    (:case_id BASE)\n    (:case_kind base)\n  )\n)\n", &libero[..at]);
+    let mut entries = Vec::new();
+    for (case, kind, body) in
+        [("BASE", "base", bddl.as_str()), ("D17", "dynamic", bddl.as_str()), ("S01", "static", "edited")]
+    {
+        let path = format!("{folder}/{case}__put_the_bowl_on_the_plate.bddl");
+        std::fs::write(root.join("assets").join(&path), body).unwrap();
+        let sha = format!("{:x}", sha2::Sha256::digest(bddl.as_bytes()));
+        entries.push(serde_json::json!({"suite": "libero_goal", "base_task_id": 8, "case_id": case, "case_kind": kind,
+            "bddl_path": path, "bddl_sha256": sha, "task_version": "libero-pro2.0-1680-v1", "max_steps": 300,
+            "reset_stabilization_steps": 10, "observation_schema_version": "libero_standard_v1",
+            "action_schema_version": "libero_action_v1"}));
+    }
+    let manifest = serde_json::json!({"manifest_version": "libero-pro2.0-1680-v1", "task_count": 3, "tasks": entries});
+    std::fs::write(root.join("assets/task_manifest.json"), manifest.to_string()).unwrap();
+
+    let listed = tasks("pro2", Some(&root));
+    let ids: Vec<&str> = listed.iter().map(|t| t["id"].as_str().unwrap()).collect();
+    assert_eq!(
+        ids,
+        [
+            "pro2/libero_goal/BASE/put_the_bowl_on_the_plate",
+            "pro2/libero_goal/D17/put_the_bowl_on_the_plate",
+            "pro2/libero_goal/S01/put_the_bowl_on_the_plate"
+        ]
+    );
+    assert!(listed.iter().all(|t| t["instance"] == "release"));
+    assert_eq!(listed[0]["available"], true);
+    let missing = listed[2]["missing"].to_string();
+    assert!(missing.contains("sha256 differs"), "{missing}");
+
+    let o = bin()
+        .env("LIBERO_PRO2_ROOT", &root)
+        .args(["check", "--tasks", "pro2/libero_goal/BASE/put_the_bowl_on_the_plate"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "the base instance builds from the checkout's BDDL: {}", stderr(&o));
+    let o = bin().env("LIBERO_PRO2_ROOT", root.join("nope")).args(["tasks", "--suite", "pro2"]).output().unwrap();
+    let err = stderr(&o);
+    assert!(!o.status.success() && err.trim_end().lines().count() == 1 && err.contains("LIBERO_PRO2_ROOT"), "{err}");
+    std::fs::remove_dir_all(&root).unwrap();
+}
