@@ -31,8 +31,8 @@ fn without_a_checkout_the_suite_is_the_base_tasks_times_the_case_families() {
         assert_eq!(parts[2], t["case_id"], "{id}");
         assert_eq!(t["instance"], "ours");
         assert_eq!(t["max_steps"], 300);
-        let base = t["case_kind"] == "base";
-        assert_eq!(t["available"], base, "{id}: only LIBERO's own tasks run until the runtime is built");
+        let runs = t["case_kind"] == "base" || ["D10", "D14", "D21"].contains(&parts[2]);
+        assert_eq!(t["available"], runs, "{id}: LIBERO's own tasks and the cases the runtime has");
         assert_eq!(t["trigger"].is_string(), t["case_kind"] == "dynamic", "{id}");
     }
     for (filter, n) in [("pro2:dynamic", 20 * 40), ("pro2:static", 22 * 40), ("pro2:S12", 40), ("pro2:timing", 7 * 40)]
@@ -107,4 +107,72 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
     let err = stderr(&o);
     assert!(!o.status.success() && err.trim_end().lines().count() == 1 && err.contains("LIBERO_PRO2_ROOT"), "{err}");
     std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// The cases the runtime has, run by `eval` and `rollout`: each perturbation's start and end
+/// recorded with its step, the same on one worker or two.
+#[test]
+fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
+    let dir = tmp("pro2-events");
+    let tasks = "pro2/libero_object/D14/pick_up_the_alphabet_soup_and_place_it_in_the_basket,pro2/libero_object/D21/pick_up_the_alphabet_soup_and_place_it_in_the_basket";
+    let records = |jobs: &str| {
+        let out = dir.join(format!("jobs{jobs}"));
+        let o = bin()
+            .env_remove("LIBERO_PRO2_ROOT")
+            .args([
+                "eval",
+                "--suite",
+                "pro2",
+                "--tasks",
+                tasks,
+                "--policy",
+                "random",
+                "--episodes",
+                "2",
+                "--seeds",
+                "0",
+            ])
+            .args(["--max-steps", "80", "--jobs", jobs, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let mut lines: Vec<serde_json::Value> = std::fs::read_to_string(out.join("episodes.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        lines.sort_by_key(|r| (r["task"].to_string(), r["episode"].as_u64()));
+        lines
+            .into_iter()
+            .map(|r| (r["task"].clone(), r["episode"].clone(), r["perturbations"].clone()))
+            .collect::<Vec<_>>()
+    };
+    let one = records("1");
+    assert_eq!(one.len(), 4);
+    for (task, _, events) in &one {
+        let events = events.as_array().unwrap_or_else(|| panic!("{task}: no perturbations recorded"));
+        assert_eq!((events[0]["step"].as_u64(), events[0]["event"].as_str()), (Some(48), Some("start")), "{task}");
+        if task.as_str().unwrap().contains("/D14/") {
+            assert_eq!((events[1]["step"].as_u64(), events[1]["event"].as_str()), (Some(72), Some("end")));
+            assert!(events[1]["detail"].as_str().unwrap().ends_with("commands dropped"));
+        } else {
+            assert!(events[0]["detail"].as_str().unwrap().starts_with("To restate the task: "), "{events:?}");
+        }
+    }
+    assert_eq!(records("2"), one, "the same events on two workers");
+
+    let trace = dir.join("trace.jsonl");
+    let o = bin()
+        .env_remove("LIBERO_PRO2_ROOT")
+        .args(["rollout", "--task", "pro2/libero_object/D14/pick_up_the_alphabet_soup_and_place_it_in_the_basket"])
+        .args(["--policy", "random", "--steps", "75", "--trace"])
+        .arg(&trace)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let last: serde_json::Value =
+        serde_json::from_str(std::fs::read_to_string(&trace).unwrap().lines().last().unwrap()).unwrap();
+    assert_eq!(last["perturbations"][0]["case"], "D14", "{last}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -122,6 +122,11 @@ pub fn exec(args: Args) -> Result<()> {
     if let Some(err) = write_err {
         return Err(cannot_write(&err));
     }
+    // The episode's perturbations (LIBERO-PRO 2.0's dynamic cases), with their steps, last.
+    if !outcome.perturbations.is_empty() {
+        let line = serde_json::json!({ "perturbations": outcome.perturbations });
+        writeln!(out, "{line}").map_err(|e| cannot_write(&e))?;
+    }
     out.flush().map_err(|e| cannot_write(&e))?;
     if let Some(err) = outcome.error {
         let class = if err.kind.is_policy_fault() { Class::Usage } else { Class::Infrastructure };

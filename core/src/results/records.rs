@@ -97,6 +97,9 @@ pub struct EpisodeResult {
     /// where the server reports it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub server_seconds: Option<f64>,
+    /// Perturbations that started and ended during the episode, with their policy steps.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub perturbations: Vec<crate::run::perturb::Event>,
 }
 
 impl EpisodeResult {
@@ -129,6 +132,7 @@ impl EpisodeResult {
             track_delta_avg: None,
             decisions: vec![],
             server_seconds: None,
+            perturbations: vec![],
         }
     }
 }

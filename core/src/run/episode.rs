@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{EpisodeError, ErrorKind};
 use crate::observe::camera::Renderer;
 use crate::observe::tracks::Tracker;
+use crate::run::perturb::{self, Runtime};
 use crate::run::sandbox::{Sandbox, SandboxTools, render_cameras};
 use crate::run::start::Started;
 use crate::sim::predicates;
@@ -78,6 +79,8 @@ pub struct Outcome {
     pub decisions: Vec<Decision>,
     /// The policy server's own inference time over the episode, where it reports it.
     pub server_seconds: Option<f64>,
+    /// Perturbations that started and ended, with their steps.
+    pub perturbations: Vec<perturb::Event>,
 }
 
 /// What watches an episode besides its policy: a video, an export, a dataset.
@@ -131,15 +134,22 @@ pub fn run(
         tracks: None,
         decisions,
         server_seconds: None,
+        perturbations: vec![],
     };
     let mut server_seconds: Option<f64> = None;
+    let mut perturbations = Runtime::new(&started.perturbations, started.stream, &task.instruction);
+    // An episode that fails after a perturbation started still records it.
+    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>, rt: &mut Runtime| Outcome {
+        perturbations: rt.take_events(),
+        ..fail(steps, e, decisions)
+    };
     let internal = |e: &dyn std::fmt::Display| EpisodeError::new(ErrorKind::Internal, e);
     if let Some(r) = renderer.as_deref_mut() {
         r.set_agentview_noise(started.agentview_noise);
     }
     let mut tracker = match needs.tracks.then(|| Tracker::new(env, needs.image_size.max(1))).transpose() {
         Ok(t) => t,
-        Err(e) => return fail(0, internal(&e), decisions),
+        Err(e) => return fail(0, internal(&e), decisions, &mut perturbations),
     };
     let mut sandbox = match needs
         .simulator
@@ -147,7 +157,7 @@ pub fn run(
         .transpose()
     {
         Ok(t) => t.map(|tracker| SandboxTools { renderer: None, tracker, agentview_noise: started.agentview_noise }),
-        Err(e) => return fail(0, internal(&e), decisions),
+        Err(e) => return fail(0, internal(&e), decisions, &mut perturbations),
     };
     let mut score = TrackScore::new(needs.image_size.max(1));
     let mut predicted: Option<(TrackSeries, usize)> = None;
@@ -164,7 +174,7 @@ pub fn run(
             }
         });
         if let Err(e) = stepped {
-            return fail(0, internal(&e), decisions);
+            return fail(0, internal(&e), decisions, &mut perturbations);
         }
     }
     if protocol.wait_steps == 0 {
@@ -172,17 +182,20 @@ pub fn run(
         watcher.observation(env);
     }
     if let Some(e) = render_err {
-        return fail(0, internal(&e), decisions);
+        return fail(0, internal(&e), decisions, &mut perturbations);
     }
     let mut plan: VecDeque<[f64; 7]> = VecDeque::new();
     let mut step = 0u32;
+    // The first step where the goal holds ends the episode.
+    let mut success = false;
     while step < protocol.max_steps {
+        perturbations.before_step(step);
         if plan.is_empty() {
             let tracks = match tracker.as_mut().map(|t| t.anchor_grid(env).and_then(|_| t.observe(env))).transpose() {
                 Ok(t) => t,
-                Err(e) => return fail(step, internal(&e), decisions),
+                Err(e) => return fail(step, internal(&e), decisions, &mut perturbations),
             };
-            let obs = Observation {
+            let mut obs = Observation {
                 step,
                 images: std::mem::take(&mut images),
                 state: env.proprio().clone(),
@@ -190,10 +203,11 @@ pub fn run(
                 tracks,
                 world: needs.privileged.then(|| crate::observe::world::snapshot(env)),
             };
+            perturbations.observe(&mut obs);
             let answer = match sandbox.as_mut() {
                 Some(tools) => {
                     if let Err(e) = tools.tracker.anchor_grid(env) {
-                        return fail(step, internal(&e), decisions);
+                        return fail(step, internal(&e), decisions, &mut perturbations);
                     }
                     let start = env.checkpoint();
                     let mut sim = Sandbox { env: &mut *env, start, tools };
@@ -205,7 +219,7 @@ pub fn run(
             };
             let chunk = match answer {
                 Ok(c) => c,
-                Err(e) => return fail(step, EpisodeError::policy("policy failed", &e), decisions),
+                Err(e) => return fail(step, EpisodeError::policy("policy failed", &e), decisions, &mut perturbations),
             };
             if let Some(d) = chunk.decision {
                 decisions.push(Decision { step, ..d });
@@ -219,7 +233,7 @@ pub fn run(
             predicted = chunk.tracks.map(|p| (p, 0));
             plan.extend(chunk.actions.into_iter().take(protocol.replan.max(1)));
         }
-        let action = plan.pop_front().expect("plan is not empty");
+        let action = perturbations.act(plan.pop_front().expect("plan is not empty"));
         // The policy sees the cameras only when it next decides, after the last action it asked
         // for: frames of the steps in between would never be looked at, and a frame costs far
         // more than the physics of a step.
@@ -237,33 +251,35 @@ pub fn run(
                 EnvError::Unstable(_) => ErrorKind::Unstable,
                 _ => ErrorKind::Internal,
             };
-            return fail(step, EpisodeError::new(kind, e), decisions);
+            return fail(step, EpisodeError::new(kind, e), decisions, &mut perturbations);
         }
         if let Some(e) = render_err {
-            return fail(step, internal(&e), decisions);
+            return fail(step, internal(&e), decisions, &mut perturbations);
         }
         step += 1;
         if let (Some(t), Some((pred, k))) = (tracker.as_ref(), predicted.as_mut()) {
             match t.observe(env) {
                 Ok(truth) => score.add(pred, *k, &truth),
-                Err(e) => return fail(step, internal(&e), decisions),
+                Err(e) => return fail(step, internal(&e), decisions, &mut perturbations),
             }
             *k += 1;
         }
         watcher.step(env, step, &action);
         let cs = &env.compiled;
         if (predicates::State { cs, data: env.data() }).all(&cs.scene.problem.goal) {
-            return Outcome {
-                success: true,
-                steps: step,
-                error: None,
-                tracks: score.result(),
-                decisions,
-                server_seconds,
-            };
+            success = true;
+            break;
         }
     }
-    Outcome { success: false, steps: step, error: None, tracks: score.result(), decisions, server_seconds }
+    Outcome {
+        success,
+        steps: step,
+        error: None,
+        tracks: score.result(),
+        decisions,
+        server_seconds,
+        perturbations: perturbations.take_events(),
+    }
 }
 
 #[cfg(test)]

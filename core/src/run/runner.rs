@@ -347,6 +347,7 @@ impl Runner<'_> {
             track_delta_avg: out.tracks.map(|t| t.1),
             decisions: out.decisions,
             server_seconds: out.server_seconds,
+            perturbations: out.perturbations,
         };
         (result, output)
     }

@@ -153,6 +153,8 @@ pub struct Started {
     pub stream: u64,
     /// LIBERO-Plus's sensor noise on agentview images, if the episode has it.
     pub agentview_noise: Option<EpisodeNoise>,
+    /// What happens during the episode (`run::perturb`).
+    pub perturbations: Vec<crate::run::perturb::Perturbation>,
 }
 
 /// Entry `variant` of the task's variant pool (none for a task without one).
@@ -198,7 +200,14 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
         EpisodeVariation::SensorNoise(n) => Some(EpisodeNoise { noise: *n, seed: how.stream }),
         _ => None,
     });
-    Ok(Started { init_index: how.init, variant: how.variant, info, stream: how.stream, agentview_noise })
+    let perturbations = variations
+        .iter()
+        .filter_map(|v| match v {
+            EpisodeVariation::Perturbation(p) => Some(p.clone()),
+            _ => None,
+        })
+        .collect();
+    Ok(Started { init_index: how.init, variant: how.variant, info, stream: how.stream, agentview_noise, perturbations })
 }
 
 /// A variations file (`--variation FILE`): `variations = [...]`.

@@ -52,7 +52,11 @@ impl Env {
                 self.forward();
                 Ok(())
             }
-            EpisodeVariation::SensorNoise(_) | EpisodeVariation::Language { .. } | EpisodeVariation::Layout => Ok(()),
+            // Applied by the episode's own parts: the renderer, the prompt, the reset, the loop.
+            EpisodeVariation::SensorNoise(_)
+            | EpisodeVariation::Language { .. }
+            | EpisodeVariation::Layout
+            | EpisodeVariation::Perturbation(_) => Ok(()),
         }
     }
 }

@@ -19,7 +19,8 @@ use serde::Serialize;
 pub use cases::{CASES, Case, CaseKind};
 pub use manifest::{Manifest, ManifestError};
 
-use crate::task::Task;
+use crate::run::perturb::{Effect, Perturbation, Trigger};
+use crate::task::{EpisodeVariation, Task};
 
 /// The environment variable naming a checkout.
 pub const ROOT_ENV: &str = "LIBERO_PRO2_ROOT";
@@ -65,6 +66,23 @@ impl CaseInfo {
     }
 }
 
+/// The first step of LIBERO-PRO 2.0's default event window (`EVENT_START`), and its length
+/// (to `EVENT_END`, 72).
+const EVENT_START: u32 = 48;
+const EVENT_STEPS: u32 = 24;
+
+/// Our spec of a case family whose mechanism the runtime has: its event in the default window
+/// (D14's own length is also 24 steps).
+pub fn ours(case: &Case) -> Option<Perturbation> {
+    let (window, effect) = match case.id {
+        "D10" => (EVENT_STEPS, Effect::FreezeFrames),
+        "D14" => (EVENT_STEPS, Effect::DropCommands { p: 0.5 }),
+        "D21" => (0, Effect::Restate { instruction: "To restate the task: {instruction}".to_string() }),
+        _ => return None,
+    };
+    Some(Perturbation { case: case.id.to_string(), trigger: Trigger::Step(EVENT_START), window, effect })
+}
+
 /// The checkout `LIBERO_PRO2_ROOT` names, if set.
 pub fn root() -> Option<PathBuf> {
     std::env::var_os(ROOT_ENV).filter(|v| !v.is_empty()).map(PathBuf::from)
@@ -94,7 +112,9 @@ pub fn tasks(root: Option<&Path>, base: impl Fn(&str) -> Vec<Task>) -> Result<Ve
         for suite in BASE_SUITES {
             for t in base(suite) {
                 for case in cases::ours() {
-                    out.push(task(&t, suite, CaseInfo::of(case, Source::Ours), t.bddl.clone(), MAX_STEPS));
+                    let mut task = task(&t, suite, CaseInfo::of(case, Source::Ours), t.bddl.clone(), MAX_STEPS);
+                    task.variations.extend(ours(case).map(EpisodeVariation::Perturbation));
+                    out.push(task);
                 }
             }
         }
@@ -122,7 +142,8 @@ pub fn tasks(root: Option<&Path>, base: impl Fn(&str) -> Vec<Task>) -> Result<Ve
 }
 
 /// Why a LIBERO-PRO 2.0 task cannot run yet, if it cannot: its BDDL is not the manifest's, or
-/// its case acts through the perturbation runtime, which is not built.
+/// its case needs a mechanism the perturbation runtime does not have yet (a released instance:
+/// its `:perturbation_config` is not read yet).
 pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
     let Some(info) = &task.case else { return vec![] };
     let mut missing = Vec::new();
@@ -135,7 +156,8 @@ pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
             manifest::PINNED_COMMIT
         ));
     }
-    if info.case_kind != CaseKind::Base {
+    let built = info.instance == Source::Ours && cases::case(&info.case_id).and_then(ours).is_some();
+    if info.case_kind != CaseKind::Base && !built {
         missing.push(format!(
             "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",
             info.case_id,
@@ -181,6 +203,12 @@ mod tests {
         assert_eq!(t.bddl, PathBuf::from("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl"));
         assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
         assert!(missing(t, Path::new("unused"))[0].contains("D17 runtime"));
+        for case in ["D10", "D14", "D21"] {
+            let t =
+                tasks.iter().find(|t| t.id == format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")).unwrap();
+            assert!(missing(t, Path::new("unused")).is_empty(), "{case} runs on the runtime");
+            assert!(matches!(&t.variations[..], [EpisodeVariation::Perturbation(p)] if p.case == case));
+        }
         let base = tasks.iter().find(|t| t.id == "pro2/libero_10/BASE/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket");
         assert!(base.is_some_and(|b| missing(b, Path::new("unused")).is_empty() && b.dimension.is_none()));
         let why = needs_checkout("pro2/libero_goal/D19/put_the_bowl_on_the_plate").unwrap();

@@ -54,6 +54,9 @@ pub enum EpisodeVariation {
     /// LIBERO-Plus's Layout: objects placed by LIBERO's samplers from the episode's stream
     /// instead of a stored init state.
     Layout,
+    /// A perturbation during the episode (LIBERO-PRO 2.0's dynamic cases): a trigger, a window
+    /// and an effect, run by [`crate::run::perturb`].
+    Perturbation(crate::run::perturb::Perturbation),
 }
 
 /// Either kind, as a suite file or `--variation` file lists them (`{ camera = {...} }`,
@@ -257,6 +260,7 @@ impl EpisodeVariation {
             EpisodeVariation::Light(_) => "light",
             EpisodeVariation::SensorNoise(_) => "sensor_noise",
             EpisodeVariation::Layout => "layout",
+            EpisodeVariation::Perturbation(_) => "perturbation",
         }
     }
 
@@ -302,6 +306,7 @@ impl EpisodeVariation {
                     Err(format!("severity {} is outside 1..={MAX_NOISE_SEVERITY}", n.severity))
                 }
             }
+            EpisodeVariation::Perturbation(p) => p.validate(),
             EpisodeVariation::Language { .. } | EpisodeVariation::Swap { .. } | EpisodeVariation::Layout => Ok(()),
         };
         check.or_else(bad)
