@@ -31,7 +31,7 @@ fn without_a_checkout_the_suite_is_the_base_tasks_times_the_case_families() {
         assert_eq!(parts[2], t["case_id"], "{id}");
         assert_eq!(t["instance"], "ours");
         assert_eq!(t["max_steps"], 300);
-        let runs = t["case_kind"] == "base" || ["D10", "D14", "D21"].contains(&parts[2]);
+        let runs = t["case_kind"] == "base" || ["D08", "D09", "D10", "D13", "D14", "D21"].contains(&parts[2]);
         assert_eq!(t["available"], runs, "{id}: LIBERO's own tasks and the cases the runtime has");
         assert_eq!(t["trigger"].is_string(), t["case_kind"] == "dynamic", "{id}");
     }
@@ -155,7 +155,6 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
         assert_eq!((events[0]["step"].as_u64(), events[0]["event"].as_str()), (Some(48), Some("start")), "{task}");
         if task.as_str().unwrap().contains("/D14/") {
             assert_eq!((events[1]["step"].as_u64(), events[1]["event"].as_str()), (Some(72), Some("end")));
-            assert!(events[1]["detail"].as_str().unwrap().ends_with("commands dropped"));
         } else {
             assert!(events[0]["detail"].as_str().unwrap().starts_with("To restate the task: "), "{events:?}");
         }

@@ -4,12 +4,15 @@
 //! action on its way to the controller — so a new perturbation is a new value, not a new branch
 //! of the loop. Each start and end is an [`Event`] of the episode's record.
 //!
-//! Built so far: the observation path (frames frozen), the action path (commands dropped and the
-//! previous one repeated), the language path (the instruction restated). Scene effects (teleports
-//! with a collision check, occluders, obstacles, lights, the camera) are not built yet.
+//! The effects follow LIBERO-PRO 2.0's `NonPhysicalPerturbationRuntime`
+//! (`transform_observation`, `transform_action`): built so far are the observation path (images
+//! black, darkened or frozen), the action path (the arm held, a command repeated) and the
+//! language path (the instruction restated). Scene effects (teleports with a collision check,
+//! occluders, obstacles, lights, the camera) are not built yet.
 
-use libero_interface::Observation;
-use rand::{Rng, SeedableRng};
+use std::collections::BTreeMap;
+
+use libero_interface::{Observation, RgbImage};
 use serde::{Deserialize, Serialize};
 
 /// What starts a perturbation.
@@ -24,12 +27,21 @@ pub enum Trigger {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Effect {
+    /// Every image the policy gets is black (D08's `camera_dropout_then_restore`: its runtime's
+    /// `np.zeros_like`); fresh images again at the end.
+    Blackout,
+    /// Every image's values scaled by `gain`, truncated to bytes as NumPy's `astype(uint8)`
+    /// truncates (D09's `light_shadow_or_exposure_change`: its runtime's 0.45).
+    Exposure { gain: f32 },
     /// The policy keeps seeing the images of the first observation of the window (D10's
-    /// `drop_repeat_or_freeze_frames`, frozen); restored at the end: fresh frames again.
+    /// `drop_repeat_or_freeze_frames`, frozen); fresh frames again at the end.
     FreezeFrames,
-    /// Each command of the window is dropped with probability `p` (from the episode's stream)
-    /// and the last command applied is repeated instead (D14's `command_drop_or_repeat`).
-    DropCommands { p: f64 },
+    /// The arm's six commands stay the last ones applied before the window; the gripper's pass
+    /// (D13's `delay_jitter_or_desynchronization`: its runtime's `current[:-1] = previous[:-1]`).
+    HoldArm,
+    /// At the window's first step the command applied before is applied again instead of the
+    /// policy's (D14's `command_drop_or_repeat`).
+    RepeatCommand,
     /// The instruction becomes `instruction` for the rest of the episode, `{instruction}` in it
     /// standing for the episode's own (D21's `equivalent_restatement_or_clarification`; no
     /// restore).
@@ -51,8 +63,8 @@ pub struct Perturbation {
 impl Perturbation {
     pub fn validate(&self) -> Result<(), String> {
         match &self.effect {
-            Effect::DropCommands { p } if !(0.0..=1.0).contains(p) => {
-                Err(format!("drop_commands: p {p} is outside 0..=1"))
+            Effect::Exposure { gain } if !(gain.is_finite() && *gain >= 0.0) => {
+                Err(format!("exposure: gain {gain} must be a finite number, 0 or more"))
             }
             Effect::Restate { instruction } if instruction.trim().is_empty() => {
                 Err("restate: an empty instruction".into())
@@ -69,79 +81,75 @@ pub struct Event {
     pub case: String,
     /// `start` or `end`.
     pub event: String,
-    /// What it did (a dropped command's count at its end, ...).
+    /// What it did (a restatement's text).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub detail: String,
 }
 
-#[derive(Debug)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
     Waiting,
-    Active { until: Option<u32> },
+    /// Since `from`, until `until` (exclusive) if the window ends.
+    Active {
+        from: u32,
+        until: Option<u32>,
+    },
     Done,
 }
 
 /// One episode's perturbations and what they have done.
 pub struct Runtime {
     items: Vec<(Perturbation, Phase)>,
-    rng: rand_chacha::ChaCha8Rng,
     events: Vec<Event>,
-    frozen: Option<std::collections::BTreeMap<String, libero_interface::RgbImage>>,
+    step: u32,
+    frozen: Option<BTreeMap<String, RgbImage>>,
     last_action: Option<[f64; 7]>,
-    dropped: u32,
     /// The episode's instruction, and the one a restatement gave.
     told: String,
     instruction: Option<String>,
 }
 
 impl Runtime {
-    /// `stream` is the episode's random stream: the same episode draws the same drops;
     /// `instruction` is what the policy is told.
-    pub fn new(perturbations: &[Perturbation], stream: u64, instruction: &str) -> Self {
+    pub fn new(perturbations: &[Perturbation], instruction: &str) -> Self {
         Runtime {
             items: perturbations.iter().map(|p| (p.clone(), Phase::Waiting)).collect(),
-            rng: rand_chacha::ChaCha8Rng::seed_from_u64(stream ^ 0x7065_7274_7572_6232),
             events: Vec::new(),
+            step: 0,
             frozen: None,
             last_action: None,
-            dropped: 0,
             told: instruction.to_string(),
             instruction: None,
         }
     }
 
-    fn active(&self, pick: impl Fn(&Effect) -> bool) -> bool {
-        self.items.iter().any(|(p, phase)| matches!(phase, Phase::Active { .. }) && pick(&p.effect))
+    /// The active perturbations' effects, with the step each started.
+    fn active(&self) -> impl Iterator<Item = (&Effect, u32)> {
+        self.items.iter().filter_map(|(p, phase)| match phase {
+            Phase::Active { from, .. } => Some((&p.effect, *from)),
+            _ => None,
+        })
     }
 
     /// Before policy step `step` (from 0): windows that have run out end, triggers due fire.
     pub fn before_step(&mut self, step: u32) {
-        for i in 0..self.items.len() {
-            let (p, phase) = &mut self.items[i];
-            match phase {
-                Phase::Active { until: Some(end) } if step >= *end => {
-                    let detail = match p.effect {
-                        Effect::DropCommands { .. } => format!("{} commands dropped", self.dropped),
-                        _ => String::new(),
-                    };
+        self.step = step;
+        for (p, phase) in &mut self.items {
+            match *phase {
+                Phase::Active { until: Some(end), .. } if step >= end => {
                     *phase = Phase::Done;
-                    self.events.push(Event { step, case: p.case.clone(), event: "end".into(), detail });
-                    match p.effect {
-                        Effect::FreezeFrames => self.frozen = None,
-                        Effect::DropCommands { .. } => self.dropped = 0,
-                        Effect::Restate { .. } => {}
+                    self.events.push(Event { step, case: p.case.clone(), event: "end".into(), detail: String::new() });
+                    if p.effect == Effect::FreezeFrames {
+                        self.frozen = None;
                     }
                 }
                 Phase::Waiting if matches!(p.trigger, Trigger::Step(at) if step >= at) => {
-                    *phase = Phase::Active { until: (p.window > 0).then_some(step + p.window) };
-                    let detail = match &p.effect {
-                        Effect::Restate { instruction } => {
-                            let said = instruction.replace("{instruction}", &self.told);
-                            self.instruction = Some(said.clone());
-                            said
-                        }
-                        _ => String::new(),
-                    };
+                    *phase = Phase::Active { from: step, until: (p.window > 0).then_some(step + p.window) };
+                    let mut detail = String::new();
+                    if let Effect::Restate { instruction } = &p.effect {
+                        detail = instruction.replace("{instruction}", &self.told);
+                        self.instruction = Some(detail.clone());
+                    }
                     self.events.push(Event { step, case: p.case.clone(), event: "start".into(), detail });
                 }
                 _ => {}
@@ -154,27 +162,34 @@ impl Runtime {
         if let Some(instruction) = &self.instruction {
             obs.instruction = instruction.clone();
         }
-        if self.active(|e| matches!(e, Effect::FreezeFrames)) {
-            match &self.frozen {
-                Some(images) => obs.images = images.clone(),
-                None => self.frozen = Some(obs.images.clone()),
+        let effects: Vec<Effect> = self.active().map(|(e, _)| e.clone()).collect();
+        for effect in effects {
+            match effect {
+                Effect::Blackout => obs.images.values_mut().for_each(|i| i.data.fill(0)),
+                Effect::Exposure { gain } => {
+                    obs.images.values_mut().for_each(|i| i.data.iter_mut().for_each(|v| *v = (*v as f32 * gain) as u8))
+                }
+                Effect::FreezeFrames => match &self.frozen {
+                    Some(images) => obs.images = images.clone(),
+                    None => self.frozen = Some(obs.images.clone()),
+                },
+                Effect::HoldArm | Effect::RepeatCommand | Effect::Restate { .. } => {}
             }
         }
     }
 
-    /// The action the controller gets for the policy's `action`.
+    /// The action the controller gets for the policy's `action` at this step.
     pub fn act(&mut self, action: [f64; 7]) -> [f64; 7] {
-        let p = self.items.iter().find_map(|(p, phase)| match (&p.effect, phase) {
-            (Effect::DropCommands { p }, Phase::Active { .. }) => Some(*p),
-            _ => None,
-        });
-        let applied = match (p, self.last_action) {
-            (Some(p), Some(last)) if self.rng.gen_bool(p) => {
-                self.dropped += 1;
-                last
+        let mut applied = action;
+        if let Some(last) = self.last_action {
+            for (effect, from) in self.active() {
+                match effect {
+                    Effect::HoldArm => applied[..6].copy_from_slice(&last[..6]),
+                    Effect::RepeatCommand if from == self.step => applied = last,
+                    _ => {}
+                }
             }
-            _ => action,
-        };
+        }
         self.last_action = Some(applied);
         applied
     }
@@ -188,7 +203,7 @@ impl Runtime {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use libero_interface::{Proprio, RgbImage};
+    use libero_interface::Proprio;
 
     fn obs(step: u32, shade: u8) -> Observation {
         let image = RgbImage { width: 1, height: 1, data: vec![shade; 3] };
@@ -202,12 +217,14 @@ mod tests {
         }
     }
 
-    fn drive(perturbations: &[Perturbation], stream: u64) -> (Vec<u8>, Vec<[f64; 7]>, Vec<String>, Vec<Event>) {
-        let mut rt = Runtime::new(perturbations, stream, "put the bowl on the plate");
+    /// Twelve policy steps: the image of step `t` has every value `10 t + 10`, its action every
+    /// value `t`. What the policy saw and was told, what the controller got, and the events.
+    fn drive(perturbation: &Perturbation) -> (Vec<u8>, Vec<[f64; 7]>, Vec<String>, Vec<Event>) {
+        let mut rt = Runtime::new(std::slice::from_ref(perturbation), "put the bowl on the plate");
         let (mut seen, mut applied, mut told) = (Vec::new(), Vec::new(), Vec::new());
         for step in 0..12 {
             rt.before_step(step);
-            let mut o = obs(step, step as u8);
+            let mut o = obs(step, 10 * step as u8 + 10);
             rt.observe(&mut o);
             seen.push(o.images["agentview"].data[0]);
             told.push(o.instruction);
@@ -216,32 +233,38 @@ mod tests {
         (seen, applied, told, rt.take_events())
     }
 
-    #[test]
-    fn frames_freeze_for_the_window_then_run_again() {
-        let p = Perturbation { case: "D10".into(), trigger: Trigger::Step(3), window: 4, effect: Effect::FreezeFrames };
-        let (seen, applied, _, events) = drive(&[p], 0);
-        assert_eq!(seen, [0, 1, 2, 3, 3, 3, 3, 7, 8, 9, 10, 11]);
-        assert!(applied.iter().enumerate().all(|(i, a)| a[0] == i as f64), "actions untouched");
-        assert_eq!(events.iter().map(|e| (e.step, e.event.as_str())).collect::<Vec<_>>(), [(3, "start"), (7, "end")]);
+    fn perturbation(effect: Effect) -> Perturbation {
+        Perturbation { case: "D".into(), trigger: Trigger::Step(3), window: 4, effect }
+    }
+
+    fn steps(events: &[Event]) -> Vec<(u32, &str)> {
+        events.iter().map(|e| (e.step, e.event.as_str())).collect()
     }
 
     #[test]
-    fn dropped_commands_repeat_the_last_applied_and_are_the_same_for_the_same_stream() {
-        let p = Perturbation {
-            case: "D14".into(),
-            trigger: Trigger::Step(2),
-            window: 6,
-            effect: Effect::DropCommands { p: 0.5 },
-        };
-        let (_, applied, _, events) = drive(std::slice::from_ref(&p), 7);
-        assert!(
-            applied[..2].iter().enumerate().all(|(i, a)| a[0] == i as f64) && applied[8..].iter().all(|a| a[0] >= 8.0)
-        );
-        let dropped = (2..8).filter(|&i| applied[i][0] != i as f64).count();
-        assert!(dropped > 0 && (2..8).all(|i| applied[i][0] == i as f64 || applied[i] == applied[i - 1]));
-        assert_eq!(events[1].detail, format!("{dropped} commands dropped"));
-        assert_eq!(drive(std::slice::from_ref(&p), 7).1, applied, "the same stream drops the same commands");
-        assert_ne!(drive(&[p], 8).1, applied);
+    fn images_go_black_darken_or_freeze_for_the_window_only() {
+        let (seen, applied, _, events) = drive(&perturbation(Effect::Blackout));
+        assert_eq!(seen, [10, 20, 30, 0, 0, 0, 0, 80, 90, 100, 110, 120]);
+        assert!(applied.iter().enumerate().all(|(i, a)| a[0] == i as f64), "actions untouched");
+        assert_eq!(steps(&events), [(3, "start"), (7, "end")]);
+        let (seen, ..) = drive(&perturbation(Effect::Exposure { gain: 0.45 }));
+        // 40 × 0.45 = 18.0, 50 × 0.45 = 22.5 → 22 (truncated, as NumPy's astype).
+        assert_eq!(seen, [10, 20, 30, 18, 22, 27, 31, 80, 90, 100, 110, 120]);
+        let (seen, ..) = drive(&perturbation(Effect::FreezeFrames));
+        assert_eq!(seen, [10, 20, 30, 40, 40, 40, 40, 80, 90, 100, 110, 120]);
+    }
+
+    #[test]
+    fn the_arm_holds_and_a_command_repeats_at_the_window_s_first_step() {
+        let (seen, applied, _, _) = drive(&perturbation(Effect::HoldArm));
+        assert_eq!(seen[3], 40, "images untouched");
+        for (i, a) in applied.iter().enumerate() {
+            let arm = if (3..7).contains(&i) { 2.0 } else { i as f64 };
+            assert!(a[..6].iter().all(|v| *v == arm) && a[6] == i as f64, "step {i}: {a:?}");
+        }
+        let (_, applied, _, _) = drive(&perturbation(Effect::RepeatCommand));
+        let firsts: Vec<f64> = applied.iter().map(|a| a[0]).collect();
+        assert_eq!(firsts, [0.0, 1.0, 2.0, 2.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0]);
     }
 
     #[test]
@@ -249,10 +272,10 @@ mod tests {
         let said = "once more: put the bowl on the plate";
         let restate = Effect::Restate { instruction: "once more: {instruction}".into() };
         let p = Perturbation { case: "D21".into(), trigger: Trigger::Step(5), window: 0, effect: restate };
-        let (_, _, told, events) = drive(std::slice::from_ref(&p), 0);
+        let (_, _, told, events) = drive(&p);
         assert!(told[..5].iter().all(|t| t == "put the bowl on the plate") && told[5..].iter().all(|t| t == said));
         assert_eq!((events.len(), events[0].step, events[0].detail.as_str()), (1, 5, said));
-        assert!(Perturbation { effect: Effect::DropCommands { p: 2.0 }, ..p }.validate().is_err());
+        assert!(Perturbation { effect: Effect::Exposure { gain: f32::NAN }, ..p }.validate().is_err());
     }
 
     #[test]
@@ -261,7 +284,7 @@ mod tests {
         struct File {
             variations: Vec<crate::task::Variation>,
         }
-        let text = r#"variations = [{ perturbation = { case = "mine", trigger = { step = 20 }, window = 10, effect = { drop_commands = { p = 0.25 } } } }]"#;
+        let text = r#"variations = [{ perturbation = { case = "mine", trigger = { step = 20 }, window = 10, effect = { exposure = { gain = 0.5 } } } }]"#;
         let file: File = toml::from_str(text).unwrap();
         let [crate::task::Variation::Episode(crate::task::EpisodeVariation::Perturbation(p))] = &file.variations[..]
         else {
@@ -269,9 +292,9 @@ mod tests {
         };
         assert_eq!(
             (p.trigger.clone(), p.window, p.effect.clone()),
-            (Trigger::Step(20), 10, Effect::DropCommands { p: 0.25 })
+            (Trigger::Step(20), 10, Effect::Exposure { gain: 0.5 })
         );
-        let freeze = r#"variations = [{ perturbation = { case = "mine", trigger = { step = 20 }, window = 10, effect = "freeze_frames" } }]"#;
-        assert!(toml::from_str::<File>(freeze).is_ok());
+        let hold = r#"variations = [{ perturbation = { case = "mine", trigger = { step = 20 }, window = 10, effect = "hold_arm" } }]"#;
+        assert!(toml::from_str::<File>(hold).is_ok());
     }
 }

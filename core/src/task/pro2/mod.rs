@@ -71,12 +71,15 @@ impl CaseInfo {
 const EVENT_START: u32 = 48;
 const EVENT_STEPS: u32 = 24;
 
-/// Our spec of a case family whose mechanism the runtime has: its event in the default window
-/// (D14's own length is also 24 steps).
+/// Our spec of a case family whose mechanism the runtime has: its event in the default window,
+/// with its runtime's values (D14's own length is also 24 steps).
 pub fn ours(case: &Case) -> Option<Perturbation> {
     let (window, effect) = match case.id {
+        "D08" => (EVENT_STEPS, Effect::Blackout),
+        "D09" => (EVENT_STEPS, Effect::Exposure { gain: 0.45 }),
         "D10" => (EVENT_STEPS, Effect::FreezeFrames),
-        "D14" => (EVENT_STEPS, Effect::DropCommands { p: 0.5 }),
+        "D13" => (EVENT_STEPS, Effect::HoldArm),
+        "D14" => (EVENT_STEPS, Effect::RepeatCommand),
         "D21" => (0, Effect::Restate { instruction: "To restate the task: {instruction}".to_string() }),
         _ => return None,
     };
@@ -203,7 +206,7 @@ mod tests {
         assert_eq!(t.bddl, PathBuf::from("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl"));
         assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
         assert!(missing(t, Path::new("unused"))[0].contains("D17 runtime"));
-        for case in ["D10", "D14", "D21"] {
+        for case in ["D08", "D09", "D10", "D13", "D14", "D21"] {
             let t =
                 tasks.iter().find(|t| t.id == format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")).unwrap();
             assert!(missing(t, Path::new("unused")).is_empty(), "{case} runs on the runtime");
