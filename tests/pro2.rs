@@ -5,6 +5,7 @@
 
 mod common;
 
+use common::server::Server;
 use common::{bin, data_root, stderr, tmp};
 use sha2::Digest;
 
@@ -173,5 +174,28 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
     let last: serde_json::Value =
         serde_json::from_str(std::fs::read_to_string(&trace).unwrap().lines().last().unwrap()).unwrap();
     assert_eq!(last["perturbations"][0]["case"], "D14", "{last}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// D21's restatement reaches a remote policy: openpi's client sends it as the prompt from the
+/// first decision after step 48, LIBERO's prompt before.
+#[test]
+fn a_restated_instruction_is_the_prompt_openpi_s_client_sends_from_then_on() {
+    let dir = tmp("pro2-restate");
+    let server = Server::start(&dir, "policy", &[]);
+    let task = "pro2/libero_goal/D21/put_the_bowl_on_the_plate";
+    let o = bin()
+        .env_remove("LIBERO_PRO2_ROOT")
+        .args(["eval", "--suite", "pro2", "--tasks", task, "--episodes", "1", "--seeds", "0", "--max-steps", "55"])
+        .args(["--jobs", "1", "--policy", &format!("openpi:{}?prompt=libero", server.url), "--out"])
+        .arg(dir.join("run"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let prompts: Vec<String> =
+        server.requests().iter().map(|r| r["keys"]["prompt"]["value"].as_str().unwrap().to_string()).collect();
+    assert_eq!(prompts.len(), 11, "decisions at steps 0, 5, ..., 50");
+    assert!(prompts[..10].iter().all(|p| p == "put the bowl on the plate"), "{prompts:?}");
+    assert_eq!(prompts[10], "To restate the task: Put the bowl on the plate");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -98,17 +98,27 @@ pub struct OpenPi {
     remote: Remote,
     connection: Connection,
     prompt: String,
+    /// The instruction the episode started with: a perturbation that restates it during the
+    /// episode (LIBERO-PRO 2.0's D21) changes `Observation::instruction`, which is then sent.
+    told: String,
     /// Actions the episode executes of each chunk (`TaskInfo::replan`).
     replan: usize,
 }
 
 impl OpenPi {
     pub fn new(remote: Remote, worker: usize) -> Result<Self, PolicyError> {
-        Ok(OpenPi { connection: remote.connect(worker)?, remote, prompt: String::new(), replan: 1 })
+        Ok(OpenPi {
+            connection: remote.connect(worker)?,
+            remote,
+            prompt: String::new(),
+            told: String::new(),
+            replan: 1,
+        })
     }
 
     fn query(&mut self, obs: &Observation, sampling: Option<&SampleRequest>) -> Result<Value, PolicyError> {
-        let mut entries = observation_entries(obs, &self.prompt)?;
+        let prompt = if obs.instruction == self.told { &self.prompt } else { &obs.instruction };
+        let mut entries = observation_entries(obs, prompt)?;
         if let Some(r) = sampling {
             entries.push(("num_samples", Value::from(r.k as u64)));
             entries.push(("noise_scale", Value::from(r.noise_scale)));
@@ -153,6 +163,7 @@ impl Policy for OpenPi {
 
     fn reset(&mut self, task: &TaskInfo, _: u64) -> Result<(), PolicyError> {
         self.prompt = self.remote.prompt_for(task);
+        self.told = task.instruction.clone();
         self.replan = task.replan.max(1);
         Ok(self.connection.ensure_connected()?)
     }
