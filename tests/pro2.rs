@@ -32,7 +32,8 @@ fn without_a_checkout_the_suite_is_the_base_tasks_times_the_case_families() {
         assert_eq!(parts[2], t["case_id"], "{id}");
         assert_eq!(t["instance"], "ours");
         assert_eq!(t["max_steps"], 300);
-        let runs = t["case_kind"] == "base" || ["D08", "D09", "D10", "D13", "D14", "D21"].contains(&parts[2]);
+        let runs = t["case_kind"] == "base"
+            || ["S16", "S18", "S19", "D08", "D09", "D10", "D13", "D14", "D21"].contains(&parts[2]);
         assert_eq!(t["available"], runs, "{id}: LIBERO's own tasks and the cases the runtime has");
         assert_eq!(t["trigger"].is_string(), t["case_kind"] == "dynamic", "{id}");
     }

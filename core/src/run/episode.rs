@@ -137,7 +137,7 @@ pub fn run(
         perturbations: vec![],
     };
     let mut server_seconds: Option<f64> = None;
-    let mut perturbations = Runtime::new(&started.perturbations, &task.instruction);
+    let mut perturbations = Runtime::new(&started.perturbations, started.stream, &task.instruction);
     // An episode that fails after a perturbation started still records it.
     let fail = |steps, e: EpisodeError, decisions: Vec<Decision>, rt: &mut Runtime| Outcome {
         perturbations: rt.take_events(),

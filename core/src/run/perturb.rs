@@ -6,13 +6,14 @@
 //!
 //! The effects follow LIBERO-PRO 2.0's `NonPhysicalPerturbationRuntime`
 //! (`transform_observation`, `transform_action`): built so far are the observation path (images
-//! black, darkened or frozen), the action path (the arm held, a command repeated) and the
-//! language path (the instruction restated). Scene effects (teleports with a collision check,
+//! black, darkened, degraded, shifted or frozen; the state offset), the action path (the arm
+//! held, a command repeated) and the language path (the instruction restated). Scene effects (teleports with a collision check,
 //! occluders, obstacles, lights, the camera) are not built yet.
 
 use std::collections::BTreeMap;
 
 use libero_interface::{Observation, RgbImage};
+use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// What starts a perturbation.
@@ -33,6 +34,18 @@ pub enum Effect {
     /// Every image's values scaled by `gain`, truncated to bytes as NumPy's `astype(uint8)`
     /// truncates (D09's `light_shadow_or_exposure_change`: its runtime's 0.45).
     Exposure { gain: f32 },
+    /// Every image's values scaled by `gain` plus Gaussian noise of `sigma` grey levels (from the
+    /// episode's stream), clipped to bytes (S19's
+    /// `compression_noise_blur_exposure_contamination_or_depth_holes`: its runtime's 0.82 and 12).
+    Degrade { gain: f64, sigma: f64 },
+    /// Every image's content moved up and left by `1/divisor` of its size, wrapping round (S16's
+    /// `intrinsics_fov_resolution_crop_or_distortion`: its runtime's `np.roll` by a twentieth of
+    /// robosuite's bottom-up image, rows forward, columns back).
+    Shift { divisor: usize },
+    /// `offset` added to the end effector's position and to the first three joint positions the
+    /// policy reads (S18's `base_tcp_joint_zero_or_grasp_center_calibration`: its runtime's
+    /// `[0.006, -0.004, 0.003]`).
+    Calibration { offset: [f64; 3] },
     /// The policy keeps seeing the images of the first observation of the window (D10's
     /// `drop_repeat_or_freeze_frames`, frozen); fresh frames again at the end.
     FreezeFrames,
@@ -65,6 +78,15 @@ impl Perturbation {
         match &self.effect {
             Effect::Exposure { gain } if !(gain.is_finite() && *gain >= 0.0) => {
                 Err(format!("exposure: gain {gain} must be a finite number, 0 or more"))
+            }
+            Effect::Degrade { gain, sigma }
+                if !(gain.is_finite() && *gain >= 0.0 && sigma.is_finite() && *sigma >= 0.0) =>
+            {
+                Err(format!("degrade: gain {gain} and sigma {sigma} must be finite numbers, 0 or more"))
+            }
+            Effect::Shift { divisor: 0 } => Err("shift: the divisor must be at least 1".into()),
+            Effect::Calibration { offset } if !offset.iter().all(|v| v.is_finite()) => {
+                Err(format!("calibration: offset {offset:?} must be finite"))
             }
             Effect::Restate { instruction } if instruction.trim().is_empty() => {
                 Err("restate: an empty instruction".into())
@@ -100,6 +122,7 @@ enum Phase {
 /// One episode's perturbations and what they have done.
 pub struct Runtime {
     items: Vec<(Perturbation, Phase)>,
+    rng: rand_chacha::ChaCha8Rng,
     events: Vec<Event>,
     step: u32,
     frozen: Option<BTreeMap<String, RgbImage>>,
@@ -110,10 +133,12 @@ pub struct Runtime {
 }
 
 impl Runtime {
+    /// `stream` is the episode's random stream (the same episode draws the same noise);
     /// `instruction` is what the policy is told.
-    pub fn new(perturbations: &[Perturbation], instruction: &str) -> Self {
+    pub fn new(perturbations: &[Perturbation], stream: u64, instruction: &str) -> Self {
         Runtime {
             items: perturbations.iter().map(|p| (p.clone(), Phase::Waiting)).collect(),
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(stream ^ 0x7065_7274_7572_6232),
             events: Vec::new(),
             step: 0,
             frozen: None,
@@ -169,6 +194,22 @@ impl Runtime {
                 Effect::Exposure { gain } => {
                     obs.images.values_mut().for_each(|i| i.data.iter_mut().for_each(|v| *v = (*v as f32 * gain) as u8))
                 }
+                Effect::Degrade { gain, sigma } => {
+                    for image in obs.images.values_mut() {
+                        for v in image.data.iter_mut() {
+                            *v = (f64::from(*v) * gain + sigma * normal(&mut self.rng)).clamp(0.0, 255.0) as u8;
+                        }
+                    }
+                }
+                Effect::Shift { divisor } => obs.images.values_mut().for_each(|i| *i = shifted(i, divisor)),
+                Effect::Calibration { offset } => {
+                    for k in 0..3 {
+                        obs.state.eef_pos[k] += offset[k];
+                        if let Some(q) = obs.state.joint_pos.get_mut(k) {
+                            *q += offset[k];
+                        }
+                    }
+                }
                 Effect::FreezeFrames => match &self.frozen {
                     Some(images) => obs.images = images.clone(),
                     None => self.frozen = Some(obs.images.clone()),
@@ -200,6 +241,26 @@ impl Runtime {
     }
 }
 
+/// A standard normal draw (Box–Muller).
+fn normal(rng: &mut impl Rng) -> f64 {
+    let u: f64 = 1.0 - rng.r#gen::<f64>();
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * rng.r#gen::<f64>()).cos()
+}
+
+/// `image`'s content moved up and left by `max(1, size / divisor)` pixels, wrapping round.
+fn shifted(image: &RgbImage, divisor: usize) -> RgbImage {
+    let (w, h) = (image.width, image.height);
+    let s = (w / divisor).max(1);
+    let mut data = vec![0; image.data.len()];
+    for r in 0..h {
+        for c in 0..w {
+            let from = (((r + s) % h) * w + (c + s) % w) * 3;
+            data[(r * w + c) * 3..][..3].copy_from_slice(&image.data[from..from + 3]);
+        }
+    }
+    RgbImage { width: w, height: h, data }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,7 +281,7 @@ mod tests {
     /// Twelve policy steps: the image of step `t` has every value `10 t + 10`, its action every
     /// value `t`. What the policy saw and was told, what the controller got, and the events.
     fn drive(perturbation: &Perturbation) -> (Vec<u8>, Vec<[f64; 7]>, Vec<String>, Vec<Event>) {
-        let mut rt = Runtime::new(std::slice::from_ref(perturbation), "put the bowl on the plate");
+        let mut rt = Runtime::new(std::slice::from_ref(perturbation), 7, "put the bowl on the plate");
         let (mut seen, mut applied, mut told) = (Vec::new(), Vec::new(), Vec::new());
         for step in 0..12 {
             rt.before_step(step);
@@ -296,5 +357,37 @@ mod tests {
         );
         let hold = r#"variations = [{ perturbation = { case = "mine", trigger = { step = 20 }, window = 10, effect = "hold_arm" } }]"#;
         assert!(toml::from_str::<File>(hold).is_ok());
+    }
+
+    #[test]
+    fn static_corruptions_act_from_the_first_observation() {
+        let whole = |effect| Perturbation { case: "S".into(), trigger: Trigger::Step(0), window: 0, effect };
+        let (seen, ..) = drive(&whole(Effect::Degrade { gain: 0.82, sigma: 12.0 }));
+        assert!(seen.iter().enumerate().all(|(i, &v)| (f64::from(v) - 0.82 * (10.0 * i as f64 + 10.0)).abs() < 60.0));
+        assert_eq!(
+            drive(&whole(Effect::Degrade { gain: 0.82, sigma: 12.0 })).0,
+            seen,
+            "the same stream, the same noise"
+        );
+        assert!(seen.iter().enumerate().any(|(i, &v)| v != (0.82 * (10.0 * i as f64 + 10.0)) as u8), "noise drawn");
+
+        // Rows 0..4 of a 4×4 image hold 0, 1, 2, 3 (upright); moved up and left by 4 / 4 = 1.
+        let image = RgbImage {
+            width: 4,
+            height: 4,
+            data: (0..16).flat_map(|p| [(p / 4) as u8 * 10 + (p % 4) as u8; 3]).collect(),
+        };
+        let moved = shifted(&image, 4);
+        assert_eq!(moved.data[0], 11, "row 1, column 1 comes to the top left");
+        assert_eq!(moved.data[(3 * 4 + 3) * 3], 0, "row 0, column 0 wraps to the bottom right");
+
+        let mut rt = Runtime::new(&[whole(Effect::Calibration { offset: [0.006, -0.004, 0.003] })], 0, "x");
+        rt.before_step(0);
+        let mut o = obs(0, 0);
+        o.state.joint_pos = vec![0.0; 7];
+        rt.observe(&mut o);
+        assert_eq!(o.state.eef_pos, [0.006, -0.004, 0.003]);
+        assert_eq!(o.state.joint_pos, [0.006, -0.004, 0.003, 0.0, 0.0, 0.0, 0.0]);
+        assert!(whole(Effect::Shift { divisor: 0 }).validate().is_err());
     }
 }

@@ -71,10 +71,15 @@ impl CaseInfo {
 const EVENT_START: u32 = 48;
 const EVENT_STEPS: u32 = 24;
 
-/// Our spec of a case family whose mechanism the runtime has: its event in the default window,
-/// with its runtime's values (D14's own length is also 24 steps).
+/// Our spec of a case family whose mechanism the runtime has, with its runtime's values: a
+/// static case from the first step to the end, a dynamic one in the default window (D14's own
+/// length is also 24 steps).
 pub fn ours(case: &Case) -> Option<Perturbation> {
+    let whole = |effect| Some(Perturbation { case: case.id.to_string(), trigger: Trigger::Step(0), window: 0, effect });
     let (window, effect) = match case.id {
+        "S16" => return whole(Effect::Shift { divisor: 20 }),
+        "S18" => return whole(Effect::Calibration { offset: [0.006, -0.004, 0.003] }),
+        "S19" => return whole(Effect::Degrade { gain: 0.82, sigma: 12.0 }),
         "D08" => (EVENT_STEPS, Effect::Blackout),
         "D09" => (EVENT_STEPS, Effect::Exposure { gain: 0.45 }),
         "D10" => (EVENT_STEPS, Effect::FreezeFrames),
@@ -206,7 +211,7 @@ mod tests {
         assert_eq!(t.bddl, PathBuf::from("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl"));
         assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
         assert!(missing(t, Path::new("unused"))[0].contains("D17 runtime"));
-        for case in ["D08", "D09", "D10", "D13", "D14", "D21"] {
+        for case in ["S16", "S18", "S19", "D08", "D09", "D10", "D13", "D14", "D21"] {
             let t =
                 tasks.iter().find(|t| t.id == format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")).unwrap();
             assert!(missing(t, Path::new("unused")).is_empty(), "{case} runs on the runtime");
