@@ -33,7 +33,7 @@ fn without_a_checkout_the_suite_is_the_base_tasks_times_the_case_families() {
         assert_eq!(t["instance"], "ours");
         assert_eq!(t["max_steps"], 300);
         let runs = t["case_kind"] == "base"
-            || ["S16", "S18", "S19", "D08", "D09", "D10", "D13", "D14", "D21"].contains(&parts[2]);
+            || ["S16", "S18", "S19", "S21", "D08", "D09", "D10", "D13", "D14", "D16", "D21"].contains(&parts[2]);
         assert_eq!(t["available"], runs, "{id}: LIBERO's own tasks and the cases the runtime has");
         assert_eq!(t["trigger"].is_string(), t["case_kind"] == "dynamic", "{id}");
     }
@@ -158,7 +158,7 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
         if task.as_str().unwrap().contains("/D14/") {
             assert_eq!((events[1]["step"].as_u64(), events[1]["event"].as_str()), (Some(72), Some("end")));
         } else {
-            assert!(events[0]["detail"].as_str().unwrap().starts_with("To restate the task: "), "{events:?}");
+            assert!(events[0]["detail"].as_str().unwrap().starts_with("Please continue: "), "{events:?}");
         }
     }
     assert_eq!(records("2"), one, "the same events on two workers");
@@ -197,6 +197,6 @@ fn a_restated_instruction_is_the_prompt_openpi_s_client_sends_from_then_on() {
         server.requests().iter().map(|r| r["keys"]["prompt"]["value"].as_str().unwrap().to_string()).collect();
     assert_eq!(prompts.len(), 11, "decisions at steps 0, 5, ..., 50");
     assert!(prompts[..10].iter().all(|p| p == "put the bowl on the plate"), "{prompts:?}");
-    assert_eq!(prompts[10], "To restate the task: Put the bowl on the plate");
+    assert_eq!(prompts[10], "Please continue: Put the bowl on the plate");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -55,6 +55,10 @@ pub enum Effect {
     /// At the window's first step the command applied before is applied again instead of the
     /// policy's (D14's `command_drop_or_repeat`).
     RepeatCommand,
+    /// The controller gets `action` instead of the policy's for the window (D16's
+    /// `bounded_action_takeover_or_reachable_state_offset`: its runtime's action, 0.12 on x and 0
+    /// elsewhere, for 6 steps).
+    Takeover { action: [f64; 7] },
     /// The instruction becomes `instruction` for the rest of the episode, `{instruction}` in it
     /// standing for the episode's own (D21's `equivalent_restatement_or_clarification`; no
     /// restore).
@@ -85,6 +89,9 @@ impl Perturbation {
                 Err(format!("degrade: gain {gain} and sigma {sigma} must be finite numbers, 0 or more"))
             }
             Effect::Shift { divisor: 0 } => Err("shift: the divisor must be at least 1".into()),
+            Effect::Takeover { action } if !action.iter().all(|v| v.is_finite() && v.abs() <= 1.0) => {
+                Err(format!("takeover: action {action:?} must be finite, within -1..=1"))
+            }
             Effect::Calibration { offset } if !offset.iter().all(|v| v.is_finite()) => {
                 Err(format!("calibration: offset {offset:?} must be finite"))
             }
@@ -214,7 +221,7 @@ impl Runtime {
                     Some(images) => obs.images = images.clone(),
                     None => self.frozen = Some(obs.images.clone()),
                 },
-                Effect::HoldArm | Effect::RepeatCommand | Effect::Restate { .. } => {}
+                Effect::HoldArm | Effect::RepeatCommand | Effect::Takeover { .. } | Effect::Restate { .. } => {}
             }
         }
     }
@@ -222,6 +229,11 @@ impl Runtime {
     /// The action the controller gets for the policy's `action` at this step.
     pub fn act(&mut self, action: [f64; 7]) -> [f64; 7] {
         let mut applied = action;
+        for (effect, _) in self.active() {
+            if let Effect::Takeover { action } = effect {
+                applied = *action;
+            }
+        }
         if let Some(last) = self.last_action {
             for (effect, from) in self.active() {
                 match effect {
@@ -326,6 +338,13 @@ mod tests {
         let (_, applied, _, _) = drive(&perturbation(Effect::RepeatCommand));
         let firsts: Vec<f64> = applied.iter().map(|a| a[0]).collect();
         assert_eq!(firsts, [0.0, 1.0, 2.0, 2.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0]);
+        let nudge = [0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let (_, applied, _, _) = drive(&perturbation(Effect::Takeover { action: nudge }));
+        assert!(applied.iter().enumerate().all(|(i, a)| if (3..7).contains(&i) {
+            *a == nudge
+        } else {
+            a[0] == i as f64
+        }));
     }
 
     #[test]

@@ -80,12 +80,15 @@ pub fn ours(case: &Case) -> Option<Perturbation> {
         "S16" => return whole(Effect::Shift { divisor: 20 }),
         "S18" => return whole(Effect::Calibration { offset: [0.006, -0.004, 0.003] }),
         "S19" => return whole(Effect::Degrade { gain: 0.82, sigma: 12.0 }),
+        // Its runtime's S21 takes the instance's paraphrase; its example instances read so.
+        "S21" => return whole(Effect::Restate { instruction: "please {instruction}".to_string() }),
         "D08" => (EVENT_STEPS, Effect::Blackout),
         "D09" => (EVENT_STEPS, Effect::Exposure { gain: 0.45 }),
         "D10" => (EVENT_STEPS, Effect::FreezeFrames),
         "D13" => (EVENT_STEPS, Effect::HoldArm),
         "D14" => (EVENT_STEPS, Effect::RepeatCommand),
-        "D21" => (0, Effect::Restate { instruction: "To restate the task: {instruction}".to_string() }),
+        "D16" => (6, Effect::Takeover { action: [0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] }),
+        "D21" => (0, Effect::Restate { instruction: "Please continue: {instruction}".to_string() }),
         _ => return None,
     };
     Some(Perturbation { case: case.id.to_string(), trigger: Trigger::Step(EVENT_START), window, effect })
@@ -211,7 +214,7 @@ mod tests {
         assert_eq!(t.bddl, PathBuf::from("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl"));
         assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
         assert!(missing(t, Path::new("unused"))[0].contains("D17 runtime"));
-        for case in ["S16", "S18", "S19", "D08", "D09", "D10", "D13", "D14", "D21"] {
+        for case in ["S16", "S18", "S19", "S21", "D08", "D09", "D10", "D13", "D14", "D16", "D21"] {
             let t =
                 tasks.iter().find(|t| t.id == format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")).unwrap();
             assert!(missing(t, Path::new("unused")).is_empty(), "{case} runs on the runtime");
