@@ -15,8 +15,8 @@ mod obs;
 mod vec_env;
 
 use libero_core::data::DataRoot;
+use libero_core::task::Registry;
 use libero_core::task::select::select;
-use libero_core::task::{Registry, plus};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
@@ -74,9 +74,8 @@ fn libero_tasks(suite: &str) -> PyResult<Vec<(String, String, String)>> {
     tasks
         .into_iter()
         .map(|t| {
-            // Only a LIBERO-Plus language variant's text comes from its BDDL; the rest from the
-            // file name, so the other thousands of files are not read.
-            let bddl = if t.suite == "plus" && t.dimension.as_deref() == Some(plus::Dimension::Language.name()) {
+            // Only the tasks whose text comes from their BDDL have it read, not thousands of files.
+            let bddl = if t.libero_language_reads_bddl() {
                 let file = data.file(&t.bddl).map_err(broken)?;
                 libero_core::task::bddl::parse_file(&file).map_err(broken)?.language
             } else {

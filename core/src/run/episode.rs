@@ -127,21 +127,17 @@ pub fn run(
 ) -> Outcome {
     let task = &started.info;
     let mut decisions = Vec::new();
-    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>| Outcome {
+    let mut server_seconds: Option<f64> = None;
+    let mut perturbations = Runtime::new(&started.perturbations, started.stream, &task.instruction);
+    // An episode that fails after a perturbation started still records it.
+    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>, rt: &mut Runtime| Outcome {
         success: false,
         steps,
         error: Some(e),
         tracks: None,
         decisions,
         server_seconds: None,
-        perturbations: vec![],
-    };
-    let mut server_seconds: Option<f64> = None;
-    let mut perturbations = Runtime::new(&started.perturbations, started.stream, &task.instruction);
-    // An episode that fails after a perturbation started still records it.
-    let fail = |steps, e: EpisodeError, decisions: Vec<Decision>, rt: &mut Runtime| Outcome {
         perturbations: rt.take_events(),
-        ..fail(steps, e, decisions)
     };
     let internal = |e: &dyn std::fmt::Display| EpisodeError::new(ErrorKind::Internal, e);
     if let Some(r) = renderer.as_deref_mut() {

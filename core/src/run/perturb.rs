@@ -194,9 +194,10 @@ impl Runtime {
         if let Some(instruction) = &self.instruction {
             obs.instruction = instruction.clone();
         }
-        let effects: Vec<Effect> = self.active().map(|(e, _)| e.clone()).collect();
-        for effect in effects {
-            match effect {
+        let Runtime { items, rng, frozen, .. } = self;
+        let active = items.iter().filter(|(_, phase)| matches!(phase, Phase::Active { .. }));
+        for (p, _) in active {
+            match p.effect {
                 Effect::Blackout => obs.images.values_mut().for_each(|i| i.data.fill(0)),
                 Effect::Exposure { gain } => {
                     obs.images.values_mut().for_each(|i| i.data.iter_mut().for_each(|v| *v = (*v as f32 * gain) as u8))
@@ -204,7 +205,7 @@ impl Runtime {
                 Effect::Degrade { gain, sigma } => {
                     for image in obs.images.values_mut() {
                         for v in image.data.iter_mut() {
-                            *v = (f64::from(*v) * gain + sigma * normal(&mut self.rng)).clamp(0.0, 255.0) as u8;
+                            *v = (f64::from(*v) * gain + sigma * normal(rng)).clamp(0.0, 255.0) as u8;
                         }
                     }
                 }
@@ -217,9 +218,9 @@ impl Runtime {
                         }
                     }
                 }
-                Effect::FreezeFrames => match &self.frozen {
+                Effect::FreezeFrames => match frozen {
                     Some(images) => obs.images = images.clone(),
-                    None => self.frozen = Some(obs.images.clone()),
+                    None => *frozen = Some(obs.images.clone()),
                 },
                 Effect::HoldArm | Effect::RepeatCommand | Effect::Takeover { .. } | Effect::Restate { .. } => {}
             }

@@ -111,21 +111,32 @@ impl Task {
     /// LIBERO-Plus reads a language variant's from its BDDL instead (`bddl_language`, lower-cased
     /// as `bddl.parsing.scan_tokens` reads it), and for its other tasks would keep the task name's
     /// `_view_…` or `_light_N` suffix in the text; that quirk is left out: they get their base
-    /// task's.
+    /// task's. A LIBERO-PRO 2.0 task gets its base task's (a released instance's file name
+    /// carries its case).
     pub fn libero_language(&self, bddl_language: &str) -> String {
-        if self.suite == "plus" {
-            let name = self.id.rsplit('/').next().unwrap_or_default();
-            if let Ok(n) = plus::Name::parse(name) {
-                return match n.stem {
-                    plus::Stem::Language(_) => {
-                        bddl_language.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase()
-                    }
-                    _ => libero_language(&format!("{}.bddl", n.base)),
-                };
+        let name = self.id.rsplit('/').next().unwrap_or_default();
+        match self.plus_name() {
+            Some(n) if matches!(n.stem, plus::Stem::Language(_)) => {
+                bddl_language.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase()
+            }
+            Some(n) => libero_language(&format!("{}.bddl", n.base)),
+            None if self.suite == "pro2" => libero_language(&format!("{name}.bddl")),
+            None => {
+                let file = self.bddl.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+                libero_language(&file)
             }
         }
-        let file = self.bddl.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
-        libero_language(&file)
+    }
+
+    /// Whether [`Task::libero_language`] reads the BDDL's `:language` (a LIBERO-Plus language
+    /// variant's) rather than a file name alone.
+    pub fn libero_language_reads_bddl(&self) -> bool {
+        self.plus_name().is_some_and(|n| matches!(n.stem, plus::Stem::Language(_)))
+    }
+
+    /// A LIBERO-Plus task's parsed name.
+    fn plus_name(&self) -> Option<plus::Name> {
+        (self.suite == "plus").then(|| plus::Name::parse(self.id.rsplit('/').next().unwrap_or_default()).ok()).flatten()
     }
 
     /// A task of LIBERO's layout with nothing varied.
@@ -336,7 +347,7 @@ impl Registry {
     pub fn task(&self, id: &str) -> Result<Task, SuiteError> {
         let (suite, rest) = id.split_once('/').ok_or_else(|| SuiteError::UnknownTask(id.to_string()))?;
         if suite == "pro2" {
-            if let Some(why) = crate::task::pro2::needs_checkout(id) {
+            if let Some(why) = crate::task::pro2::needs_checkout(id, crate::task::pro2::root().is_some()) {
                 return Err(SuiteError::NeedsCheckout(why));
             }
             return self

@@ -1,11 +1,9 @@
 """The two faces over `_native.Env`: LIBERO's `OffScreenRenderEnv` and a `gymnasium.Env`."""
-import json
-
 import gymnasium as gym
 import numpy as np
 
 from . import _native
-from ._obs import IMAGE_KEYS, Observation
+from ._obs import IMAGE_KEYS, Observation, decode
 
 # robosuite's camera names for LIBERO's, ours for theirs.
 CAMERAS = {"agentview": "agentview", "robot0_eye_in_hand": "wrist", "wrist": "wrist"}
@@ -13,7 +11,8 @@ CAMERAS = {"agentview": "agentview", "robot0_eye_in_hand": "wrist", "wrist": "wr
 
 def eval_stream(task_id, seed, episode):
     """The episode stream `libero-integral eval` uses for episode `episode` of seed `seed`: give it
-    to `seed()` or `reset(seed=...)` to replay that episode (fixture placement, noise draws)."""
+    to `LiberoEnv.reset(seed=...)` to replay that episode (fixture placement, noise draws).
+    `OffScreenRenderEnv.seed` takes eval's seed itself, as LIBERO scripts call it."""
     return _native.eval_stream(task_id, int(seed), int(episode))
 
 
@@ -29,16 +28,8 @@ def init_states(task_id, suite=None):
 
 def _observation(raw, size):
     """LIBERO's observation dictionary from a vector environment's native one (images drawn on
-    its worker threads, and float64 vectors, as bytes)."""
-    obs = {}
-    for key, value in raw.items():
-        if key in IMAGE_KEYS:
-            obs[key] = np.frombuffer(value, dtype=np.uint8).reshape(size, size, 3).copy()
-        elif key == "tracks":
-            obs[key] = json.loads(value)
-        else:
-            obs[key] = np.frombuffer(value, dtype=np.float64).copy()
-    return obs
+    its worker threads)."""
+    return {key: decode(key, value, size) for key, value in raw.items()}
 
 
 class OffScreenRenderEnv:

@@ -14,6 +14,16 @@ import numpy as np
 IMAGE_KEYS = {"agentview_image": "agentview", "robot0_eye_in_hand_image": "wrist"}
 
 
+def decode(key, raw, size):
+    """One value of the native observation (bytes) as LIBERO gives it: a `size × size × 3`
+    uint8 image, the tracks, or a float64 vector."""
+    if key in IMAGE_KEYS:
+        return np.frombuffer(raw, dtype=np.uint8).reshape(size, size, 3).copy()
+    if key == "tracks":
+        return json.loads(raw)
+    return np.frombuffer(raw, dtype=np.float64).copy()
+
+
 class Observation(dict):
     """A `dict` with LIBERO's keys and value types. Image values are drawn on first access by any
     route (`obs[k]`, `get`, `items`, `values`, iteration with `dict(obs)`, `copy`, pickling); the
@@ -28,15 +38,11 @@ class Observation(dict):
                 dict.__setitem__(self, key, None)
                 self._pending.add(key)
         for key, value in vectors.items():
-            if key == "tracks":
-                dict.__setitem__(self, key, json.loads(value))
-            else:
-                dict.__setitem__(self, key, np.frombuffer(value, dtype=np.float64).copy())
+            dict.__setitem__(self, key, decode(key, value, size))
 
     def _draw(self, key):
         if key in self._pending:
-            raw = self._native.draw(self._frame, IMAGE_KEYS[key])
-            dict.__setitem__(self, key, np.frombuffer(raw, dtype=np.uint8).reshape(self._size, self._size, 3).copy())
+            dict.__setitem__(self, key, decode(key, self._native.draw(self._frame, IMAGE_KEYS[key]), self._size))
             self._pending.discard(key)
             if not self._pending:
                 self._native = self._frame = None  # nothing left to draw: let the scene go

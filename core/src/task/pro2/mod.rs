@@ -179,10 +179,11 @@ pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
     missing
 }
 
-/// A one-line refusal for an id of a case only a checkout lists (D19, deleted upstream).
-pub fn needs_checkout(id: &str) -> Option<String> {
+/// A one-line refusal for an id of a case only a checkout lists (D19, deleted upstream), asked
+/// for without one.
+pub fn needs_checkout(id: &str, checkout: bool) -> Option<String> {
     let case = id.strip_prefix("pro2/")?.split('/').nth(1).and_then(cases::case)?;
-    (case.deleted && root().is_none()).then(|| {
+    (case.deleted && !checkout).then(|| {
         format!(
             "task '{id}': {} is only in LIBERO-PRO 2.0's released manifest; set {ROOT_ENV} to a checkout of LIBERO-Pro-Team/LIBERO-Pro2.0 at {}",
             case.id,
@@ -222,7 +223,8 @@ mod tests {
         }
         let base = tasks.iter().find(|t| t.id == "pro2/libero_10/BASE/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket");
         assert!(base.is_some_and(|b| missing(b, Path::new("unused")).is_empty() && b.dimension.is_none()));
-        let why = needs_checkout("pro2/libero_goal/D19/put_the_bowl_on_the_plate").unwrap();
+        let why = needs_checkout("pro2/libero_goal/D19/put_the_bowl_on_the_plate", false).unwrap();
+        assert!(needs_checkout("pro2/libero_goal/D19/put_the_bowl_on_the_plate", true).is_none());
         assert!(why.contains(ROOT_ENV) && !why.contains('\n'), "{why}");
     }
 
@@ -267,6 +269,7 @@ mod tests {
         );
         assert!(missing(&tasks[0], &tasks[0].bddl).is_empty(), "the base instance runs");
         assert!(crate::task::bddl::parse_file(&tasks[1].bddl).is_ok(), "a :perturbation_config section parses");
+        assert_eq!(tasks[1].libero_language(""), "put the bowl on the plate", "not the file name's `D19__`");
         let edited = missing(&tasks[2], &tasks[2].bddl);
         assert!(edited[0].contains("sha256 differs") && edited[0].contains(manifest::PINNED_COMMIT), "{edited:?}");
         write("libero-pro2.0-1706-v1", &entries);
