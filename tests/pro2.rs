@@ -32,8 +32,10 @@ fn without_a_checkout_the_suite_is_the_base_tasks_times_the_case_families() {
         assert_eq!(parts[2], t["case_id"], "{id}");
         assert_eq!(t["instance"], "ours");
         assert_eq!(t["max_steps"], 300);
-        let runs = t["case_kind"] == "base"
-            || ["S16", "S18", "S19", "S21", "D08", "D09", "D10", "D13", "D14", "D16", "D21"].contains(&parts[2]);
+        // Those needing injected assets or changed geometry (and D20's regression) are not built.
+        let unbuilt =
+            ["S03", "S05", "S06", "S07", "S08", "S09", "S10", "S11", "S12", "S22", "D03", "D04", "D05", "D20"];
+        let runs = !unbuilt.contains(&parts[2]);
         assert_eq!(t["available"], runs, "{id}: LIBERO's own tasks and the cases the runtime has");
         assert_eq!(t["trigger"].is_string(), t["case_kind"] == "dynamic", "{id}");
     }
@@ -111,8 +113,9 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
     std::fs::remove_dir_all(&root).unwrap();
 }
 
-/// The cases the runtime has, run by `eval` and `rollout`: each perturbation's start and end
-/// recorded with its step, the same on one worker or two.
+/// The cases the runtime has, run by `eval` and `rollout` with the scripted expert, which walks
+/// into their trigger (`task_phase`: the gripper within 0.15 m of the soup or the basket): each
+/// perturbation's start and end recorded with its step, the same on one worker or two.
 #[test]
 fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
     let dir = tmp("pro2-events");
@@ -128,7 +131,7 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
                 "--tasks",
                 tasks,
                 "--policy",
-                "random",
+                "scripted",
                 "--episodes",
                 "2",
                 "--seeds",
@@ -154,9 +157,10 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
     assert_eq!(one.len(), 4);
     for (task, _, events) in &one {
         let events = events.as_array().unwrap_or_else(|| panic!("{task}: no perturbations recorded"));
-        assert_eq!((events[0]["step"].as_u64(), events[0]["event"].as_str()), (Some(48), Some("start")), "{task}");
+        let start = events[0]["step"].as_u64().unwrap();
+        assert!(events[0]["event"] == "start" && (5..60).contains(&start), "{task}: {events:?}");
         if task.as_str().unwrap().contains("/D14/") {
-            assert_eq!((events[1]["step"].as_u64(), events[1]["event"].as_str()), (Some(72), Some("end")));
+            assert_eq!((events[1]["step"].as_u64(), events[1]["event"].as_str()), (Some(start + 24), Some("end")));
         } else {
             assert!(events[0]["detail"].as_str().unwrap().starts_with("Please continue: "), "{events:?}");
         }
@@ -167,7 +171,7 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
     let o = bin()
         .env_remove("LIBERO_PRO2_ROOT")
         .args(["rollout", "--task", "pro2/libero_object/D14/pick_up_the_alphabet_soup_and_place_it_in_the_basket"])
-        .args(["--policy", "random", "--steps", "75", "--trace"])
+        .args(["--policy", "scripted", "--steps", "75", "--trace"])
         .arg(&trace)
         .output()
         .unwrap();
@@ -178,16 +182,28 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// D21's restatement reaches a remote policy: openpi's client sends it as the prompt from the
-/// first decision after step 48, LIBERO's prompt before.
+/// A restatement reaches a remote policy: openpi's client sends it as the prompt from the first
+/// decision that reads it, LIBERO's prompt before. The perturbation is data in a suite file, D21's
+/// effect at a fixed step.
 #[test]
 fn a_restated_instruction_is_the_prompt_openpi_s_client_sends_from_then_on() {
     let dir = tmp("pro2-restate");
     let server = Server::start(&dir, "policy", &[]);
-    let task = "pro2/libero_goal/D21/put_the_bowl_on_the_plate";
+    let suite = dir.join("restated.toml");
+    std::fs::write(
+        &suite,
+        r#"name = "restated"
+[[task]]
+id = "restated/put_the_bowl_on_the_plate"
+base = "libero_goal/put_the_bowl_on_the_plate"
+variations = [{ perturbation = { case = "D21", trigger = { step = 48 }, window = 0, effect = { restate = { instruction = "Please continue: {instruction}" } } } }]
+"#,
+    )
+    .unwrap();
     let o = bin()
-        .env_remove("LIBERO_PRO2_ROOT")
-        .args(["eval", "--suite", "pro2", "--tasks", task, "--episodes", "1", "--seeds", "0", "--max-steps", "55"])
+        .args(["eval", "--suite"])
+        .arg(&suite)
+        .args(["--episodes", "1", "--seeds", "0", "--max-steps", "55"])
         .args(["--jobs", "1", "--policy", &format!("openpi:{}?prompt=libero", server.url), "--out"])
         .arg(dir.join("run"))
         .output()
@@ -195,6 +211,7 @@ fn a_restated_instruction_is_the_prompt_openpi_s_client_sends_from_then_on() {
     assert!(o.status.success(), "{}", stderr(&o));
     let prompts: Vec<String> =
         server.requests().iter().map(|r| r["keys"]["prompt"]["value"].as_str().unwrap().to_string()).collect();
+    // Started before step 48; the observation taken after it is read at step 50.
     assert_eq!(prompts.len(), 11, "decisions at steps 0, 5, ..., 50");
     assert!(prompts[..10].iter().all(|p| p == "put the bowl on the plate"), "{prompts:?}");
     assert_eq!(prompts[10], "Please continue: Put the bowl on the plate");

@@ -128,7 +128,10 @@ pub fn run(
     let task = &started.info;
     let mut decisions = Vec::new();
     let mut server_seconds: Option<f64> = None;
-    let mut perturbations = Runtime::new(&started.perturbations, started.stream, &task.instruction);
+    let mut perturbations = Runtime::new(&started.perturbations, started.stream, &task.instruction, env.scene());
+    // A perturbation that cannot be staged (no clear place to move an object to) is the
+    // scene's failure, not the policy's.
+    let staging = |e: &EnvError| EpisodeError::new(ErrorKind::Scene, e);
     // An episode that fails after a perturbation started still records it.
     let fail = |steps, e: EpisodeError, decisions: Vec<Decision>, rt: &mut Runtime| Outcome {
         success: false,
@@ -155,6 +158,12 @@ pub fn run(
         Ok(t) => t.map(|tracker| SandboxTools { renderer: None, tracker, agentview_noise: started.agentview_noise }),
         Err(e) => return fail(0, internal(&e), decisions, &mut perturbations),
     };
+    if let Err(e) = perturbations.at_reset(env) {
+        return fail(0, staging(&e), decisions, &mut perturbations);
+    }
+    // Freezes and delays read the observations of steps the policy does not decide at.
+    let every_frame = perturbations.every_frame();
+    let mut pending: Option<Observation> = None;
     let mut score = TrackScore::new(needs.image_size.max(1));
     let mut predicted: Option<(TrackSeries, usize)> = None;
     // The first observation is the last dummy step's, its images drawn at that step's
@@ -185,7 +194,9 @@ pub fn run(
     // The first step where the goal holds ends the episode.
     let mut success = false;
     while step < protocol.max_steps {
-        perturbations.before_step(step);
+        if let Err(e) = perturbations.before_step(step, env) {
+            return fail(step, staging(&e), decisions, &mut perturbations);
+        }
         if plan.is_empty() {
             let tracks = match tracker.as_mut().map(|t| t.anchor_grid(env).and_then(|_| t.observe(env))).transpose() {
                 Ok(t) => t,
@@ -199,7 +210,10 @@ pub fn run(
                 tracks,
                 world: needs.privileged.then(|| crate::observe::world::snapshot(env)),
             };
-            perturbations.observe(&mut obs);
+            match pending.take() {
+                Some(seen) => (obs.images, obs.state, obs.instruction) = (seen.images, seen.state, seen.instruction),
+                None => perturbations.observe(&mut obs, step.checked_sub(1)),
+            }
             let answer = match sandbox.as_mut() {
                 Some(tools) => {
                     if let Err(e) = tools.tracker.anchor_grid(env) {
@@ -233,7 +247,7 @@ pub fn run(
         // The policy sees the cameras only when it next decides, after the last action it asked
         // for: frames of the steps in between would never be looked at, and a frame costs far
         // more than the physics of a step.
-        let observed = plan.is_empty();
+        let observed = plan.is_empty() || every_frame;
         let mut render_err = None;
         let stepped = env.step(&action, |e| {
             if observed {
@@ -251,6 +265,18 @@ pub fn run(
         }
         if let Some(e) = render_err {
             return fail(step, internal(&e), decisions, &mut perturbations);
+        }
+        if every_frame {
+            let mut seen = Observation {
+                step: step + 1,
+                images: std::mem::take(&mut images),
+                state: env.proprio().clone(),
+                instruction: task.instruction.clone(),
+                tracks: None,
+                world: None,
+            };
+            perturbations.observe(&mut seen, Some(step));
+            pending = Some(seen);
         }
         step += 1;
         if let (Some(t), Some((pred, k))) = (tracker.as_ref(), predicted.as_mut()) {

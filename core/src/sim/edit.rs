@@ -16,13 +16,16 @@ pub(crate) struct Pristine {
     light_pos: Vec<f64>,
     light_diffuse: Vec<f32>,
     light_specular: Vec<f32>,
+    light_ambient: Vec<f32>,
+    cam_fovy: Vec<f64>,
+    geom_rgba: Vec<f32>,
 }
 
 impl Pristine {
     /// SAFETY (of the reads and writes): MuJoCo's arrays are plain C memory of this Env's own
     /// model copy, sized by the model's counts; no Rust slice into them is alive meanwhile.
     pub(crate) fn read(m: &mjModel) -> Self {
-        let (nc, nl) = (m.ncam as usize, m.nlight as usize);
+        let (nc, nl, ng) = (m.ncam as usize, m.nlight as usize, m.ngeom as usize);
         unsafe {
             Pristine {
                 cam_pos: std::slice::from_raw_parts(m.cam_pos, 3 * nc).to_vec(),
@@ -30,6 +33,9 @@ impl Pristine {
                 light_pos: std::slice::from_raw_parts(m.light_pos, 3 * nl).to_vec(),
                 light_diffuse: std::slice::from_raw_parts(m.light_diffuse, 3 * nl).to_vec(),
                 light_specular: std::slice::from_raw_parts(m.light_specular, 3 * nl).to_vec(),
+                light_ambient: std::slice::from_raw_parts(m.light_ambient, 3 * nl).to_vec(),
+                cam_fovy: std::slice::from_raw_parts(m.cam_fovy, nc).to_vec(),
+                geom_rgba: std::slice::from_raw_parts(m.geom_rgba, 4 * ng).to_vec(),
             }
         }
     }
@@ -41,6 +47,9 @@ impl Pristine {
             std::ptr::copy_nonoverlapping(self.light_pos.as_ptr(), m.light_pos, self.light_pos.len());
             std::ptr::copy_nonoverlapping(self.light_diffuse.as_ptr(), m.light_diffuse, self.light_diffuse.len());
             std::ptr::copy_nonoverlapping(self.light_specular.as_ptr(), m.light_specular, self.light_specular.len());
+            std::ptr::copy_nonoverlapping(self.light_ambient.as_ptr(), m.light_ambient, self.light_ambient.len());
+            std::ptr::copy_nonoverlapping(self.cam_fovy.as_ptr(), m.cam_fovy, self.cam_fovy.len());
+            std::ptr::copy_nonoverlapping(self.geom_rgba.as_ptr(), m.geom_rgba, self.geom_rgba.len());
         }
     }
 }
@@ -80,6 +89,43 @@ pub(crate) unsafe fn scale_lights(m: *mut mjModel, intensity: f64, color: [f64; 
             }
         }
     }
+}
+
+/// Moves camera `id` by `delta` and scales its vertical field of view by `fovy`, clipped to
+/// 20–100° (LIBERO-PRO 2.0's `_offset_camera` and S16's `cam_fovy × 1.12`).
+pub(crate) unsafe fn shift_camera(m: *mut mjModel, id: usize, delta: [f64; 3], fovy: f64) {
+    unsafe {
+        let m = &*m;
+        for (c, d) in delta.iter().enumerate() {
+            *m.cam_pos.add(3 * id + c) += d;
+        }
+        if fovy != 1.0 {
+            let f = m.cam_fovy.add(id);
+            *f = (*f * fovy).clamp(20.0, 100.0);
+        }
+    }
+}
+
+/// Scales every light's diffuse and ambient colour by `factor` (LIBERO-PRO 2.0's
+/// `_set_lighting`).
+pub(crate) unsafe fn dim_lights(m: *mut mjModel, factor: f64) {
+    unsafe {
+        let m = &*m;
+        for k in 0..3 * m.nlight as usize {
+            *m.light_diffuse.add(k) *= factor as f32;
+            *m.light_ambient.add(k) *= factor as f32;
+        }
+    }
+}
+
+/// Geom `geom`'s colour.
+pub(crate) unsafe fn geom_rgba(m: *const mjModel, geom: usize) -> [f32; 4] {
+    unsafe { std::array::from_fn(|c| *(*m).geom_rgba.add(4 * geom + c)) }
+}
+
+/// Sets geom `geom`'s red, green and blue, keeping its alpha.
+pub(crate) unsafe fn set_geom_rgb(m: *mut mjModel, geom: usize, rgb: [f32; 3]) {
+    unsafe { std::slice::from_raw_parts_mut((*m).geom_rgba.add(4 * geom), 3).copy_from_slice(&rgb) }
 }
 
 /// Shows or hides sites by the sign trick robosuite uses (a visible site has positive alpha).

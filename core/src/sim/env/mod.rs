@@ -45,6 +45,10 @@ pub enum EnvError {
     NotMovable(String),
     #[error("a robot-init variation has {0} joint values; this arm has {1}")]
     ArmDim(usize, usize),
+    #[error(
+        "no collision-clear place in the workspace for '{0}' near {1:?} (LIBERO-PRO 2.0 stops such an instance too)"
+    )]
+    NoClearPlace(String, [f64; 2]),
 }
 
 /// Buffers MuJoCo fills on every controller refresh; nothing in them outlives the call, so they
@@ -196,7 +200,7 @@ impl Env {
     }
 
     /// LIBERO's `_post_process`: a stove's burner site shows while the stove is on.
-    pub(super) fn update_visual_state(&mut self) {
+    pub(crate) fn update_visual_state(&mut self) {
         let scene = &self.compiled.scene;
         let qpos = self.state.data.qpos();
         let mut updates = Vec::new();

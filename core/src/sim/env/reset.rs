@@ -113,6 +113,12 @@ impl Env {
         }
         self.forward();
         self.state.osc.set_posture(q);
+        self.refresh_arm();
+    }
+
+    /// After the arm's joints were written: the controller holds the new pose, and the
+    /// proprioception reads it.
+    pub(crate) fn refresh_arm(&mut self) {
         self.load_arm_state();
         self.state.osc.hold(&arm_state(&self.state.arm));
         self.state.controller_stale = true;

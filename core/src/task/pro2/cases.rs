@@ -29,13 +29,15 @@ impl CaseKind {
     }
 }
 
-/// The steps a dynamic case acts for after its trigger. The runtime's default window is steps
-/// 48 to 72 (`EVENT_START`, `EVENT_END`); D14 lasts 24 steps, D16 6, D17 40, and D15 as long as
-/// its stale chunk (`chunk_size`/`stale_chunk_steps` of its config).
+/// The steps a dynamic case acts for after its trigger. The runtime's default is 24
+/// (`event_duration_steps`, `EVENT_END - EVENT_START` = 72 - 48), from the step its trigger
+/// fires; D14 acts at the first of them, D16 for 6, D17 for 40, and D15 as long as its stale
+/// chunk (`chunk_size`/`stale_chunk_steps` of its config). What moves the scene (a teleport, the
+/// camera, the lights) is not undone at the end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Window {
-    /// From step 48 to step 72 of the episode.
+    /// 24 steps from the trigger.
     Default,
     /// This many steps from the trigger.
     Steps(u32),

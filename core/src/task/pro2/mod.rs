@@ -66,32 +66,60 @@ impl CaseInfo {
     }
 }
 
-/// The first step of LIBERO-PRO 2.0's default event window (`EVENT_START`), and its length
-/// (to `EVENT_END`, 72).
-const EVENT_START: u32 = 48;
+/// The default event window's length (`EVENT_END - EVENT_START`, 72 - 48: its runtime's
+/// `event_duration_steps`), counted from the trigger.
 const EVENT_STEPS: u32 = 24;
+/// `task_phase`: the end effector within this of anything the goal names (`trigger_distance_m`).
+const TASK_PHASE: Trigger = Trigger::Near { distance: 0.15 };
 
-/// Our spec of a case family whose mechanism the runtime has, with its runtime's values: a
-/// static case from the first step to the end, a dynamic one in the default window (D14's own
-/// length is also 24 steps).
-pub fn ours(case: &Case) -> Option<Perturbation> {
-    let whole = |effect| Some(Perturbation { case: case.id.to_string(), trigger: Trigger::Step(0), window: 0, effect });
-    let (window, effect) = match case.id {
-        "S16" => return whole(Effect::Shift { divisor: 20 }),
-        "S18" => return whole(Effect::Calibration { offset: [0.006, -0.004, 0.003] }),
-        "S19" => return whole(Effect::Degrade { gain: 0.82, sigma: 12.0 }),
+/// Our spec of a case family whose mechanism the runtime has, with its runtime's values (one
+/// case may be two perturbations: D09 dims the lights for good and darkens images for its
+/// window; S16 widens the camera's view and shifts its images). Empty where the mechanism is
+/// not built (injected assets, geometry, D20's regression).
+pub fn ours(case: &Case) -> Vec<Perturbation> {
+    use crate::run::perturb::Role::*;
+    use Effect::*;
+    let p = |trigger, window, effect| Perturbation { case: case.id.to_string(), trigger, window, effect };
+    let reset = |effect| p(Trigger::Reset, 0, effect);
+    let phase = |window, effect| p(TASK_PHASE, window, effect);
+    let agentview = |offset, fovy| Camera { camera: "agentview".into(), offset, fovy };
+    let moved = |object, offset, yaw, drop| Move { object, offset, yaw, drop };
+    let transport = |lift, slide, any| Trigger::Transport { lift, slide, distance: 0.18, any };
+    match case.id {
+        "S01" => vec![reset(moved(Object, [0.075, 0.045], 0.32, false))],
+        "S02" => vec![reset(moved(Object, [0.075, 0.045], -0.24, false))],
+        "S04" => vec![reset(Swap { a: Object, b: Distractor })],
+        "S13" => vec![reset(Recolor { objects: GoalEntities, rgb: [0.18, 0.72, 0.38] })],
+        "S14" => vec![reset(Palette { lights: 0.64 })],
+        "S15" => vec![reset(agentview([0.045, -0.035, 0.025], 1.0))],
+        "S16" => vec![reset(agentview([0.0; 3], 1.12)), reset(Shift { divisor: 20 })],
+        "S17" => vec![reset(ArmOffset { offset: vec![0.035, -0.025, 0.02, 0.0, 0.0, 0.0, 0.0] })],
+        "S18" => vec![reset(Calibration { offset: [0.006, -0.004, 0.003] })],
+        "S19" => vec![reset(Degrade { gain: 0.82, sigma: 12.0 })],
+        "S20" => vec![reset(Delay { observation: 1, action: 1 })],
         // Its runtime's S21 takes the instance's paraphrase; its example instances read so.
-        "S21" => return whole(Effect::Restate { instruction: "please {instruction}".to_string() }),
-        "D08" => (EVENT_STEPS, Effect::Blackout),
-        "D09" => (EVENT_STEPS, Effect::Exposure { gain: 0.45 }),
-        "D10" => (EVENT_STEPS, Effect::FreezeFrames),
-        "D13" => (EVENT_STEPS, Effect::HoldArm),
-        "D14" => (EVENT_STEPS, Effect::RepeatCommand),
-        "D16" => (6, Effect::Takeover { action: [0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] }),
-        "D21" => (0, Effect::Restate { instruction: "Please continue: {instruction}".to_string() }),
-        _ => return None,
-    };
-    Some(Perturbation { case: case.id.to_string(), trigger: Trigger::Step(EVENT_START), window, effect })
+        "S21" => vec![reset(Restate { instruction: "please {instruction}".to_string() })],
+        "D01" => vec![p(Trigger::Approach { distance: 0.12 }, EVENT_STEPS, moved(Object, [0.075, 0.035], 0.28, false))],
+        "D02" => {
+            vec![p(Trigger::Preplace { distance: 0.16 }, EVENT_STEPS, moved(Receiver, [-0.06, 0.045], -0.24, false))]
+        }
+        "D06" => vec![phase(EVENT_STEPS, moved(Distractor, [0.07, -0.055], 0.0, false))],
+        "D07" => vec![phase(0, agentview([0.025, -0.018, 0.012], 1.0))],
+        "D08" => vec![phase(EVENT_STEPS, Blackout)],
+        "D09" => vec![phase(0, Lights { factor: 0.48 }), phase(EVENT_STEPS, Exposure { gain: 0.45 })],
+        "D10" => vec![phase(EVENT_STEPS, FreezeFrames)],
+        "D11" => vec![phase(EVENT_STEPS, FreezeState)],
+        "D12" => vec![phase(EVENT_STEPS, Delay { observation: 2, action: 0 })],
+        "D13" => vec![phase(EVENT_STEPS, HoldArm)],
+        "D14" => vec![phase(EVENT_STEPS, RepeatCommand)],
+        // `chunk_size` 4, `stale_chunk_steps` as many.
+        "D15" => vec![p(transport(0.025, 0.05, true), 4, StaleChunk { chunk: 4 })],
+        "D16" => vec![phase(6, Takeover { action: [0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] })],
+        "D17" => vec![p(Trigger::GraspAttempt { distance: 0.12 }, 40, Gripper { command: -1.0 })],
+        "D18" => vec![p(transport(0.04, 0.06, false), EVENT_STEPS, moved(Object, [-0.055, 0.035], 0.0, true))],
+        "D21" => vec![phase(0, Restate { instruction: "Please continue: {instruction}".to_string() })],
+        _ => vec![],
+    }
 }
 
 /// The checkout `LIBERO_PRO2_ROOT` names, if set.
@@ -124,7 +152,7 @@ pub fn tasks(root: Option<&Path>, base: impl Fn(&str) -> Vec<Task>) -> Result<Ve
             for t in base(suite) {
                 for case in cases::ours() {
                     let mut task = task(&t, suite, CaseInfo::of(case, Source::Ours), t.bddl.clone(), MAX_STEPS);
-                    task.variations.extend(ours(case).map(EpisodeVariation::Perturbation));
+                    task.variations.extend(ours(case).into_iter().map(EpisodeVariation::Perturbation));
                     out.push(task);
                 }
             }
@@ -167,7 +195,7 @@ pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
             manifest::PINNED_COMMIT
         ));
     }
-    let built = info.instance == Source::Ours && cases::case(&info.case_id).and_then(ours).is_some();
+    let built = info.instance == Source::Ours && cases::case(&info.case_id).is_some_and(|c| !ours(c).is_empty());
     if info.case_kind != CaseKind::Base && !built {
         missing.push(format!(
             "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",
@@ -201,6 +229,12 @@ mod tests {
         Registry::builtin().tasks(suite).unwrap()
     }
 
+    /// The families the runtime runs.
+    const BUILT: [&str; 28] = [
+        "S01", "S02", "S04", "S13", "S14", "S15", "S16", "S17", "S18", "S19", "S20", "S21", "D01", "D02", "D06", "D07",
+        "D08", "D09", "D10", "D11", "D12", "D13", "D14", "D15", "D16", "D17", "D18", "D21",
+    ];
+
     #[test]
     fn without_a_checkout_every_live_family_is_on_every_base_task() {
         let tasks = tasks(None, libero).unwrap();
@@ -214,13 +248,23 @@ mod tests {
         assert_eq!((t.base_suite.as_str(), t.max_steps), ("libero_goal", MAX_STEPS));
         assert_eq!(t.bddl, PathBuf::from("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl"));
         assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
-        assert!(missing(t, Path::new("unused"))[0].contains("D17 runtime"));
-        for case in ["S16", "S18", "S19", "S21", "D08", "D09", "D10", "D13", "D14", "D16", "D21"] {
+        let d20 = tasks.iter().find(|t| t.id == "pro2/libero_goal/D20/put_the_bowl_on_the_plate").unwrap();
+        assert!(missing(d20, Path::new("unused"))[0].contains("D20 runtime"));
+        for case in BUILT {
             let t =
                 tasks.iter().find(|t| t.id == format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")).unwrap();
             assert!(missing(t, Path::new("unused")).is_empty(), "{case} runs on the runtime");
-            assert!(matches!(&t.variations[..], [EpisodeVariation::Perturbation(p)] if p.case == case));
+            assert!(t.variations.iter().all(|v| matches!(v, EpisodeVariation::Perturbation(p) if p.case == case)));
+            assert!(
+                t.variations.iter().all(|v| matches!(v, EpisodeVariation::Perturbation(p) if p.validate().is_ok()))
+            );
         }
+        let unbuilt = cases::ours().filter(|c| c.kind != CaseKind::Base && !BUILT.contains(&c.id));
+        assert!(
+            unbuilt
+                .map(|c| c.id)
+                .eq(["S03", "S05", "S06", "S07", "S08", "S09", "S10", "S11", "S12", "S22", "D03", "D04", "D05", "D20"])
+        );
         let base = tasks.iter().find(|t| t.id == "pro2/libero_10/BASE/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket");
         assert!(base.is_some_and(|b| missing(b, Path::new("unused")).is_empty() && b.dimension.is_none()));
         let why = needs_checkout("pro2/libero_goal/D19/put_the_bowl_on_the_plate", false).unwrap();
