@@ -32,9 +32,8 @@ fn without_a_checkout_the_suite_is_the_base_tasks_times_the_case_families() {
         assert_eq!(parts[2], t["case_id"], "{id}");
         assert_eq!(t["instance"], "ours");
         assert_eq!(t["max_steps"], 300);
-        // Those needing injected assets or changed geometry (and D20's regression) are not built.
-        let unbuilt =
-            ["S03", "S05", "S06", "S07", "S08", "S09", "S10", "S11", "S12", "S22", "D03", "D04", "D05", "D20"];
+        // Those needing asset replacements, instances of other objects, changed geometry or textures are not built.
+        let unbuilt = ["S06", "S11", "S22"];
         let runs = !unbuilt.contains(&parts[2]);
         assert_eq!(t["available"], runs, "{id}: LIBERO's own tasks and the cases the runtime has");
         assert_eq!(t["trigger"].is_string(), t["case_kind"] == "dynamic", "{id}");
@@ -166,6 +165,22 @@ fn perturbation_events_are_recorded_with_their_steps_on_any_jobs() {
         }
     }
     assert_eq!(records("2"), one, "the same events on two workers");
+
+    // Its paper's layout: the leaderboards and the table by case id, beside its published rows.
+    let run = dir.join("jobs1");
+    let report = std::fs::read_to_string(run.join("report.md")).unwrap();
+    assert!(
+        report.contains("## LIBERO-PRO 2.0 leaderboards") && report.contains("| Runtime (%) | Condition |"),
+        "{report}"
+    );
+    assert!(report.contains("| D14 | execution | ") && report.contains("| D21 | language | "), "{report}");
+    let o = bin().arg("compare").arg(&run).args(["--reference", "pro2"]).output().unwrap();
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success()
+            && table.contains("| π₀.₅ | 60.5 | 58.1 | 86.6 | 88.9 | 77.5 | 94.2 | 73.8 | 93.3 | -19.5 |"),
+        "{table}"
+    );
 
     let trace = dir.join("trace.jsonl");
     let o = bin()

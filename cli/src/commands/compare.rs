@@ -20,6 +20,8 @@ enum Reference {
     Plus,
     /// LIBERO-PRO's leaderboard.
     Pro,
+    /// LIBERO-PRO 2.0's static and runtime leaderboards.
+    Pro2,
 }
 
 #[derive(clap::Args)]
@@ -53,6 +55,7 @@ pub fn exec(args: Args) -> Result<()> {
         Some(Reference::Tract) => compare::References::Of("integral"),
         Some(Reference::Plus) => compare::References::Of("plus"),
         Some(Reference::Pro) => compare::References::Of("pro"),
+        Some(Reference::Pro2) => compare::References::Of("pro2"),
     };
     let (text, runs) = compare::compare(&args.dirs, &args.names, matches!(args.format, Format::Latex), refs)?;
     // Runs side by side should differ only in the policy: say where their fingerprints do not.

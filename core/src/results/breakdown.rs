@@ -1,7 +1,8 @@
 //! The tables the variant benchmarks' papers print: columns in their order (LIBERO-INTEGRAL's
 //! Swap, Object, Task, Camera, RobotInit, Cross-Emb.; LIBERO-PRO's Obj, Pos, Sem, Task, Env;
 //! LIBERO-Plus's Camera, Robot, Language, Light, Background, Noise, Layout), success per
-//! dimension and difficulty level (LIBERO-Plus) and per base suite and perturbation (LIBERO-PRO).
+//! dimension and difficulty level (LIBERO-Plus) and per base suite and perturbation (LIBERO-PRO);
+//! LIBERO-PRO 2.0's leaderboards and cases are [`crate::results::pro2`]'s.
 
 use std::fmt::Write as _;
 
@@ -148,6 +149,7 @@ pub fn tables(s: &Summary, latex: bool) -> String {
         let (header, rows) = suite_table(std::slice::from_ref(s));
         write_table(&mut out, latex, &header, &rows);
     }
+    out.push_str(&crate::results::pro2::tables(s, latex));
     out
 }
 

@@ -38,7 +38,7 @@ pub enum References {
     None,
     /// Those of the benchmark the first run belongs to.
     Paper,
-    /// Those of `integral` (the TrAct paper), `plus` or `pro`.
+    /// Those of `integral` (the TrAct paper), `plus`, `pro` or `pro2`.
     Of(&'static str),
 }
 
@@ -68,6 +68,9 @@ pub fn compare(
         References::Paper => reference::benchmark_of(&runs[0].spec.suite),
         References::Of(b) => Some(b),
     };
+    // LIBERO-PRO 2.0's published rows are leaderboard rows of their own layout.
+    let pro2 = benchmark == Some("pro2");
+    let benchmark = benchmark.filter(|b| *b != "pro2");
     let published: Vec<Summary> =
         benchmark.map(reference::references).unwrap_or_default().iter().map(|r| r.summary()).collect();
     let mut summaries: Vec<Summary> = runs.iter().map(|r| r.summary.clone()).collect();
@@ -90,6 +93,7 @@ pub fn compare(
         out.push_str(&per_task(&summaries));
     }
     out.push_str(&crate::results::breakdown::compare_suites(&summaries, latex));
+    out.push_str(&crate::results::pro2::compare(&summaries, pro2, latex));
     let base = &runs[0];
     for run in &runs[1..] {
         let (a, b) = (run.cells_shared_with(base), base.cells_shared_with(run));

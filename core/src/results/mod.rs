@@ -8,6 +8,7 @@ pub mod grid;
 pub mod lock;
 pub mod merge;
 pub mod prediction;
+pub mod pro2;
 pub mod records;
 pub mod reference;
 pub mod report;

@@ -39,6 +39,7 @@ pub fn benchmark_of(suite: &str) -> Option<&'static str> {
         "integral" => Some("integral"),
         "plus" => Some("plus"),
         "pro" => Some("pro"),
+        "pro2" => Some("pro2"),
         _ if pro => Some("pro"),
         _ => None,
     }
@@ -57,27 +58,7 @@ fn cell(rate: f64) -> CategorySummary {
 impl Reference {
     /// The row as a summary with rates only (no episodes, seeds or intervals), for the tables.
     pub fn summary(&self) -> Summary {
-        let tasks = self
-            .tasks
-            .iter()
-            .map(|(id, rate)| TaskSummary {
-                id: id.clone(),
-                category: String::new(),
-                embodiment: String::new(),
-                successes: 0,
-                episodes: 0,
-                rate: *rate,
-                wilson95: [f64::NAN; 2],
-                per_seed: vec![],
-                errors: 0,
-                not_run: 0,
-                track_error: None,
-                track_delta_avg: None,
-                base_suite: None,
-                dimension: None,
-                level: None,
-            })
-            .collect();
+        let tasks = self.tasks.iter().map(|(id, rate)| TaskSummary::rate_only(id, *rate)).collect();
         let mut by_base_suite: BTreeMap<String, BTreeMap<String, CategorySummary>> = BTreeMap::new();
         for (key, rate) in &self.base_suites {
             if let Some((suite, dim)) = key.split_once('/') {
@@ -138,5 +119,6 @@ mod tests {
         assert_eq!(benchmark_of("plus:camera,level=5"), Some("plus"));
         assert_eq!(benchmark_of("libero_goal_swap"), Some("pro"));
         assert_eq!(benchmark_of("libero_goal"), None);
+        assert_eq!(benchmark_of("pro2:dynamic"), Some("pro2"));
     }
 }

@@ -43,6 +43,29 @@ pub struct TaskSummary {
     pub level: Option<u8>,
 }
 
+impl TaskSummary {
+    /// A task known only by its success rate (a published row's).
+    pub fn rate_only(id: &str, rate: f64) -> TaskSummary {
+        TaskSummary {
+            id: id.to_string(),
+            category: String::new(),
+            embodiment: String::new(),
+            successes: 0,
+            episodes: 0,
+            rate,
+            wilson95: [f64::NAN; 2],
+            per_seed: vec![],
+            errors: 0,
+            not_run: 0,
+            track_error: None,
+            track_delta_avg: None,
+            base_suite: None,
+            dimension: None,
+            level: None,
+        }
+    }
+}
+
 pub(crate) fn mean_of(values: impl Iterator<Item = f64>) -> Option<f64> {
     let v: Vec<f64> = values.collect();
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)

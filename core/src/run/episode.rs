@@ -128,7 +128,7 @@ pub fn run(
     let task = &started.info;
     let mut decisions = Vec::new();
     let mut server_seconds: Option<f64> = None;
-    let mut perturbations = Runtime::new(&started.perturbations, started.stream, &task.instruction, env.scene());
+    let mut perturbations = started.perturbations.clone();
     // A perturbation that cannot be staged (no clear place to move an object to) is the
     // scene's failure, not the policy's.
     let staging = |e: &EnvError| EpisodeError::new(ErrorKind::Scene, e);
@@ -158,9 +158,6 @@ pub fn run(
         Ok(t) => t.map(|tracker| SandboxTools { renderer: None, tracker, agentview_noise: started.agentview_noise }),
         Err(e) => return fail(0, internal(&e), decisions, &mut perturbations),
     };
-    if let Err(e) = perturbations.at_reset(env) {
-        return fail(0, staging(&e), decisions, &mut perturbations);
-    }
     // Freezes and delays read the observations of steps the policy does not decide at.
     let every_frame = perturbations.every_frame();
     let mut pending: Option<Observation> = None;

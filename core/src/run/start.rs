@@ -49,6 +49,8 @@ pub enum StartError {
     Reset(EnvError),
     #[error("{variation} variation: {source}")]
     Variation { variation: &'static str, source: EnvError },
+    #[error("perturbation at reset: {0}")]
+    Perturbation(EnvError),
 }
 
 impl StartError {
@@ -153,8 +155,8 @@ pub struct Started {
     pub stream: u64,
     /// LIBERO-Plus's sensor noise on agentview images, if the episode has it.
     pub agentview_noise: Option<EpisodeNoise>,
-    /// What happens during the episode (`run::perturb`).
-    pub perturbations: Vec<crate::run::perturb::Perturbation>,
+    /// What happens during the episode (`run::perturb`), its static cases already staged.
+    pub perturbations: crate::run::perturb::Runtime,
 }
 
 /// Entry `variant` of the task's variant pool (none for a task without one).
@@ -200,13 +202,17 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
         EpisodeVariation::SensorNoise(n) => Some(EpisodeNoise { noise: *n, seed: how.stream }),
         _ => None,
     });
-    let perturbations = variations
+    let perturbations: Vec<_> = variations
         .iter()
         .filter_map(|v| match v {
             EpisodeVariation::Perturbation(p) => Some(p.clone()),
             _ => None,
         })
         .collect();
+    // Static cases are part of the reset (LIBERO-PRO 2.0's `apply_static`, before settling).
+    let mut perturbations =
+        crate::run::perturb::Runtime::new(&perturbations, how.stream, &info.instruction, env.scene());
+    perturbations.at_reset(env).map_err(StartError::Perturbation)?;
     Ok(Started { init_index: how.init, variant: how.variant, info, stream: how.stream, agentview_noise, perturbations })
 }
 

@@ -325,9 +325,52 @@ pub fn parse_vec(s: &str) -> Option<Vec<f64>> {
     s.split_whitespace().map(|t| t.parse().ok()).collect()
 }
 
+/// LIBERO-PRO 2.0's `apply_precompile_geometry` on one object: every position below and at its
+/// root body, every geom's size, with `sites` every site's size, and its meshes' scales, by
+/// `factors` per axis (`_scale_xml_vector`: a one-value attribute by their geometric mean).
+pub fn scale(body: &mut Element, assets: &mut Element, factors: [f64; 3], sites: bool) {
+    let scaled = |raw: &str| -> Option<String> {
+        let v = parse_vec(raw)?;
+        let f: Vec<f64> = if v.len() == 1 { vec![factors.iter().product::<f64>().cbrt()] } else { factors.to_vec() };
+        Some(fmt_vec(&v.iter().zip(f).map(|(x, k)| x * k).collect::<Vec<_>>()))
+    };
+    let apply = |e: &mut Element, key: &str| {
+        if let Some(v) = e.get(key).and_then(&scaled) {
+            e.set(key, v);
+        }
+    };
+    body.walk_mut(&mut |e| {
+        apply(e, "pos");
+        if e.tag == "geom" || (sites && e.tag == "site") {
+            apply(e, "size");
+        }
+    });
+    assets.walk_mut(&mut |e| {
+        if e.tag == "mesh" {
+            let v = scaled(e.get("scale").unwrap_or("1 1 1")).expect("a mesh scale is three numbers");
+            e.set("scale", v);
+        }
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_object_scales_per_axis_and_a_one_value_size_by_the_mean() {
+        let mut body = Element::new("body").with("pos", "0 0 0.1");
+        body.children.push(Element::new("geom").with("pos", "0.1 0.1 0.1").with("size", "0.02").with("type", "sphere"));
+        body.children.push(Element::new("site").with("pos", "0 0 0").with("size", "0.1 0.2 0.3"));
+        let mut assets = Element::new("asset");
+        assets.children.push(Element::new("mesh").with("name", "m"));
+        scale(&mut body, &mut assets, [2.0, 0.5, 1.0], true);
+        assert_eq!(body.get("pos"), Some("0.0 0.0 0.1"));
+        assert_eq!(body.children[0].get("pos"), Some("0.2 0.05 0.1"));
+        assert_eq!(body.children[0].get("size"), Some("0.02"), "(2 × 0.5 × 1)^(1/3) = 1");
+        assert_eq!(body.children[1].get("size"), Some("0.2 0.1 0.3"));
+        assert_eq!(assets.children[0].get("scale"), Some("2.0 0.5 1.0"));
+    }
 
     #[test]
     fn defaults_are_inlined_and_dropped() {

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::data::{AssetError, DataRoot};
+use crate::task::SceneVariation;
 use crate::task::bddl::Problem;
 use embodiment::EmbodimentError;
 use mjcf::{Element, MjcfError, MujocoXml, add_prefix, fmt_vec, parse_vec, recolor_collision_geoms};
@@ -102,6 +103,8 @@ pub struct Scene {
     /// Sites robosuite hides at reset (`visualize` with everything off): the robot's, the
     /// gripper's and every object's.
     pub hidden_sites: Vec<String>,
+    /// Bodies added out of sight for perturbations to place (`SceneVariation::Props`).
+    pub props: Vec<String>,
 }
 
 impl Scene {
@@ -148,6 +151,7 @@ pub fn assemble(
     embodiment: &EmbodimentSpec,
     registry: &Registry,
     styles: Styles,
+    variations: &[SceneVariation],
 ) -> Result<Scene, SceneError> {
     let class = problem_class(&problem.problem_class).ok_or_else(|| SceneError::ProblemClass {
         bddl: bddl.to_path_buf(),
@@ -162,6 +166,14 @@ pub fn assemble(
         other => other,
     })?;
 
+    let goal = crate::task::goal::Goal::of(problem, class.workspace);
+    let mut scales: Vec<(String, [f64; 3], bool)> = Vec::new();
+    for v in variations {
+        if let SceneVariation::Scale { object, factors, sites } = v {
+            scales.extend(goal.resolve(object).into_iter().map(|n| (n, *factors, *sites)));
+        }
+    }
+    let props: Vec<&crate::task::variation::Prop> = variations.iter().flat_map(|v| v.props()).collect();
     let mut objects = Vec::new();
     let mut object_trees = Vec::new();
     let placed = problem.objects.iter().map(|i| (i, false));
@@ -172,7 +184,10 @@ pub fn assemble(
             name: inst.name.clone(),
             category: inst.category.clone(),
         })?;
-        let loaded = load_object(data, &inst.name, &inst.category, category, is_fixture)?;
+        let mut loaded = load_object(data, &inst.name, &inst.category, category, is_fixture)?;
+        for (_, factors, sites) in scales.iter().filter(|(n, ..)| *n == inst.name) {
+            mjcf::scale(&mut loaded.body, loaded.file.section_mut("asset"), *factors, *sites);
+        }
         hidden_sites.extend(site_names(&loaded.body));
         objects.push(loaded.info);
         object_trees.push((loaded.file, loaded.body));
@@ -189,8 +204,11 @@ pub fn assemble(
             body.children.push(zone.site);
             regions.push(zone.region);
         } else if let Some(idx) = objects.iter().position(|o| o.name == region.target)
-            && let Some(r) = object_site_region(key, &object_trees[idx].0, &region.target)
+            && let Some(mut r) = object_site_region(key, &object_trees[idx].0, &region.target)
         {
+            for (_, f, _) in scales.iter().filter(|(n, _, sites)| *sites && *n == region.target) {
+                r.size = std::array::from_fn(|i| r.size[i] * f[i]);
+            }
             regions.push(r);
         }
     }
@@ -202,6 +220,7 @@ pub fn assemble(
         model.merge_assets(file.section("asset"));
         model.worldbody_mut().children.push(body);
     }
+    model.worldbody_mut().children.extend(props.iter().map(|p| prop_body(p)));
 
     Ok(Scene {
         bddl: bddl.to_path_buf(),
@@ -213,7 +232,26 @@ pub fn assemble(
         regions,
         robot,
         hidden_sites,
+        props: props.iter().map(|p| p.name.clone()).collect(),
     })
+}
+
+/// A prop's body: its box as a collision geom and, as robosuite's `duplicate_collision_geoms`
+/// adds, a visual copy (cameras draw visual geoms only).
+fn prop_body(p: &crate::task::variation::Prop) -> Element {
+    let geom = |suffix: &str, group: &str| {
+        let g = Element::new("geom")
+            .with("name", format!("{}_{suffix}", p.name))
+            .with("type", "box")
+            .with("group", group)
+            .with("pos", fmt_vec(&[0.0, 0.0, p.lift]))
+            .with("size", fmt_vec(&p.half_size))
+            .with("rgba", fmt_vec(&p.rgba));
+        if group == "1" || !p.collides { g.with("contype", "0").with("conaffinity", "0") } else { g }
+    };
+    let mut body = Element::new("body").with("name", p.name.as_str()).with("pos", "0 0 -5");
+    body.children.extend([geom("col", "0"), geom("vis", "1")]);
+    body
 }
 
 pub(super) fn site_names(root: &Element) -> Vec<String> {

@@ -59,7 +59,7 @@ pub fn build(
         styles.wall = wall.or(styles.wall);
     }
     let spec = EmbodimentSpec::builtin(embodiment).map_err(SceneError::from)?;
-    let scene = crate::scene::assemble(data, &file, &problem, &spec, &objects, styles)?;
+    let scene = crate::scene::assemble(data, &file, &problem, &spec, &objects, styles, variations)?;
     let compiled = CompiledScene::new(scene, offscreen)?;
     crate::sim::predicates::validate(&compiled, &compiled.scene.problem.goal)?;
     Ok(compiled)

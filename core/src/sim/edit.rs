@@ -19,13 +19,15 @@ pub(crate) struct Pristine {
     light_ambient: Vec<f32>,
     cam_fovy: Vec<f64>,
     geom_rgba: Vec<f32>,
+    body_pos: Vec<f64>,
+    body_quat: Vec<f64>,
 }
 
 impl Pristine {
     /// SAFETY (of the reads and writes): MuJoCo's arrays are plain C memory of this Env's own
     /// model copy, sized by the model's counts; no Rust slice into them is alive meanwhile.
     pub(crate) fn read(m: &mjModel) -> Self {
-        let (nc, nl, ng) = (m.ncam as usize, m.nlight as usize, m.ngeom as usize);
+        let (nc, nl, ng, nb) = (m.ncam as usize, m.nlight as usize, m.ngeom as usize, m.nbody as usize);
         unsafe {
             Pristine {
                 cam_pos: std::slice::from_raw_parts(m.cam_pos, 3 * nc).to_vec(),
@@ -36,6 +38,8 @@ impl Pristine {
                 light_ambient: std::slice::from_raw_parts(m.light_ambient, 3 * nl).to_vec(),
                 cam_fovy: std::slice::from_raw_parts(m.cam_fovy, nc).to_vec(),
                 geom_rgba: std::slice::from_raw_parts(m.geom_rgba, 4 * ng).to_vec(),
+                body_pos: std::slice::from_raw_parts(m.body_pos, 3 * nb).to_vec(),
+                body_quat: std::slice::from_raw_parts(m.body_quat, 4 * nb).to_vec(),
             }
         }
     }
@@ -50,6 +54,8 @@ impl Pristine {
             std::ptr::copy_nonoverlapping(self.light_ambient.as_ptr(), m.light_ambient, self.light_ambient.len());
             std::ptr::copy_nonoverlapping(self.cam_fovy.as_ptr(), m.cam_fovy, self.cam_fovy.len());
             std::ptr::copy_nonoverlapping(self.geom_rgba.as_ptr(), m.geom_rgba, self.geom_rgba.len());
+            std::ptr::copy_nonoverlapping(self.body_pos.as_ptr(), m.body_pos, self.body_pos.len());
+            std::ptr::copy_nonoverlapping(self.body_quat.as_ptr(), m.body_quat, self.body_quat.len());
         }
     }
 }

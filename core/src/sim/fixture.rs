@@ -155,6 +155,7 @@ pub fn scene() -> Scene {
             wrist_camera: "robot0_eye_in_hand".into(),
         },
         hidden_sites: vec!["main_table_front_region".into()],
+        props: vec![],
     }
 }
 
@@ -183,4 +184,16 @@ pub fn env(bowl_dx: f64) -> Env {
     env.reset_to_state(&states(bowl_dx), 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))
         .expect("the fixture's state loads");
     env
+}
+
+/// The fixture's scene with a prop `name` (a 0.06 × 0.003 × 0.08 m box, as LIBERO-PRO 2.0's
+/// occlusion screen) out of sight, as `SceneVariation::Props` adds one.
+pub fn compiled_with_prop(name: &str) -> Arc<CompiledScene> {
+    let mut scene = scene();
+    let body = format!(
+        r#"<body name="{name}" pos="0 0 -5"><geom name="{name}_vis" type="box" group="1" contype="0" conaffinity="0" pos="0 0 0.08" size="0.06 0.003 0.08"/></body></worldbody>"#
+    );
+    scene.mjcf = scene.mjcf.replace("</worldbody>", &body);
+    scene.props = vec![name.to_string()];
+    Arc::new(CompiledScene::new(scene, 64).expect("the fixture compiles"))
 }

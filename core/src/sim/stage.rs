@@ -50,7 +50,14 @@ impl Env {
     /// velocity kept, as `set_joint_qpos` keeps it), a fixture (welded to the world) through its
     /// body pose.
     pub fn set_entity_pose(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
-        let k = self.compiled.scene.objects.iter().position(|o| o.name == name).ok_or_else(|| self.unknown(name))?;
+        let Some(k) = self.compiled.scene.objects.iter().position(|o| o.name == name) else {
+            // A prop (or the table): welded to the world.
+            let b = self.entity_body(name).ok_or_else(|| self.unknown(name))?;
+            // SAFETY: this Env's own model copy (see `edit`).
+            unsafe { edit::set_body_pose(self.model_ptr(), b, pos, quat) };
+            self.forward();
+            return Ok(());
+        };
         let Some((qa, _)) = self.compiled.index.objects[k].free else {
             return self.place_fixture(name, pos, quat);
         };
@@ -63,9 +70,11 @@ impl Env {
         Ok(())
     }
 
-    /// Every entity a moved one keeps its gap to: the objects and fixtures, and the table.
+    /// Every entity a moved one keeps its gap to: the objects and fixtures, the props and the
+    /// table.
     fn entities(&self) -> Vec<String> {
-        let mut names: Vec<String> = self.compiled.scene.objects.iter().map(|o| o.name.clone()).collect();
+        let scene = &self.compiled.scene;
+        let mut names: Vec<String> = scene.objects.iter().map(|o| o.name.clone()).chain(scene.props.clone()).collect();
         if self.entity_body("main_table").is_some() && !names.iter().any(|n| n == "main_table") {
             names.push("main_table".into());
         }

@@ -2,6 +2,7 @@
 //! variations.
 
 pub mod bddl;
+pub mod goal;
 pub mod plus;
 pub mod pro2;
 pub mod select;

@@ -14,12 +14,14 @@
 //! deciding at step `t + 1` sees it (the first observation is transformed as of step 0, before
 //! any event can have started).
 
-mod goal;
 mod images;
+mod place;
+mod regress;
 mod runtime;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::task::goal::Role;
 pub use runtime::Runtime;
 
 /// What starts a perturbation.
@@ -54,24 +56,9 @@ pub enum Trigger {
     /// The goal's object lifted 0.025 m or slid 0.05 m with the end effector within `distance`
     /// m of where it goes (D02's and D03's `postgrasp_or_preplace`, `preplace`: 0.16).
     Preplace { distance: f64 },
-}
-
-/// A scene entity a perturbation acts on, resolved from the task's goal when the episode
-/// starts (LIBERO-PRO 2.0's instances name theirs in `:perturbation_config`'s targets).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
-pub enum Role {
-    /// What the goal moves: the first argument of its first two-place atom (`_goal_path_anchors`),
-    /// else of its first atom (a region stands for the object it is on).
-    Object,
-    /// Where the goal's object goes, where that is an object or fixture; else the goal's object.
-    Receiver,
-    /// The first movable object the goal does not name; else the receiver.
-    Distractor,
-    /// Every entity the goal names (`_goal_interaction_targets`).
-    GoalEntities,
-    /// An object or fixture by name.
-    Named(String),
+    /// From step `from`, once a goal of several atoms has some holding and some not (D20's
+    /// `robot_in_motion`: from `EVENT_START`, 48).
+    PartialGoal { from: u32 },
 }
 
 /// What a perturbation does while it is active.
@@ -160,10 +147,38 @@ pub enum Effect {
         #[serde(default = "one")]
         fovy: f64,
     },
+    /// A prop (a body the task's `props` variation added out of sight) put in place; at the
+    /// window's end, if it has one, out of sight again (S03, S05, S10, S12 at reset; D03, D04,
+    /// D05 when triggered, D04 removed after 24 steps). A static one that lands within 0.055 m
+    /// of another entity moves 0.11 m along y, as `apply_static` moves it.
+    Place { prop: String, at: Placement },
+    /// The first goal atom done is undone: its object moved to a clear place where it no longer
+    /// holds (0.10 to 0.22 m in eight directions), or its articulated part set to the middle of
+    /// the opposite state's default range (D20's
+    /// `collision_induced_reachable_joint_displacement`, as its runtime runs it).
+    Regress,
     /// `offset` added to the arm's joint positions at reset, the controller's posture target
     /// left at home (S17's `initial_joints_eef_orientation_or_gripper_opening`: (0.035, -0.025,
     /// 0.02, 0, 0, 0, 0)).
     ArmOffset { offset: Vec<f64> },
+}
+
+/// Where a prop goes (`apply_static`, `before_simulation_step`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Placement {
+    /// Under `of`, which is raised by `raise` m; the prop's origin 0.01 m below where `of` was
+    /// (S03: a support riser under the receiver, raised 0.05).
+    Under { of: Role, raise: f64 },
+    /// On the path from the goal's object to its destination, `fraction` of the way and `aside`
+    /// m to the left of it, turned across it (S05: a barrier at 0.58, 0.035; D05: 0.62, 0.025).
+    Across { fraction: f64, aside: f64 },
+    /// `offset` m from `of` (S10: a foam brick at the receiver + (0.16, -0.12, 0.03); D03: at
+    /// the destination + (0, 0, 0.025)).
+    Beside { of: Role, offset: [f64; 3] },
+    /// Between the agentview camera and `of`, `fraction` of the way, 0.08 m lower, facing the
+    /// camera (`_camera_occluder_pose`; S12 and D04: 0.62).
+    InView { of: Role, fraction: f64 },
 }
 
 fn one() -> f64 {

@@ -7,11 +7,11 @@ use std::collections::{BTreeMap, VecDeque};
 use libero_interface::{Observation, Proprio, RgbImage};
 use rand::SeedableRng;
 
-use super::goal::Goal;
-use super::images;
 use super::{Effect, Event, Perturbation, Trigger};
+use super::{images, place, regress};
 use crate::scene::Scene;
 use crate::sim::{Env, EnvError};
+use crate::task::goal::Goal;
 
 /// How many observations and commands the runtime keeps (its queues' `maxlen`).
 const KEPT: usize = 4;
@@ -32,6 +32,7 @@ impl Span {
     }
 }
 
+#[derive(Debug, Clone)]
 struct Item {
     p: Perturbation,
     span: Option<Span>,
@@ -39,7 +40,7 @@ struct Item {
 }
 
 /// What the policy was given: kept for freezes and delays.
-#[derive(Clone)]
+#[derive(Debug, Clone)]
 struct Seen {
     images: BTreeMap<String, RgbImage>,
     state: Proprio,
@@ -52,7 +53,9 @@ fn push<T>(queue: &mut VecDeque<T>, v: T) {
     queue.push_back(v);
 }
 
-/// One episode's perturbations and what they have done.
+/// One episode's perturbations and what they have done (made by `run::start`, which stages the
+/// static ones; the episode loop goes on with a copy).
+#[derive(Debug, Clone)]
 pub struct Runtime {
     items: Vec<Item>,
     goal: Goal,
@@ -79,7 +82,7 @@ impl Runtime {
     pub fn new(perturbations: &[Perturbation], stream: u64, instruction: &str, scene: &Scene) -> Self {
         Runtime {
             items: perturbations.iter().map(|p| Item { p: p.clone(), span: None, ended: false }).collect(),
-            goal: Goal::of(scene),
+            goal: Goal::of(&scene.problem, scene.class.workspace),
             rng: rand_chacha::ChaCha8Rng::seed_from_u64(stream ^ 0x7065_7274_7572_6232),
             events: Vec::new(),
             step: 0,
@@ -103,7 +106,8 @@ impl Runtime {
         })
     }
 
-    /// When the episode has been reset, before the settling steps: the static cases.
+    /// When the episode has been reset, before the settling steps: the static cases (called by
+    /// `run::start`, the one episode start).
     pub fn at_reset(&mut self, env: &mut Env) -> Result<(), EnvError> {
         for k in 0..self.items.len() {
             if self.items[k].p.trigger == Trigger::Reset {
@@ -128,6 +132,10 @@ impl Runtime {
             match self.items[k].span {
                 Some(Span { until: Some(end), .. }) if step >= end && !self.items[k].ended => {
                     self.items[k].ended = true;
+                    // A prop leaves again (D04's `dynamic_asset_restored`).
+                    if let Effect::Place { prop, .. } = &self.items[k].p.effect {
+                        env.set_entity_pose(prop, [0.0, 0.0, -5.0], place::yaw(0.0))?;
+                    }
                     let case = self.items[k].p.case.clone();
                     self.events.push(Event { step, case, event: "end".into(), detail: String::new() });
                 }
@@ -142,7 +150,7 @@ impl Runtime {
         let window = self.items[k].p.window;
         self.items[k].span = Some(Span { from: step, until: (window > 0).then_some(step + window) });
         let effect = self.items[k].p.effect.clone();
-        let detail = self.stage(&effect, env)?;
+        let detail = self.stage(&effect, env, self.items[k].p.trigger == Trigger::Reset)?;
         self.events.push(Event { step, case: self.items[k].p.case.clone(), event: "start".into(), detail });
         Ok(())
     }
@@ -173,6 +181,7 @@ impl Runtime {
                 };
                 closing && candidates.iter().any(|c| moved(c, *lift, *slide) && near(c, *distance))
             }
+            Trigger::PartialGoal { from } => step >= *from && regress::partial(env, &self.goal).is_some(),
             Trigger::Preplace { distance } => self
                 .goal
                 .path
@@ -181,8 +190,9 @@ impl Runtime {
         }
     }
 
-    /// What an effect changes in the simulator when it starts, and what it did, for the event.
-    fn stage(&mut self, effect: &Effect, env: &mut Env) -> Result<String, EnvError> {
+    /// What an effect changes in the simulator when it starts (`at_reset`: a static case's), and
+    /// what it did, for the event.
+    fn stage(&mut self, effect: &Effect, env: &mut Env, at_reset: bool) -> Result<String, EnvError> {
         let goal = &self.goal;
         let first = |role| goal.resolve(role).into_iter().next().unwrap_or_default();
         Ok(match effect {
@@ -225,6 +235,22 @@ impl Runtime {
             Effect::Camera { camera, offset, fovy } => {
                 env.shift_camera(camera, *offset, *fovy)?;
                 format!("{camera} moved by {offset:?}, field of view × {fovy}")
+            }
+            Effect::Place { prop, at } => {
+                let (mut pos, quat, by) = place::pose(goal, at, env)?;
+                // Its runtime ignores the case's targets: the goal's object and receiver here.
+                let mut ignored = goal.entities.clone();
+                ignored.extend(goal.path.iter().flat_map(|p| [Some(p.0.clone()), p.2.clone()]).flatten());
+                ignored.push(by);
+                if at_reset && !env.is_clear(prop, [pos[0], pos[1]], 0.055, &ignored) {
+                    pos[1] += 0.11;
+                }
+                env.set_entity_pose(prop, pos, quat)?;
+                format!("placed {prop} at [{:.4}, {:.4}, {:.4}]", pos[0], pos[1], pos[2])
+            }
+            Effect::Regress => {
+                let atom = regress::partial(env, goal).ok_or_else(|| EnvError::NotRegressible("(none)".into()))?;
+                regress::regress(env, &atom, goal)?
             }
             Effect::ArmOffset { offset } => {
                 env.offset_arm(offset);

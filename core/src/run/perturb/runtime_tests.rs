@@ -285,3 +285,98 @@ fn static_scene_cases_are_staged_at_reset() {
     assert!((env.model().cam_fovy()[0] - fovy * 1.12).abs() < 1e-9);
     assert!((env.data().qpos()[env.compiled.index.arm_qpos[1]] - q + 0.025).abs() < 1e-12);
 }
+
+#[test]
+fn props_are_placed_as_its_runtime_places_them_and_leave_at_the_window_s_end() {
+    use crate::run::perturb::Placement;
+    use rand::SeedableRng;
+    let mut env = Env::new(fixture::compiled_with_prop("screen"));
+    env.reset_to_state(&fixture::states(0.0), 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
+    let place = |at| Effect::Place { prop: "screen".into(), at };
+    // D04: between the camera and the bowl, 0.62 of the way, for 3 steps.
+    let d04 = Perturbation {
+        case: "D04".into(),
+        trigger: Trigger::Step(2),
+        window: 3,
+        effect: place(Placement::InView { of: Role::Object, fraction: 0.62 }),
+    };
+    let mut rt = Runtime::new(&[d04], 0, "x", env.scene());
+    let camera = env.data().cam_xpos()[env.compiled.index.agentview_camera];
+    let bowl = env.entity_position("bowl_1").unwrap();
+    let mut at = Vec::new();
+    for step in 0..7 {
+        rt.before_step(step, &mut env).unwrap();
+        at.push(env.entity_position("screen").unwrap());
+    }
+    assert_eq!(at[1], [0.0, 0.0, -5.0], "out of sight before");
+    let expected: [f64; 3] =
+        std::array::from_fn(|i| camera[i] + 0.62 * (bowl[i] - camera[i]) - if i == 2 { 0.08 } else { 0.0 });
+    assert!((0..3).all(|i| (at[2][i] - expected[i]).abs() < 1e-9), "{:?} vs {expected:?}", at[2]);
+    assert_eq!(at[5], [0.0, 0.0, -5.0], "gone at the end");
+    assert_eq!(steps(&rt.take_events()), [(2, "start"), (5, "end")]);
+
+    // S03: under the receiver (the plate), which is raised 0.05 m.
+    env.reset_to_state(&fixture::states(0.0), 0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
+    let plate = env.entity_position("plate_1").unwrap();
+    let s03 = Perturbation {
+        case: "S03".into(),
+        trigger: Trigger::Reset,
+        window: 0,
+        effect: place(Placement::Under { of: Role::Receiver, raise: 0.05 }),
+    };
+    let mut rt = Runtime::new(&[s03], 0, "x", env.scene());
+    rt.at_reset(&mut env).unwrap();
+    assert!((env.entity_position("plate_1").unwrap()[2] - plate[2] - 0.05).abs() < 1e-9);
+    assert!((env.entity_position("screen").unwrap()[2] - (plate[2] - 0.01)).abs() < 1e-9);
+
+    // S05: across the path from the bowl to the plate (the same place: any direction will do).
+    let s05 = Perturbation {
+        case: "S05".into(),
+        trigger: Trigger::Reset,
+        window: 0,
+        effect: place(Placement::Across { fraction: 0.58, aside: 0.035 }),
+    };
+    let mut rt = Runtime::new(&[s05], 0, "x", env.scene());
+    rt.at_reset(&mut env).unwrap();
+    assert!(rt.take_events()[0].detail.starts_with("placed screen at"));
+}
+
+#[test]
+fn a_partial_goal_is_undone_by_moving_its_object_or_its_joint() {
+    // The bowl is on the plate, the drawer shut: (On bowl_1 plate_1) holds, (Open ...) not.
+    let d20 = Perturbation {
+        case: "D20".into(),
+        trigger: Trigger::PartialGoal { from: 2 },
+        window: 24,
+        effect: Effect::Regress,
+    };
+    let on = |env: &Env| {
+        let cs = &env.compiled;
+        crate::sim::predicates::State { cs, data: env.data() }.holds(&cs.scene.problem.goal[0])
+    };
+    let mut env = fixture::env(0.0);
+    env.step(&crate::sim::DUMMY_ACTION, |_| {}).unwrap();
+    assert!(on(&env), "the fixture's bowl rests on its plate");
+    let mut rt = Runtime::new(std::slice::from_ref(&d20), 0, "x", env.scene());
+    for step in 0..4 {
+        rt.before_step(step, &mut env).unwrap();
+    }
+    let events = rt.take_events();
+    assert_eq!(events[0].step, 2, "{events:?}");
+    assert!(events[0].detail.contains("bowl_1 moved by"), "{}", events[0].detail);
+    assert!(!on(&env), "undone");
+
+    // The drawer open, the bowl away: the drawer is shut again.
+    let mut env = fixture::env(0.0);
+    env.set_joint("cabinet_1_drawer_joint", -0.15).unwrap();
+    let (_, q) = env.entity_pose("bowl_1").unwrap();
+    env.set_entity_pose("bowl_1", [0.2, 0.0, 0.9], q).unwrap();
+    let mut rt = Runtime::new(&[d20], 0, "x", env.scene());
+    for step in 0..4 {
+        rt.before_step(step, &mut env).unwrap();
+    }
+    let events = rt.take_events();
+    assert!(events[0].detail.contains("cabinet_1's joints set to"), "{events:?}");
+    let cs = &env.compiled;
+    assert!(!crate::sim::predicates::State { cs, data: env.data() }.holds(&cs.scene.problem.goal[1]));
+}

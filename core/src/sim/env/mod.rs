@@ -49,6 +49,8 @@ pub enum EnvError {
         "no collision-clear place in the workspace for '{0}' near {1:?} (LIBERO-PRO 2.0 stops such an instance too)"
     )]
     NoClearPlace(String, [f64; 2]),
+    #[error("no collision-clear state undoes the goal atom {0} (LIBERO-PRO 2.0 stops such an instance too)")]
+    NotRegressible(String),
 }
 
 /// Buffers MuJoCo fills on every controller refresh; nothing in them outlives the call, so they

@@ -19,8 +19,9 @@ use serde::Serialize;
 pub use cases::{CASES, Case, CaseKind};
 pub use manifest::{Manifest, ManifestError};
 
-use crate::run::perturb::{Effect, Perturbation, Trigger};
-use crate::task::{EpisodeVariation, Task};
+use crate::run::perturb::{Effect, Perturbation, Placement, Trigger};
+use crate::task::variation::Prop;
+use crate::task::{EpisodeVariation, SceneVariation, Task};
 
 /// The environment variable naming a checkout.
 pub const ROOT_ENV: &str = "LIBERO_PRO2_ROOT";
@@ -74,10 +75,11 @@ const TASK_PHASE: Trigger = Trigger::Near { distance: 0.15 };
 
 /// Our spec of a case family whose mechanism the runtime has, with its runtime's values (one
 /// case may be two perturbations: D09 dims the lights for good and darkens images for its
-/// window; S16 widens the camera's view and shifts its images). Empty where the mechanism is
-/// not built (injected assets, geometry, D20's regression).
+/// window; S16 widens the camera's view and shifts its images; what a case changes before
+/// compiling is [`scene`]'s). Empty where the mechanism is not built (its asset replacements and
+/// distractor instances, S06 and S11; the support texture, S22) or is all in [`scene`] (S07–S09).
 pub fn ours(case: &Case) -> Vec<Perturbation> {
-    use crate::run::perturb::Role::*;
+    use crate::task::goal::Role::*;
     use Effect::*;
     let p = |trigger, window, effect| Perturbation { case: case.id.to_string(), trigger, window, effect };
     let reset = |effect| p(Trigger::Reset, 0, effect);
@@ -85,6 +87,7 @@ pub fn ours(case: &Case) -> Vec<Perturbation> {
     let agentview = |offset, fovy| Camera { camera: "agentview".into(), offset, fovy };
     let moved = |object, offset, yaw, drop| Move { object, offset, yaw, drop };
     let transport = |lift, slide, any| Trigger::Transport { lift, slide, distance: 0.18, any };
+    let put = |at| Place { prop: format!("perturbation_{}_0", case.id.to_lowercase()), at };
     match case.id {
         "S01" => vec![reset(moved(Object, [0.075, 0.045], 0.32, false))],
         "S02" => vec![reset(moved(Object, [0.075, 0.045], -0.24, false))],
@@ -118,8 +121,52 @@ pub fn ours(case: &Case) -> Vec<Perturbation> {
         "D17" => vec![p(Trigger::GraspAttempt { distance: 0.12 }, 40, Gripper { command: -1.0 })],
         "D18" => vec![p(transport(0.04, 0.06, false), EVENT_STEPS, moved(Object, [-0.055, 0.035], 0.0, true))],
         "D21" => vec![phase(0, Restate { instruction: "Please continue: {instruction}".to_string() })],
+        "S03" => vec![reset(put(Placement::Under { of: Receiver, raise: 0.05 }))],
+        "S05" => vec![reset(put(Placement::Across { fraction: 0.58, aside: 0.035 }))],
+        "S10" => vec![reset(put(Placement::Beside { of: Receiver, offset: [0.16, -0.12, 0.03] }))],
+        "S12" => vec![reset(put(Placement::InView { of: Object, fraction: 0.62 }))],
+        "D03" => vec![p(
+            Trigger::Preplace { distance: 0.16 },
+            0,
+            put(Placement::Beside { of: Destination, offset: [0.0, 0.0, 0.025] }),
+        )],
+        "D04" => vec![phase(EVENT_STEPS, put(Placement::InView { of: Object, fraction: 0.62 }))],
+        "D05" => vec![p(transport(0.025, 0.05, false), 0, put(Placement::Across { fraction: 0.62, aside: 0.025 }))],
+        "D20" => vec![p(Trigger::PartialGoal { from: 48 }, EVENT_STEPS, Regress)],
         _ => vec![],
     }
+}
+
+/// What a case's spec changes in the scene before it is compiled: the bodies it places
+/// (`CASE_ASSETS`: LIBERO-PRO 2.0's generated assets are one box each, copied here by size and
+/// colour — occlusion screen, barrier panel, support riser; its YCB foam brick stands in as a
+/// box of the brick's size, 75 × 50 × 54 mm, not its mesh) and the geometry it scales
+/// (`apply_precompile_geometry`).
+pub fn scene(case: &Case) -> Vec<SceneVariation> {
+    use crate::task::goal::Role::*;
+    let slate = [0.32, 0.42, 0.52, 1.0];
+    let prop = |half_size, lift, rgba, collides| Prop {
+        name: format!("perturbation_{}_0", case.id.to_lowercase()),
+        half_size,
+        lift,
+        rgba,
+        collides,
+    };
+    let screen = || prop([0.06, 0.003, 0.08], 0.08, slate, false);
+    let barrier = || prop([0.08, 0.008, 0.1], 0.1, slate, true);
+    let brick = || prop([0.0375, 0.025, 0.027], 0.0083, [0.78, 0.16, 0.12, 1.0], true);
+    let scale = |object, factors, sites| SceneVariation::Scale { object, factors, sites };
+    let one = match case.id {
+        "S07" => return vec![scale(Receiver, [1.0, 0.64, 1.2], false)],
+        "S08" => return vec![scale(Object, [1.35, 0.72, 1.0], false)],
+        "S09" => return vec![scale(Object, [1.12; 3], false), scale(Receiver, [0.9; 3], true)],
+        "S03" => prop([0.1, 0.1, 0.025], 0.025, slate, true),
+        "S05" | "D05" => barrier(),
+        "S10" | "D03" => brick(),
+        "S12" | "D04" => screen(),
+        _ => return vec![],
+    };
+    vec![SceneVariation::Props { props: vec![one] }]
 }
 
 /// The checkout `LIBERO_PRO2_ROOT` names, if set.
@@ -153,6 +200,7 @@ pub fn tasks(root: Option<&Path>, base: impl Fn(&str) -> Vec<Task>) -> Result<Ve
                 for case in cases::ours() {
                     let mut task = task(&t, suite, CaseInfo::of(case, Source::Ours), t.bddl.clone(), MAX_STEPS);
                     task.variations.extend(ours(case).into_iter().map(EpisodeVariation::Perturbation));
+                    task.scene_variations.extend(scene(case));
                     out.push(task);
                 }
             }
@@ -195,7 +243,8 @@ pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
             manifest::PINNED_COMMIT
         ));
     }
-    let built = info.instance == Source::Ours && cases::case(&info.case_id).is_some_and(|c| !ours(c).is_empty());
+    let built = info.instance == Source::Ours
+        && cases::case(&info.case_id).is_some_and(|c| !ours(c).is_empty() || !scene(c).is_empty());
     if info.case_kind != CaseKind::Base && !built {
         missing.push(format!(
             "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",
@@ -230,9 +279,10 @@ mod tests {
     }
 
     /// The families the runtime runs.
-    const BUILT: [&str; 28] = [
-        "S01", "S02", "S04", "S13", "S14", "S15", "S16", "S17", "S18", "S19", "S20", "S21", "D01", "D02", "D06", "D07",
-        "D08", "D09", "D10", "D11", "D12", "D13", "D14", "D15", "D16", "D17", "D18", "D21",
+    const BUILT: [&str; 39] = [
+        "S01", "S02", "S03", "S04", "S05", "S07", "S08", "S09", "S10", "S12", "S13", "S14", "S15", "S16", "S17", "S18",
+        "S19", "S20", "S21", "D01", "D02", "D03", "D04", "D05", "D06", "D07", "D08", "D09", "D10", "D11", "D12", "D13",
+        "D14", "D15", "D16", "D17", "D18", "D20", "D21",
     ];
 
     #[test]
@@ -248,8 +298,8 @@ mod tests {
         assert_eq!((t.base_suite.as_str(), t.max_steps), ("libero_goal", MAX_STEPS));
         assert_eq!(t.bddl, PathBuf::from("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl"));
         assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
-        let d20 = tasks.iter().find(|t| t.id == "pro2/libero_goal/D20/put_the_bowl_on_the_plate").unwrap();
-        assert!(missing(d20, Path::new("unused"))[0].contains("D20 runtime"));
+        let s22 = tasks.iter().find(|t| t.id == "pro2/libero_goal/S22/put_the_bowl_on_the_plate").unwrap();
+        assert!(missing(s22, Path::new("unused"))[0].contains("S22 runtime"));
         for case in BUILT {
             let t =
                 tasks.iter().find(|t| t.id == format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")).unwrap();
@@ -260,11 +310,7 @@ mod tests {
             );
         }
         let unbuilt = cases::ours().filter(|c| c.kind != CaseKind::Base && !BUILT.contains(&c.id));
-        assert!(
-            unbuilt
-                .map(|c| c.id)
-                .eq(["S03", "S05", "S06", "S07", "S08", "S09", "S10", "S11", "S12", "S22", "D03", "D04", "D05", "D20"])
-        );
+        assert_eq!(unbuilt.map(|c| c.id).collect::<Vec<_>>(), ["S06", "S11", "S22"]);
         let base = tasks.iter().find(|t| t.id == "pro2/libero_10/BASE/LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket");
         assert!(base.is_some_and(|b| missing(b, Path::new("unused")).is_empty() && b.dimension.is_none()));
         let why = needs_checkout("pro2/libero_goal/D19/put_the_bowl_on_the_plate", false).unwrap();

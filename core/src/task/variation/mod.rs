@@ -27,6 +27,40 @@ pub enum SceneVariation {
     /// LIBERO-Plus's Background: LIBERO's floor and wall style names (`light-gray`, `wood-plank`,
     /// `gray-ceramic`, ... / `light-gray-plaster`, `yellow-linen`, ...).
     Background { floor: Option<String>, wall: Option<String> },
+    /// Bodies added to the scene out of sight, for perturbations to place (LIBERO-PRO 2.0's
+    /// perturbation assets: `inject_plan_assets` welds them to the world at `0 0 -5`).
+    Props { props: Vec<Prop> },
+    /// An object's geometry scaled per axis before compiling: its bodies' and sites' positions,
+    /// geom sizes and mesh scales (a one-value size by the factors' geometric mean), and with
+    /// `sites` its region sites' sizes (LIBERO-PRO 2.0's `apply_precompile_geometry`: S07 the
+    /// receiver × (1, 0.64, 1.2); S08 the object × (1.35, 0.72, 1); S09 the object × 1.12 and
+    /// the receiver × 0.9, its sites too).
+    Scale {
+        object: crate::task::goal::Role,
+        factors: [f64; 3],
+        #[serde(default)]
+        sites: bool,
+    },
+}
+
+/// A box welded to the world, 5 m below the floor until placed: LIBERO-PRO 2.0's generated
+/// perturbation assets are one box each (occlusion screen, barrier panel, support riser).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Prop {
+    /// The body's name (`perturbation_s12_0`, as its runtime names what it injects).
+    pub name: String,
+    pub half_size: [f64; 3],
+    /// The box's centre above the body's origin (its bottom sits on the origin).
+    pub lift: f64,
+    pub rgba: [f64; 4],
+    /// Whether it collides (its runtime turns collisions off for the occlusion screen).
+    #[serde(default = "yes")]
+    pub collides: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// A variation applied when an episode starts, on the episode's own copy of the model or to what
@@ -68,7 +102,7 @@ pub enum Variation {
     Episode(EpisodeVariation),
 }
 
-const SCENE_VARIATIONS: [&str; 3] = ["object", "task", "background"];
+const SCENE_VARIATIONS: [&str; 5] = ["object", "task", "background", "props", "scale"];
 
 impl<'de> Deserialize<'de> for Variation {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -213,6 +247,8 @@ impl SceneVariation {
             SceneVariation::Object { .. } => "object",
             SceneVariation::Task { .. } => "task",
             SceneVariation::Background { .. } => "background",
+            SceneVariation::Props { .. } => "props",
+            SceneVariation::Scale { .. } => "scale",
         }
     }
 
@@ -235,9 +271,23 @@ impl SceneVariation {
                 problem.goal = parse_goal(goal)?;
                 problem.language = instruction.clone();
             }
-            SceneVariation::Background { .. } => {}
+            SceneVariation::Scale { factors, .. } if !factors.iter().all(|f| f.is_finite() && *f > 0.0) => {
+                return Err(VariationError::Value {
+                    variation: "scale",
+                    message: format!("factors {factors:?} must be finite and above 0"),
+                });
+            }
+            SceneVariation::Background { .. } | SceneVariation::Props { .. } | SceneVariation::Scale { .. } => {}
         }
         Ok(())
+    }
+
+    /// The bodies a Props variation adds.
+    pub fn props(&self) -> &[Prop] {
+        match self {
+            SceneVariation::Props { props } => props,
+            _ => &[],
+        }
     }
 
     /// Floor and wall style overrides of a Background variation.
