@@ -17,6 +17,7 @@ use std::sync::Arc;
 use sha2::{Digest, Sha256};
 
 use crate::data::DataRoot;
+use crate::run::perturb::{Effect, Placement, Trigger};
 use crate::run::start::{Start, StartError, episode_seed, init_index, load, start};
 use crate::sim::predicates::{self, State};
 use crate::sim::{DUMMY_ACTION, Env, EnvError, InitStates};
@@ -61,7 +62,8 @@ pub struct Premises {
     /// Facts evaluated per init state.
     pub facts: usize,
     /// Facts left out: they name an object the task's own variation moves on purpose (LIBERO-PRO's
-    /// swap and position), so their failure would be the perturbation, not a broken premise.
+    /// swap and position, LIBERO-PRO 2.0's static moves, swaps and risers), so their failure
+    /// would be the perturbation, not a broken premise.
     pub moved: Vec<String>,
     pub failed: Vec<Finding>,
 }
@@ -82,6 +84,23 @@ fn start_of(task: &Task, init: usize) -> Start {
 pub fn check(env: &mut Env, states: &InitStates, task: &Task, inits: &[usize]) -> Result<Premises, PremiseError> {
     let problem = &env.scene().problem;
     predicates::validate(&env.compiled, &problem.init)?;
+    // LIBERO-PRO 2.0's static cases move (or raise) objects at reset on purpose too.
+    let goal = crate::task::goal::Goal::of(problem, env.scene().class.workspace);
+    let staged: Vec<String> = task
+        .variations
+        .iter()
+        .filter_map(|v| match v {
+            EpisodeVariation::Perturbation(p) if p.trigger == Trigger::Reset => Some(&p.effect),
+            _ => None,
+        })
+        .flat_map(|effect| match effect {
+            Effect::Move { object, .. } | Effect::Place { at: Placement::Under { of: object, .. }, .. } => {
+                goal.resolve(object)
+            }
+            Effect::Swap { a, b } => [goal.resolve(a), goal.resolve(b)].concat(),
+            _ => vec![],
+        })
+        .collect();
     let moved_objects: Vec<&str> = task
         .variations
         .iter()
@@ -90,6 +109,7 @@ pub fn check(env: &mut Env, states: &InitStates, task: &Task, inits: &[usize]) -
             EpisodeVariation::Position { object, .. } => vec![object.as_str()],
             _ => vec![],
         })
+        .chain(staged.iter().map(String::as_str))
         .collect();
     let (kept, moved): (Vec<_>, Vec<_>) =
         problem.init.iter().cloned().partition(|a| !a.args.iter().any(|x| moved_objects.contains(&x.as_str())));

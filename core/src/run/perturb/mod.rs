@@ -57,7 +57,7 @@ pub enum Trigger {
     /// m of where it goes (D02's and D03's `postgrasp_or_preplace`, `preplace`: 0.16).
     Preplace { distance: f64 },
     /// From step `from`, once a goal of several atoms has some holding and some not (D20's
-    /// `robot_in_motion`: from `EVENT_START`, 48).
+    /// `partial_success_or_safe_stop`: from `EVENT_START`, 48).
     PartialGoal { from: u32 },
 }
 
@@ -154,8 +154,7 @@ pub enum Effect {
     Place { prop: String, at: Placement },
     /// The first goal atom done is undone: its object moved to a clear place where it no longer
     /// holds (0.10 to 0.22 m in eight directions), or its articulated part set to the middle of
-    /// the opposite state's default range (D20's
-    /// `collision_induced_reachable_joint_displacement`, as its runtime runs it).
+    /// the opposite state's default range (D20's `interrupt_regress_then_continue`).
     Regress,
     /// `offset` added to the arm's joint positions at reset, the controller's posture target
     /// left at home (S17's `initial_joints_eef_orientation_or_gripper_opening`: (0.035, -0.025,

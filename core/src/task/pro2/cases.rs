@@ -140,7 +140,9 @@ pub const CASES: [Case; 43] = [
     d("D17", "state_event", "state_or_language_event", "grasp_failure_result", "grasp_attempt", Window::Steps(40)),
     d("D18", "state_event", "state_or_language_event", "reachable_collision_free_drop_state", "transport", Window::Default),
     Case { deleted: true, ..d("D19", "state_event", "state_or_language_event", "misplace_partial_insert_or_wrong_receiver_result", "place_attempt", Window::Default) },
-    d("D20", "robot_state", "pose_transform", "collision_induced_reachable_joint_displacement", "robot_in_motion", Window::Default),
+    // As the pinned commit's BDDLs and runtime have it (`PERTURBATIONS.md` of 650c1c8 named a
+    // joint displacement, `robot_in_motion`; its runtime regresses a partial goal).
+    d("D20", "state_event", "state_or_language_event", "interrupt_regress_then_continue", "partial_success_or_safe_stop", Window::Default),
     d("D21", "language", "state_or_language_event", "equivalent_restatement_or_clarification", "task_phase", Window::Default),
 ];
 
