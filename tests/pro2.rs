@@ -68,21 +68,31 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
     let libero =
         std::fs::read_to_string(data_root().join("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl")).unwrap();
     let at = libero.trim_end().rfind(')').unwrap();
-    let bddl =
-        format!("{}\n  (:perturbation_config\n    (:case_id BASE)\n    (:case_kind base)\n  )\n)\n", &libero[..at]);
+    // Each instance carries the whole catalogue with one case active, as the release's do.
+    let catalogue = "(:perturbations\n      (S13 (:operator asset_or_appearance) (:targets akita_black_bowl_1 plate_1) (:variant color_texture_reflection_or_surface_state) (:params (:interaction_mode placement)))\n      (D17 (:operator state_or_language_event) (:targets akita_black_bowl_1 gripper) (:trigger grasp_attempt) (:variant grasp_failure_result) (:params (:interaction_mode placement))))";
+    let instance = |case: &str, kind: &str| {
+        format!(
+            "{}\n  (:perturbation_config\n    (:schema_version 4)\n    (:source_suite libero_goal)\n    (:active_cases {case})\n    (:case_id {case})\n    (:case_kind {kind})\n    {catalogue}\n  )\n)\n",
+            &libero[..at]
+        )
+    };
+    let (bddl, s13, d17) = (instance("BASE", "base"), instance("S13", "static"), instance("D17", "dynamic"));
     let mut entries = Vec::new();
-    for (case, kind, body) in
-        [("BASE", "base", bddl.as_str()), ("D17", "dynamic", bddl.as_str()), ("S01", "static", "edited")]
-    {
+    for (case, kind, body, of) in [
+        ("BASE", "base", bddl.as_str(), bddl.as_str()),
+        ("D17", "dynamic", d17.as_str(), d17.as_str()),
+        ("S01", "static", "edited", bddl.as_str()),
+        ("S13", "static", s13.as_str(), s13.as_str()),
+    ] {
         let path = format!("{folder}/{case}__put_the_bowl_on_the_plate.bddl");
         std::fs::write(root.join("assets").join(&path), body).unwrap();
-        let sha = format!("{:x}", sha2::Sha256::digest(bddl.as_bytes()));
+        let sha = format!("{:x}", sha2::Sha256::digest(of.as_bytes()));
         entries.push(serde_json::json!({"suite": "libero_goal", "base_task_id": 8, "case_id": case, "case_kind": kind,
             "bddl_path": path, "bddl_sha256": sha, "task_version": "libero-pro2.0-1680-v1", "max_steps": 300,
             "reset_stabilization_steps": 10, "observation_schema_version": "libero_standard_v1",
             "action_schema_version": "libero_action_v1"}));
     }
-    let manifest = serde_json::json!({"manifest_version": "libero-pro2.0-1680-v1", "task_count": 3, "tasks": entries});
+    let manifest = serde_json::json!({"manifest_version": "libero-pro2.0-1680-v1", "task_count": 4, "tasks": entries});
     std::fs::write(root.join("assets/task_manifest.json"), manifest.to_string()).unwrap();
 
     let listed = tasks("pro2", Some(&root));
@@ -92,11 +102,12 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
         [
             "pro2/libero_goal/BASE/put_the_bowl_on_the_plate",
             "pro2/libero_goal/D17/put_the_bowl_on_the_plate",
-            "pro2/libero_goal/S01/put_the_bowl_on_the_plate"
+            "pro2/libero_goal/S01/put_the_bowl_on_the_plate",
+            "pro2/libero_goal/S13/put_the_bowl_on_the_plate"
         ]
     );
     assert!(listed.iter().all(|t| t["instance"] == "release"));
-    assert_eq!(listed[0]["available"], true);
+    assert!([0, 1, 3].iter().all(|&i| listed[i]["available"] == true), "{listed:?}");
     let missing = listed[2]["missing"].to_string();
     assert!(missing.contains("sha256 differs"), "{missing}");
 
@@ -106,6 +117,24 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
         .output()
         .unwrap();
     assert!(o.status.success(), "the base instance builds from the checkout's BDDL: {}", stderr(&o));
+    // The perturbed instances run their own config: S13 recolours its two targets at reset, D17
+    // opens the gripper when the expert first closes it near the bowl.
+    for (case, steps, expect) in [("S13", "1", "akita_black_bowl_1"), ("D17", "120", "")] {
+        let trace = root.join(format!("{case}.jsonl"));
+        let o = bin()
+            .env("LIBERO_PRO2_ROOT", &root)
+            .args(["rollout", "--task", &format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")])
+            .args(["--policy", "scripted", "--steps", steps, "--trace"])
+            .arg(&trace)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{case}: {}", stderr(&o));
+        let text = std::fs::read_to_string(&trace).unwrap();
+        let last: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+        let events = last["perturbations"].as_array().unwrap_or_else(|| panic!("{case}: no events: {last}"));
+        assert!(events.iter().all(|e| e["case"] == case) && events[0]["event"] == "start", "{events:?}");
+        assert!(events.iter().any(|e| e["detail"].as_str().unwrap_or("").contains(expect)), "{events:?}");
+    }
     let o = bin().env("LIBERO_PRO2_ROOT", root.join("nope")).args(["tasks", "--suite", "pro2"]).output().unwrap();
     let err = stderr(&o);
     assert!(!o.status.success() && err.trim_end().lines().count() == 1 && err.contains("LIBERO_PRO2_ROOT"), "{err}");

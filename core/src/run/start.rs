@@ -202,13 +202,17 @@ pub fn start(env: &mut Env, states: &InitStates, task: &Task, how: &Start) -> Re
         EpisodeVariation::SensorNoise(n) => Some(EpisodeNoise { noise: *n, seed: how.stream }),
         _ => None,
     });
-    let perturbations: Vec<_> = variations
+    let mut perturbations: Vec<_> = variations
         .iter()
         .filter_map(|v| match v {
             EpisodeVariation::Perturbation(p) => Some(p.clone()),
             _ => None,
         })
         .collect();
+    // A LIBERO-PRO 2.0 instance's own `:perturbation_config`.
+    let problem = &env.scene().problem;
+    perturbations
+        .extend(problem.perturbation.iter().flat_map(|c| crate::task::pro2::release::perturbations(c, problem)));
     // Static cases are part of the reset (LIBERO-PRO 2.0's `apply_static`, before settling).
     let mut perturbations =
         crate::run::perturb::Runtime::new(&perturbations, how.stream, &info.instruction, env.scene());

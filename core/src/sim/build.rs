@@ -58,8 +58,11 @@ pub fn build(
         styles.floor = floor.or(styles.floor);
         styles.wall = wall.or(styles.wall);
     }
+    // A LIBERO-PRO 2.0 instance's own case: its props and geometry are part of the scene.
+    let released = problem.perturbation.as_ref().map(|c| crate::task::pro2::release::scene(c, &problem));
+    let variations: Vec<SceneVariation> = variations.iter().cloned().chain(released.into_iter().flatten()).collect();
     let spec = EmbodimentSpec::builtin(embodiment).map_err(SceneError::from)?;
-    let scene = crate::scene::assemble(data, &file, &problem, &spec, &objects, styles, variations)?;
+    let scene = crate::scene::assemble(data, &file, &problem, &spec, &objects, styles, &variations)?;
     let compiled = CompiledScene::new(scene, offscreen)?;
     crate::sim::predicates::validate(&compiled, &compiled.scene.problem.goal)?;
     Ok(compiled)

@@ -36,12 +36,20 @@ pub enum Trigger {
     /// The end effector within `distance` m of any entity the goal names (`task_phase`: its
     /// runtime's `trigger_distance_m`, 0.15).
     Near { distance: f64 },
-    /// The end effector within `distance` m of the goal's object (D01's `approach_or_pregrasp`:
-    /// 0.12).
-    Approach { distance: f64 },
+    /// The end effector within `distance` m of the goal's object, or of `of` (D01's
+    /// `approach_or_pregrasp`: 0.12; a released instance watches its first target).
+    Approach {
+        distance: f64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        of: Option<Role>,
+    },
     /// The gripper closing (the last command's gripper value above 0) with the end effector
-    /// within `distance` m of the goal's object (D17's `grasp_attempt`: 0.12).
-    GraspAttempt { distance: f64 },
+    /// within `distance` m of the goal's object, or of `of` (D17's `grasp_attempt`: 0.12).
+    GraspAttempt {
+        distance: f64,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        of: Option<Role>,
+    },
     /// The goal's object (with `any`, any entity the goal names) lifted `lift` m or slid `slide`
     /// m from where it was at the first step, the gripper closing, and the end effector within
     /// `distance` m of it (D05's and D18's `transport`: 0.025/0.05/0.18 and 0.04/0.06/0.18; D15's
@@ -52,6 +60,8 @@ pub enum Trigger {
         distance: f64,
         #[serde(default)]
         any: bool,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        of: Option<Role>,
     },
     /// The goal's object lifted 0.025 m or slid 0.05 m with the end effector within `distance`
     /// m of where it goes (D02's and D03's `postgrasp_or_preplace`, `preplace`: 0.16).

@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, VecDeque};
 use libero_interface::{Observation, Proprio, RgbImage};
 use rand::SeedableRng;
 
-use super::{Effect, Event, Perturbation, Trigger};
+use super::{Effect, Event, Perturbation, Role, Trigger};
 use super::{images, place, regress};
 use crate::scene::Scene;
 use crate::sim::{Env, EnvError};
@@ -166,19 +166,20 @@ impl Runtime {
             p[2] >= s[2] + lift || (p[0] - s[0]).hypot(p[1] - s[1]) >= slide
         };
         let closing = self.last_action.is_some_and(|a| a[6] > 0.0);
-        let object = self.goal.object();
+        // The entity a trigger watches: the goal's object, or what `of` names.
+        let watched = |of: &Option<Role>| match of {
+            Some(role) => self.goal.resolve(role).into_iter().next(),
+            None => self.goal.object().map(str::to_string),
+        };
         match trigger {
             Trigger::Reset => false,
             Trigger::Step(at) => step >= *at,
             Trigger::Near { distance } => self.goal.entities.iter().any(|e| near(e, *distance)),
-            Trigger::Approach { distance } => object.is_some_and(|o| near(o, *distance)),
-            Trigger::GraspAttempt { distance } => closing && object.is_some_and(|o| near(o, *distance)),
-            Trigger::Transport { lift, slide, distance, any } => {
-                let candidates: Vec<&str> = if *any {
-                    self.goal.entities.iter().map(String::as_str).collect()
-                } else {
-                    object.into_iter().collect()
-                };
+            Trigger::Approach { distance, of } => watched(of).is_some_and(|o| near(&o, *distance)),
+            Trigger::GraspAttempt { distance, of } => closing && watched(of).is_some_and(|o| near(&o, *distance)),
+            Trigger::Transport { lift, slide, distance, any, of } => {
+                let candidates: Vec<String> =
+                    if *any { self.goal.entities.clone() } else { watched(of).into_iter().collect() };
                 closing && candidates.iter().any(|c| moved(c, *lift, *slide) && near(c, *distance))
             }
             Trigger::PartialGoal { from } => step >= *from && regress::partial(env, &self.goal).is_some(),

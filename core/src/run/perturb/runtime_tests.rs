@@ -199,7 +199,7 @@ fn triggers_fire_at_the_step_their_condition_first_holds() {
     });
     assert_eq!(starts(&e), [4]);
     // A grasp attempt needs the gripper closing as well.
-    let attempt = dynamic(Trigger::GraspAttempt { distance: 0.12 });
+    let attempt = dynamic(Trigger::GraspAttempt { distance: 0.12, of: None });
     let (_, e) = script(&attempt, -1.0, |env, s| {
         if s == 2 {
             bring(env, "bowl_1", 0.05)
@@ -213,7 +213,7 @@ fn triggers_fire_at_the_step_their_condition_first_holds() {
     });
     assert_eq!(starts(&e), [2]);
     // Transport: moved from where it was at step 0 and held near the end effector, closing.
-    let transport = dynamic(Trigger::Transport { lift: 0.04, slide: 0.06, distance: 0.18, any: false });
+    let transport = dynamic(Trigger::Transport { lift: 0.04, slide: 0.06, distance: 0.18, any: false, of: None });
     let (_, e) = script(&transport, 1.0, |env, s| {
         if s == 6 {
             bring(env, "bowl_1", 0.1)
@@ -238,7 +238,7 @@ fn triggers_fire_at_the_step_their_condition_first_holds() {
 fn a_move_teleports_clear_of_the_rest_and_turns() {
     let d01 = Perturbation {
         case: "D01".into(),
-        trigger: Trigger::Approach { distance: 0.12 },
+        trigger: Trigger::Approach { distance: 0.12, of: None },
         window: 24,
         effect: Effect::Move { object: Role::Object, offset: [0.075, 0.035], yaw: 0.28, drop: false },
     };

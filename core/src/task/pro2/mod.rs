@@ -11,6 +11,7 @@
 
 pub mod cases;
 pub mod manifest;
+pub mod release;
 
 use std::path::{Path, PathBuf};
 
@@ -86,7 +87,7 @@ pub fn ours(case: &Case) -> Vec<Perturbation> {
     let phase = |window, effect| p(TASK_PHASE, window, effect);
     let agentview = |offset, fovy| Camera { camera: "agentview".into(), offset, fovy };
     let moved = |object, offset, yaw, drop| Move { object, offset, yaw, drop };
-    let transport = |lift, slide, any| Trigger::Transport { lift, slide, distance: 0.18, any };
+    let transport = |lift, slide, any| Trigger::Transport { lift, slide, distance: 0.18, any, of: None };
     let put = |at| Place { prop: format!("perturbation_{}_0", case.id.to_lowercase()), at };
     match case.id {
         "S01" => vec![reset(moved(Object, [0.075, 0.045], 0.32, false))],
@@ -102,7 +103,11 @@ pub fn ours(case: &Case) -> Vec<Perturbation> {
         "S20" => vec![reset(Delay { observation: 1, action: 1 })],
         // Its runtime's S21 takes the instance's paraphrase; its example instances read so.
         "S21" => vec![reset(Restate { instruction: "please {instruction}".to_string() })],
-        "D01" => vec![p(Trigger::Approach { distance: 0.12 }, EVENT_STEPS, moved(Object, [0.075, 0.035], 0.28, false))],
+        "D01" => vec![p(
+            Trigger::Approach { distance: 0.12, of: None },
+            EVENT_STEPS,
+            moved(Object, [0.075, 0.035], 0.28, false),
+        )],
         "D02" => {
             vec![p(Trigger::Preplace { distance: 0.16 }, EVENT_STEPS, moved(Receiver, [-0.06, 0.045], -0.24, false))]
         }
@@ -118,7 +123,7 @@ pub fn ours(case: &Case) -> Vec<Perturbation> {
         // `chunk_size` 4, `stale_chunk_steps` as many.
         "D15" => vec![p(transport(0.025, 0.05, true), 4, StaleChunk { chunk: 4 })],
         "D16" => vec![phase(6, Takeover { action: [0.12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] })],
-        "D17" => vec![p(Trigger::GraspAttempt { distance: 0.12 }, 40, Gripper { command: -1.0 })],
+        "D17" => vec![p(Trigger::GraspAttempt { distance: 0.12, of: None }, 40, Gripper { command: -1.0 })],
         "D18" => vec![p(transport(0.04, 0.06, false), EVENT_STEPS, moved(Object, [-0.055, 0.035], 0.0, true))],
         "D21" => vec![phase(0, Restate { instruction: "Please continue: {instruction}".to_string() })],
         "S03" => vec![reset(put(Placement::Under { of: Receiver, raise: 0.05 }))],
@@ -229,8 +234,7 @@ pub fn tasks(root: Option<&Path>, base: impl Fn(&str) -> Vec<Task>) -> Result<Ve
 }
 
 /// Why a LIBERO-PRO 2.0 task cannot run yet, if it cannot: its BDDL is not the manifest's, or
-/// its case needs a mechanism the perturbation runtime does not have yet (a released instance:
-/// its `:perturbation_config` is not read yet).
+/// its case needs a mechanism the perturbation runtime does not have yet.
 pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
     let Some(info) = &task.case else { return vec![] };
     let mut missing = Vec::new();
@@ -243,8 +247,7 @@ pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
             manifest::PINNED_COMMIT
         ));
     }
-    let built = info.instance == Source::Ours
-        && cases::case(&info.case_id).is_some_and(|c| !ours(c).is_empty() || !scene(c).is_empty());
+    let built = cases::case(&info.case_id).is_some_and(|c| !ours(c).is_empty() || !scene(c).is_empty());
     if info.case_kind != CaseKind::Base && !built {
         missing.push(format!(
             "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",
