@@ -69,7 +69,24 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
         std::fs::read_to_string(data_root().join("bddl_files/libero_goal/put_the_bowl_on_the_plate.bddl")).unwrap();
     let at = libero.trim_end().rfind(')').unwrap();
     // Each instance carries the whole catalogue with one case active, as the release's do.
-    let catalogue = "(:perturbations\n      (S13 (:operator asset_or_appearance) (:targets akita_black_bowl_1 plate_1) (:variant color_texture_reflection_or_surface_state) (:params (:interaction_mode placement)))\n      (D17 (:operator state_or_language_event) (:targets akita_black_bowl_1 gripper) (:trigger grasp_attempt) (:variant grasp_failure_result) (:params (:interaction_mode placement))))";
+    let catalogue = "(:perturbations\n      (S13 (:operator asset_or_appearance) (:targets akita_black_bowl_1 plate_1) (:variant color_texture_reflection_or_surface_state) (:params (:interaction_mode placement)))\n      (D17 (:operator state_or_language_event) (:targets akita_black_bowl_1 gripper) (:trigger grasp_attempt) (:variant grasp_failure_result) (:params (:interaction_mode placement)))\n      (S06 (:operator asset_or_appearance) (:targets akita_black_bowl_1) (:variant same_class_or_unseen_instance) (:params (:asset_id test/cup) (:asset_scale 0.5)))\n      (S11 (:operator asset_or_appearance) (:targets akita_black_bowl_1) (:references cream_cheese_1) (:variant same_class_or_visually_similar_distractor) (:params (:asset_id test/cup) (:asset_scale 0.5))))";
+    // Its asset catalogue with one model in a LIBERO object's layout, for S06 and S11.
+    let assets = root.join("simulator-source/libero/libero/assets/perturbation_assets");
+    std::fs::create_dir_all(assets.join("test")).unwrap();
+    std::fs::write(
+        assets.join("asset_catalog.json"),
+        r#"{"format_version": 1, "assets": [{"id": "test/cup", "path": "test/cup.xml"}]}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        assets.join("test/cup.xml"),
+        r#"<mujoco model="cup"><worldbody><body><body name="object">
+          <geom name="col" type="cylinder" size="0.04 0.05" pos="0 0 0.05" group="0" mass="0.1"/>
+          <geom name="vis" type="cylinder" size="0.04 0.05" pos="0 0 0.05" group="1" contype="0" conaffinity="0" rgba="0.2 0.5 0.9 1"/>
+        </body><site name="bottom_site" pos="0 0 0" size="0.005"/><site name="top_site" pos="0 0 0.1" size="0.005"/>
+        <site name="horizontal_radius_site" pos="0.04 0 0" size="0.005"/></body></worldbody></mujoco>"#,
+    )
+    .unwrap();
     let instance = |case: &str, kind: &str| {
         format!(
             "{}\n  (:perturbation_config\n    (:schema_version 4)\n    (:source_suite libero_goal)\n    (:active_cases {case})\n    (:case_id {case})\n    (:case_kind {kind})\n    {catalogue}\n  )\n)\n",
@@ -77,12 +94,15 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
         )
     };
     let (bddl, s13, d17) = (instance("BASE", "base"), instance("S13", "static"), instance("D17", "dynamic"));
+    let (s06, s11) = (instance("S06", "static"), instance("S11", "static"));
     let mut entries = Vec::new();
     for (case, kind, body, of) in [
         ("BASE", "base", bddl.as_str(), bddl.as_str()),
         ("D17", "dynamic", d17.as_str(), d17.as_str()),
         ("S01", "static", "edited", bddl.as_str()),
         ("S13", "static", s13.as_str(), s13.as_str()),
+        ("S06", "static", s06.as_str(), s06.as_str()),
+        ("S11", "static", s11.as_str(), s11.as_str()),
     ] {
         let path = format!("{folder}/{case}__put_the_bowl_on_the_plate.bddl");
         std::fs::write(root.join("assets").join(&path), body).unwrap();
@@ -92,7 +112,7 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
             "reset_stabilization_steps": 10, "observation_schema_version": "libero_standard_v1",
             "action_schema_version": "libero_action_v1"}));
     }
-    let manifest = serde_json::json!({"manifest_version": "libero-pro2.0-1680-v1", "task_count": 4, "tasks": entries});
+    let manifest = serde_json::json!({"manifest_version": "libero-pro2.0-1680-v1", "task_count": 6, "tasks": entries});
     std::fs::write(root.join("assets/task_manifest.json"), manifest.to_string()).unwrap();
 
     let listed = tasks("pro2", Some(&root));
@@ -103,11 +123,13 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
             "pro2/libero_goal/BASE/put_the_bowl_on_the_plate",
             "pro2/libero_goal/D17/put_the_bowl_on_the_plate",
             "pro2/libero_goal/S01/put_the_bowl_on_the_plate",
-            "pro2/libero_goal/S13/put_the_bowl_on_the_plate"
+            "pro2/libero_goal/S13/put_the_bowl_on_the_plate",
+            "pro2/libero_goal/S06/put_the_bowl_on_the_plate",
+            "pro2/libero_goal/S11/put_the_bowl_on_the_plate"
         ]
     );
     assert!(listed.iter().all(|t| t["instance"] == "release"));
-    assert!([0, 1, 3].iter().all(|&i| listed[i]["available"] == true), "{listed:?}");
+    assert!([0, 1, 3, 4, 5].iter().all(|&i| listed[i]["available"] == true), "{listed:?}");
     let missing = listed[2]["missing"].to_string();
     assert!(missing.contains("sha256 differs"), "{missing}");
 
@@ -119,7 +141,10 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
     assert!(o.status.success(), "the base instance builds from the checkout's BDDL: {}", stderr(&o));
     // The perturbed instances run their own config: S13 recolours its two targets at reset, D17
     // opens the gripper when the expert first closes it near the bowl.
-    for (case, steps, expect) in [("S13", "1", "akita_black_bowl_1"), ("D17", "120", "")] {
+    // S11 welds the checkout's model beside the bowl; S06 builds the bowl from it (no event).
+    for (case, steps, expect) in
+        [("S13", "1", "akita_black_bowl_1"), ("D17", "120", ""), ("S11", "1", "perturbation_s11_0")]
+    {
         let trace = root.join(format!("{case}.jsonl"));
         let o = bin()
             .env("LIBERO_PRO2_ROOT", &root)
@@ -135,6 +160,12 @@ fn a_checkout_s_manifest_instances_are_listed_and_built_from_its_files() {
         assert!(events.iter().all(|e| e["case"] == case) && events[0]["event"] == "start", "{events:?}");
         assert!(events.iter().any(|e| e["detail"].as_str().unwrap_or("").contains(expect)), "{events:?}");
     }
+    let o = bin()
+        .env("LIBERO_PRO2_ROOT", &root)
+        .args(["check", "--tasks", "pro2/libero_goal/S06/put_the_bowl_on_the_plate"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "S06's replacement builds: {}", stderr(&o));
     let o = bin().env("LIBERO_PRO2_ROOT", root.join("nope")).args(["tasks", "--suite", "pro2"]).output().unwrap();
     let err = stderr(&o);
     assert!(!o.status.success() && err.trim_end().lines().count() == 1 && err.contains("LIBERO_PRO2_ROOT"), "{err}");

@@ -178,16 +178,42 @@ pub fn assemble(
     let mut object_trees = Vec::new();
     let placed = problem.objects.iter().map(|i| (i, false));
     let fixtures = problem.fixtures.iter().filter(|f| f.category != class.arena_category).map(|i| (i, true));
+    let assets: Vec<(&String, &PathBuf, f64, bool)> = variations
+        .iter()
+        .filter_map(|v| match v {
+            SceneVariation::Asset { name, xml, scale, replace } => Some((name, xml, *scale, *replace)),
+            _ => None,
+        })
+        .collect();
     for (inst, is_fixture) in placed.chain(fixtures) {
         let category = registry.get(&inst.category).ok_or_else(|| SceneError::Category {
             bddl: bddl.to_path_buf(),
             name: inst.name.clone(),
             category: inst.category.clone(),
         })?;
+        // A replacement model keeps the object's name, joint and category facts.
+        let replaced = assets.iter().find(|a| a.3 && *a.0 == inst.name);
+        let category = match replaced {
+            Some(a) => &Category { xml: a.1.clone(), ..category.clone() },
+            None => category,
+        };
         let mut loaded = load_object(data, &inst.name, &inst.category, category, is_fixture)?;
+        if let Some(a) = replaced {
+            mjcf::scale(&mut loaded.body, loaded.file.section_mut("asset"), [a.2; 3], false);
+        }
         for (_, factors, sites) in scales.iter().filter(|(n, ..)| *n == inst.name) {
             mjcf::scale(&mut loaded.body, loaded.file.section_mut("asset"), *factors, *sites);
         }
+        hidden_sites.extend(site_names(&loaded.body));
+        objects.push(loaded.info);
+        object_trees.push((loaded.file, loaded.body));
+    }
+
+    // Injected models: welded to the world, out of sight until placed.
+    for (name, xml, scale, _) in assets.iter().filter(|a| !a.3) {
+        let mut loaded = load_object(data, name, "perturbation_asset", &Category::custom((*xml).clone()), true)?;
+        mjcf::scale(&mut loaded.body, loaded.file.section_mut("asset"), [*scale; 3], false);
+        loaded.body.set("pos", "0 0 -5");
         hidden_sites.extend(site_names(&loaded.body));
         objects.push(loaded.info);
         object_trees.push((loaded.file, loaded.body));

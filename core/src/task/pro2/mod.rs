@@ -145,7 +145,7 @@ pub fn ours(case: &Case) -> Vec<Perturbation> {
 /// What a case's spec changes in the scene before it is compiled: the bodies it places
 /// (`CASE_ASSETS`: LIBERO-PRO 2.0's generated assets are one box each, copied here by size and
 /// colour — occlusion screen, barrier panel, support riser; its YCB foam brick stands in as a
-/// box of the brick's size, 75 × 50 × 54 mm, not its mesh) and the geometry it scales
+/// box of its catalogue's size, 74.5 × 90.5 × 54.2 mm, not its mesh) and the geometry it scales
 /// (`apply_precompile_geometry`).
 pub fn scene(case: &Case) -> Vec<SceneVariation> {
     use crate::task::goal::Role::*;
@@ -159,7 +159,7 @@ pub fn scene(case: &Case) -> Vec<SceneVariation> {
     };
     let screen = || prop([0.06, 0.003, 0.08], 0.08, slate, false);
     let barrier = || prop([0.08, 0.008, 0.1], 0.1, slate, true);
-    let brick = || prop([0.0375, 0.025, 0.027], 0.0083, [0.78, 0.16, 0.12, 1.0], true);
+    let brick = || prop([0.0373, 0.0452, 0.0271], 0.0083, [0.78, 0.16, 0.12, 1.0], true);
     let scale = |object, factors, sites| SceneVariation::Scale { object, factors, sites };
     let one = match case.id {
         "S07" => return vec![scale(Receiver, [1.0, 0.64, 1.2], false)],
@@ -247,7 +247,8 @@ pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
             manifest::PINNED_COMMIT
         ));
     }
-    let built = cases::case(&info.case_id).is_some_and(|c| !ours(c).is_empty() || !scene(c).is_empty());
+    let checkout = if info.instance == Source::Release { root() } else { None };
+    let built = cases::case(&info.case_id).is_some_and(|c| release::runs(c, checkout.as_deref()));
     if info.case_kind != CaseKind::Base && !built {
         missing.push(format!(
             "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",

@@ -4,6 +4,8 @@
 //! and `references` per case; `offset_xy`, `value`, `chunk_size`, `stale_chunk_steps`,
 //! `event_duration_steps`, `trigger_distance_m`).
 
+use std::path::{Path, PathBuf};
+
 use crate::run::perturb::{Effect, Perturbation, Placement, Trigger};
 use crate::task::SceneVariation;
 use crate::task::bddl::{PerturbationConfig, Problem};
@@ -34,6 +36,14 @@ pub fn perturbations(cfg: &PerturbationConfig, problem: &Problem) -> Vec<Perturb
     let named = |i: usize| ents.get(i).map(|n| Role::Named(n.clone()));
     let first = named(0);
     let mut out = Vec::new();
+    // S11's distractor beside its first target (`apply_static`); S06 changes only the model.
+    if case.id == "S11"
+        && let Some(f) = &first
+    {
+        let at = Placement::Beside { of: f.clone(), offset: [-0.11, 0.09, 0.025] };
+        let effect = Effect::Place { prop: "perturbation_s11_0".into(), at };
+        out.push(Perturbation { case: "S11".into(), trigger: Trigger::Reset, window: 0, effect });
+    }
     for mut p in super::ours(case) {
         match (&mut p.effect, case.id) {
             (Effect::Move { object, offset, .. }, id) => {
@@ -112,11 +122,61 @@ pub fn perturbations(cfg: &PerturbationConfig, problem: &Problem) -> Vec<Perturb
     out
 }
 
-/// What the instance's active case changes before compiling (its props; S07–S09's geometry on
-/// the entities it names).
+/// The checkout's perturbation assets (`asset_catalog.json`: id → MJCF file), where it has them.
+pub fn asset(root: &Path, id: &str) -> Option<PathBuf> {
+    #[derive(serde::Deserialize)]
+    struct Catalog {
+        assets: Vec<Entry>,
+    }
+    #[derive(serde::Deserialize)]
+    struct Entry {
+        id: String,
+        path: String,
+    }
+    let dir = root.join(ASSETS);
+    let catalog: Catalog = serde_json::from_str(&std::fs::read_to_string(dir.join("asset_catalog.json")).ok()?).ok()?;
+    let entry = catalog.assets.into_iter().find(|a| a.id.eq_ignore_ascii_case(id))?;
+    Some(dir.join(entry.path)).filter(|p| p.is_file())
+}
+
+/// Where a checkout keeps its perturbation assets.
+const ASSETS: &str = "simulator-source/libero/libero/assets/perturbation_assets";
+
+/// S06's and S11's model and scale: the entry's `asset_id` and `asset_scale`, else its suite's
+/// (`build_execution_plan`).
+fn replacement(cfg: &PerturbationConfig) -> Option<(String, f64)> {
+    if let Some(id) = cfg.param("asset_id").and_then(|v| v.first()) {
+        return Some((id.clone(), number(cfg, "asset_scale").unwrap_or(1.0)));
+    }
+    let (id, scale) = match cfg.source_suite.as_str() {
+        "libero_10" => ("prl/plastic_glass", 0.65),
+        "libero_goal" => ("prl/fuze_bottle", 0.72),
+        "libero_object" => ("ycb/YcbTomatoSoupCan", 0.72),
+        "libero_spatial" => ("prl/plastic_bowl", 0.30),
+        _ => return None,
+    };
+    Some((id.to_string(), scale))
+}
+
+/// Whether a released instance of `case` runs: ours does, or it brings in the checkout's assets
+/// (S06, S11) and `root` has them.
+pub fn runs(case: &super::Case, root: Option<&Path>) -> bool {
+    !super::ours(case).is_empty()
+        || !super::scene(case).is_empty()
+        || (matches!(case.id, "S06" | "S11")
+            && root.is_some_and(|r| r.join(ASSETS).join("asset_catalog.json").is_file()))
+}
+
+/// What the instance's active case changes before compiling (its props, its checkout's assets;
+/// S07–S09's geometry on the entities it names).
 pub fn scene(cfg: &PerturbationConfig, problem: &Problem) -> Vec<SceneVariation> {
     let Some(case) = super::cases::case(&cfg.case_id) else { return vec![] };
     let ents = entities(cfg, problem);
+    let root = super::root();
+    let prop_name = format!("perturbation_{}_0", case.id.to_lowercase());
+    let from_checkout = |id: &str, scale: f64, name: String, replace: bool| {
+        root.as_deref().and_then(|r| asset(r, id)).map(|xml| SceneVariation::Asset { name, xml, scale, replace })
+    };
     let scale = |name: &String, f: [f64; 3], sites| SceneVariation::Scale {
         object: Role::Named(name.clone()),
         factors: f,
@@ -130,6 +190,19 @@ pub fn scene(cfg: &PerturbationConfig, problem: &Problem) -> Vec<SceneVariation>
             .enumerate()
             .map(|(i, e)| scale(e, if i == 0 { [1.12; 3] } else { [0.9; 3] }, i > 0 && i + 1 == ents.len()))
             .collect(),
+        "S06" => replacement(cfg)
+            .zip(ents.first())
+            .and_then(|((id, scale), target)| from_checkout(&id, scale, target.clone(), true))
+            .into_iter()
+            .collect(),
+        "S11" => {
+            replacement(cfg).and_then(|(id, scale)| from_checkout(&id, scale, prop_name, false)).into_iter().collect()
+        }
+        // Its foam brick itself, where the checkout has it; else our box of its size.
+        "S10" | "D03" => match from_checkout("ycb/YcbFoamBrick", 1.0, prop_name, false) {
+            Some(brick) => vec![brick],
+            None => super::scene(case),
+        },
         _ => super::scene(case),
     }
 }

@@ -30,6 +30,12 @@ pub enum SceneVariation {
     /// Bodies added to the scene out of sight, for perturbations to place (LIBERO-PRO 2.0's
     /// perturbation assets: `inject_plan_assets` welds them to the world at `0 0 -5`).
     Props { props: Vec<Prop> },
+    /// An object from a model file outside LIBERO's assets (a LIBERO-PRO 2.0 checkout's
+    /// `perturbation_assets`), scaled uniformly by `scale`: with `replace`, the scene's object
+    /// `name` is loaded from it in place of its own model (S06: same name, joint and role);
+    /// else it is a new body `name` welded to the world out of sight for a `place`
+    /// perturbation (S10, S11, D03: `inject_plan_assets`).
+    Asset { name: String, xml: std::path::PathBuf, scale: f64, replace: bool },
     /// An object's geometry scaled per axis before compiling: its bodies' and sites' positions,
     /// geom sizes and mesh scales (a one-value size by the factors' geometric mean), and with
     /// `sites` its region sites' sizes (LIBERO-PRO 2.0's `apply_precompile_geometry`: S07 the
@@ -102,7 +108,7 @@ pub enum Variation {
     Episode(EpisodeVariation),
 }
 
-const SCENE_VARIATIONS: [&str; 5] = ["object", "task", "background", "props", "scale"];
+const SCENE_VARIATIONS: [&str; 6] = ["object", "task", "background", "props", "scale", "asset"];
 
 impl<'de> Deserialize<'de> for Variation {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
@@ -249,6 +255,7 @@ impl SceneVariation {
             SceneVariation::Background { .. } => "background",
             SceneVariation::Props { .. } => "props",
             SceneVariation::Scale { .. } => "scale",
+            SceneVariation::Asset { .. } => "asset",
         }
     }
 
@@ -277,7 +284,10 @@ impl SceneVariation {
                     message: format!("factors {factors:?} must be finite and above 0"),
                 });
             }
-            SceneVariation::Background { .. } | SceneVariation::Props { .. } | SceneVariation::Scale { .. } => {}
+            SceneVariation::Background { .. }
+            | SceneVariation::Props { .. }
+            | SceneVariation::Scale { .. }
+            | SceneVariation::Asset { .. } => {}
         }
         Ok(())
     }
