@@ -158,8 +158,8 @@ pub fn run(
         Ok(t) => t.map(|tracker| SandboxTools { renderer: None, tracker, agentview_noise: started.agentview_noise }),
         Err(e) => return fail(0, internal(&e), decisions, &mut perturbations),
     };
-    // Freezes and delays read the observations of steps the policy does not decide at.
-    let every_frame = perturbations.every_frame();
+    // Freezes and delays read the observations of steps the policy does not decide at, until
+    // their windows end: those steps' observations, transformed as they are taken.
     let mut pending: Option<Observation> = None;
     let mut score = TrackScore::new(needs.image_size.max(1));
     let mut predicted: Option<(TrackSeries, usize)> = None;
@@ -244,6 +244,7 @@ pub fn run(
         // The policy sees the cameras only when it next decides, after the last action it asked
         // for: frames of the steps in between would never be looked at, and a frame costs far
         // more than the physics of a step.
+        let every_frame = perturbations.every_frame();
         let observed = plan.is_empty() || every_frame;
         let mut render_err = None;
         let stepped = env.step(&action, |e| {
@@ -274,6 +275,8 @@ pub fn run(
             };
             perturbations.observe(&mut seen, Some(step));
             pending = Some(seen);
+        } else {
+            pending = None;
         }
         step += 1;
         if let (Some(t), Some((pred, k))) = (tracker.as_ref(), predicted.as_mut()) {

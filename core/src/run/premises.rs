@@ -230,5 +230,10 @@ mod tests {
         };
         let p = check(&mut env, &fixture::states(0.0), &moved, &[0]).unwrap();
         assert_eq!((p.facts, p.moved.len(), p.holds()), (0, 1, true));
+        // So does a LIBERO-PRO 2.0 static case that moves the goal's object (S01) at reset.
+        let s01 = crate::task::pro2::ours(crate::task::pro2::cases::case("S01").unwrap());
+        let staged = Task { variations: s01.into_iter().map(EpisodeVariation::Perturbation).collect(), ..task.clone() };
+        let p = check(&mut env, &fixture::states(0.0), &staged, &[0]).unwrap();
+        assert_eq!((p.facts, p.moved.len(), p.holds()), (0, 1, true), "{:?}", p.failed);
     }
 }

@@ -97,12 +97,17 @@ impl Runtime {
         }
     }
 
-    /// Whether the policy's observation depends on those of the steps it does not decide at
-    /// (a freeze keeps the one before its window, a delay one of earlier steps): then the loop
-    /// gives the runtime every step's observation, as LIBERO-PRO 2.0's `step` transforms each.
+    /// Whether the policy's observation depends, from now on, on those of the steps it does not
+    /// decide at (a freeze keeps the one before its window, a delay one of earlier steps) —
+    /// until such a perturbation's window has ended: then the loop gives the runtime every
+    /// step's observation, as LIBERO-PRO 2.0's `step` transforms each.
     pub fn every_frame(&self) -> bool {
         self.items.iter().any(|i| {
-            matches!(i.p.effect, Effect::FreezeFrames | Effect::FreezeState | Effect::Delay { observation: 1.., .. })
+            !i.ended
+                && matches!(
+                    i.p.effect,
+                    Effect::FreezeFrames | Effect::FreezeState | Effect::Delay { observation: 1.., .. }
+                )
         })
     }
 

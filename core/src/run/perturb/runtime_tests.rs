@@ -90,7 +90,9 @@ fn a_freeze_of_state_and_a_delay_give_earlier_observations() {
     let (seen, applied, ..) = drive(&at_step(Effect::Delay { observation: 2, action: 0 }));
     assert_eq!(seen, [10, 20, 30, 40, 30, 40, 50, 60, 90, 100, 110, 120]);
     assert!(applied.iter().enumerate().all(|(i, a)| a[0] == i as f64));
-    assert!(rt.every_frame(), "a freeze needs every step's observation");
+    assert!(!rt.every_frame(), "its window over, the freeze needs no other step's observation");
+    let rt = Runtime::new(&[at_step(Effect::FreezeState)], 0, "x", env.scene());
+    assert!(rt.every_frame(), "a freeze waiting for its trigger needs every step's observation");
 }
 
 #[test]
