@@ -250,12 +250,21 @@ pub fn missing(task: &Task, bddl_file: &Path) -> Vec<String> {
     let checkout = if info.instance == Source::Release { root() } else { None };
     let built = cases::case(&info.case_id).is_some_and(|c| release::runs(c, checkout.as_deref()));
     if info.case_kind != CaseKind::Base && !built {
-        missing.push(format!(
-            "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",
-            info.case_id,
-            info.case_kind.name(),
-            info.mechanism
-        ));
+        missing.push(if matches!(info.case_id.as_str(), "S06" | "S11") {
+            // Its objects are the checkout's files (PRL, YCB), which no registry carries.
+            format!(
+                "LIBERO-PRO 2.0's own assets for {}: set {ROOT_ENV} to a checkout of LIBERO-Pro-Team/LIBERO-Pro2.0 at {}",
+                info.case_id,
+                manifest::PINNED_COMMIT
+            )
+        } else {
+            format!(
+                "LIBERO-PRO 2.0's {} runtime ({} {}), not built yet",
+                info.case_id,
+                info.case_kind.name(),
+                info.mechanism
+            )
+        });
     }
     missing
 }
@@ -304,6 +313,8 @@ mod tests {
         assert!(!tasks.iter().any(|t| t.id.contains("/D19/")), "D19 was deleted upstream");
         let s22 = tasks.iter().find(|t| t.id == "pro2/libero_goal/S22/put_the_bowl_on_the_plate").unwrap();
         assert!(missing(s22, Path::new("unused"))[0].contains("S22 runtime"));
+        let s06 = tasks.iter().find(|t| t.id == "pro2/libero_goal/S06/put_the_bowl_on_the_plate").unwrap();
+        assert!(missing(s06, Path::new("unused"))[0].contains(ROOT_ENV), "its assets need the checkout");
         for case in BUILT {
             let t =
                 tasks.iter().find(|t| t.id == format!("pro2/libero_goal/{case}/put_the_bowl_on_the_plate")).unwrap();
