@@ -39,15 +39,9 @@ impl Env {
     /// Overwrites a movable object's free-joint pose and zeroes its velocity (`rollout --set`).
     pub fn set_object_pose(&mut self, name: &str, pos: [f64; 3], quat: [f64; 4]) -> Result<(), EnvError> {
         let k = self.object_index(name, false)?;
-        let (qa, da) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
-        let qpos = self.data_mut().qpos_mut();
-        qpos[qa..qa + 3].copy_from_slice(&pos);
-        qpos[qa + 3..qa + 7].copy_from_slice(&quat);
+        let (_, da) = self.compiled.index.objects[k].free.ok_or_else(|| EnvError::NotMovable(name.to_string()))?;
         self.data_mut().qvel_mut()[da..da + 6].fill(0.0);
-        self.forward();
-        self.update_visual_state();
-        self.sample_proprio();
-        Ok(())
+        self.set_entity_pose(name, pos, quat)
     }
 
     /// Sets one hinge or slide joint by name (a door, drawer or knob) and zeroes its velocity.

@@ -209,6 +209,17 @@ pub struct Perturbation {
 impl Perturbation {
     pub fn validate(&self) -> Result<(), String> {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let distances: &[f64] = match &self.trigger {
+            Trigger::Near { distance }
+            | Trigger::Approach { distance, .. }
+            | Trigger::GraspAttempt { distance, .. }
+            | Trigger::Preplace { distance } => &[*distance],
+            Trigger::Transport { lift, slide, distance, .. } => &[*lift, *slide, *distance],
+            Trigger::Reset | Trigger::Step(_) | Trigger::PartialGoal { .. } => &[],
+        };
+        if !distances.iter().all(|d| d.is_finite() && *d >= 0.0) {
+            return Err(format!("trigger {:?}: its distances must be finite numbers, 0 or more", self.trigger));
+        }
         match &self.effect {
             Effect::Exposure { gain } if !(gain.is_finite() && *gain >= 0.0) => {
                 Err(format!("exposure: gain {gain} must be a finite number, 0 or more"))

@@ -319,7 +319,10 @@ impl Runtime {
                 _ => {}
             }
         }
-        *previous = Some(Seen { images: obs.images.clone(), state: obs.state.clone() });
+        // Kept only where a freeze may read it: a copy of every image at every decision otherwise.
+        if items.iter().any(|i| matches!(i.p.effect, Effect::FreezeFrames | Effect::FreezeState)) {
+            *previous = Some(Seen { images: obs.images.clone(), state: obs.state.clone() });
+        }
     }
 
     /// The command the controller gets for the policy's `action` at this step.

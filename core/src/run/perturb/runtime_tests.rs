@@ -126,7 +126,8 @@ fn a_restatement_holds_from_its_step_and_is_recorded() {
     assert!(told[..6].iter().all(|t| t == "put the bowl on the plate") && told[6..].iter().all(|t| t == said));
     assert_eq!((events.len(), events[0].step, events[0].detail.as_str()), (1, 5, said));
     assert!(Perturbation { effect: Effect::Exposure { gain: f32::NAN }, ..p.clone() }.validate().is_err());
-    assert!(Perturbation { effect: Effect::StaleChunk { chunk: 5 }, ..p }.validate().is_err());
+    assert!(Perturbation { effect: Effect::StaleChunk { chunk: 5 }, ..p.clone() }.validate().is_err());
+    assert!(Perturbation { trigger: Trigger::Near { distance: f64::NAN }, ..p }.validate().is_err());
 }
 
 #[test]

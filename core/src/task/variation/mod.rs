@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 use crate::task::bddl::{Atom, Problem};
 
 mod camera;
+mod props;
+
+pub use props::Prop;
 
 /// A variation that changes what is compiled, so a task fixes it and every episode of the task
 /// shares the one compiled scene.
@@ -47,26 +50,6 @@ pub enum SceneVariation {
         #[serde(default)]
         sites: bool,
     },
-}
-
-/// A box welded to the world, 5 m below the floor until placed: LIBERO-PRO 2.0's generated
-/// perturbation assets are one box each (occlusion screen, barrier panel, support riser).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Prop {
-    /// The body's name (`perturbation_s12_0`, as its runtime names what it injects).
-    pub name: String,
-    pub half_size: [f64; 3],
-    /// The box's centre above the body's origin (its bottom sits on the origin).
-    pub lift: f64,
-    pub rgba: [f64; 4],
-    /// Whether it collides (its runtime turns collisions off for the occlusion screen).
-    #[serde(default = "yes")]
-    pub collides: bool,
-}
-
-fn yes() -> bool {
-    true
 }
 
 /// A variation applied when an episode starts, on the episode's own copy of the model or to what
@@ -278,16 +261,14 @@ impl SceneVariation {
                 problem.goal = parse_goal(goal)?;
                 problem.language = instruction.clone();
             }
-            SceneVariation::Scale { factors, .. } if !factors.iter().all(|f| f.is_finite() && *f > 0.0) => {
-                return Err(VariationError::Value {
-                    variation: "scale",
-                    message: format!("factors {factors:?} must be finite and above 0"),
-                });
-            }
             SceneVariation::Background { .. }
             | SceneVariation::Props { .. }
             | SceneVariation::Scale { .. }
-            | SceneVariation::Asset { .. } => {}
+            | SceneVariation::Asset { .. } => {
+                if let Some((variation, message)) = props::invalid(self) {
+                    return Err(VariationError::Value { variation, message });
+                }
+            }
         }
         Ok(())
     }
